@@ -1,0 +1,1 @@
+"""mm_pin: an exact Pinocchio model of a nonholonomic mobile manipulator and its control."""

@@ -1,0 +1,503 @@
+"""The mobile manipulator: URDF loading, coordinates, kinematics of F and E, dynamics.
+
+:class:`MobileManipulator` wraps a Pinocchio model built with a planar root joint
+(``pin.buildModelFromUrdf(path, pin.JointModelPlanar())``) and hides Pinocchio's
+representation of the configuration:
+
+* physical configuration ``q = (x, y, phi, theta_L, theta_R, theta_1, theta_2)``: (x, y)
+  of G (axle midpoint) in the world in [m], heading phi in [rad], wheel and joint angles
+  in [rad];
+* generalized velocity ``v = (v_x, v_y, omega, dtheta_L, dtheta_R, dtheta_1, dtheta_2)``:
+  Pinocchio's convention for the planar joint, i.e. the platform's twist in its *own*
+  frame (v_x forward, v_y to the left, in [m/s]; omega in [rad/s]), then the joint rates;
+* reduced velocity ``nu = (dtheta_L, dtheta_R, dtheta_1, dtheta_2)``, the paper's eq. 8
+  order and the package's single actuator order, with ``v = S nu``.
+
+Pinocchio stores the planar joint as (x, y, cos phi, sin phi) and each continuous wheel
+joint as (cos theta, sin theta), and orders its joints its own way; every index is mapped
+here by joint name, and no user-facing array carries cos/sin pairs.
+
+The dynamics are those of the rolling platform: the constraint basis S and the reduced
+dynamics ``M_r(q) nu_dot + h_r(q, nu) = tau + tau_d`` live in :mod:`mm_pin.constraints`
+and :mod:`mm_pin.dynamics`; this class offers them as methods.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import yourdfpy
+from numpy.typing import ArrayLike
+
+from mm_pin import constraints, dynamics
+from mm_pin._validation import FloatArray, as_vector
+from mm_pin.errors import URDFError, URDFNotFoundError
+
+#: Names of the physical configuration coordinates, in order.
+Q_NAMES: tuple[str, ...] = ("x", "y", "phi", "theta_L", "theta_R", "theta_1", "theta_2")
+#: Names of the generalized velocity coordinates (Pinocchio's convention), in order.
+V_NAMES: tuple[str, ...] = ("v_x", "v_y", "omega", "dtheta_L", "dtheta_R", "dtheta_1", "dtheta_2")
+#: The actuators, in the package's single order (nu, tau, tau_d, IN, ...).
+ACTUATOR_NAMES: tuple[str, ...] = ("wheel_left", "wheel_right", "arm_joint_1", "arm_joint_2")
+#: Names of the task coordinates of the RAC (eq. 12-16), in order.
+TASK_NAMES: tuple[str, ...] = ("x_F", "y_F", "phi", "x_E", "y_E")
+
+#: URDF joint names the package relies on, in actuator order.
+ACTUATED_JOINTS: tuple[str, ...] = ("wheel_left_joint", "wheel_right_joint", "arm_joint_1", "arm_joint_2")
+_ROOT_JOINT = "root_joint"
+_TIP_FRAME = "tip"
+_BASE_FRAME = "base_link"
+_WHEEL_LINKS = ("wheel_left", "wheel_right")
+
+
+def packaged_urdf_path() -> Path:
+    """Return the path of the URDF that ships with the package."""
+    return Path(str(resources.files("mm_pin") / "urdf" / "mobile_manipulator.urdf"))
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """Dimensions of the robot, read from its URDF.
+
+    Attributes
+    ----------
+    r : float
+        Wheel radius in [m] (radius of the wheel's collision cylinder).
+    b : float
+        Half track width in [m]: lateral distance from G to each wheel (the paper's b in
+        eqs. 3-4).
+    d : float
+        Distance in [m] from G to F (the arm's first joint), along the platform's x axis.
+    l1 : float
+        Length of link 1 in [m] (F to the second joint, in the plane).
+    l2 : float
+        Length of link 2 in [m] (second joint to the tip E, in the plane).
+    wheel_sign : tuple of float
+        +1 when a positive rate of that wheel joint drives the wheel forward, -1 when
+        the joint axis points the other way (-y); order (left, right).
+    """
+
+    r: float
+    b: float
+    d: float
+    l1: float
+    l2: float
+    wheel_sign: tuple[float, float] = (1.0, 1.0)
+
+
+class MobileManipulator:
+    """A nonholonomic mobile manipulator modelled exactly with Pinocchio.
+
+    Build it with :meth:`from_urdf` (a file, or the packaged robot) or
+    :meth:`from_urdf_string`; ``__init__`` takes an already built model.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        Model with a planar root joint named ``root_joint`` and the joints
+        ``wheel_left_joint``, ``wheel_right_joint``, ``arm_joint_1``, ``arm_joint_2``
+        and a frame ``tip``.
+    geometry : RobotGeometry
+        Dimensions read from the same description.
+    urdf_xml : str
+        The URDF text the model was built from (kept so that variants, such as a
+        payload change, can be derived from it).
+    source : str
+        Where the description came from (a path or ``"<string>"``), for messages.
+    """
+
+    def __init__(self, model: pin.Model, geometry: RobotGeometry, urdf_xml: str, source: str) -> None:
+        self._model = model
+        self._data = model.createData()
+        self._geometry = geometry
+        self._urdf_xml = urdf_xml
+        self._source = source
+        missing = [n for n in (_ROOT_JOINT, *ACTUATED_JOINTS) if not model.existJointName(n)]
+        if missing:
+            raise URDFError(f"{source}: joint(s) {missing} not found; joints are {list(model.names)[1:]}")
+        if not model.existFrame(_TIP_FRAME):
+            raise URDFError(f"{source}: no frame named {_TIP_FRAME!r} (a link on a fixed joint at the tip E)")
+        root = model.getJointId(_ROOT_JOINT)
+        if model.joints[root].shortname() != "JointModelPlanar":
+            raise URDFError(f"{source}: the root joint must be planar, got {model.joints[root].shortname()}")
+        self._iq_root = model.idx_qs[root]
+        self._iv_root = model.idx_vs[root]
+        ids = [model.getJointId(n) for n in ACTUATED_JOINTS]
+        self._joint_ids = tuple(ids)
+        expected_nq = (2, 2, 1, 1)
+        for name, jid, nq in zip(ACTUATED_JOINTS, ids, expected_nq, strict=True):
+            if model.nqs[jid] != nq or model.nvs[jid] != 1:
+                kind = "continuous" if nq == 2 else "revolute"
+                raise URDFError(f"{source}: joint {name!r} must be {kind} (nq={nq}), got nq={model.nqs[jid]}")
+        if model.nq != 10 or model.nv != 7:
+            raise URDFError(
+                f"{source}: expected nq=10, nv=7 (planar base, 2 wheels, 2 arm joints), got {model.nq}, {model.nv}"
+            )
+        self._iq = tuple(model.idx_qs[j] for j in ids)
+        # Permutation from physical velocity order to Pinocchio's: v_pin[perm[i]] = v[i].
+        perm = [self._iv_root, self._iv_root + 1, self._iv_root + 2, *(model.idx_vs[j] for j in ids)]
+        self._v_perm = np.array(perm, dtype=int)
+        self._S = constraints.constraint_basis(geometry)
+        self._A = constraints.constraint_matrix(geometry)
+        self._S_pin = np.zeros((7, 4))
+        self._S_pin[self._v_perm] = self._S
+        self._A_pin = np.zeros((3, 7))
+        self._A_pin[:, self._v_perm] = self._A
+        self._B_pin = np.zeros((7, 4))
+        self._B_pin[self._v_perm[3:], np.arange(4)] = 1.0
+        self._fid_F = model.getFrameId("arm_joint_1")
+        self._fid_E = model.getFrameId(_TIP_FRAME)
+        self._fid_base = model.getFrameId(_BASE_FRAME)
+        lower = model.lowerPositionLimit
+        upper = model.upperPositionLimit
+        self._arm_limits = tuple((float(lower[i]), float(upper[i])) for i in self._iq[2:])
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(cls, path: str | Path | None = None) -> MobileManipulator:
+        """Load a robot from a URDF file.
+
+        Parameters
+        ----------
+        path : str or Path, optional
+            The URDF file. ``None`` loads the robot packaged with mm_pin.
+
+        Raises
+        ------
+        URDFNotFoundError
+            The file does not exist.
+        URDFError
+            The file is not valid URDF or lacks a joint or frame the package needs.
+        """
+        file = packaged_urdf_path() if path is None else Path(path)
+        if not file.is_file():
+            raise URDFNotFoundError(f"URDF file {str(file)!r} does not exist")
+        try:
+            xml = file.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise URDFError(f"cannot read URDF file {str(file)!r}: {exc}") from exc
+        return cls.from_urdf_string(xml, source=str(file))
+
+    @classmethod
+    def from_urdf_string(cls, xml: str, source: str = "<string>") -> MobileManipulator:
+        """Build a robot from URDF text (for example a variant edited with yourdfpy).
+
+        Raises
+        ------
+        URDFError
+            The text is not valid URDF or lacks a joint or frame the package needs.
+        """
+        try:
+            model = pin.buildModelFromXML(xml, pin.JointModelPlanar())
+        except (ValueError, RuntimeError) as exc:
+            raise URDFError(f"{source}: not a valid URDF model ({exc})") from exc
+        geometry = _read_geometry(xml, model, source)
+        return cls(model, geometry, xml, source)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def model(self) -> pin.Model:
+        """The Pinocchio model (treat as read-only)."""
+        return self._model
+
+    @property
+    def geometry(self) -> RobotGeometry:
+        """Dimensions r, b, d, l1, l2 read from the URDF."""
+        return self._geometry
+
+    @property
+    def urdf_xml(self) -> str:
+        """The URDF text this robot was built from."""
+        return self._urdf_xml
+
+    @property
+    def source(self) -> str:
+        """Where the description was read from."""
+        return self._source
+
+    @property
+    def arm_joint_limits(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Position limits (lower, upper) in [rad] of arm joints 1 and 2, from the URDF."""
+        return self._arm_limits  # type: ignore[return-value]
+
+    @property
+    def effort_limits(self) -> FloatArray:
+        """Actuator torque limits in [N m], actuator order, from the URDF ``effort``."""
+        return np.array([self._model.effortLimit[self._model.idx_vs[j]] for j in self._joint_ids])
+
+    def __repr__(self) -> str:
+        g = self._geometry
+        return f"MobileManipulator(source={self._source!r}, r={g.r}, b={g.b}, d={g.d}, l1={g.l1}, l2={g.l2})"
+
+    # ------------------------------------------------------------------ coordinates
+    def check_q(self, q: ArrayLike) -> FloatArray:
+        """Validate a physical configuration, shape (7,); return it as a float array."""
+        return as_vector(q, 7, "q", Q_NAMES)
+
+    def check_nu(self, nu: ArrayLike, name: str = "nu") -> FloatArray:
+        """Validate a reduced velocity (or any actuator-order vector), shape (4,)."""
+        return as_vector(nu, 4, name, ACTUATOR_NAMES)
+
+    def q_to_pinocchio(self, q: ArrayLike) -> FloatArray:
+        """Physical configuration (7,) to Pinocchio's configuration vector (nq = 10,)."""
+        return self._q_to_pin(self.check_q(q))
+
+    def q_from_pinocchio(self, q_pin: ArrayLike) -> FloatArray:
+        """Pinocchio's configuration (10,) to the physical configuration (7,).
+
+        Angles stored as (cos, sin) come back in (-pi, pi]; unwrap a time series with
+        :func:`numpy.unwrap` if turn counts matter.
+        """
+        qp = as_vector(q_pin, self._model.nq, "q_pin")
+        return self._q_from_pin(qp)
+
+    def v_to_pinocchio(self, v: ArrayLike) -> FloatArray:
+        """Generalized velocity (7,), physical order, to Pinocchio's joint order."""
+        out = np.empty(7)
+        out[self._v_perm] = as_vector(v, 7, "v", V_NAMES)
+        return out
+
+    def v_from_pinocchio(self, v_pin: ArrayLike) -> FloatArray:
+        """Pinocchio-ordered generalized velocity (7,) to the physical order."""
+        return as_vector(v_pin, 7, "v_pin")[self._v_perm]
+
+    def _q_to_pin(self, q: FloatArray) -> FloatArray:
+        out = np.empty(10)
+        i = self._iq_root
+        out[i] = q[0]
+        out[i + 1] = q[1]
+        out[i + 2] = np.cos(q[2])
+        out[i + 3] = np.sin(q[2])
+        iL, iR, i1, i2 = self._iq
+        out[iL] = np.cos(q[3])
+        out[iL + 1] = np.sin(q[3])
+        out[iR] = np.cos(q[4])
+        out[iR + 1] = np.sin(q[4])
+        out[i1] = q[5]
+        out[i2] = q[6]
+        return out
+
+    def _q_from_pin(self, qp: FloatArray) -> FloatArray:
+        i = self._iq_root
+        iL, iR, i1, i2 = self._iq
+        return np.array(
+            [
+                qp[i],
+                qp[i + 1],
+                np.arctan2(qp[i + 3], qp[i + 2]),
+                np.arctan2(qp[iL + 1], qp[iL]),
+                np.arctan2(qp[iR + 1], qp[iR]),
+                qp[i1],
+                qp[i2],
+            ]
+        )
+
+    # ------------------------------------------------------------------ constraint
+    def constraint_basis(self, q: ArrayLike | None = None) -> FloatArray:
+        """The constraint basis S (7, 4) with v = S nu (physical velocity order).
+
+        In Pinocchio's body-frame velocity convention S does not depend on q; ``q`` is
+        accepted (and validated) for symmetry with the other methods. See
+        :func:`mm_pin.constraints.constraint_basis`.
+        """
+        if q is not None:
+            self.check_q(q)
+        return self._S.copy()
+
+    def constraint_matrix(self, q: ArrayLike | None = None) -> FloatArray:
+        """The constraint matrix A (3, 7) with A v = 0; rows (lateral, rolling L, rolling R).
+
+        Constant in the body-frame convention; see :func:`mm_pin.constraints.constraint_matrix`.
+        """
+        if q is not None:
+            self.check_q(q)
+        return self._A.copy()
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """The joint-space mass matrix M(q) (7, 7) in physical velocity order [SI]."""
+        qp = self._q_to_pin(self.check_q(q))
+        M = pin.crba(self._model, self._data, qp)
+        return M[np.ix_(self._v_perm, self._v_perm)]
+
+    def nonlinear_effects(self, q: ArrayLike, v: ArrayLike) -> FloatArray:
+        """Coriolis and centrifugal terms h(q, v) (7,), physical order, in [N] / [N m]."""
+        qp = self._q_to_pin(self.check_q(q))
+        vp = np.empty(7)
+        vp[self._v_perm] = as_vector(v, 7, "v", V_NAMES)
+        return pin.nonLinearEffects(self._model, self._data, qp, vp)[self._v_perm]
+
+    def reduced_dynamics(self, q: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The reduced dynamics ``M_r(q) nu_dot + h_r(q, nu) = tau + tau_d``.
+
+        Returns
+        -------
+        M_r : ndarray, shape (4, 4)
+            ``S^T M S``, symmetric positive definite, in [kg m^2].
+        h_r : ndarray, shape (4,)
+            ``S^T h(q, S nu)`` in [N m].
+        """
+        qp = self._q_to_pin(self.check_q(q))
+        return dynamics.reduced_dynamics(self._model, self._data, self._S_pin, qp, self.check_nu(nu))
+
+    def forward_dynamics(
+        self, q: ArrayLike, nu: ArrayLike, tau: ArrayLike, tau_d: ArrayLike | None = None
+    ) -> FloatArray:
+        """Reduced acceleration ``nu_dot = M_r^-1 (tau + tau_d - h_r)``, shape (4,), [rad/s^2].
+
+        Parameters
+        ----------
+        q : array_like, shape (7,)
+            Physical configuration.
+        nu : array_like, shape (4,)
+            Reduced velocity in [rad/s].
+        tau : array_like, shape (4,)
+            Actuator torques in [N m], actuator order.
+        tau_d : array_like, shape (4,), optional
+            Additive disturbance torques in [N m], actuator order.
+        """
+        qp = self._q_to_pin(self.check_q(q))
+        total = self.check_nu(tau, "tau")
+        if tau_d is not None:
+            total = total + self.check_nu(tau_d, "tau_d")
+        return dynamics.forward_dynamics(self._model, self._data, self._S_pin, qp, self.check_nu(nu), total)
+
+    def constraint_forces(
+        self, q: ArrayLike, nu: ArrayLike, tau: ArrayLike, tau_d: ArrayLike | None = None
+    ) -> FloatArray:
+        """Lagrange multipliers of the rolling constraint, shape (3,), in [N].
+
+        Order (lateral, rolling_left, rolling_right), in the platform frame:
+
+        * ``lateral``: the total ground force along the axle (+y, to the left). A rigid
+          model determines only the sum of the two wheels' lateral forces: both act
+          along y on the axle line, so their split is statically indeterminate.
+        * ``rolling_left``, ``rolling_right``: the longitudinal (traction) ground force
+          at each wheel's contact point, along +x.
+
+        They satisfy ``M v_dot + h = B (tau + tau_d) + A^T lambda`` with ``v_dot = S nu_dot``.
+        """
+        qp = self._q_to_pin(self.check_q(q))
+        total = self.check_nu(tau, "tau")
+        if tau_d is not None:
+            total = total + self.check_nu(tau_d, "tau_d")
+        return dynamics.constraint_forces(
+            self._model, self._data, self._S_pin, self._A_pin, self._B_pin, qp, self.check_nu(nu), total
+        )
+
+    def kinetic_energy(self, q: ArrayLike, nu: ArrayLike) -> float:
+        """Kinetic energy ``0.5 nu^T M_r nu`` in [J]."""
+        M_r, _ = self.reduced_dynamics(q, nu)
+        n = self.check_nu(nu)
+        return float(0.5 * n @ M_r @ n)
+
+    # ------------------------------------------------------------------ kinematics
+    def point_F(self, q: ArrayLike) -> FloatArray:
+        """Position (x_F, y_F) in [m] of F, the arm's base joint, in the world plane."""
+        qp = self._q_to_pin(self.check_q(q))
+        pin.forwardKinematics(self._model, self._data, qp)
+        return pin.updateFramePlacement(self._model, self._data, self._fid_F).translation[:2].copy()
+
+    def tip(self, q: ArrayLike) -> FloatArray:
+        """Position (x_E, y_E) in [m] of the end effector E in the world plane."""
+        qp = self._q_to_pin(self.check_q(q))
+        pin.forwardKinematics(self._model, self._data, qp)
+        return pin.updateFramePlacement(self._model, self._data, self._fid_E).translation[:2].copy()
+
+    def task_position(self, q: ArrayLike) -> FloatArray:
+        """Task coordinates (x_F, y_F, phi, x_E, y_E) of the RAC, eq. 12-16; [m], [rad]."""
+        q = self.check_q(q)
+        qp = self._q_to_pin(q)
+        return dynamics.task_position(self._model, self._data, qp, self._fid_F, self._fid_E, q[2])
+
+    def task_jacobian(self, q: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Task Jacobian of (x_F, y_F, phi, x_E, y_E) with respect to nu, and J_dot nu.
+
+        ``d/dt task = J nu`` and ``d2/dt2 task = J nu_dot + J_dot nu``.
+
+        Returns
+        -------
+        J : ndarray, shape (5, 4)
+            In world axes; rows ``TASK_NAMES``, columns ``ACTUATOR_NAMES``.
+        J_dot_nu : ndarray, shape (5,)
+            The velocity-product acceleration in [m/s^2] and [rad/s^2].
+
+        Notes
+        -----
+        The rows for F and E equal the paper's eq. 8 after three changes: the paper's
+        rows are ordered (x_E, y_E, x_F, y_F) and it has no heading row; and eq. 8 uses b
+        as the *full* track, writing r/b where eqs. 3-4 (with the half track b) give
+        r/(2b). With b the half track, as in eqs. 3-4 and in this package, the platform
+        columns of eq. 8 read ``r/2 -/+ J11 r/(2b)`` and ``-/+ (d + J21) r/(2b)``.
+        """
+        qp = self._q_to_pin(self.check_q(q))
+        return dynamics.task_jacobian(
+            self._model, self._data, self._S_pin, qp, self.check_nu(nu), self._fid_F, self._fid_E, self._S[2]
+        )
+
+
+def _read_geometry(xml: str, model: pin.Model, source: str) -> RobotGeometry:
+    """Read r, b, d, l1, l2 and the wheel axis signs from the URDF (yourdfpy) and model."""
+    try:
+        urdf = yourdfpy.URDF.load(io.BytesIO(xml.encode("utf-8")), build_scene_graph=False, load_meshes=False)
+    except Exception as exc:  # yourdfpy raises a variety of parser errors
+        raise URDFError(f"{source}: yourdfpy cannot parse the URDF ({exc})") from exc
+    joints = urdf.joint_map
+    for name in (*ACTUATED_JOINTS, "tip_joint"):
+        if name not in joints:
+            raise URDFError(f"{source}: joint {name!r} not found; joints are {sorted(joints)}")
+
+    radii = []
+    for link_name in _WHEEL_LINKS:
+        link = urdf.link_map.get(link_name)
+        cylinders = [c.geometry.cylinder for c in (link.collisions if link else []) if c.geometry.cylinder is not None]
+        if not cylinders:
+            raise URDFError(
+                f"{source}: link {link_name!r} needs a collision cylinder (its radius is the wheel radius r)"
+            )
+        radii.append(float(cylinders[0].radius))
+    if abs(radii[0] - radii[1]) > 1e-12 or radii[0] <= 0:
+        raise URDFError(f"{source}: wheel radii must be equal and positive, got {radii}")
+
+    signs = []
+    offsets = []
+    for name in ACTUATED_JOINTS[:2]:
+        joint = joints[name]
+        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin)
+        axis = origin[:3, :3] @ np.asarray(joint.axis, dtype=float)
+        if not np.allclose(np.abs(axis), [0.0, 1.0, 0.0], atol=1e-9):
+            raise URDFError(f"{source}: {name} axis in base_link is {axis.tolist()}, expected +/-y (the axle)")
+        signs.append(float(np.sign(axis[1])))
+        offsets.append(origin[:3, 3])
+    (xl, yl, _), (xr, yr, _) = offsets
+    if abs(xl) > 1e-12 or abs(xr) > 1e-12 or abs(yl + yr) > 1e-12 or yl <= 0:
+        raise URDFError(
+            f"{source}: wheels must sit at (0, +b) (left) and (0, -b) (right) of base_link (G), "
+            f"got left {offsets[0].tolist()}, right {offsets[1].tolist()}"
+        )
+
+    def planar_offset(joint_name: str) -> float:
+        joint = joints[joint_name]
+        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin)
+        x, y = origin[0, 3], origin[1, 3]
+        if abs(y) > 1e-12 or x <= 0:
+            raise URDFError(f"{source}: {joint_name} origin must lie on its parent's +x axis, got ({x}, {y})")
+        return float(x)
+
+    for name in ACTUATED_JOINTS[2:]:
+        axis = np.asarray(joints[name].axis, dtype=float)
+        if not np.allclose(axis, [0.0, 0.0, 1.0], atol=1e-9):
+            raise URDFError(f"{source}: {name} axis is {axis.tolist()}, expected vertical (0 0 1)")
+    return RobotGeometry(
+        r=radii[0],
+        b=float(yl),
+        d=planar_offset("arm_joint_1"),
+        l1=planar_offset("arm_joint_2"),
+        l2=planar_offset("tip_joint"),
+        wheel_sign=(signs[0], signs[1]),
+    )

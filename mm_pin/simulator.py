@@ -1,0 +1,460 @@
+"""Fixed-step simulation of the rolling robot under sampled control.
+
+The plant state is ``(q, nu)``: the configuration on its manifold (Pinocchio's
+representation, SE(2) for the platform and circles for the wheels) and the reduced
+velocity. It is integrated with the fourth-order *commutator-free* Runge-Kutta method of
+Celledoni, Marthinsen and Owren (2003), which is classical RK4 on the velocity and takes
+every configuration update through ``pinocchio.integrate`` (the exponential map), so q
+stays on the manifold and the method keeps order 4 on the non-commutative SE(2):
+
+    Y2 = Y ⊕ h/2 F1,  Y3 = Y ⊕ h/2 F2,  Y4 = Y2 ⊕ h (F3 - F1/2),
+    Y' = Y ⊕ h/12 (3 F1 + 2 F2 + 2 F3 - F4) ⊕ h/12 (-F1 + 2 F2 + 2 F3 + 3 F4),
+
+with ``F = (S nu, nu_dot)``. On the velocity (a vector space) these reduce to the
+textbook RK4 weights 1/6, 1/3, 1/3, 1/6.
+
+Control is sampled every ``Ts`` (an integer multiple of the plant step ``dt``) and held
+between samples; the disturbance ``tau_d(t)`` is evaluated at every stage time.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from mm_pin._validation import FloatArray, as_positive, as_vector
+from mm_pin.controllers.base import Controller
+from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError, SimulationDivergedError
+from mm_pin.robot import ACTUATOR_NAMES, Q_NAMES, MobileManipulator
+from mm_pin.sensors import IdealSensors, Measurement, Sensors
+
+#: A disturbance: time in [s] to torques (4,) in [N m], actuator order.
+DisturbanceFn = Callable[[float], FloatArray]
+
+_FORMAT = "mm_pin.SimResult/1"
+_ARRAYS = ("t", "q", "nu", "nu_dot", "tau", "tau_d")
+
+
+def _readonly(array: FloatArray) -> FloatArray:
+    out = np.array(array, dtype=np.float64)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulated run, sampled at every plant step.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Time in [s].
+    q : ndarray, shape (N, 7)
+        Physical configuration; angles are continuous (unwrapped) in [rad].
+    nu : ndarray, shape (N, 4)
+        Reduced velocity in [rad/s].
+    nu_dot : ndarray, shape (N, 4)
+        Reduced acceleration in [rad/s^2] just after ``t`` (with ``tau[k]`` applied).
+    tau : ndarray, shape (N, 4)
+        Actuator torque in [N m] applied from ``t`` on.
+    tau_d : ndarray, shape (N, 4)
+        Disturbance torque in [N m] at ``t``.
+    signals : dict of str to ndarray
+        The controller's logged signals, each of shape (N, k), held between samples.
+    metadata : dict
+        JSON-serialisable facts about the run (dt, Ts, controller, status, ...).
+    """
+
+    t: FloatArray
+    q: FloatArray
+    nu: FloatArray
+    nu_dot: FloatArray
+    tau: FloatArray
+    tau_d: FloatArray
+    signals: Mapping[str, FloatArray] = field(default_factory=dict)
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = np.shape(self.t)[0] if np.ndim(self.t) == 1 else -1
+        shapes = {"t": (n,), "q": (n, 7), "nu": (n, 4), "nu_dot": (n, 4), "tau": (n, 4), "tau_d": (n, 4)}
+        for name, shape in shapes.items():
+            value = getattr(self, name)
+            if n < 0 or np.shape(value) != shape:
+                raise InvalidInputError(f"SimResult.{name} has shape {np.shape(value)}, expected {shape}")
+            object.__setattr__(self, name, _readonly(value))
+        signals = {}
+        for key, value in self.signals.items():
+            array = np.asarray(value, dtype=np.float64)
+            if array.ndim == 1:
+                array = array[:, None]
+            if array.ndim != 2 or array.shape[0] != n:
+                raise InvalidInputError(f"signal {key!r} has shape {array.shape}, expected ({n}, k)")
+            signals[key] = _readonly(array)
+        object.__setattr__(self, "signals", signals)
+        try:
+            metadata = json.loads(json.dumps(dict(self.metadata)))
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(f"SimResult.metadata must be JSON-serialisable: {exc}") from exc
+        object.__setattr__(self, "metadata", metadata)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def diverged(self) -> bool:
+        """True when the run stopped early because the state left its bounds."""
+        return bool(self.metadata.get("status") == "diverged")
+
+    def save(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """Write the run to a compressed ``.npz`` file and return its path.
+
+        Parameters
+        ----------
+        path : str or Path
+            Destination; ``.npz`` is appended if missing.
+        overwrite : bool, optional
+            Replace an existing file. Without it an existing file is never touched.
+
+        Raises
+        ------
+        ResultExistsError
+            The file exists and ``overwrite`` is False.
+        """
+        target = Path(path)
+        if target.suffix != ".npz":
+            target = target.with_name(target.name + ".npz")
+        if target.exists() and not overwrite:
+            raise ResultExistsError(f"{str(target)!r} exists; pass overwrite=True (or --force) to replace it")
+        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        arrays.update({f"signal:{k}": v for k, v in self.signals.items()})
+        header = {"format": _FORMAT, "metadata": self.metadata}
+        tmp = target.with_name(target.name + ".partial.npz")
+        np.savez_compressed(tmp, __header__=np.array(json.dumps(header)), **arrays)
+        tmp.replace(target)
+        return target
+
+    @classmethod
+    def load(cls, path: str | Path) -> SimResult:
+        """Read a run written by :meth:`save`.
+
+        Raises
+        ------
+        ResultFileError
+            The file is missing, not an ``.npz`` written by mm_pin, or corrupt.
+        """
+        source = Path(path)
+        if not source.is_file():
+            raise ResultFileError(f"result file {str(source)!r} does not exist")
+        try:
+            with np.load(source, allow_pickle=False) as npz:
+                header = json.loads(str(npz["__header__"]))
+                if header.get("format") != _FORMAT:
+                    raise ResultFileError(f"{str(source)!r} has format {header.get('format')!r}, expected {_FORMAT!r}")
+                arrays = {name: npz[name] for name in _ARRAYS}
+                signals = {k.split(":", 1)[1]: npz[k] for k in npz.files if k.startswith("signal:")}
+        except ResultFileError:
+            raise
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            raise ResultFileError(
+                f"{str(source)!r} is not a readable mm_pin result ({type(exc).__name__}: {exc})"
+            ) from exc
+        try:
+            return cls(**arrays, signals=signals, metadata=header.get("metadata", {}))
+        except InvalidInputError as exc:
+            raise ResultFileError(f"{str(source)!r} is inconsistent: {exc}") from exc
+
+    def summary(self) -> str:
+        """A few human-readable lines about the run."""
+        status = self.metadata.get("status", "?")
+        lines = [
+            f"controller {self.metadata.get('controller', '?')}: {len(self)} samples, "
+            f"t = {self.t[0]:.3f} .. {self.t[-1]:.3f} s, status {status}",
+            f"  final q  = {np.array2string(self.q[-1], precision=4)}",
+            f"  final nu = {np.array2string(self.nu[-1], precision=4)} rad/s",
+            f"  peak |tau| = {np.abs(self.tau).max(initial=0.0):.4g} N m",
+        ]
+        if self.diverged:
+            lines.append(f"  diverged: {self.metadata.get('reason')}")
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Admissible region of the state; leaving it stops a run as diverged.
+
+    Attributes
+    ----------
+    nu_max : float
+        Largest admissible |nu_i| in [rad/s].
+    joint_limits : bool
+        Stop when an arm joint leaves its URDF position limits (the model has no
+        mechanical stops, so the run would no longer be physical).
+    """
+
+    nu_max: float = 100.0
+    joint_limits: bool = True
+
+    def __post_init__(self) -> None:
+        as_positive(self.nu_max, "Bounds.nu_max")
+
+
+class Simulator:
+    """Fixed-step simulator of a :class:`MobileManipulator` under sampled control.
+
+    Parameters
+    ----------
+    robot : MobileManipulator
+        The plant.
+    dt : float, optional
+        Plant integration step in [s], at most 1 ms by default choice (default 1e-3).
+    Ts : float, optional
+        Control period in [s], an integer multiple of ``dt`` (default: ``dt``).
+    bounds : Bounds, optional
+        Admissible state region.
+    """
+
+    def __init__(
+        self, robot: MobileManipulator, dt: float = 1e-3, Ts: float | None = None, bounds: Bounds | None = None
+    ) -> None:
+        self.robot = robot
+        self.dt = as_positive(dt, "dt")
+        self.Ts = self.dt if Ts is None else as_positive(Ts, "Ts")
+        ratio = self.Ts / self.dt
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise InvalidInputError(f"Ts = {self.Ts} s must be an integer multiple of dt = {self.dt} s")
+        self._ratio = round(ratio)
+        self.bounds = Bounds() if bounds is None else bounds
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._S_pin = robot._S_pin
+
+    # ---------------------------------------------------------------- plant
+    def _accel(self, q_pin: FloatArray, nu: FloatArray, tau_total: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """nu_dot (4,) and M_r (4, 4) at a plant state."""
+        model, data, S = self._model, self._data, self._S_pin
+        M = pin.crba(model, data, q_pin)
+        h = pin.nonLinearEffects(model, data, q_pin, S @ nu)
+        M_r = S.T @ M @ S
+        return np.linalg.solve(M_r, tau_total - S.T @ h), M_r
+
+    def _step(
+        self,
+        q_pin: FloatArray,
+        nu: FloatArray,
+        a1: FloatArray,
+        tau: FloatArray,
+        t: float,
+        disturbance: DisturbanceFn | None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """One commutator-free RK4 step from (q_pin, nu) whose first stage a1 is known.
+
+        ``tau`` is the held actuator torque; the disturbance is added at each stage time.
+        """
+        h, model, S = self.dt, self._model, self._S_pin
+        if disturbance is None:
+            tau_mid = tau_end = tau
+        else:
+            tau_mid = tau + disturbance(t + 0.5 * h)
+            tau_end = tau + disturbance(t + h)
+        nu1 = nu
+        q2 = pin.integrate(model, q_pin, S @ (0.5 * h * nu1))
+        nu2 = nu + 0.5 * h * a1
+        a2, _ = self._accel(q2, nu2, tau_mid)
+        q3 = pin.integrate(model, q_pin, S @ (0.5 * h * nu2))
+        nu3 = nu + 0.5 * h * a2
+        a3, _ = self._accel(q3, nu3, tau_mid)
+        q4 = pin.integrate(model, q2, S @ (h * (nu3 - 0.5 * nu1)))
+        nu4 = nu2 + h * (a3 - 0.5 * a1)
+        a4, _ = self._accel(q4, nu4, tau_end)
+        q_half = pin.integrate(model, q_pin, S @ (h / 12.0 * (3.0 * nu1 + 2.0 * nu2 + 2.0 * nu3 - nu4)))
+        q_new = pin.integrate(model, q_half, S @ (h / 12.0 * (-nu1 + 2.0 * nu2 + 2.0 * nu3 + 3.0 * nu4)))
+        nu_new = nu + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        return q_new, nu_new
+
+    # ---------------------------------------------------------------- run
+    def run(
+        self,
+        controller: Controller,
+        q0: ArrayLike,
+        nu0: ArrayLike,
+        duration: float,
+        *,
+        disturbance: DisturbanceFn | None = None,
+        sensors: Sensors | None = None,
+        metadata: Mapping[str, Any] | None = None,
+        raise_on_divergence: bool = True,
+    ) -> SimResult:
+        """Simulate ``duration`` seconds from ``(q0, nu0)``.
+
+        Parameters
+        ----------
+        controller : Controller
+            Called every ``Ts`` with the sensors' measurement; its torque is held.
+        q0 : array_like, shape (7,)
+            Initial physical configuration.
+        nu0 : array_like, shape (4,)
+            Initial reduced velocity in [rad/s].
+        duration : float
+            Simulated time in [s] (rounded to a whole number of plant steps).
+        disturbance : callable, optional
+            ``tau_d(t)`` in [N m], actuator order, added to the actuator torque.
+        sensors : Sensors, optional
+            Measurement model (default: ideal).
+        metadata : mapping, optional
+            Extra JSON-serialisable facts stored with the result.
+        raise_on_divergence : bool, optional
+            If True (default), a divergence raises :class:`SimulationDivergedError`
+            carrying the partial result; if False the partial result is returned with
+            ``metadata["status"] == "diverged"``.
+
+        Raises
+        ------
+        SimulationDivergedError
+            The state became non-finite or left :attr:`bounds`.
+        InvalidInputError
+            Bad initial state, duration or controller output.
+        """
+        robot = self.robot
+        q = robot.check_q(q0)
+        nu = robot.check_nu(nu0, "nu0")
+        duration = as_positive(duration, "duration")
+        n_steps = round(duration / self.dt)
+        if n_steps < 1:
+            raise InvalidInputError(f"duration = {duration} s is shorter than one plant step dt = {self.dt} s")
+        sensors = IdealSensors() if sensors is None else sensors
+        controller.reset()
+        sensors.reset()
+        n = n_steps + 1
+        t_log = np.arange(n, dtype=np.float64) * self.dt
+        q_log = np.zeros((n, 7))
+        nu_log = np.zeros((n, 4))
+        nu_dot_log = np.zeros((n, 4))
+        tau_log = np.zeros((n, 4))
+        tau_d_log = np.zeros((n, 4))
+        sig_log: dict[str, FloatArray] = {}
+        limits = robot.arm_joint_limits
+        nu_max = self.bounds.nu_max
+
+        q_pin = robot._q_to_pin(q)
+        q_phys = q.copy()
+        tau = np.zeros(4)
+        zero = np.zeros(4)
+        tau_d = zero if disturbance is None else self._disturbance_at(disturbance, 0.0)
+        problem = _check_state(q_phys, nu, nu_max, limits if self.bounds.joint_limits else None)
+        if problem:
+            raise InvalidInputError(f"initial state is not admissible: {problem}")
+        nu_dot_before, M_r_before = self._accel(q_pin, nu, tau + tau_d)
+        status, reason, last = "completed", "", n - 1
+        signals: Mapping[str, FloatArray] = {}
+        for k in range(n):
+            t = t_log[k]
+            # Record the state; check bounds.
+            q_log[k] = q_phys
+            nu_log[k] = nu
+            problem = _check_state(q_phys, nu, nu_max, limits if self.bounds.joint_limits else None)
+            if problem:
+                status, reason, last = "diverged", problem, k - 1
+                break
+            if k % self._ratio == 0:
+                truth = Measurement(t, q_phys.copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
+                new_tau = controller.compute(t, sensors.measure(truth))
+                new_tau = np.asarray(new_tau, dtype=np.float64)
+                if new_tau.shape != (4,):
+                    raise InvalidInputError(
+                        f"controller {controller.name!r} returned tau of shape {new_tau.shape}, expected (4,)"
+                    )
+                if not np.all(np.isfinite(new_tau)):
+                    status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
+                    break
+                signals = controller.signals()
+                if k == 0:
+                    sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
+                a1 = nu_dot_before + np.linalg.solve(M_r_before, new_tau - tau)
+                tau = new_tau
+            else:
+                a1 = nu_dot_before
+            tau_log[k] = tau
+            tau_d_log[k] = tau_d
+            nu_dot_log[k] = a1
+            for key, array in sig_log.items():
+                array[k] = np.ravel(signals.get(key, np.nan))
+            if k == n - 1:
+                break
+            q_pin, nu = self._step(q_pin, nu, a1, tau, t, disturbance)
+            if disturbance is not None:
+                tau_d = self._disturbance_at(disturbance, t_log[k + 1])
+            if not np.all(np.isfinite(nu)) or not np.all(np.isfinite(q_pin)):
+                status, reason, last = "diverged", f"state became non-finite after t = {t:.6g} s", k
+                break
+            q_phys = _unwrap_update(q_phys, robot._q_from_pin(q_pin))
+            nu_dot_before, M_r_before = self._accel(q_pin, nu, tau + tau_d)
+
+        keep = slice(0, last + 1)
+        meta = {
+            "controller": controller.name,
+            "dt": self.dt,
+            "Ts": self.Ts,
+            "duration": duration,
+            "status": status,
+            "reason": reason,
+            "robot_source": robot.source,
+            "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
+            "sensors": type(sensors).__name__,
+            "q_names": list(Q_NAMES),
+            "actuator_names": list(ACTUATOR_NAMES),
+        }
+        meta.update(dict(metadata or {}))
+        result = SimResult(
+            t=t_log[keep],
+            q=q_log[keep],
+            nu=nu_log[keep],
+            nu_dot=nu_dot_log[keep],
+            tau=tau_log[keep],
+            tau_d=tau_d_log[keep],
+            signals={key: array[keep] for key, array in sig_log.items()},
+            metadata=meta,
+        )
+        if status == "diverged" and raise_on_divergence:
+            t_last = float(t_log[max(last, 0)])
+            raise SimulationDivergedError(
+                f"simulation with controller {controller.name!r} diverged: {reason} "
+                f"(last admissible state at t = {t_last:.4f} s; partial result on .result)",
+                t=t_last,
+                reason=reason,
+                result=result,
+            )
+        return result
+
+    @staticmethod
+    def _disturbance_at(disturbance: DisturbanceFn, t: float) -> FloatArray:
+        return as_vector(disturbance(t), 4, f"disturbance({t:g})", ACTUATOR_NAMES)
+
+
+def _unwrap_update(previous: FloatArray, wrapped: FloatArray) -> FloatArray:
+    """Continue angles (phi, theta_L, theta_R) of ``previous`` with wrapped new values."""
+    out = wrapped
+    for i in (2, 3, 4):
+        out[i] = previous[i] + (wrapped[i] - previous[i] + np.pi) % (2.0 * np.pi) - np.pi
+    return out
+
+
+def _check_state(q: FloatArray, nu: FloatArray, nu_max: float, limits: tuple[tuple[float, float], ...] | None) -> str:
+    """Empty string when the state is admissible, else what is wrong."""
+    big = np.abs(nu) > nu_max
+    if big.any():
+        i = int(np.flatnonzero(big)[0])
+        return f"nu[{ACTUATOR_NAMES[i]}] = {nu[i]:.4g} rad/s exceeds nu_max = {nu_max:g} rad/s"
+    if limits is not None:
+        for j, (lo, hi) in enumerate(limits):
+            value = q[5 + j]
+            if not lo <= value <= hi:
+                return f"q[{Q_NAMES[5 + j]}] = {value:.4g} rad left its URDF limits [{lo:g}, {hi:g}]"
+    return ""
