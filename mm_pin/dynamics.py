@@ -86,7 +86,7 @@ def task_position(
     return np.array([F[0], F[1], phi, E[0], E[1]])
 
 
-def task_jacobian(
+def task_kinematics(
     model: pin.Model,
     data: pin.Data,
     S_pin: FloatArray,
@@ -95,8 +95,12 @@ def task_jacobian(
     fid_F: int,
     fid_E: int,
     heading_row: FloatArray,
-) -> tuple[FloatArray, FloatArray]:
-    """Task Jacobian J (5, 4) of (x_F, y_F, phi, x_E, y_E) w.r.t. nu, and J_dot nu (5,).
+    phi: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Task position (5,), Jacobian J (5, 4) w.r.t. nu, and J_dot nu (5,), in one pass.
+
+    The task is (x_F, y_F, phi, x_E, y_E); ``phi`` (the heading) is passed in because
+    Pinocchio stores it as (cos, sin).
 
     The linear rows come from Pinocchio's frame Jacobians in world axes
     (``LOCAL_WORLD_ALIGNED``), multiplied by S; the heading row ``heading_row`` (4,) is omega's row of S.
@@ -116,4 +120,6 @@ def task_jacobian(
     J[2] = heading_row  # omega's row of S: d(phi)/dt = omega
     J[3:5] = J_E[0:2] @ S_pin
     J_dot_nu = np.array([a_F[0], a_F[1], 0.0, a_E[0], a_E[1]])
-    return J, J_dot_nu
+    F = data.oMf[fid_F].translation
+    E = data.oMf[fid_E].translation
+    return np.array([F[0], F[1], phi, E[0], E[1]]), J, J_dot_nu

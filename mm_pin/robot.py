@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 
 from mm_pin import constraints, dynamics
 from mm_pin._validation import FloatArray, as_vector
-from mm_pin.errors import URDFError, URDFNotFoundError
+from mm_pin.errors import InvalidInputError, URDFError, URDFNotFoundError
 
 #: Names of the physical configuration coordinates, in order.
 Q_NAMES: tuple[str, ...] = ("x", "y", "phi", "theta_L", "theta_R", "theta_1", "theta_2")
@@ -397,6 +397,52 @@ class MobileManipulator:
         return float(0.5 * n @ M_r @ n)
 
     # ------------------------------------------------------------------ kinematics
+    def configuration_from_task(
+        self, F: ArrayLike, phi: float, E: ArrayLike, elbow: int = 1, wheels: ArrayLike = (0.0, 0.0)
+    ) -> FloatArray:
+        """Physical q placing F at ``F`` with heading ``phi`` and the tip at ``E``.
+
+        Closed-form inverse kinematics of the planar two-link arm (lengths from the
+        URDF), in the platform frame: ``E - F = R(phi) [l1 c1 + l2 c12, l1 s1 + l2 s12]``.
+
+        Parameters
+        ----------
+        F, E : array_like, shape (2,)
+            World positions of F and of the tip in [m].
+        phi : float
+            Heading in [rad].
+        elbow : {1, -1}
+            Sign of theta_2 (the elbow branch).
+        wheels : array_like, shape (2,)
+            Wheel angles (theta_L, theta_R) in [rad].
+
+        Raises
+        ------
+        InvalidInputError
+            The tip is out of the arm's reach, or ``elbow`` is not +/-1.
+        """
+        F = as_vector(F, 2, "F")
+        E = as_vector(E, 2, "E")
+        phi = float(as_vector([phi], 1, "phi")[0])
+        if elbow not in (1, -1):
+            raise InvalidInputError(f"elbow = {elbow!r}, expected 1 or -1")
+        g = self._geometry
+        c, s = np.cos(phi), np.sin(phi)
+        dx, dy = E - F
+        x, y = c * dx + s * dy, -s * dx + c * dy
+        reach = np.hypot(x, y)
+        c2 = (x * x + y * y - g.l1**2 - g.l2**2) / (2 * g.l1 * g.l2)
+        if not -1.0 <= c2 <= 1.0:
+            raise InvalidInputError(
+                f"tip {E.tolist()} is {reach:.4f} m from F; the arm reaches [{abs(g.l1 - g.l2):.4f}, {g.l1 + g.l2:.4f}] m"
+            )
+        t2 = elbow * float(np.arccos(c2))
+        t1 = float(np.arctan2(y, x) - np.arctan2(g.l2 * np.sin(t2), g.l1 + g.l2 * np.cos(t2)))
+        t1 = (t1 + np.pi) % (2 * np.pi) - np.pi
+        G = F - g.d * np.array([c, s])
+        wl, wr = as_vector(wheels, 2, "wheels")
+        return np.array([G[0], G[1], phi, wl, wr, t1, t2])
+
     def point_F(self, q: ArrayLike) -> FloatArray:
         """Position (x_F, y_F) in [m] of F, the arm's base joint, in the world plane."""
         qp = self._q_to_pin(self.check_q(q))
@@ -435,9 +481,20 @@ class MobileManipulator:
         r/(2b). With b the half track, as in eqs. 3-4 and in this package, the platform
         columns of eq. 8 read ``r/2 -/+ J11 r/(2b)`` and ``-/+ (d + J21) r/(2b)``.
         """
-        qp = self._q_to_pin(self.check_q(q))
-        return dynamics.task_jacobian(
-            self._model, self._data, self._S_pin, qp, self.check_nu(nu), self._fid_F, self._fid_E, self._S[2]
+        _, J, J_dot_nu = self.task_kinematics(q, nu)
+        return J, J_dot_nu
+
+    def task_kinematics(self, q: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Task position (5,), task Jacobian (5, 4) and J_dot nu (5,) in one kinematics pass.
+
+        See :meth:`task_position` and :meth:`task_jacobian`.
+        """
+        q = self.check_q(q)
+        return self._task_kinematics(q, self.check_nu(nu))
+
+    def _task_kinematics(self, q: FloatArray, nu: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        return dynamics.task_kinematics(
+            self._model, self._data, self._S_pin, self._q_to_pin(q), nu, self._fid_F, self._fid_E, self._S[2], q[2]
         )
 
 

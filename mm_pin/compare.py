@@ -1,0 +1,165 @@
+"""Controllers x scenarios -> a table of metrics (and every run saved, on request)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from mm_pin.disturbances import with_payload
+from mm_pin.errors import InvalidInputError, ResultExistsError, SimulationDivergedError
+from mm_pin.metrics import RunMetrics, compute_metrics
+from mm_pin.references import TaskReference
+from mm_pin.robot import MobileManipulator
+from mm_pin.scenarios import (
+    CONTROLLERS,
+    PAPER_SCENARIOS,
+    TUNED_GAINS,
+    GainSet,
+    Scenario,
+    make_controller,
+    paper_initial_state,
+    paper_reference,
+)
+from mm_pin.sensors import ActuatorSensors
+from mm_pin.simulator import SimResult, Simulator
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """One run of a comparison: its metrics and its result."""
+
+    metrics: RunMetrics
+    result: SimResult
+
+
+@dataclass(frozen=True)
+class ComparisonTable:
+    """The outcome of :func:`compare`: one row per controller x scenario."""
+
+    rows: tuple[RunMetrics, ...]
+    gains: str
+
+    def records(self) -> list[dict[str, object]]:
+        """JSON-ready records, one per run."""
+        return [dict(row.as_dict(), gains=self.gains) for row in self.rows]
+
+    def to_json(self) -> str:
+        """The records as JSON lines (one object per line)."""
+        return "\n".join(json.dumps(r) for r in self.records())
+
+    def to_markdown(self) -> str:
+        """A Markdown table of the main metrics (errors in mm)."""
+        head = (
+            "| controller | disturbance | tip mean [mm] | tip RMS [mm] | tip max [mm] | F mean [mm] | F max [mm] "
+            "| peak tau [N m] | energy [J] | friction use all / settled | diverged |"
+        )
+        lines = [head, "|" + "---|" * 11]
+        for r in self.rows:
+
+            def mm(x: float) -> str:
+                return "—" if r.diverged else f"{1e3 * x:.4g}"
+
+            lines.append(
+                f"| {r.controller} | {r.disturbance} | {mm(r.tip_error_mean_m)} | {mm(r.tip_error_rms_m)} | "
+                f"{mm(r.tip_error_max_m)} | {mm(r.F_error_mean_m)} | {mm(r.F_error_max_m)} | {r.peak_torque_Nm:.4g} | "
+                f"{r.energy_J:.4g} | {'—' if r.diverged else f'{r.friction_ratio_max:.2f} / {r.friction_ratio_settled_max:.2f}'} | "
+                f"{'yes' if r.diverged else 'no'} |"
+            )
+        return "\n".join(lines)
+
+
+def run_one(
+    robot: MobileManipulator,
+    controller_name: str,
+    scenario: Scenario,
+    *,
+    gains: GainSet = TUNED_GAINS,
+    reference: TaskReference | None = None,
+) -> RunOutcome:
+    """Simulate one controller on one scenario from the paper's initial state.
+
+    A diverging run is not an error here: its metrics say ``diverged`` and carry NaN
+    errors, and its partial result is kept.
+    """
+    reference = paper_reference() if reference is None else reference
+    plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
+    controller = make_controller(controller_name, robot, reference, gains, scenario.Ts)
+    sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts)
+    q0, nu0 = paper_initial_state(robot)
+    try:
+        result = sim.run(
+            controller,
+            q0,
+            nu0,
+            scenario.duration,
+            disturbance=scenario.disturbance,
+            sensors=ActuatorSensors(scenario.sensors, scenario.Ts),
+            metadata={"scenario": scenario.name, "gains": gains.name, "payload_kg": scenario.payload_kg},
+        )
+    except SimulationDivergedError as exc:
+        result = exc.result
+    metrics = compute_metrics(
+        plant, result, reference, controller=controller_name, disturbance=scenario.name, settle=scenario.settle
+    )
+    return RunOutcome(metrics, result)
+
+
+def compare(
+    controllers: Sequence[str] = ("rac", "rac-afc", "rac-piafc", "computed-torque"),
+    scenarios: Sequence[Scenario | str] = ("none", "vibration", "impact"),
+    *,
+    robot: MobileManipulator | None = None,
+    gains: GainSet = TUNED_GAINS,
+    out_dir: str | Path | None = None,
+    overwrite: bool = False,
+) -> ComparisonTable:
+    """Run every controller on every scenario and tabulate the metrics.
+
+    Parameters
+    ----------
+    controllers : sequence of str
+        Names from :data:`mm_pin.scenarios.CONTROLLERS`.
+    scenarios : sequence of Scenario or str
+        Scenarios, or names of :data:`mm_pin.scenarios.PAPER_SCENARIOS`.
+    robot : MobileManipulator, optional
+        The robot (default: the packaged one).
+    gains : GainSet
+        Gains for the RAC family (default: tuned for this robot).
+    out_dir : path, optional
+        Save every run there as ``<controller>_<scenario>.npz``.
+    overwrite : bool
+        Allow replacing existing run files (otherwise an existing file stops the
+        comparison before any run starts).
+    """
+    robot = MobileManipulator.from_urdf() if robot is None else robot
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown:
+        raise InvalidInputError(f"unknown controller(s) {unknown}; choose from {sorted(CONTROLLERS)}")
+    resolved: list[Scenario] = []
+    for s in scenarios:
+        if isinstance(s, Scenario):
+            resolved.append(s)
+        elif s in PAPER_SCENARIOS:
+            resolved.append(PAPER_SCENARIOS[s])
+        else:
+            raise InvalidInputError(f"unknown disturbance scenario {s!r}; choose from {sorted(PAPER_SCENARIOS)}")
+    targets: dict[tuple[str, str], Path] = {}
+    if out_dir is not None:
+        folder = Path(out_dir)
+        folder.mkdir(parents=True, exist_ok=True)
+        for c in controllers:
+            for s in resolved:
+                path = folder / f"{c}_{s.name}.npz"
+                if path.exists() and not overwrite:
+                    raise ResultExistsError(f"{str(path)!r} exists; pass overwrite=True (or --force) to replace it")
+                targets[(c, s.name)] = path
+    rows = []
+    for s in resolved:
+        for c in controllers:
+            outcome = run_one(robot, c, s, gains=gains)
+            rows.append(outcome.metrics)
+            if (c, s.name) in targets:
+                outcome.result.save(targets[(c, s.name)], overwrite=True)
+    return ComparisonTable(tuple(rows), gains.name)

@@ -1,0 +1,19 @@
+"""Disturbances: additive torques (vibration, impact, constant load, sums) and a payload."""
+
+from mm_pin.disturbances.base import PAPER_ORDER, Disturbance, NoDisturbance, SumOfDisturbances, from_paper_order
+from mm_pin.disturbances.constant import ConstantLoad
+from mm_pin.disturbances.impact import Impact
+from mm_pin.disturbances.payload import with_payload
+from mm_pin.disturbances.vibration import Vibration
+
+__all__ = [
+    "PAPER_ORDER",
+    "ConstantLoad",
+    "Disturbance",
+    "Impact",
+    "NoDisturbance",
+    "SumOfDisturbances",
+    "Vibration",
+    "from_paper_order",
+    "with_payload",
+]

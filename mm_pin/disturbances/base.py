@@ -1,0 +1,72 @@
+"""The disturbance interface: time in, torques (4,) in actuator order out.
+
+Actuator order everywhere in mm_pin: (wheel L, wheel R, joint 1, joint 2). The paper's
+section 5 lists its disturbances and diagonals in the order (joint 1, joint 2, wheel L,
+wheel R); :func:`from_paper_order` converts such vectors once, where the paper's values
+are loaded.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from mm_pin._validation import FloatArray, as_vector
+from mm_pin.robot import ACTUATOR_NAMES
+
+#: The paper's order of per-actuator values (section 5, PARAMETERS.md).
+PAPER_ORDER: tuple[str, ...] = ("arm_joint_1", "arm_joint_2", "wheel_left", "wheel_right")
+
+
+def from_paper_order(values: ArrayLike, name: str = "values") -> FloatArray:
+    """Reorder a per-actuator vector from the paper's (j1, j2, wL, wR) to (wL, wR, j1, j2)."""
+    v = as_vector(values, 4, name, PAPER_ORDER)
+    return np.array([v[2], v[3], v[0], v[1]])
+
+
+class Disturbance(ABC):
+    """Base class: an additive torque disturbance ``tau_d(t)`` in [N m], actuator order."""
+
+    #: Short identifier for tables (``"vibration"``).
+    name: str = "disturbance"
+
+    @abstractmethod
+    def __call__(self, t: float) -> FloatArray:
+        """Disturbance torque (4,) in [N m] at time ``t`` in [s]."""
+
+    def __add__(self, other: Disturbance) -> SumOfDisturbances:
+        if not isinstance(other, Disturbance):
+            return NotImplemented
+        return SumOfDisturbances((self, other))
+
+
+class NoDisturbance(Disturbance):
+    """No disturbance at all."""
+
+    name = "none"
+
+    def __call__(self, t: float) -> FloatArray:
+        return np.zeros(4)
+
+
+class SumOfDisturbances(Disturbance):
+    """The sum of several disturbances."""
+
+    def __init__(self, parts: Sequence[Disturbance]) -> None:
+        flat: list[Disturbance] = []
+        for part in parts:
+            flat.extend(part.parts if isinstance(part, SumOfDisturbances) else [part])
+        self.parts = tuple(flat)
+        self.name = "+".join(p.name for p in self.parts)
+
+    def __call__(self, t: float) -> FloatArray:
+        total = np.zeros(4)
+        for part in self.parts:
+            total += part(t)
+        return total
+
+
+__all__ = ["ACTUATOR_NAMES", "PAPER_ORDER", "Disturbance", "NoDisturbance", "SumOfDisturbances", "from_paper_order"]

@@ -1,0 +1,53 @@
+"""Sinusoidal vibration on each actuator (paper, section 5 and fig. 6a-b)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mm_pin._validation import FloatArray, as_vector
+from mm_pin.disturbances.base import Disturbance, from_paper_order
+from mm_pin.robot import ACTUATOR_NAMES
+
+
+@dataclass(frozen=True)
+class Vibration(Disturbance):
+    """``tau_d,i(t) = amplitude_i sin(omega_i t + phase_i)``, actuator order.
+
+    Attributes
+    ----------
+    amplitude : ndarray, shape (4,)
+        In [N m] (signed: a negative amplitude is the paper's "opposite sign").
+    omega : ndarray, shape (4,)
+        Angular frequencies in [rad/s].
+    phase : ndarray, shape (4,)
+        Phases in [rad].
+    """
+
+    amplitude: FloatArray = field(default_factory=lambda: np.zeros(4))
+    omega: FloatArray = field(default_factory=lambda: np.zeros(4))
+    phase: FloatArray = field(default_factory=lambda: np.zeros(4))
+    name: str = "vibration"
+
+    def __post_init__(self) -> None:
+        for attr in ("amplitude", "omega", "phase"):
+            object.__setattr__(self, attr, as_vector(getattr(self, attr), 4, f"Vibration.{attr}", ACTUATOR_NAMES))
+
+    @classmethod
+    def paper(cls, phase_shift: FloatArray | None = None) -> Vibration:
+        """The paper's vibration, as entered in the original Simulink models.
+
+        Joint 1: 0.3 sin(20 t); joint 2: -0.3 sin(18 t + 0.5); wheel L: 2 sin(14 t);
+        wheel R: -2 sin(14 t + 0.5) (frequencies in rad/s: 3.18, 2.86, 2.23 Hz).
+        ``phase_shift`` (4,), actuator order, adds to the phases (for Monte Carlo).
+        """
+        amplitude = from_paper_order([0.3, -0.3, 2.0, -2.0], "amplitude")
+        omega = from_paper_order([20.0, 18.0, 14.0, 14.0], "omega")
+        phase = from_paper_order([0.0, 0.5, 0.0, 0.5], "phase")
+        if phase_shift is not None:
+            phase = phase + as_vector(phase_shift, 4, "phase_shift", ACTUATOR_NAMES)
+        return cls(amplitude, omega, phase)
+
+    def __call__(self, t: float) -> FloatArray:
+        return self.amplitude * np.sin(self.omega * t + self.phase)

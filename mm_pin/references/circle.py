@@ -1,0 +1,93 @@
+"""The paper's task: F on a circle, the tip on a concentric circle beside the platform.
+
+Section 4 of the paper: point F moves counter-clockwise on a circle of radius 10 m
+centred at the origin at 0.2 m/s (angular rate 0.02 rad/s), from (10, 0), with the
+heading reference ``phi = 0.02 t + pi/2.4``; the tip "follows a specified curve track at
+the right-hand side of the platform starting from (10.41, 0.35)". The paper does not give
+that curve. We take the circle concentric with F's, through (10.41, 0.35), at the same
+angular rate: radius ``sqrt(10.41^2 + 0.35^2) = 10.4159 m``, phase
+``atan2(0.35, 10.41) = 0.0336 rad`` ahead of F. Seen from the platform it is a fixed
+point 0.41 m outward and 0.35 m ahead of F, on the right of a platform driving
+counter-clockwise.
+
+Note on the heading reference: with F on the circle, the nonholonomic platform's heading
+is fixed by F's velocity, ``phi = 0.02 t + pi/2 - atan(d*0.02 / v_G)``, i.e. about
+``0.02 t + 1.5408`` here, not ``0.02 t + pi/2.4 = 0.02 t + 1.3090``. The paper's heading
+reference is therefore not realisable together with F's path; its tiny heading gains
+(Kp = 0.004, Kd = 0.001) keep it from fighting the position tasks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mm_pin._validation import as_positive
+from mm_pin.errors import InvalidInputError
+from mm_pin.references.base import TaskReference, TaskSample
+
+
+@dataclass(frozen=True)
+class CircleReference(TaskReference):
+    """F on a circle about the origin, tip on a concentric circle, heading at a constant rate.
+
+    Attributes
+    ----------
+    radius_F : float
+        Radius of F's circle in [m].
+    rate : float
+        Angular rate in [rad/s] (positive: counter-clockwise).
+    phase_F : float
+        F's polar angle at t = 0 in [rad].
+    radius_E : float
+        Radius of the tip's circle in [m].
+    phase_E : float
+        The tip's polar angle at t = 0 in [rad].
+    heading0 : float
+        Heading reference at t = 0 in [rad]; the heading reference is ``heading0 + rate t``.
+    """
+
+    radius_F: float = 10.0
+    rate: float = 0.02
+    phase_F: float = 0.0
+    radius_E: float = float(np.hypot(10.41, 0.35))
+    phase_E: float = float(np.arctan2(0.35, 10.41))
+    heading0: float = np.pi / 2.4
+    name: str = "circle"
+
+    def __post_init__(self) -> None:
+        as_positive(self.radius_F, "radius_F")
+        as_positive(self.radius_E, "radius_E")
+        for field_name in ("rate", "phase_F", "phase_E", "heading0"):
+            value = getattr(self, field_name)
+            if not np.isfinite(value):
+                raise InvalidInputError(f"CircleReference.{field_name} = {value!r}, expected a finite number")
+
+    @classmethod
+    def paper(cls) -> CircleReference:
+        """The paper's task (section 4 and PARAMETERS.md)."""
+        return cls()
+
+    def sample(self, t: float) -> TaskSample:
+        w = self.rate
+        aF, aE = self.phase_F + w * t, self.phase_E + w * t
+        RF, RE = self.radius_F, self.radius_E
+        cF, sF, cE, sE = np.cos(aF), np.sin(aF), np.cos(aE), np.sin(aE)
+        position = np.array([RF * cF, RF * sF, self.heading0 + w * t, RE * cE, RE * sE])
+        velocity = np.array([-RF * w * sF, RF * w * cF, w, -RE * w * sE, RE * w * cE])
+        acceleration = np.array([-RF * w * w * cF, -RF * w * w * sF, 0.0, -RE * w * w * cE, -RE * w * w * sE])
+        return TaskSample(position, velocity, acceleration)
+
+    def path(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        aF, aE = self.phase_F + self.rate * t, self.phase_E + self.rate * t
+        return np.column_stack(
+            [
+                self.radius_F * np.cos(aF),
+                self.radius_F * np.sin(aF),
+                self.heading0 + self.rate * t,
+                self.radius_E * np.cos(aE),
+                self.radius_E * np.sin(aE),
+            ]
+        )
