@@ -8,8 +8,12 @@ sample of delay by construction.
 
 RAC-AFC (eqs. 18-19), with a fixed diagonal estimate IN:
 
-    Q_hat_k = tau_m,k - IN a_m,k                       (estimated disturbance, eq. 18b)
+    Q_hat_k = tau_m,k - IN a_m,k                       (eq. 18b)
     tau_k   = IN nu_dot_ref,k + Q_hat_k                (eq. 19: tau_m + IN (nu_dot_ref - a_m))
+
+Sign: the plant here is ``M_r nu_dot + h_r = tau + tau_d``, so with IN equal to the
+true inertia Q_hat converges to ``-(tau_d - h_r)``, the torque that cancels the
+disturbance (eq. 18a defines Q' with the same sign, as ``T_q' - IN' theta_ddot``).
 
 RAC-PIAFC (eq. 21). Our reading: the paper adds to eq. 19 an integral of the same
 acceleration error ``e = nu_dot_ref - a_m`` that eq. 19 multiplies by IN; what is

@@ -1,0 +1,52 @@
+"""Metrics against hand-computed cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mm_pin.metrics import compute_metrics, static_normal_forces, track_errors
+from mm_pin.references import PointToPointReference
+from mm_pin.robot import MobileManipulator
+from mm_pin.simulator import SimResult
+
+
+def synthetic_run(q: np.ndarray, n: int = 11, tau: float = 2.0, nu: float = 0.5) -> SimResult:
+    t = np.linspace(0.0, 1.0, n)
+    return SimResult(
+        t=t,
+        q=np.tile(q, (n, 1)),
+        nu=np.full((n, 4), nu),
+        nu_dot=np.zeros((n, 4)),
+        tau=np.full((n, 4), tau) * np.where(t > 0.5, -1.5, 1.0)[:, None],
+        tau_d=np.zeros((n, 4)),
+        metadata={"controller": "hand", "status": "completed"},
+    )
+
+
+def test_track_errors_and_statistics_by_hand(robot: MobileManipulator) -> None:
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.9, 1.2])
+    task = robot.task_position(q)
+    goal = task + np.array([0.003, -0.004, 0.0, 0.0, 0.02])  # F off by 5 mm, tip by 20 mm
+    ref = PointToPointReference(goal, goal, 1.0)
+    run = synthetic_run(q)
+    errors = track_errors(robot, run, ref)
+    np.testing.assert_allclose(errors.F, 0.005, atol=1e-12)
+    np.testing.assert_allclose(errors.tip, 0.02, atol=1e-12)
+    m = compute_metrics(robot, run, ref, settle=0.0)
+    assert m.tip_error_mean_m == pytest.approx(0.02) and m.tip_error_rms_m == pytest.approx(0.02)
+    assert m.F_error_max_m == pytest.approx(0.005)
+    # Energy: tau.nu = 4 * 2 * 0.5 = 4 W for t <= 0.5, -6 W after; trapezoid over 0.1 s steps.
+    power = np.where(run.t > 0.5, -6.0, 4.0)
+    assert m.energy_J == pytest.approx(np.trapezoid(power, run.t))
+    assert m.peak_torque_Nm == pytest.approx(3.0)
+
+
+def test_normal_forces_carry_the_weight(robot: MobileManipulator) -> None:
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.9, 1.2])
+    N = static_normal_forces(robot, q)
+    total_mass = 40.0 + 2 * 1.0 + 0.5 + 0.35 + 0.1  # platform (with caster), wheels, links, tip
+    assert N.sum() == pytest.approx(total_mass * 9.81, rel=1e-9)
+    assert np.all(N > 0)
+    # The arm reaches to the right (theta_1 < 0): the right wheel carries more.
+    assert N[1] > N[0]
