@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/mm-pin simulate --controller zero --duration 5
+	$(BIN)/mm-pin compare --out out/paper --force
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from mm_pin.disturbances import with_payload
@@ -40,6 +40,7 @@ class ComparisonTable:
 
     rows: tuple[RunMetrics, ...]
     gains: str
+    results: Mapping[tuple[str, str], SimResult] = field(default_factory=dict, repr=False, compare=False)
 
     def records(self) -> list[dict[str, object]]:
         """JSON-ready records, one per run."""
@@ -68,6 +69,10 @@ class ComparisonTable:
                 f"{'yes' if r.diverged else 'no'} |"
             )
         return "\n".join(lines)
+
+
+def _millimetres(x: float) -> str:
+    return f"{1e3 * x:.4g}"
 
 
 def run_one(
@@ -156,10 +161,12 @@ def compare(
                     raise ResultExistsError(f"{str(path)!r} exists; pass overwrite=True (or --force) to replace it")
                 targets[(c, s.name)] = path
     rows = []
+    results: dict[tuple[str, str], SimResult] = {}
     for s in resolved:
         for c in controllers:
             outcome = run_one(robot, c, s, gains=gains)
             rows.append(outcome.metrics)
+            results[(c, s.name)] = outcome.result
             if (c, s.name) in targets:
                 outcome.result.save(targets[(c, s.name)], overwrite=True)
-    return ComparisonTable(tuple(rows), gains.name)
+    return ComparisonTable(tuple(rows), gains.name, results)

@@ -1,0 +1,104 @@
+"""Matplotlib figures of runs (headless Agg backend unless one is already chosen).
+
+One function per figure; each returns the figure, scripts save it as PNG.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import matplotlib
+
+if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+    matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from mm_pin.metrics import TrackErrors  # noqa: E402
+from mm_pin.references.base import TaskReference  # noqa: E402
+from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator  # noqa: E402
+from mm_pin.simulator import SimResult  # noqa: E402
+
+
+def track_error_figure(errors: Mapping[str, TrackErrors], title: str, point: str = "both") -> Figure:
+    """Track error vs time per controller (the paper's figs. 7-9), in [mm].
+
+    Parameters
+    ----------
+    errors : mapping of label to TrackErrors
+        One curve per controller.
+    title : str
+        Figure title.
+    point : {"tip", "F", "both"}
+        Which error to draw.
+    """
+    panels = ["tip", "F"] if point == "both" else [point]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.2 * len(panels)), sharex=True, squeeze=False)
+    for ax, which in zip(axes[:, 0], panels, strict=True):
+        for label, e in errors.items():
+            ax.plot(e.t, 1e3 * getattr(e, which), label=label, lw=1.0)
+        ax.set_ylabel(f"{'tip E' if which == 'tip' else 'point F'} error [mm]")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def path_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], reference: TaskReference) -> Figure:
+    """Paths of F and of the tip in the world plane against the reference (fig. 10)."""
+    fig, ax = plt.subplots(figsize=(6, 6))
+    t = next(iter(runs.values())).t
+    ref = reference.path(t[::20])
+    ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1, label="F reference")
+    ax.plot(ref[:, 3], ref[:, 4], "k:", lw=1, label="tip reference")
+    for label, run in runs.items():
+        q = run.q[::20]
+        F = np.array([robot.point_F(qi) for qi in q])
+        E = np.array([robot.tip(qi) for qi in q])
+        ax.plot(F[:, 0], F[:, 1], lw=1.2, label=f"F, {label}")
+        ax.plot(E[:, 0], E[:, 1], lw=1.2, label=f"tip, {label}")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Path taken (fig. 10)")
+    fig.tight_layout()
+    return fig
+
+
+def torque_figure(run: SimResult, title: str = "Actuator torques") -> Figure:
+    """Actuator torques and disturbance torques over time."""
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(run.t, run.tau[:, i], lw=1, label="tau")
+        ax.plot(run.t, run.tau_d[:, i], lw=1, label="tau_d")
+        ax.set_ylabel(f"{ACTUATOR_NAMES[i]} [N m]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def afc_estimate_figure(run: SimResult, title: str = "AFC estimate against the disturbance") -> Figure:
+    """The AFC's Q_hat against -tau_d (what it must cancel), per actuator."""
+    if "Q_hat" not in run.signals:
+        raise KeyError("the run has no 'Q_hat' signal (not an AFC run)")
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(run.t, run.signals["Q_hat"][:, i], lw=1, label="Q_hat")
+        ax.plot(run.t, -run.tau_d[:, i], lw=1, ls="--", label="-tau_d")
+        ax.set_ylabel(f"{ACTUATOR_NAMES[i]} [N m]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

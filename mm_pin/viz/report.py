@@ -1,0 +1,78 @@
+"""The paper's figures 7-10 and the metrics table, written to a folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+
+from mm_pin.compare import ComparisonTable
+from mm_pin.errors import ResultExistsError
+from mm_pin.metrics import track_errors
+from mm_pin.references.base import TaskReference
+from mm_pin.robot import MobileManipulator
+from mm_pin.viz.plots import afc_estimate_figure, path_figure, track_error_figure
+
+FIGURES = {
+    "none": ("fig7_no_disturbance.png", "Track errors without disturbance (fig. 7a-b)"),
+    "vibration": ("fig8_vibration.png", "Track errors with vibration (figs. 7c-d, 8)"),
+    "impact": ("fig9_impact.png", "Track errors with impacts (fig. 9)"),
+}
+
+
+def write_report(
+    table: ComparisonTable,
+    robot: MobileManipulator,
+    reference: TaskReference,
+    out_dir: str | Path,
+    *,
+    overwrite: bool = False,
+) -> list[Path]:
+    """Write ``metrics.md``, figs. 7-10 and the AFC estimate into ``out_dir``; return the paths.
+
+    Raises
+    ------
+    ResultExistsError
+        A file to be written exists and ``overwrite`` is False.
+    """
+    folder = Path(out_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    scenarios = list(dict.fromkeys(s for _, s in table.results))
+    planned = [folder / "metrics.md", folder / "fig10_path.png", folder / "afc_estimate_vibration.png"]
+    planned += [folder / FIGURES[s][0] for s in scenarios if s in FIGURES]
+    existing = [p for p in planned if p.exists()]
+    if existing and not overwrite:
+        raise ResultExistsError(f"{str(existing[0])!r} exists; pass overwrite=True (or --force) to replace it")
+    written = []
+    md = folder / "metrics.md"
+    md.write_text(
+        f"Metrics after a settling window of {table.rows[0].settle_s:g} s (gains: {table.gains}).\n\n"
+        + table.to_markdown()
+        + "\n"
+    )
+    written.append(md)
+    for scenario in scenarios:
+        if scenario not in FIGURES:
+            continue
+        runs = {c: r for (c, s), r in table.results.items() if s == scenario and not r.diverged}
+        if not runs:
+            continue
+        errors = {c: track_errors(robot, r, reference, stride=5) for c, r in runs.items()}
+        name, title = FIGURES[scenario]
+        fig = track_error_figure(errors, title)
+        fig.savefig(folder / name, dpi=110)
+        plt.close(fig)
+        written.append(folder / name)
+    path_runs = {c: r for (c, s), r in table.results.items() if s == "none" and not r.diverged}
+    if path_runs:
+        fig = path_figure(robot, path_runs, reference)
+        fig.savefig(folder / "fig10_path.png", dpi=110)
+        plt.close(fig)
+        written.append(folder / "fig10_path.png")
+    afc = table.results.get(("rac-afc", "vibration"))
+    if afc is not None and not afc.diverged:
+        fig = afc_estimate_figure(afc)
+        fig.savefig(folder / "afc_estimate_vibration.png", dpi=110)
+        plt.close(fig)
+        written.append(folder / "afc_estimate_vibration.png")
+    return written
