@@ -59,7 +59,7 @@ def main() -> None:
         a = run_one(robot, "rac-afc", scenario, gains=gains).metrics
         p = run_one(robot, "rac-piafc", scenario, gains=gains).metrics
 
-        def fmt(m):  # noqa: ANN001, ANN202
+        def fmt(m):
             return "diverged" if m.diverged else f"{1e3 * m.tip_error_mean_m:.4g}"
 
         ratio = "—" if a.diverged or p.diverged else f"{p.tip_error_mean_m / a.tip_error_mean_m:.3f}"

@@ -43,7 +43,10 @@ def main() -> None:
             best = (rho, (w, w, j1, j2), np.sort(lam.real))
     assert best is not None
     rho, IN, lam = best
-    print(f"tuned IN = {np.round(IN, 4).tolist()}  eig = {np.array2string(lam, precision=3)}  rho(I - M^-1 IN) = {rho:.4f}")
+    print(
+        f"tuned IN = {np.round(IN, 4).tolist()}  eig = {np.array2string(lam, precision=3)}  "
+        f"rho(I - M^-1 IN) = {rho:.4f}"
+    )
 
 
 if __name__ == "__main__":

@@ -26,6 +26,14 @@ from mm_pin.sensors import ActuatorSensors
 from mm_pin.simulator import SimResult, Simulator
 
 
+def _millimetres(x: float) -> str:
+    return f"{1e3 * x:.4g}"
+
+
+def _dash(x: float) -> str:
+    return "—"
+
+
 @dataclass(frozen=True)
 class RunOutcome:
     """One run of a comparison: its metrics and its result."""
@@ -59,20 +67,16 @@ class ComparisonTable:
         lines = [head, "|" + "---|" * 11]
         for r in self.rows:
 
-            def mm(x: float) -> str:
-                return "—" if r.diverged else f"{1e3 * x:.4g}"
+            mm = _dash if r.diverged else _millimetres
+            friction = "—" if r.diverged else f"{r.friction_ratio_max:.2f} / {r.friction_ratio_settled_max:.2f}"
 
             lines.append(
                 f"| {r.controller} | {r.disturbance} | {mm(r.tip_error_mean_m)} | {mm(r.tip_error_rms_m)} | "
                 f"{mm(r.tip_error_max_m)} | {mm(r.F_error_mean_m)} | {mm(r.F_error_max_m)} | {r.peak_torque_Nm:.4g} | "
-                f"{r.energy_J:.4g} | {'—' if r.diverged else f'{r.friction_ratio_max:.2f} / {r.friction_ratio_settled_max:.2f}'} | "
+                f"{r.energy_J:.4g} | {friction} | "
                 f"{'yes' if r.diverged else 'no'} |"
             )
         return "\n".join(lines)
-
-
-def _millimetres(x: float) -> str:
-    return f"{1e3 * x:.4g}"
 
 
 def run_one(

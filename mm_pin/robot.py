@@ -434,7 +434,8 @@ class MobileManipulator:
         c2 = (x * x + y * y - g.l1**2 - g.l2**2) / (2 * g.l1 * g.l2)
         if not -1.0 <= c2 <= 1.0:
             raise InvalidInputError(
-                f"tip {E.tolist()} is {reach:.4f} m from F; the arm reaches [{abs(g.l1 - g.l2):.4f}, {g.l1 + g.l2:.4f}] m"
+                f"tip {E.tolist()} is {reach:.4f} m from F; "
+                f"the arm reaches [{abs(g.l1 - g.l2):.4f}, {g.l1 + g.l2:.4f}] m"
             )
         t2 = elbow * float(np.arccos(c2))
         t1 = float(np.arctan2(y, x) - np.arctan2(g.l2 * np.sin(t2), g.l1 + g.l2 * np.cos(t2)))

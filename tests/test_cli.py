@@ -31,7 +31,9 @@ def test_info_prints_the_urdf_parameters() -> None:
 
 def test_simulate_save_and_refuse_overwrite(tmp_path: Path) -> None:
     target = tmp_path / "run.npz"
-    out = run("simulate", "--controller", "rac-piafc", "--disturbance", "vibration", "--duration", "2", "-o", str(target))
+    out = run(
+        "simulate", "--controller", "rac-piafc", "--disturbance", "vibration", "--duration", "2", "-o", str(target)
+    )
     assert out.returncode == 0, out.stderr
     assert target.is_file() and "saved" in out.stdout
     again = run("simulate", "--duration", "1", "-o", str(target))
@@ -45,13 +47,25 @@ def test_compare_json_records() -> None:
     assert out.returncode == 0, out.stderr
     records = json.loads(out.stdout)
     assert len(records) == 4
-    keys = {"controller", "disturbance", "tip_error_mean_m", "tip_error_rms_m", "tip_error_max_m", "F_error_mean_m",
-            "F_error_max_m", "peak_torque_Nm", "diverged"}
+    keys = {
+        "controller",
+        "disturbance",
+        "tip_error_mean_m",
+        "tip_error_rms_m",
+        "tip_error_max_m",
+        "F_error_mean_m",
+        "F_error_max_m",
+        "peak_torque_Nm",
+        "diverged",
+    }
     for r in records:
         assert keys <= set(r)
         assert r["diverged"] is False
     assert {(r["controller"], r["disturbance"]) for r in records} == {
-        ("rac", "none"), ("rac", "vibration"), ("rac-afc", "none"), ("rac-afc", "vibration")
+        ("rac", "none"),
+        ("rac", "vibration"),
+        ("rac-afc", "none"),
+        ("rac-afc", "vibration"),
     }
 
 

@@ -124,7 +124,11 @@ def test_bad_rac_gains_raise(kwargs: dict, match: str) -> None:
 
 @pytest.mark.parametrize(
     ("IN", "match"),
-    [([1, 1, 1], r"IN has shape \(3,\)"), ([1, 0, 1, 1], r"IN\[1\] \(wheel_right\) = 0, expected > 0"), ([1, 1, np.inf, 1], "is inf")],
+    [
+        ([1, 1, 1], r"IN has shape \(3,\)"),
+        ([1, 0, 1, 1], r"IN\[1\] \(wheel_right\) = 0, expected > 0"),
+        ([1, 1, np.inf, 1], "is inf"),
+    ],
 )
 def test_bad_inertia_estimates_raise(robot: MobileManipulator, IN: list, match: str) -> None:
     with pytest.raises(InvalidGainsError, match=match):

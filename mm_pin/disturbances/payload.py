@@ -45,8 +45,8 @@ def with_payload(robot: MobileManipulator, mass: float, radius: float = 0.03) ->
     c = (m0 * c0) / m  # payload centred at the link origin (E)
     I_sphere = 0.4 * mass * radius**2 * np.eye(3)
 
-    def shifted(I: np.ndarray, mi: float, p: np.ndarray) -> np.ndarray:
-        return I + mi * (p @ p * np.eye(3) - np.outer(p, p))
+    def shifted(inertia: np.ndarray, mi: float, p: np.ndarray) -> np.ndarray:
+        return inertia + mi * (p @ p * np.eye(3) - np.outer(p, p))
 
     I0 = np.asarray(inertial.inertia)
     I_new = shifted(I0, m0, c0 - c) + shifted(I_sphere, mass, -c)

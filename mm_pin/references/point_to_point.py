@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.references.base import TaskReference, TaskSample
 from mm_pin.robot import TASK_NAMES

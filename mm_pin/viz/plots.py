@@ -12,14 +12,14 @@ import matplotlib
 if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
     matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
 
-from mm_pin.metrics import TrackErrors  # noqa: E402
-from mm_pin.references.base import TaskReference  # noqa: E402
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator  # noqa: E402
-from mm_pin.simulator import SimResult  # noqa: E402
+from mm_pin.metrics import TrackErrors
+from mm_pin.references.base import TaskReference
+from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.simulator import SimResult
 
 
 def track_error_figure(errors: Mapping[str, TrackErrors], title: str, point: str = "both") -> Figure:
