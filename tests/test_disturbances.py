@@ -42,7 +42,7 @@ def test_paper_impact_values(t: float, expected: list) -> None:
 
 def test_sum_of_disturbances() -> None:
     total = Vibration.paper() + ConstantLoad([1, 2, 3, 4]) + Impact.paper()
-    np.testing.assert_allclose(total(8.6), [*Vibration.paper()(8.6), 1, 2, 3, 4, *Impact.paper()(8.6)])
+    np.testing.assert_allclose(total(8.6), Vibration.paper()(8.6) + np.array([1.0, 2, 3, 4]) + Impact.paper()(8.6))
     assert total.name == "vibration+constant+impact"
 
 
