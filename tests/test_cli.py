@@ -83,3 +83,21 @@ def test_bad_input_gives_one_line_and_nonzero_exit(args: list[str], message: str
     assert out.returncode != 0
     assert message in out.stderr
     assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize(
+    "script",
+    [["analysis/paper_figures.py", "--quick"], ["analysis/tune_in.py"], ["analysis/piafc_conditions.py", "--quick"]],
+)
+def test_analysis_scripts_run_in_quick_mode(script: list[str], tmp_path: Path) -> None:
+    root = Path(__file__).resolve().parents[1]
+    args = [sys.executable, str(root / script[0]), *script[1:]]
+    if script[0] != "analysis/tune_in.py":
+        args += ["--out", str(tmp_path / "out")]
+    out = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    if script[0] == "analysis/paper_figures.py":
+        assert (tmp_path / "out" / "fig8_vibration.png").is_file()
+        assert (tmp_path / "out" / "metrics.md").is_file()
+    if script[0] == "analysis/tune_in.py":
+        assert "tuned IN = [0.3, 0.3, 0.08, 0.01]" in out.stdout
