@@ -27,9 +27,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from mm_pin._fastpath import PlantKernel
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.controllers.base import Controller
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError, SimulationDivergedError
@@ -238,12 +238,16 @@ class Simulator:
 
     # ---------------------------------------------------------------- plant
     def _accel(self, q_pin: FloatArray, nu: FloatArray, tau_total: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """nu_dot (4,) and M_r (4, 4) at a plant state."""
-        model, data, S = self._model, self._data, self._S_pin
-        M = pin.crba(model, data, q_pin)
-        h = pin.nonLinearEffects(model, data, q_pin, S @ nu)
-        M_r = S.T @ M @ S
-        return np.linalg.solve(M_r, tau_total - S.T @ h), M_r
+        """nu_dot (4,) and M_r (4, 4) at a plant state (see :mod:`mm_pin._fastpath`)."""
+        return self._kernel().accel(q_pin, nu, tau_total)
+
+    def _kernel(self) -> PlantKernel:
+        """The hot-path kernel for the current model, data, basis and dt (built on first use)."""
+        kernel: PlantKernel | None = getattr(self, "_plant_kernel", None)
+        if kernel is None or not kernel.matches(self._model, self._data, self._S_pin, self.dt):
+            kernel = PlantKernel(self._model, self._data, self._S_pin, self.dt)
+            self._plant_kernel = kernel
+        return kernel
 
     def _step(
         self,
@@ -258,26 +262,11 @@ class Simulator:
 
         ``tau`` is the held actuator torque; the disturbance is added at each stage time.
         """
-        h, model, S = self.dt, self._model, self._S_pin
+        kernel = self._kernel()
         if disturbance is None:
-            tau_mid = tau_end = tau
-        else:
-            tau_mid = tau + disturbance(t + 0.5 * h)
-            tau_end = tau + disturbance(t + h)
-        nu1 = nu
-        q2 = pin.integrate(model, q_pin, S @ (0.5 * h * nu1))
-        nu2 = nu + 0.5 * h * a1
-        a2, _ = self._accel(q2, nu2, tau_mid)
-        q3 = pin.integrate(model, q_pin, S @ (0.5 * h * nu2))
-        nu3 = nu + 0.5 * h * a2
-        a3, _ = self._accel(q3, nu3, tau_mid)
-        q4 = pin.integrate(model, q2, S @ (h * (nu3 - 0.5 * nu1)))
-        nu4 = nu2 + h * (a3 - 0.5 * a1)
-        a4, _ = self._accel(q4, nu4, tau_end)
-        q_half = pin.integrate(model, q_pin, S @ (h / 12.0 * (3.0 * nu1 + 2.0 * nu2 + 2.0 * nu3 - nu4)))
-        q_new = pin.integrate(model, q_half, S @ (h / 12.0 * (-nu1 + 2.0 * nu2 + 2.0 * nu3 + 3.0 * nu4)))
-        nu_new = nu + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        return q_new, nu_new
+            return kernel.step(q_pin, nu, a1, tau, tau)
+        h = self.dt
+        return kernel.step(q_pin, nu, a1, tau + disturbance(t + 0.5 * h), tau + disturbance(t + h))
 
     # ---------------------------------------------------------------- run
     def run(
