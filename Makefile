@@ -17,6 +17,7 @@ run: $(STAMP)
 	$(BIN)/mm-pin compare --out out/paper --force
 
 test: $(STAMP)
+	bash scripts/install_chromium.sh
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 

@@ -37,25 +37,34 @@ from __future__ import annotations
 import dataclasses
 import re
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import meshcat
-import meshcat.animation
-import meshcat.geometry as mg
-import meshcat.transformations as mtf
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
-from pinocchio.visualize import MeshcatVisualizer
-from pinocchio.visualize.meshcat_visualizer import applyScalingOnHomegeneousTransform
 
 from mm_pin._validation import FloatArray
 from mm_pin.errors import InvalidInputError, MMPinError, ResultExistsError
 from mm_pin.robot import MobileManipulator
 from mm_pin.simulator import SimResult
+
+with warnings.catch_warnings():
+    # meshcat's visualizer module imports its server, which imports the deprecated
+    # zmq.eventloop.ioloop: silence that one import-time warning.
+    warnings.filterwarnings("ignore", message="zmq.eventloop.ioloop is deprecated", category=DeprecationWarning)
+    import meshcat
+    import meshcat.animation
+    import meshcat.geometry as mg
+    import meshcat.transformations as mtf
+    import umsgpack  # meshcat's wire format (a meshcat dependency)
+    from meshcat.servers.tree import SceneTree
+    from meshcat.servers.zmqserver import ZMQWebSocketBridge
+    from pinocchio.visualize import MeshcatVisualizer
+    from pinocchio.visualize.meshcat_visualizer import applyScalingOnHomegeneousTransform
 
 __all__ = [
     "LiveOptions",
@@ -120,11 +129,6 @@ class OfflineWindow:
     server_proc: Any = None
 
     def __init__(self) -> None:
-        import umsgpack
-        from meshcat.servers.tree import SceneTree
-        from meshcat.servers.zmqserver import ZMQWebSocketBridge
-
-        self._pack = umsgpack.packb
         # An instance without __init__: no port is bound, no io loop is used. The
         # handler only touches ``tree``, ``websocket_pool`` and ``zmq_socket``.
         bridge = object.__new__(ZMQWebSocketBridge)
@@ -145,12 +149,41 @@ class OfflineWindow:
         """Record one meshcat command (same encoding as ``meshcat.visualizer.ViewerWindow.send``)."""
         data = command.lower()
         kind = data["type"]
-        self._request([kind.encode("utf-8"), data["path"].encode("utf-8"), self._pack(data)])
+        self._request([kind.encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)])
         self.command_counts[kind] = self.command_counts.get(kind, 0) + 1
 
     def get_scene(self) -> str:
         """The whole scene as meshcat's self-contained static HTML page."""
         return self._request([b"get_scene"]).decode("utf-8")
+
+    def scene(self) -> dict[str, dict[str, Any]]:
+        """The recorded scene tree, decoded: meshcat path to that node's last commands.
+
+        Returns
+        -------
+        dict of str to dict
+            ``"/meshcat/mm_pin/..."`` to ``{"object": ..., "transform": ..., "properties":
+            [...], "animation": ...}``, each the decoded command (a dict) or None / [].
+            The root node (path ``""``) holds the animation.
+        """
+
+        def decode(data: bytes | None) -> Any:
+            return None if data is None else umsgpack.unpackb(data)
+
+        out: dict[str, dict[str, Any]] = {}
+
+        def visit(node: Any, path: str) -> None:
+            out[path] = {
+                "object": decode(node.object),
+                "transform": decode(node.transform),
+                "properties": [decode(p) for p in node.properties],
+                "animation": decode(node.animation),
+            }
+            for name, child in node.items():
+                visit(child, f"{path}/{name}")
+
+        visit(self._bridge.tree, "")
+        return out
 
     def get_image(self) -> Any:
         raise MMPinError("an offline meshcat viewer renders nothing; export_html() and open the file in a browser")
@@ -400,7 +433,10 @@ class ReplayOptions:
     ground : bool
         Move meshcat's grid to the ground plane ``z = -r`` under the runs.
     camera : bool
-        Aim the camera at the runs from above and behind, at a distance that frames them.
+        Frame the runs: view them from above and behind, at a distance that fits them.
+        meshcat's camera always turns about the viewer's origin, so the replay's root
+        node (and meshcat's axes, which keep marking the world origin) is translated by
+        minus the centre of the runs; the transforms of the nodes below it are unchanged.
     background : str or None
         Pinocchio background preset (``"gray"``, ``"white"``); None keeps meshcat's.
     play : bool
@@ -694,7 +730,7 @@ def replay(
             vis[f"{root}/reference/{label}"].set_object(_line(points, color, opts.line_width))
 
     xy = np.vstack(xy_all)
-    _frame_scene(vis, xy, ground_z=-min(bot.geometry.r for bot in robots), opts=opts)
+    _frame_scene(vis, root, xy, ground_z=-min(bot.geometry.r for bot in robots), opts=opts)
 
     animation = meshcat.animation.Animation(default_framerate=opts.fps)
     for k in range(n_frames):
@@ -715,23 +751,40 @@ def replay(
     )
 
 
-def _frame_scene(vis: meshcat.Visualizer, xy: FloatArray, ground_z: float, opts: ReplayOptions) -> None:
+def _frame_scene(vis: meshcat.Visualizer, root: str, xy: FloatArray, ground_z: float, opts: ReplayOptions) -> None:
     """Background, ground grid and camera framing the points ``xy`` (n, 2) in [m]."""
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     center = 0.5 * (lo + hi)
-    extent = float(np.max(hi - lo)) + 1.0  # the robot is ~1 m across
+    extent = float(np.max(hi - lo)) + 1.5  # the robot is ~1 m across
     if opts.background is not None:
-        vis["/Background"].set_property("top_color", [0.98, 0.98, 0.98] if opts.background == "gray" else [1.0] * 3)
-        vis["/Background"].set_property("bottom_color", [0.8, 0.8, 0.8] if opts.background == "gray" else [1.0] * 3)
+        top, bottom = ([0.98] * 3, [0.8] * 3) if opts.background == "gray" else ([1.0] * 3, [1.0] * 3)
+        vis["/Background"].set_property("top_color", top)
+        vis["/Background"].set_property("bottom_color", bottom)
     if opts.ground:
-        # meshcat's grid has 0.5 m cells: keep its lines on multiples of 0.5 m.
-        gx, gy = np.round(center / 0.5) * 0.5
-        vis["/Grid"].set_transform(_translation([gx, gy, ground_z]))
+        # A grid of 0.5 m cells on the ground plane, covering the runs with a 1 m margin,
+        # in place of meshcat's 20 m grid at z = 0 (software WebGL drops the lines of that
+        # one which pass behind the camera).
+        vis["/Grid"].set_property("visible", False)
+        step = 0.5
+        g_lo = np.floor((lo - 1.0) / step) * step
+        g_hi = np.ceil((hi + 1.0) / step) * step
+        xs = np.arange(g_lo[0], g_hi[0] + 0.5 * step, step)
+        ys = np.arange(g_lo[1], g_hi[1] + 0.5 * step, step)
+        segments = [((x, g_lo[1]), (x, g_hi[1])) for x in xs] + [((g_lo[0], y), (g_hi[0], y)) for y in ys]
+        points = np.array([[*a, ground_z] for pair in segments for a in pair], dtype=np.float32)
+        geometry = mg.PointsGeometry(np.ascontiguousarray(points.T))
+        vis[f"{root}/ground"].set_object(mg.LineSegments(geometry, mg.LineBasicMaterial(color=0x9A9A9A)))
     if opts.camera:
-        vis["/Cameras/default"].set_transform(_translation([center[0], center[1], 0.0]))
-        # Offset in the world (behind-left, above), scaled to frame the runs; the camera
-        # node is rotated so that its local (x, y, z) is the world's (x, z, -y).
-        offset = np.array([-0.45, -0.75, 0.65]) * 1.1 * extent
+        # meshcat's orbit camera always looks at the origin of the viewer (its target
+        # cannot be set in meshcat 0.3.2), so the replay is shifted instead: its root node
+        # is translated by -centre, and meshcat's axes with it, so that they still mark
+        # the world origin. Node transforms below the root are the world's.
+        shift = _translation([-center[0], -center[1], 0.0])
+        vis[root].set_transform(shift)
+        vis["/Axes"].set_transform(shift)
+        # Camera offset from the centre (behind-left, above), scaled to frame the runs;
+        # the camera's parent is rotated so that its local (x, y, z) is the world's (x, z, -y).
+        offset = np.array([-0.4, -0.65, 0.85]) * 0.85 * extent
         vis["/Cameras/default/rotated/<object>"].set_property("position", [offset[0], offset[2], -offset[1]])
 
 
