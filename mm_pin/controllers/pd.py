@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray
 from mm_pin.controllers.base import Controller
-from mm_pin.controllers.rac import check_gain_vector
+from mm_pin.controllers.rac import check_gain_vector, task_error
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
 from mm_pin.sensors import Measurement
@@ -60,8 +60,7 @@ class DecentralisedPD(Controller):
     def compute(self, t: float, y: Measurement) -> FloatArray:
         ref = self.reference.sample(t)
         p, J, _ = self.robot._task_kinematics(y.q, y.nu)
-        error = ref.position - p
-        error[2] = (error[2] + np.pi) % (2.0 * np.pi) - np.pi
+        error = task_error(ref.position, p)
         JW = J.T * self._w
         nu_cmd = np.linalg.solve(JW @ J, JW @ (ref.velocity + self.Kp * error))
         self._signals = {"nu_cmd": nu_cmd, "task_error": error}

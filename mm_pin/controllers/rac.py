@@ -52,6 +52,13 @@ def check_gain_vector(
     return array
 
 
+def task_error(reference_position: FloatArray, position: FloatArray) -> FloatArray:
+    """``p_ref - p`` (5,) with the heading difference wrapped to (-pi, pi]."""
+    error = reference_position - position
+    error[2] = (error[2] + np.pi) % (2.0 * np.pi) - np.pi
+    return error
+
+
 @dataclass(frozen=True)
 class RACGains:
     """Gains of the resolved acceleration control, task order (x_F, y_F, phi, x_E, y_E).
@@ -105,8 +112,7 @@ class ResolvedAcceleration:
         """``nu_dot_ref`` (4,) in [rad/s^2] and the task error ``p_ref - p`` (5,)."""
         ref = self.reference.sample(t)
         p, J, J_dot_nu = self.robot._task_kinematics(y.q, y.nu)
-        error = ref.position - p
-        error[2] = (error[2] + np.pi) % (2.0 * np.pi) - np.pi
+        error = task_error(ref.position, p)
         a = ref.acceleration + self.gains.Kd * (ref.velocity - J @ y.nu) + self.gains.Kp * error
         JW = J.T * self._w
         nu_dot_ref = np.linalg.solve(JW @ J, JW @ (a - J_dot_nu))
