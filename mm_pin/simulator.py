@@ -38,6 +38,8 @@ from mm_pin.sensors import IdealSensors, Measurement, Sensors
 
 #: A disturbance: time in [s] to torques (4,) in [N m], actuator order.
 DisturbanceFn = Callable[[float], FloatArray]
+#: A per-step observer: ``callback(t, q, nu)``.
+StepCallback = Callable[[float, FloatArray, FloatArray], None]
 
 _FORMAT = "mm_pin.SimResult/1"
 _ARRAYS = ("t", "q", "nu", "nu_dot", "tau", "tau_d")
@@ -280,6 +282,8 @@ class Simulator:
         sensors: Sensors | None = None,
         metadata: Mapping[str, Any] | None = None,
         raise_on_divergence: bool = True,
+        callback: StepCallback | None = None,
+        callback_every: int = 1,
     ) -> SimResult:
         """Simulate ``duration`` seconds from ``(q0, nu0)``.
 
@@ -303,6 +307,12 @@ class Simulator:
             If True (default), a divergence raises :class:`SimulationDivergedError`
             carrying the partial result; if False the partial result is returned with
             ``metadata["status"] == "diverged"``.
+        callback : callable, optional
+            Called as ``callback(t, q, nu)`` (time in [s], physical q (7,), nu (4,),
+            read-only copies) every ``callback_every`` plant steps, after the sample is
+            recorded: for live viewers and progress bars. It must not raise.
+        callback_every : int, optional
+            Calling period in plant steps (>= 1).
 
         Raises
         ------
@@ -319,6 +329,8 @@ class Simulator:
         if n_steps < 1:
             raise InvalidInputError(f"duration = {duration} s is shorter than one plant step dt = {self.dt} s")
         sensors = IdealSensors() if sensors is None else sensors
+        if not isinstance(callback_every, int) or callback_every < 1:
+            raise InvalidInputError(f"callback_every = {callback_every!r}, expected an integer >= 1")
         controller.reset()
         sensors.reset()
         n = n_steps + 1
@@ -352,6 +364,8 @@ class Simulator:
             if problem:
                 status, reason, last = "diverged", problem, k - 1
                 break
+            if callback is not None and k % callback_every == 0:
+                callback(float(t), q_log[k], nu_log[k])
             if k % self._ratio == 0:
                 truth = Measurement(t, q_phys.copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
                 new_tau = controller.compute(t, sensors.measure(truth))

@@ -205,3 +205,14 @@ def test_load_rejects_missing_and_corrupt_files(tmp_path: Path) -> None:
     np.savez(other, a=np.zeros(3))
     with pytest.raises(ResultFileError, match="not a readable"):
         SimResult.load(other)
+
+
+def test_callback_sees_every_nth_recorded_sample(robot: MobileManipulator) -> None:
+    seen: list[tuple[float, np.ndarray]] = []
+    res = Simulator(robot).run(
+        ZeroTorque(), Q0, NU0 * 0.1, 0.05, callback=lambda t, q, nu: seen.append((t, q.copy())), callback_every=10
+    )
+    np.testing.assert_allclose([t for t, _ in seen], res.t[::10])
+    np.testing.assert_array_equal(seen[2][1], res.q[20])
+    with pytest.raises(InvalidInputError, match="callback_every = 0"):
+        Simulator(robot).run(ZeroTorque(), Q0, NU0, 0.01, callback=print, callback_every=0)
