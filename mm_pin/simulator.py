@@ -309,7 +309,7 @@ class Simulator:
             ``metadata["status"] == "diverged"``.
         callback : callable, optional
             Called as ``callback(t, q, nu)`` (time in [s], physical q (7,), nu (4,),
-            read-only copies) every ``callback_every`` plant steps, after the sample is
+            copies) every ``callback_every`` plant steps, after the sample is
             recorded: for live viewers and progress bars. It must not raise.
         callback_every : int, optional
             Calling period in plant steps (>= 1).
@@ -365,7 +365,7 @@ class Simulator:
                 status, reason, last = "diverged", problem, k - 1
                 break
             if callback is not None and k % callback_every == 0:
-                callback(float(t), q_log[k], nu_log[k])
+                callback(float(t), q_log[k].copy(), nu_log[k].copy())
             if k % self._ratio == 0:
                 truth = Measurement(t, q_phys.copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
                 new_tau = controller.compute(t, sensors.measure(truth))
