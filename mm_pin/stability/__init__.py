@@ -1,0 +1,1 @@
+"""Linearised closed-loop stability analysis on python-control."""

@@ -1,0 +1,246 @@
+"""Poles, loop-at-a-time margins, disk margins and sensitivity peaks of a sampled closed loop.
+
+Thin on python-control: ``stability_margins`` (on the frequency response over a dense
+grid up to Nyquist) on each loop broken at one actuator input with the other three closed, ``disk_margins`` on the 4x4 loop at the plant input, and
+the peaks of ``S = (I + L)^-1`` and ``T = I - S`` from the frequency response up to the
+Nyquist frequency. Delay margins are ``phase margin / gain crossover frequency``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import control
+import numpy as np
+
+from mm_pin._validation import FloatArray
+from mm_pin.robot import ACTUATOR_NAMES
+from mm_pin.stability.linearise import ClosedLoopModel
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Classical margins of one loop broken at an actuator input, the others closed.
+
+    Attributes
+    ----------
+    actuator : str
+        Where the loop is broken.
+    gain_margin : float
+        Factor by which the loop gain may grow (inf when no phase crossover).
+    gain_margin_dB : float
+        The same in dB.
+    phase_margin_deg : float
+        In degrees (inf when no gain crossover).
+    delay_margin_s : float
+        Extra delay the loop tolerates, in [s]: the smallest ``(phase margin at a gain
+        crossover, wrapped to [0, 2 pi)) / crossover frequency`` over all crossovers.
+    crossover_gain_rad_s : float
+        Gain crossover frequency in [rad/s].
+    crossover_phase_rad_s : float
+        Phase crossover frequency in [rad/s].
+    stability_margin : float
+        Smallest distance of the Nyquist curve to -1 on the frequency grid.
+    gain_interval : tuple of float
+        ``(k_low, k_high)``: the closed loop stays stable while actuator ``i``'s command
+        is scaled by any k in this interval (found from the closed-loop poles, so it is
+        right even where the broken loop is itself unstable and the classical margins
+        above are hard to read).
+    """
+
+    actuator: str
+    gain_margin: float
+    gain_margin_dB: float
+    phase_margin_deg: float
+    delay_margin_s: float
+    crossover_gain_rad_s: float
+    crossover_phase_rad_s: float
+    stability_margin: float
+    gain_interval: tuple[float, float]
+    open_loop_unstable_poles: int
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    """Everything the analysis says about one closed loop (SI units, plain floats).
+
+    ``spectral_radius`` is the largest |z| of the non-structural poles (``marginal_poles``
+    counts those at z = 1); rates are ``-Re(ln z)/Ts`` in [rad/s].
+    """
+
+    law: str
+    stable: bool
+    spectral_radius: float
+    marginal_poles: int
+    slowest_rate_rad_s: float
+    fastest_rate_rad_s: float
+    min_damping: float
+    loops: tuple[LoopMargins, ...]
+    disk_margin: float
+    disk_gain_margin: float
+    disk_phase_margin_deg: float
+    sensitivity_peak: float
+    complementary_peak: float
+
+    @property
+    def critical_loop(self) -> LoopMargins:
+        """The loop with the smallest stability margin."""
+        return min(self.loops, key=lambda m: m.stability_margin)
+
+    def as_dict(self) -> dict[str, object]:
+        """A JSON-ready record."""
+
+        def clean(value: object) -> object:
+            if isinstance(value, float) and not np.isfinite(value):
+                return None if np.isnan(value) else ("inf" if value > 0 else "-inf")
+            return value
+
+        out = {k: clean(v) for k, v in asdict(self).items() if k != "loops"}
+        out["loops"] = [{k: clean(v) for k, v in asdict(m).items()} for m in self.loops]
+        out["critical_loop"] = self.critical_loop.actuator
+        return out
+
+
+def continuous_rates(poles: FloatArray, Ts: float) -> FloatArray:
+    """Equivalent continuous poles ``s = ln(z) / Ts`` (complex), dropping z = 0."""
+    z = np.asarray(poles, dtype=complex)
+    z = z[np.abs(z) > 1e-12]
+    return np.log(z) / Ts
+
+
+def loop_at(model: ClosedLoopModel, i: int) -> control.StateSpace:
+    """SISO loop broken at actuator ``i``'s input, the other loops closed."""
+    L = model.open_loop
+    A, B, C = np.asarray(L.A), np.asarray(L.B), np.asarray(L.C)
+    others = [j for j in range(4) if j != i]
+    A_i = A - B[:, others] @ C[others]  # close u_j = -(-tau_cmd_j): u = -L u for j != i
+    return control.ss(A_i, B[:, [i]], C[[i]], np.zeros((1, 1)), dt=model.Ts)
+
+
+def gain_interval(model: ClosedLoopModel, i: int, k_max: float = 1e3, tol: float = 1e-4) -> tuple[float, float]:
+    """Interval of scalings k of actuator ``i``'s command keeping the closed loop stable.
+
+    Returns ``(nan, nan)`` when the nominal loop (k = 1) is unstable.
+    """
+    L = model.open_loop
+    A, B, C = np.asarray(L.A), np.asarray(L.B), np.asarray(L.C)
+    others = [j for j in range(4) if j != i]
+    A_i = A - B[:, others] @ C[others]
+
+    def stable(k: float) -> bool:
+        z = np.linalg.eigvals(A_i - k * np.outer(B[:, i], C[i]))
+        return bool(np.abs(z[np.abs(z - 1.0) >= 1e-8]).max(initial=0.0) < 1.0)
+
+    if not stable(1.0):
+        return (float("nan"), float("nan"))
+
+    def edge(lo: float, hi: float) -> float:  # stable at lo, unstable at hi (geometric bisection)
+        while abs(np.log(hi / lo)) > tol:
+            mid = np.sqrt(lo * hi)
+            lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+        return float(lo)
+
+    high, k = float("inf"), 1.0
+    while k < k_max:
+        if not stable(k * 1.5):
+            high = edge(k, k * 1.5)
+            break
+        k *= 1.5
+    low, k = 0.0, 1.0
+    while k > 1.0 / k_max:
+        if not stable(k / 1.5):
+            low = _lower_edge(stable, k / 1.5, k, tol)
+            break
+        k /= 1.5
+    return (low, high)
+
+
+def _lower_edge(stable, lo: float, hi: float, tol: float) -> float:  # type: ignore[no-untyped-def]
+    """Smallest stable k in (lo, hi] given unstable at lo, stable at hi."""
+    while abs(np.log(hi / lo)) > tol:
+        mid = np.sqrt(lo * hi)
+        lo, hi = (lo, mid) if stable(mid) else (mid, hi)
+    return float(hi)
+
+
+def _delay_margin(L_w: FloatArray, omega: FloatArray) -> float:
+    """Smallest delay that rotates a gain crossover of L onto -1, in [s] (inf if none)."""
+    mag = np.abs(L_w)
+    crossings = np.flatnonzero(np.diff(np.sign(mag - 1.0)) != 0)
+    best = float("inf")
+    for j in crossings:
+        # Interpolate the crossover in log-frequency.
+        m0, m1 = np.log(mag[j]), np.log(mag[j + 1])
+        frac = m0 / (m0 - m1) if m0 != m1 else 0.0
+        w = float(np.exp(np.log(omega[j]) + frac * (np.log(omega[j + 1]) - np.log(omega[j]))))
+        phase = np.angle(L_w[j]) + frac * np.angle(L_w[j + 1] / L_w[j])
+        margin = (phase + np.pi) % (2 * np.pi)  # extra lag that brings L onto -1
+        best = min(best, margin / w)
+    return best
+
+
+def frequency_grid(Ts: float, n: int = 800) -> FloatArray:
+    """Frequencies in [rad/s], logarithmic from 1e-3 rad/s to just below Nyquist."""
+    return np.logspace(-3, np.log10(0.999 * np.pi / Ts), n)
+
+
+def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> StabilityReport:
+    """Poles, per-loop margins, disk margins and sensitivity peaks of ``model``."""
+    omega = frequency_grid(model.Ts) if omega is None else np.asarray(omega, dtype=float)
+    poles = model.poles()
+    rho = model.growth_radius()
+    poles = poles[np.abs(poles - 1.0) >= 1e-8]  # structural z = 1 modes say nothing of rates
+    rates = continuous_rates(poles, model.Ts)
+    real = -rates.real
+    magnitude = np.abs(rates)
+    damping = np.where(magnitude > 1e-12, real / np.where(magnitude > 0, magnitude, 1.0), 1.0)
+    loops = []
+    for i, name in enumerate(ACTUATOR_NAMES):
+        loop = loop_at(model, i)
+        response_i = control.frequency_response(loop, omega)
+        # Margins from the frequency response on the dense grid: python-control's default
+        # (polynomial) method finds spurious crossovers on these 20-30 state discrete loops.
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(response_i)
+        L_w = np.ravel(response_i.frdata)
+        sm = float(np.abs(1.0 + L_w).min())
+        gm, pm, wpc, wgc = (float(x) for x in (gm, pm, wpc, wgc))
+        delay = _delay_margin(L_w, omega)
+        unstable_open = int(np.sum(np.abs(np.linalg.eigvals(np.asarray(loop.A))) > 1.0 + 1e-9))
+        loops.append(
+            LoopMargins(
+                actuator=name,
+                gain_margin=gm,
+                gain_margin_dB=float(20 * np.log10(gm)) if gm > 0 and np.isfinite(gm) else float("inf"),
+                phase_margin_deg=pm,
+                delay_margin_s=float(delay),
+                crossover_gain_rad_s=wgc,
+                crossover_phase_rad_s=wpc,
+                stability_margin=sm,
+                gain_interval=gain_interval(model, i),
+                open_loop_unstable_poles=unstable_open,
+            )
+        )
+    dm, dgm, dpm = control.disk_margins(model.open_loop, omega)
+    response = control.frequency_response(model.open_loop, omega)
+    L_jw = np.moveaxis(np.asarray(response.frdata), -1, 0)  # (n_omega, 4, 4)
+    eye = np.eye(4)
+    S_peak = T_peak = 0.0
+    for Lw in L_jw:
+        S = np.linalg.inv(eye + Lw)
+        S_peak = max(S_peak, float(np.linalg.svd(S, compute_uv=False)[0]))
+        T_peak = max(T_peak, float(np.linalg.svd(eye - S, compute_uv=False)[0]))
+    return StabilityReport(
+        law=model.law,
+        stable=model.is_stable(),
+        spectral_radius=rho,
+        marginal_poles=model.marginal_poles(),
+        slowest_rate_rad_s=float(real.min()) if real.size else float("nan"),
+        fastest_rate_rad_s=float(real.max()) if real.size else float("nan"),
+        min_damping=float(damping.min()) if damping.size else float("nan"),
+        loops=tuple(loops),
+        disk_margin=float(dm),
+        disk_gain_margin=float(dgm),
+        disk_phase_margin_deg=float(dpm),
+        sensitivity_peak=S_peak,
+        complementary_peak=T_peak,
+    )

@@ -1,0 +1,235 @@
+"""Linear stability analysis against known results and against the nonlinear simulation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import control
+import numpy as np
+import pytest
+
+from mm_pin.controllers import RACAFC
+from mm_pin.errors import SimulationDivergedError
+from mm_pin.references import PointToPointReference
+from mm_pin.robot import MobileManipulator
+from mm_pin.scenarios import TUNED_GAINS, GainSet, paper_initial_state, paper_reference
+from mm_pin.sensors import SensorSpec
+from mm_pin.simulator import Simulator
+from mm_pin.stability.linearise import (
+    LinearPlant,
+    OperatingPoint,
+    closed_loop,
+    continuous_afc_loop,
+    filter_delay_limit,
+    linear_plant,
+    operating_point,
+    plant_jacobians,
+    stability_boundary,
+    world_state,
+)
+from mm_pin.stability.margins import analyse, continuous_rates
+
+from .conftest import random_states
+
+Ts = 1e-3
+
+
+# ------------------------------------------------------------------ plant Jacobians
+def test_pinocchio_derivatives_match_finite_differences(robot: MobileManipulator) -> None:
+    h = 1e-6
+    for q, nu, tau in random_states(40, 20, robot):
+        jac = plant_jacobians(robot, q, nu, tau)
+        for i in range(7):  # physical coordinates; only theta_1, theta_2 matter (symmetry)
+            dq = np.zeros(7)
+            dq[i] = h
+            fd = (robot.forward_dynamics(q + dq, nu, tau) - robot.forward_dynamics(q - dq, nu, tau)) / (2 * h)
+            np.testing.assert_allclose(jac.dq[:, i] if i >= 5 else 0.0 * fd, fd, atol=1e-6)
+            if i < 5:
+                np.testing.assert_allclose(jac.dq[:, i], 0.0, atol=1e-9)
+        for i in range(4):
+            dn = np.zeros(4)
+            dn[i] = h
+            fd = (robot.forward_dynamics(q, nu + dn, tau) - robot.forward_dynamics(q, nu - dn, tau)) / (2 * h)
+            np.testing.assert_allclose(jac.dnu[:, i], fd, atol=1e-6)
+            fd_tau = (robot.forward_dynamics(q, nu, tau + dn) - robot.forward_dynamics(q, nu, tau - dn)) / (2 * h)
+            np.testing.assert_allclose(jac.dtau[:, i], fd_tau, atol=1e-7)
+
+
+# ------------------------------------------------------------------ known results on an inertia
+def inertia_plant(M: np.ndarray) -> LinearPlant:
+    """A plant that is only the inertia M: nu_dot = M^-1 tau, nothing else (K_ref = 0)."""
+    A = np.zeros((9, 9))
+    B = np.zeros((9, 4))
+    B[5:9] = np.linalg.inv(M)
+    point = OperatingPoint(np.zeros(9), np.zeros(4), 0.0, 0.0, 0.0)
+    return LinearPlant(A, B, M, np.zeros((4, 9)), np.zeros((4, 9)), point)
+
+
+def gains(IN, IN_P=None, IN_I=(0.0, 0.0, 0.0, 0.0)) -> GainSet:
+    IN = np.asarray(IN, dtype=float)
+    return GainSet(TUNED_GAINS.rac, IN, IN if IN_P is None else np.asarray(IN_P, float), np.asarray(IN_I, float))
+
+
+def estimator_poles(model) -> np.ndarray:
+    """Closed-loop poles other than the plant's free integrators (z = 1) and dead states (z = 0)."""
+    z = model.poles()
+    return z[(np.abs(z - 1.0) > 1e-9) & (np.abs(z) > 1e-12)]
+
+
+@pytest.mark.parametrize(
+    ("rho", "stable"),
+    [(0.2, True), (0.999, True), (1.0, True), (1.5, True), (1.98, True), (2.02, False), (3.0, False)],
+)
+def test_afc_on_one_inertia_has_its_pole_at_one_minus_rho(rho: float, stable: bool) -> None:
+    J = 0.4
+    M = np.diag([J, 1.0, 1.0, 1.0])
+    IN = [rho * J, 1.0, 1.0, 1.0]  # the other three: IN = J, pole at 0
+    model = closed_loop(inertia_plant(M), "rac-afc", gains(IN), Ts)
+    z = estimator_poles(model)
+    if rho != 1.0:
+        assert np.abs(z - (1.0 - rho)).min() < 1e-12
+    assert (np.abs(z).max(initial=0.0) < 1.0) == stable
+
+
+@pytest.mark.parametrize(
+    ("p", "q"),
+    [(0.5, 0.1), (1.0, 1.0), (1.9, 0.1), (1.5, 0.9), (1.5, 1.1), (0.3, 3.3), (0.3, 3.5), (2.1, 0.1), (1.0, 2.1)],
+)
+def test_piafc_on_one_inertia_matches_the_jury_conditions(p: float, q: float) -> None:
+    """Stable iff 0 < p < 2, q > 0 and 2p + q < 4, poles of z^2 + (p + q - 2) z + (1 - p)."""
+    J = 0.4
+    M = np.diag([J, 1.0, 1.0, 1.0])
+    model = closed_loop(inertia_plant(M), "rac-piafc", gains([1.0] * 4, [p * J, 1, 1, 1], [q * J / Ts, 0, 0, 0]), Ts)
+    expected = np.roots([1.0, p + q - 2.0, 1.0 - p])
+    z = model.poles()
+    for root in expected:  # a double root splits by ~sqrt(eps) numerically
+        assert np.abs(z - root).min() < 1e-7
+    predicted = 0 < p < 2 and q > 0 and 2 * p + q < 4
+    assert (np.abs(expected).max() < 1.0) == predicted
+
+
+def test_coupled_afc_contracts_with_the_spectral_radius_of_I_minus_Minv_IN(robot: MobileManipulator) -> None:
+    q0, _ = paper_initial_state(robot)
+    M, _ = robot.reduced_dynamics(q0, np.zeros(4))
+    IN = np.array([0.3, 0.3, 0.08, 0.01])
+    model = closed_loop(inertia_plant(M), "rac-afc", gains(IN), Ts)
+    expected = 1.0 - np.linalg.eigvals(np.linalg.solve(M, np.diag(IN)))
+    z = estimator_poles(model)
+    for root in expected:
+        assert np.abs(z - root).min() < 1e-9
+
+
+@pytest.mark.parametrize(("rho", "g"), [(1.5, 200.0), (2.0, 50.0), (3.0, 200.0), (5.0, 100.0), (9.0, 300.0)])
+def test_filtered_afc_delay_limit(rho: float, g: float) -> None:
+    """g/(s+g) with delay T: stable for all T iff 0 < rho <= 2, else T < arccos(-1/(rho-1))/(g sqrt(rho(rho-2)))."""
+    T_max = filter_delay_limit(rho, g)
+    L = continuous_afc_loop([[1.0]], [rho], g)
+    _, pm, _, _, wgc, _ = control.stability_margins(L)
+    if rho <= 2:
+        assert T_max == np.inf and not np.isfinite(wgc)
+        T_test = [0.01, 0.1]
+        expect = [True, True]
+    else:
+        assert np.deg2rad(pm) / wgc == pytest.approx(T_max, rel=1e-9)
+        T_test = [0.9 * T_max, 1.1 * T_max]
+        expect = [True, False]
+    for T, ok in zip(T_test, expect, strict=True):
+        cl = control.feedback(continuous_afc_loop([[1.0]], [rho], g, T, pade_order=10), 1)
+        assert (np.real(cl.poles()).max() < 0) == ok
+
+
+# ------------------------------------------------------------------ the robot
+@pytest.fixture(scope="module")
+def circle_plant(robot: MobileManipulator) -> LinearPlant:
+    ref = paper_reference()
+    return linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))
+
+
+def test_computed_torque_on_the_exact_model_has_the_poles_of_s2_kd_s_kp(robot: MobileManipulator) -> None:
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.9, 1.2])
+    task = robot.task_position(q)
+    ref = PointToPointReference(task, task, 1.0)
+    rac = dataclasses.replace(TUNED_GAINS.rac, Kp=[16, 16, 0, 9, 9], Kd=[10, 10, 0, 10, 10], heading_weight=0.0)
+    g = dataclasses.replace(TUNED_GAINS, rac=rac)
+    plant = linear_plant(robot, ref, g, operating_point(robot, ref, g, "computed-torque"))
+    poles = np.linalg.eigvals(plant.A + plant.B @ plant.K_ct)
+    expected = [-2, -2, -8, -8, -1, -1, -9, -9]  # s^2 + 10 s + 16 (F), s^2 + 10 s + 9 (tip)
+    for root in expected:
+        assert np.abs(poles - root).min() < 1e-5
+    assert np.abs(poles).min() < 1e-6  # the ninth: the platform's free heading at rest
+
+
+def test_the_circle_is_a_relative_equilibrium(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
+    """The same LTI model at two points of the circle (t0 = 0 and 137 s)."""
+    ref = paper_reference()
+    other = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc", t0=137.0))
+    np.testing.assert_allclose(other.point.s, circle_plant.point.s, atol=1e-9)
+    np.testing.assert_allclose(other.A, circle_plant.A, atol=1e-10)
+    np.testing.assert_allclose(other.B, circle_plant.B, atol=1e-10)
+    np.testing.assert_allclose(other.K_ref, circle_plant.K_ref, atol=1e-5, rtol=1e-6)
+    z0 = closed_loop(circle_plant, "rac-afc", TUNED_GAINS).spectral_radius()
+    z1 = closed_loop(other, "rac-afc", TUNED_GAINS).spectral_radius()
+    assert z0 == pytest.approx(z1, abs=1e-9)
+
+
+def test_coupled_bound_predicted_and_confirmed_by_simulation(robot: MobileManipulator) -> None:
+    """IN = c diag(M_r), one-sample delay: the estimator alone is stable only for c < 2 / lambda_max(M_r^-1 diag M_r).
+
+    At the paper's start configuration (held at rest) that bound is below 1: even the true
+    diagonal inertia diverges. The full loop (with the RAC and the dynamics) moves it a
+    little; both sides of the full model's boundary are confirmed by simulation.
+    """
+    q0, _ = paper_initial_state(robot)
+    task = robot.task_position(q0)
+    hold = PointToPointReference(task, task, 1.0)
+    plant = linear_plant(robot, hold, TUNED_GAINS, operating_point(robot, hold, TUNED_GAINS, "rac-afc"))
+    M = plant.M_r
+    D = np.diag(M)
+    c_estimator = 2.0 / np.linalg.eigvals(np.linalg.solve(M, np.diag(D))).real.max()
+    assert c_estimator == pytest.approx(0.5916, abs=1e-3)
+    c_full = stability_boundary(plant, "rac-afc", lambda c: gains(c * D), 0.2, 1.0)
+    assert c_full == pytest.approx(c_estimator, rel=0.15)
+    kicked = q0.copy()
+    kicked[5] += 1e-3
+    outcome = {}
+    for c in (0.95 * c_full, 1.05 * c_full):
+        try:
+            Simulator(robot).run(RACAFC(robot, hold, TUNED_GAINS.rac, c * D), kicked, np.zeros(4), 2.0)
+            outcome[round(c / c_full, 2)] = "stable"
+        except SimulationDivergedError:
+            outcome[round(c / c_full, 2)] = "diverged"
+    assert outcome == {0.95: "stable", 1.05: "diverged"}
+
+
+def test_slowest_pole_predicts_the_decay_of_a_small_error(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
+    model = closed_loop(circle_plant, "rac-afc", TUNED_GAINS)
+    rates = continuous_rates(model.poles(), Ts)
+    slowest = -rates.real.max()
+    point = circle_plant.point
+    kick = np.zeros(9)
+    kick[2] = 1e-3  # heading: excites the platform's zero dynamics
+    q0, nu0 = world_state(point.s + kick, point.rate, 0.0)
+    res = Simulator(robot).run(RACAFC(robot, paper_reference(), TUNED_GAINS.rac, TUNED_GAINS.IN), q0, nu0, 8.0)
+    phi_r = res.q[:, 2] - point.rate * res.t
+    dev = np.abs(phi_r - point.s[2])
+    late = (res.t > 3.0) & (res.t < 8.0)
+    measured = -np.polyfit(res.t[late], np.log(dev[late]), 1)[0]
+    assert measured == pytest.approx(slowest, rel=0.10)
+
+
+def test_report_of_tuned_and_paper_gains(circle_plant: LinearPlant) -> None:
+    tuned = analyse(closed_loop(circle_plant, "rac-afc", TUNED_GAINS))
+    assert tuned.stable and 0 < tuned.disk_margin < 2
+    assert all(m.gain_interval[0] < 1.0 < m.gain_interval[1] for m in tuned.loops)
+    paper = closed_loop(circle_plant, "rac-afc", gains([2.4, 2.4, 0.0925, 0.0925]))
+    assert paper.spectral_radius() > 1.0
+
+
+def test_sensor_filter_and_delay_are_states(circle_plant: LinearPlant) -> None:
+    ideal = closed_loop(circle_plant, "rac-afc", TUNED_GAINS)
+    spec = SensorSpec(filter_cutoff_hz=30.0, extra_delay_samples=1)
+    lagged = closed_loop(circle_plant, "rac-afc", TUNED_GAINS, sensors=spec)
+    assert len(lagged.state_names) == len(ideal.state_names) + 8 + 8
+    # The 30 Hz filter attenuates the estimator above its bandwidth: here it *raises* the
+    # disk margin at the plant input (0.35 -> 0.77), as the prototype note of PARAMETERS.md found.
+    assert analyse(lagged).disk_margin > 1.5 * analyse(ideal).disk_margin
