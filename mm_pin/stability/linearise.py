@@ -295,7 +295,7 @@ def operating_point(
         solution = scipy.optimize.least_squares(equations, guess, xtol=1e-15, ftol=1e-15, gtol=1e-15)
         s = solution.x
     else:
-        s, info, ok, message = scipy.optimize.fsolve(equations, guess, full_output=True, xtol=1e-13)
+        s, _info, ok, message = scipy.optimize.fsolve(equations, guess, full_output=True, xtol=1e-13)
         if ok != 1:
             raise MMPinError(f"no relative equilibrium found for {law!r}: {message}")
     s = np.array(s, dtype=float)

@@ -1,9 +1,11 @@
 """Poles, loop-at-a-time margins, disk margins and sensitivity peaks of a sampled closed loop.
 
 Thin on python-control: ``stability_margins`` (on the frequency response over a dense
-grid up to Nyquist) on each loop broken at one actuator input with the other three closed, ``disk_margins`` on the 4x4 loop at the plant input, and
-the peaks of ``S = (I + L)^-1`` and ``T = I - S`` from the frequency response up to the
-Nyquist frequency. Delay margins are ``phase margin / gain crossover frequency``.
+grid up to Nyquist) on each loop broken at one actuator input with the other three
+closed, ``disk_margins`` on the 4x4 loop at the plant input, and the peaks of
+``S = (I + L)^-1`` and ``T = I - S`` from the frequency response up to the Nyquist
+frequency. Delay margins are ``phase margin / gain crossover frequency``, minimised over
+all gain crossovers; the gain interval of each loop comes from the closed-loop poles.
 """
 
 from __future__ import annotations
