@@ -233,3 +233,26 @@ def test_sensor_filter_and_delay_are_states(circle_plant: LinearPlant) -> None:
     # The 30 Hz filter attenuates the estimator above its bandwidth: here it *raises* the
     # disk margin at the plant input (0.35 -> 0.77), as the prototype note of PARAMETERS.md found.
     assert analyse(lagged).disk_margin > 1.5 * analyse(ideal).disk_margin
+
+
+def test_nonlinear_simulation_diverges_exactly_where_the_linear_model_says(
+    robot: MobileManipulator, circle_plant: LinearPlant
+) -> None:
+    """24 gain sets (the tuned IN scaled by c) on both sides of the predicted boundary c_b."""
+    base = TUNED_GAINS.IN
+    c_b = stability_boundary(circle_plant, "rac-afc", lambda c: gains(c * base), 0.5, 3.0)
+    scales = np.concatenate([np.linspace(0.5, 0.96, 12), np.linspace(1.04, 1.5, 12)]) * c_b
+    point = circle_plant.point
+    kick = np.zeros(9)
+    kick[3] = 1e-3
+    q0, nu0 = world_state(point.s + kick, point.rate, 0.0)
+    agree = 0
+    for c in scales:
+        predicted = closed_loop(circle_plant, "rac-afc", gains(c * base)).is_stable()
+        try:
+            Simulator(robot).run(RACAFC(robot, paper_reference(), TUNED_GAINS.rac, c * base), q0, nu0, 1.5)
+            simulated = True
+        except SimulationDivergedError:
+            simulated = False
+        agree += predicted == simulated
+    assert agree == len(scales)

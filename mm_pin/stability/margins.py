@@ -10,14 +10,18 @@ all gain crossovers; the gain interval of each loop comes from the closed-loop p
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import control
 import numpy as np
 
 from mm_pin._validation import FloatArray
-from mm_pin.robot import ACTUATOR_NAMES
-from mm_pin.stability.linearise import ClosedLoopModel
+from mm_pin.references.base import TaskReference
+from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.scenarios import GainSet
+from mm_pin.sensors import SensorSpec
+from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point
 
 
 @dataclass(frozen=True)
@@ -246,3 +250,58 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
         sensitivity_peak=S_peak,
         complementary_peak=T_peak,
     )
+
+
+def margins_table(
+    robot: MobileManipulator,
+    laws: Sequence[str] = ("rac", "rac-afc", "rac-piafc", "computed-torque"),
+    gain_sets: Sequence[GainSet] = (),
+    *,
+    Ts: float = 1e-3,
+    sensors: SensorSpec | None = None,
+    reference: TaskReference | None = None,
+) -> list[dict[str, object]]:
+    """One record per law x gain set: stability, poles, every margin (JSON-ready).
+
+    Linearised on the paper's circle (default) at the law's relative equilibrium.
+    An unstable loop gets its growth radius and no margins.
+    """
+    from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
+
+    reference = paper_reference() if reference is None else reference
+    gain_sets = tuple(gain_sets) or (PAPER_GAINS, TUNED_GAINS)
+    records: list[dict[str, object]] = []
+    for law in laws:
+        for gains in gain_sets:
+            point = operating_point(robot, reference, gains, law)
+            model = closed_loop(linear_plant(robot, reference, gains, point), law, gains, Ts, sensors)
+            if model.is_stable():
+                record = analyse(model).as_dict()
+            else:
+                record = {"law": law, "stable": False, "spectral_radius": model.growth_radius()}
+            record["gains"] = gains.name
+            records.append(record)
+    return records
+
+
+def margins_markdown(records: Sequence[dict[str, object]]) -> str:
+    """A Markdown table of :func:`margins_table` records (critical loop's margins)."""
+    lines = [
+        "| law | gains | stable | max\\|z\\| | slowest rate [rad/s] | disk margin | disk GM | disk PM [deg] "
+        "| \\|S\\|max | \\|T\\|max | critical loop | its gain interval | its PM [deg] | its delay margin [ms] |",
+        "|" + "---|" * 14,
+    ]
+    for r in records:
+        if not r["stable"]:
+            radius = float(r["spectral_radius"])  # type: ignore[arg-type]
+            lines.append(f"| {r['law']} | {r['gains']} | **no** | {radius:.4g} |" + " — |" * 10)
+            continue
+        loop = next(m for m in r["loops"] if m["actuator"] == r["critical_loop"])  # type: ignore[union-attr]
+        lo, hi = loop["gain_interval"]
+        lines.append(
+            f"| {r['law']} | {r['gains']} | yes | {r['spectral_radius']:.6f} | {r['slowest_rate_rad_s']:.3g} "
+            f"| {r['disk_margin']:.3g} | {r['disk_gain_margin']:.3g} | {r['disk_phase_margin_deg']:.3g} "
+            f"| {r['sensitivity_peak']:.3g} | {r['complementary_peak']:.3g} | {r['critical_loop']} "
+            f"| [{lo:.3g}, {hi:.3g}] | {loop['phase_margin_deg']:.3g} | {1e3 * loop['delay_margin_s']:.3g} |"
+        )
+    return "\n".join(lines)

@@ -102,3 +102,55 @@ def afc_estimate_figure(run: SimResult, title: str = "AFC estimate against the d
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def stability_map_figure(stability_map, marks: Mapping[str, tuple[float, float]] | None = None) -> Figure:  # type: ignore[no-untyped-def]
+    """A :class:`~mm_pin.stability.maps.StabilityMap` as a colour map, the boundary |z| = 1 drawn.
+
+    ``marks`` maps a label (``"paper"``, ``"tuned"``) to a point (x, y) to mark.
+    """
+    fig, ax = plt.subplots(figsize=(7, 5))
+    values = np.clip(stability_map.values, 0.0, 2.0)
+    mesh = ax.pcolormesh(stability_map.x, stability_map.y, values, shading="auto", cmap="viridis_r", vmin=0, vmax=2)
+    fig.colorbar(mesh, ax=ax, label="growth radius max|z| (clipped at 2; < 1 stable)")
+    if (stability_map.values < 1).any() and (stability_map.values >= 1).any():
+        ax.contour(stability_map.x, stability_map.y, stability_map.values, levels=[1.0], colors="red", linewidths=1.5)
+    for label, (x, y) in (marks or {}).items():
+        ax.plot([x], [y], marker="*", ms=14, mec="k", mfc="w")
+        ax.annotate(label, (x, y), textcoords="offset points", xytext=(6, 6))
+    if np.all(stability_map.y > 0) and stability_map.y.max() / stability_map.y.min() > 20:
+        ax.set_yscale("log")
+    ax.set_xlabel(stability_map.x_label)
+    ax.set_ylabel(stability_map.y_label)
+    ax.set_title(stability_map.title)
+    fig.tight_layout()
+    return fig
+
+
+def loop_figure(loop, omega: np.ndarray, title: str) -> Figure:  # type: ignore[no-untyped-def]
+    """Bode magnitude/phase and Nyquist plot of a SISO loop (a python-control system)."""
+    import control
+
+    L = np.ravel(control.frequency_response(loop, omega).frdata)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    axes[0].semilogx(omega, 20 * np.log10(np.abs(L)))
+    axes[0].axhline(0, color="k", lw=0.6)
+    axes[0].set_xlabel("frequency [rad/s]")
+    axes[0].set_ylabel("|L| [dB]")
+    axes[1].semilogx(omega, np.degrees(np.unwrap(np.angle(L))))
+    axes[1].set_xlabel("frequency [rad/s]")
+    axes[1].set_ylabel("phase [deg]")
+    axes[2].plot(L.real, L.imag, lw=1)
+    axes[2].plot(L.real, -L.imag, lw=1, ls="--")
+    axes[2].plot([-1], [0], "r+", ms=12)
+    lim = 3.0
+    axes[2].set_xlim(-lim, lim)
+    axes[2].set_ylim(-lim, lim)
+    axes[2].set_aspect("equal")
+    axes[2].set_xlabel("Re L")
+    axes[2].set_ylabel("Im L")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,63 @@
+"""Stability maps: (IN / true inertia, filter cut-off) and (IN_P, IN_I), per actuator group.
+
+Growth radius max|z| of RAC-AFC / RAC-PIAFC linearised on the paper's circle, with the
+paper's and our tuned gains marked. Writes PNGs.
+
+    python analysis/stability_map.py [--out out/maps] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from mm_pin.robot import MobileManipulator
+from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
+from mm_pin.stability.linearise import linear_plant, operating_point
+from mm_pin.stability.maps import GROUPS, inertia_filter_map, piafc_map
+from mm_pin.viz.plots import stability_map_figure
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="out/maps")
+    parser.add_argument("--quick", action="store_true", help="coarse grids (for CI)")
+    args = parser.parse_args()
+    n = 8 if args.quick else 40
+    robot = MobileManipulator.from_urdf()
+    ref = paper_reference()
+    plant = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))
+    D = np.diag(plant.M_r)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ratios = np.linspace(0.05, 7.0, n)
+    cutoffs = np.geomspace(2.0, 500.0, n)
+    for group, idx in GROUPS.items():
+        idx = list(idx)
+        m = inertia_filter_map(plant, TUNED_GAINS, group, ratios, cutoffs)
+        marks = {
+            "paper (no filter)": (float(np.mean(PAPER_GAINS.IN[idx] / D[idx])), cutoffs[-1]),
+            "tuned (no filter)": (float(np.mean(TUNED_GAINS.IN[idx] / D[idx])), cutoffs[-1]),
+            "tuned, 30 Hz": (float(np.mean(TUNED_GAINS.IN[idx] / D[idx])), 30.0),
+        }
+        fig = stability_map_figure(m, marks)
+        fig.savefig(out / f"map_inertia_filter_{group}.png", dpi=100)
+        plt.close(fig)
+        print(f"{group}: stable on {100 * m.stable_fraction():.1f} % of the (IN, cut-off) grid")
+        p = piafc_map(plant, TUNED_GAINS, group, np.linspace(0.05, 3.0, n), np.geomspace(1e-3, 1e3, n))
+        marks = {
+            "paper": (float(np.mean(PAPER_GAINS.IN_P[idx] / D[idx])), float(np.mean(PAPER_GAINS.IN_I[idx]))),
+            "tuned": (float(np.mean(TUNED_GAINS.IN_P[idx] / D[idx])), float(np.mean(TUNED_GAINS.IN_I[idx]))),
+        }
+        fig = stability_map_figure(p, marks)
+        fig.savefig(out / f"map_piafc_{group}.png", dpi=100)
+        plt.close(fig)
+        print(f"{group}: stable on {100 * p.stable_fraction():.1f} % of the (IN_P, IN_I) grid")
+    print(f"wrote {out}/map_*.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Stability maps: the closed loop's growth radius over a grid of two parameters.
+
+The colour of a map is ``max |z|`` of the non-structural closed-loop poles (below 1:
+stable; the smaller, the faster the slowest non-structural mode decays per sample).
+Each map linearises the plant once and rebuilds only the sampled loop per grid point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from mm_pin._validation import FloatArray
+from mm_pin.errors import InvalidInputError
+from mm_pin.scenarios import GainSet
+from mm_pin.sensors import SensorSpec
+from mm_pin.stability.linearise import LinearPlant, closed_loop
+
+#: Actuator groups of the maps (indices in actuator order).
+GROUPS: dict[str, tuple[int, ...]] = {"wheels": (0, 1), "joints": (2, 3)}
+
+
+@dataclass(frozen=True)
+class StabilityMap:
+    """Growth radius over a grid: ``values[i, j]`` at ``(x[j], y[i])``.
+
+    Attributes
+    ----------
+    x, y : ndarray
+        Grid axes.
+    values : ndarray, shape (len(y), len(x))
+        ``max |z|`` of the non-structural poles.
+    x_label, y_label : str
+        Axis meanings with units.
+    title : str
+        What was mapped.
+    """
+
+    x: FloatArray
+    y: FloatArray
+    values: FloatArray
+    x_label: str
+    y_label: str
+    title: str
+
+    def stable_fraction(self) -> float:
+        """Share of the grid where the loop is stable."""
+        return float(np.mean(self.values < 1.0))
+
+
+def _group(group: str) -> tuple[int, ...]:
+    if group not in GROUPS:
+        raise InvalidInputError(f"unknown actuator group {group!r}; choose from {sorted(GROUPS)}")
+    return GROUPS[group]
+
+
+def inertia_filter_map(
+    plant: LinearPlant,
+    gains: GainSet,
+    group: str,
+    ratios: FloatArray,
+    cutoffs_hz: FloatArray,
+    law: str = "rac-afc",
+    Ts: float = 1e-3,
+) -> StabilityMap:
+    """Map over (IN / true inertia of the group, estimator filter cut-off).
+
+    IN of the group's actuators is ``ratio * diag(M_r)``; the other actuators keep
+    ``gains``. The filter is :class:`SensorSpec`'s first-order filter on both AFC
+    measurements; a cut-off of ``inf`` means no filter.
+    """
+    idx = _group(group)
+    D = np.diag(plant.M_r)
+    values = np.zeros((len(cutoffs_hz), len(ratios)))
+    for i, fc in enumerate(cutoffs_hz):
+        spec = SensorSpec(filter_cutoff_hz=None if not np.isfinite(fc) else float(fc))
+        for j, ratio in enumerate(ratios):
+            IN = np.array(gains.IN, dtype=float)
+            IN[list(idx)] = ratio * D[list(idx)]
+            g = dataclasses.replace(gains, IN=IN, IN_P=IN)
+            values[i, j] = closed_loop(plant, law, g, Ts, spec).growth_radius()
+    return StabilityMap(
+        np.asarray(ratios, float),
+        np.asarray(cutoffs_hz, float),
+        values,
+        f"IN / diag(M_r) of the {group}",
+        "filter cut-off [Hz]",
+        f"{law}: growth radius max|z|, {group}",
+    )
+
+
+def piafc_map(
+    plant: LinearPlant,
+    gains: GainSet,
+    group: str,
+    IN_P_ratios: FloatArray,
+    IN_I_values: FloatArray,
+    Ts: float = 1e-3,
+    sensors: SensorSpec | None = None,
+) -> StabilityMap:
+    """Map over (IN_P / true inertia, IN_I) of one actuator group for RAC-PIAFC."""
+    idx = list(_group(group))
+    D = np.diag(plant.M_r)
+    values = np.zeros((len(IN_I_values), len(IN_P_ratios)))
+    for i, k_i in enumerate(IN_I_values):
+        for j, ratio in enumerate(IN_P_ratios):
+            IN_P = np.array(gains.IN_P, dtype=float)
+            IN_I = np.array(gains.IN_I, dtype=float)
+            IN_P[idx] = ratio * D[idx]
+            IN_I[idx] = k_i
+            g = dataclasses.replace(gains, IN_P=IN_P, IN_I=IN_I)
+            values[i, j] = closed_loop(plant, "rac-piafc", g, Ts, sensors).growth_radius()
+    return StabilityMap(
+        np.asarray(IN_P_ratios, float),
+        np.asarray(IN_I_values, float),
+        values,
+        f"IN_P / diag(M_r) of the {group}",
+        "IN_I [kg m^2/s]",
+        f"rac-piafc: growth radius max|z|, {group}",
+    )
