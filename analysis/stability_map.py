@@ -1,7 +1,8 @@
 """Stability maps: (IN / true inertia, filter cut-off) and (IN_P, IN_I), per actuator group.
 
-Growth radius max|z| of RAC-AFC / RAC-PIAFC linearised on the paper's circle, with the
-paper's and our tuned gains marked. Writes PNGs.
+RAC-AFC / RAC-PIAFC linearised on the paper's circle; the colour is the gain-scaling
+margin of the group (see mm_pin.stability.maps), the red line the stability boundary,
+the paper's and our tuned gains are marked. Writes PNGs.
 
     python analysis/stability_map.py [--out out/maps] [--quick]
 """
@@ -26,7 +27,7 @@ def main() -> None:
     parser.add_argument("--out", default="out/maps")
     parser.add_argument("--quick", action="store_true", help="coarse grids (for CI)")
     args = parser.parse_args()
-    n = 8 if args.quick else 40
+    n = 6 if args.quick else 24
     robot = MobileManipulator.from_urdf()
     ref = paper_reference()
     plant = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))

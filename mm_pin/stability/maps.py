@@ -1,13 +1,17 @@
-"""Stability maps: the closed loop's growth radius over a grid of two parameters.
+"""Stability maps over a grid of two parameters, with the margin as the colour.
 
-The colour of a map is ``max |z|`` of the non-structural closed-loop poles (below 1:
-stable; the smaller, the faster the slowest non-structural mode decays per sample).
-Each map linearises the plant once and rebuilds only the sampled loop per grid point.
+At each grid point the margin is the *gain-scaling margin* of the mapped actuator
+group: the largest factor k (capped at ``k_max``) by which that group's estimator gains
+(IN, or IN_P and IN_I) can be multiplied with the closed loop staying stable, found by
+bisection on the closed-loop poles; 0 where the point itself is unstable. The map also
+keeps the growth radius ``max |z|`` of the non-structural poles. Each map linearises
+the plant once and rebuilds only the sampled loop per grid point.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +35,9 @@ class StabilityMap:
     x, y : ndarray
         Grid axes.
     values : ndarray, shape (len(y), len(x))
-        ``max |z|`` of the non-structural poles.
+        ``max |z|`` of the non-structural poles (< 1: stable).
+    margin : ndarray, shape (len(y), len(x))
+        Gain-scaling margin of the group (> 1 stable with margin; 0 unstable).
     x_label, y_label : str
         Axis meanings with units.
     title : str
@@ -41,6 +47,7 @@ class StabilityMap:
     x: FloatArray
     y: FloatArray
     values: FloatArray
+    margin: FloatArray
     x_label: str
     y_label: str
     title: str
@@ -56,6 +63,18 @@ def _group(group: str) -> tuple[int, ...]:
     return GROUPS[group]
 
 
+def _scale_margin(stable_at: Callable[[float], bool], k_max: float, steps: int = 12) -> float:
+    if not stable_at(1.0):
+        return 0.0
+    if stable_at(k_max):
+        return k_max
+    lo, hi = 1.0, k_max
+    for _ in range(steps):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if stable_at(mid) else (lo, mid)
+    return float(lo)
+
+
 def inertia_filter_map(
     plant: LinearPlant,
     gains: GainSet,
@@ -64,6 +83,7 @@ def inertia_filter_map(
     cutoffs_hz: FloatArray,
     law: str = "rac-afc",
     Ts: float = 1e-3,
+    k_max: float = 10.0,
 ) -> StabilityMap:
     """Map over (IN / true inertia of the group, estimator filter cut-off).
 
@@ -74,20 +94,28 @@ def inertia_filter_map(
     idx = _group(group)
     D = np.diag(plant.M_r)
     values = np.zeros((len(cutoffs_hz), len(ratios)))
+    margin = np.zeros_like(values)
     for i, fc in enumerate(cutoffs_hz):
         spec = SensorSpec(filter_cutoff_hz=None if not np.isfinite(fc) else float(fc))
         for j, ratio in enumerate(ratios):
-            IN = np.array(gains.IN, dtype=float)
-            IN[list(idx)] = ratio * D[list(idx)]
-            g = dataclasses.replace(gains, IN=IN, IN_P=IN)
-            values[i, j] = closed_loop(plant, law, g, Ts, spec).growth_radius()
+
+            def gains_at(k: float, ratio: float = ratio) -> GainSet:
+                IN = np.array(gains.IN, dtype=float)
+                IN[list(idx)] = k * ratio * D[list(idx)]
+                return dataclasses.replace(gains, IN=IN, IN_P=IN)
+
+            values[i, j] = closed_loop(plant, law, gains_at(1.0), Ts, spec).growth_radius()
+            margin[i, j] = _scale_margin(
+                lambda k, spec=spec: closed_loop(plant, law, gains_at(k), Ts, spec).is_stable(), k_max
+            )
     return StabilityMap(
         np.asarray(ratios, float),
         np.asarray(cutoffs_hz, float),
         values,
+        margin,
         f"IN / diag(M_r) of the {group}",
         "filter cut-off [Hz]",
-        f"{law}: growth radius max|z|, {group}",
+        f"{law}: gain-scaling margin, {group}",
     )
 
 
@@ -99,24 +127,33 @@ def piafc_map(
     IN_I_values: FloatArray,
     Ts: float = 1e-3,
     sensors: SensorSpec | None = None,
+    k_max: float = 10.0,
 ) -> StabilityMap:
     """Map over (IN_P / true inertia, IN_I) of one actuator group for RAC-PIAFC."""
     idx = list(_group(group))
     D = np.diag(plant.M_r)
     values = np.zeros((len(IN_I_values), len(IN_P_ratios)))
+    margin = np.zeros_like(values)
     for i, k_i in enumerate(IN_I_values):
         for j, ratio in enumerate(IN_P_ratios):
-            IN_P = np.array(gains.IN_P, dtype=float)
-            IN_I = np.array(gains.IN_I, dtype=float)
-            IN_P[idx] = ratio * D[idx]
-            IN_I[idx] = k_i
-            g = dataclasses.replace(gains, IN_P=IN_P, IN_I=IN_I)
-            values[i, j] = closed_loop(plant, "rac-piafc", g, Ts, sensors).growth_radius()
+
+            def gains_at(k: float, ratio: float = ratio, k_i: float = k_i) -> GainSet:
+                IN_P = np.array(gains.IN_P, dtype=float)
+                IN_I = np.array(gains.IN_I, dtype=float)
+                IN_P[idx] = k * ratio * D[idx]
+                IN_I[idx] = k * k_i
+                return dataclasses.replace(gains, IN_P=IN_P, IN_I=IN_I)
+
+            values[i, j] = closed_loop(plant, "rac-piafc", gains_at(1.0), Ts, sensors).growth_radius()
+            margin[i, j] = _scale_margin(
+                lambda k: closed_loop(plant, "rac-piafc", gains_at(k), Ts, sensors).is_stable(), k_max
+            )
     return StabilityMap(
         np.asarray(IN_P_ratios, float),
         np.asarray(IN_I_values, float),
         values,
+        margin,
         f"IN_P / diag(M_r) of the {group}",
         "IN_I [kg m^2/s]",
-        f"rac-piafc: growth radius max|z|, {group}",
+        f"rac-piafc: gain-scaling margin, {group}",
     )

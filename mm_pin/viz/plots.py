@@ -105,14 +105,13 @@ def afc_estimate_figure(run: SimResult, title: str = "AFC estimate against the d
 
 
 def stability_map_figure(stability_map, marks: Mapping[str, tuple[float, float]] | None = None) -> Figure:  # type: ignore[no-untyped-def]
-    """A :class:`~mm_pin.stability.maps.StabilityMap` as a colour map, the boundary |z| = 1 drawn.
+    """A :class:`~mm_pin.stability.maps.StabilityMap`: its margin as colour, the boundary |z| = 1 in red.
 
     ``marks`` maps a label (``"paper"``, ``"tuned"``) to a point (x, y) to mark.
     """
     fig, ax = plt.subplots(figsize=(7, 5))
-    values = np.clip(stability_map.values, 0.0, 2.0)
-    mesh = ax.pcolormesh(stability_map.x, stability_map.y, values, shading="auto", cmap="viridis_r", vmin=0, vmax=2)
-    fig.colorbar(mesh, ax=ax, label="growth radius max|z| (clipped at 2; < 1 stable)")
+    mesh = ax.pcolormesh(stability_map.x, stability_map.y, stability_map.margin, shading="auto", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label="gain-scaling margin of the group (0: unstable)")
     if (stability_map.values < 1).any() and (stability_map.values >= 1).any():
         ax.contour(stability_map.x, stability_map.y, stability_map.values, levels=[1.0], colors="red", linewidths=1.5)
     for label, (x, y) in (marks or {}).items():
