@@ -23,7 +23,7 @@ from mm_pin.scenarios import (
     paper_reference,
 )
 from mm_pin.sensors import ActuatorSensors
-from mm_pin.simulator import SimResult, Simulator
+from mm_pin.simulator import SimResult, Simulator, StepCallback
 
 
 def _millimetres(x: float) -> str:
@@ -86,11 +86,14 @@ def run_one(
     *,
     gains: GainSet = TUNED_GAINS,
     reference: TaskReference | None = None,
+    callback: StepCallback | None = None,
+    callback_every: int = 1,
 ) -> RunOutcome:
     """Simulate one controller on one scenario from the paper's initial state.
 
     A diverging run is not an error here: its metrics say ``diverged`` and carry NaN
-    errors, and its partial result is kept.
+    errors, and its partial result is kept. ``callback`` / ``callback_every`` are passed
+    to :meth:`Simulator.run` (live viewers, progress bars).
     """
     reference = paper_reference() if reference is None else reference
     plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
@@ -106,6 +109,8 @@ def run_one(
             disturbance=scenario.disturbance,
             sensors=ActuatorSensors(scenario.sensors, scenario.Ts),
             metadata={"scenario": scenario.name, "gains": gains.name, "payload_kg": scenario.payload_kg},
+            callback=callback,
+            callback_every=callback_every,
         )
     except SimulationDivergedError as exc:
         result = exc.result

@@ -59,7 +59,7 @@ class SumOfDisturbances(Disturbance):
         flat: list[Disturbance] = []
         for part in parts:
             flat.extend(part.parts if isinstance(part, SumOfDisturbances) else [part])
-        self.parts = tuple(flat)
+        self.parts: tuple[Disturbance, ...] = tuple(flat)
         self.name = "+".join(p.name for p in self.parts)
 
     def __call__(self, t: float) -> FloatArray:

@@ -41,6 +41,7 @@ import control
 import numpy as np
 import pinocchio as pin
 import scipy.optimize
+from numpy.typing import NDArray
 
 from mm_pin._validation import FloatArray, as_positive
 from mm_pin.controllers.rac import ResolvedAcceleration, check_gain_vector
@@ -371,9 +372,9 @@ class ClosedLoopModel:
     state_names: tuple[str, ...]
     plant: LinearPlant
 
-    def poles(self) -> FloatArray:
+    def poles(self) -> NDArray[np.complex128]:
         """Closed-loop poles z (complex)."""
-        return np.linalg.eigvals(self.A_cl)
+        return np.asarray(np.linalg.eigvals(self.A_cl), dtype=np.complex128)
 
     def spectral_radius(self) -> float:
         """Largest |z| over all poles."""

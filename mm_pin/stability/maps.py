@@ -105,9 +105,11 @@ def inertia_filter_map(
                 return dataclasses.replace(gains, IN=IN, IN_P=IN)
 
             values[i, j] = closed_loop(plant, law, gains_at(1.0), Ts, spec).growth_radius()
-            margin[i, j] = _scale_margin(
-                lambda k, spec=spec: closed_loop(plant, law, gains_at(k), Ts, spec).is_stable(), k_max
-            )
+
+            def stable_at(k: float, spec: SensorSpec = spec, gains_at: Callable[[float], GainSet] = gains_at) -> bool:
+                return closed_loop(plant, law, gains_at(k), Ts, spec).is_stable()
+
+            margin[i, j] = _scale_margin(stable_at, k_max)
     return StabilityMap(
         np.asarray(ratios, float),
         np.asarray(cutoffs_hz, float),

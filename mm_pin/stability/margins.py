@@ -10,11 +10,13 @@ all gain crossovers; the gain interval of each loop comes from the closed-loop p
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import control
 import numpy as np
+from numpy.typing import NDArray
 
 from mm_pin._validation import FloatArray
 from mm_pin.references.base import TaskReference
@@ -107,7 +109,7 @@ class StabilityReport:
         return out
 
 
-def continuous_rates(poles: FloatArray, Ts: float) -> FloatArray:
+def continuous_rates(poles: NDArray[np.complex128] | FloatArray, Ts: float) -> NDArray[np.complex128]:
     """Equivalent continuous poles ``s = ln(z) / Ts`` (complex), dropping z = 0."""
     z = np.asarray(poles, dtype=complex)
     z = z[np.abs(z) > 1e-12]
@@ -161,7 +163,7 @@ def gain_interval(model: ClosedLoopModel, i: int, k_max: float = 1e3, tol: float
     return (low, high)
 
 
-def _lower_edge(stable, lo: float, hi: float, tol: float) -> float:  # type: ignore[no-untyped-def]
+def _lower_edge(stable: Callable[[float], bool], lo: float, hi: float, tol: float) -> float:
     """Smallest stable k in (lo, hi] given unstable at lo, stable at hi."""
     while abs(np.log(hi / lo)) > tol:
         mid = np.sqrt(lo * hi)
@@ -296,7 +298,8 @@ def margins_markdown(records: Sequence[dict[str, object]]) -> str:
             radius = float(r["spectral_radius"])  # type: ignore[arg-type]
             lines.append(f"| {r['law']} | {r['gains']} | **no** | {radius:.4g} |" + " — |" * 10)
             continue
-        loop = next(m for m in r["loops"] if m["actuator"] == r["critical_loop"])  # type: ignore[union-attr]
+        loops: list[dict[str, Any]] = r["loops"]  # type: ignore[assignment]
+        loop = next(m for m in loops if m["actuator"] == r["critical_loop"])
         lo, hi = loop["gain_interval"]
         lines.append(
             f"| {r['law']} | {r['gains']} | yes | {r['spectral_radius']:.6f} | {r['slowest_rate_rad_s']:.3g} "

@@ -6,12 +6,14 @@ One function per figure; each returns the figure, scripts save it as PNG.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import matplotlib
 
 if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
     matplotlib.use("Agg")
 
+import control
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
@@ -20,6 +22,9 @@ from mm_pin.metrics import TrackErrors
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.simulator import SimResult
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mm_pin.stability.maps import StabilityMap
 
 
 def track_error_figure(errors: Mapping[str, TrackErrors], title: str, point: str = "both") -> Figure:
@@ -104,7 +109,7 @@ def afc_estimate_figure(run: SimResult, title: str = "AFC estimate against the d
     return fig
 
 
-def stability_map_figure(stability_map, marks: Mapping[str, tuple[float, float]] | None = None) -> Figure:  # type: ignore[no-untyped-def]
+def stability_map_figure(stability_map: StabilityMap, marks: Mapping[str, tuple[float, float]] | None = None) -> Figure:
     """A :class:`~mm_pin.stability.maps.StabilityMap`: its margin as colour, the boundary |z| = 1 in red.
 
     ``marks`` maps a label (``"paper"``, ``"tuned"``) to a point (x, y) to mark.
@@ -126,10 +131,8 @@ def stability_map_figure(stability_map, marks: Mapping[str, tuple[float, float]]
     return fig
 
 
-def loop_figure(loop, omega: np.ndarray, title: str) -> Figure:  # type: ignore[no-untyped-def]
+def loop_figure(loop: control.StateSpace, omega: np.ndarray, title: str) -> Figure:
     """Bode magnitude/phase and Nyquist plot of a SISO loop (a python-control system)."""
-    import control
-
     L = np.ravel(control.frequency_response(loop, omega).frdata)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     axes[0].semilogx(omega, 20 * np.log10(np.abs(L)))
