@@ -77,12 +77,12 @@ def path_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], referen
     return fig
 
 
-def torque_figure(run: SimResult, title: str = "Actuator torques") -> Figure:
-    """Actuator torques and disturbance torques over time."""
+def _per_actuator_figure(t: np.ndarray, series: Mapping[str, tuple[np.ndarray, str]], title: str) -> Figure:
+    """Four stacked panels, one per actuator; ``series`` maps a label to ((N, 4) data, line style)."""
     fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     for i, ax in enumerate(axes):
-        ax.plot(run.t, run.tau[:, i], lw=1, label="tau")
-        ax.plot(run.t, run.tau_d[:, i], lw=1, label="tau_d")
+        for label, (data, style) in series.items():
+            ax.plot(t, data[:, i], lw=1, ls=style, label=label)
         ax.set_ylabel(f"{ACTUATOR_NAMES[i]} [N m]")
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -90,23 +90,18 @@ def torque_figure(run: SimResult, title: str = "Actuator torques") -> Figure:
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def torque_figure(run: SimResult, title: str = "Actuator torques") -> Figure:
+    """Actuator torques and disturbance torques over time."""
+    return _per_actuator_figure(run.t, {"tau": (run.tau, "-"), "tau_d": (run.tau_d, "-")}, title)
 
 
 def afc_estimate_figure(run: SimResult, title: str = "AFC estimate against the disturbance") -> Figure:
     """The AFC's Q_hat against -tau_d (what it must cancel), per actuator."""
     if "Q_hat" not in run.signals:
         raise KeyError("the run has no 'Q_hat' signal (not an AFC run)")
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    for i, ax in enumerate(axes):
-        ax.plot(run.t, run.signals["Q_hat"][:, i], lw=1, label="Q_hat")
-        ax.plot(run.t, -run.tau_d[:, i], lw=1, ls="--", label="-tau_d")
-        ax.set_ylabel(f"{ACTUATOR_NAMES[i]} [N m]")
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    return fig
+    return _per_actuator_figure(run.t, {"Q_hat": (run.signals["Q_hat"], "-"), "-tau_d": (-run.tau_d, "--")}, title)
 
 
 def stability_map_figure(stability_map: StabilityMap, marks: Mapping[str, tuple[float, float]] | None = None) -> Figure:
