@@ -1,18 +1,25 @@
 """The ``mm-pin`` command line, a thin layer over the library.
 
 Every command prints one clear line and exits non-zero on bad input; package errors are
-never shown as tracebacks.
+never shown as tracebacks. Commands: ``info``, ``simulate``, ``compare``, ``view``.
+``simulate`` and ``compare`` read gains, robot and scenario from ``--config FILE.toml``
+(:mod:`mm_pin.config`); flags given on the command line override the file.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import contextlib
+import inspect
 import json
+import os
+import shutil
+import signal
 import sys
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 import numpy as np
 
@@ -20,11 +27,288 @@ from mm_pin.errors import InvalidInputError, MMPinError, ResultExistsError
 from mm_pin.robot import MobileManipulator
 
 if TYPE_CHECKING:  # pragma: no cover
-    from mm_pin.scenarios import GainSet, Scenario
+    import meshcat
+
+    from mm_pin._validation import FloatArray
+    from mm_pin.config import RunConfig
+    from mm_pin.scenarios import Scenario
+    from mm_pin.simulator import SimResult
+    from mm_pin.viz.meshcat import LiveViewer
+
+#: Simulator callback period in plant steps: progress bar alone, and with a live viewer.
+PROGRESS_EVERY = 100
+LIVE_EVERY = 10
+#: A progress bar appears only once a run has taken this long (wall-clock seconds).
+PROGRESS_DELAY_S = 1.0
+#: How long a live run waits for the meshcat server to acknowledge one command [ms].
+LIVE_REPLY_TIMEOUT_MS = 5000
+DEFAULT_DISTURBANCES = ("none", "vibration", "impact")
 
 
+# ---------------------------------------------------------------------------- helpers
+def _config(args: argparse.Namespace) -> RunConfig:
+    from mm_pin.config import RunConfig, load_config
+
+    return load_config(args.config) if getattr(args, "config", None) else RunConfig()
+
+
+def _robot(args: argparse.Namespace, config: RunConfig | None = None) -> MobileManipulator:
+    """``--urdf`` if given, else the config's ``[robot].urdf``, else the packaged robot."""
+    path = args.urdf if args.urdf is not None else (config.urdf if config is not None else None)
+    return MobileManipulator.from_urdf(path)
+
+
+def _check_controllers(names: Sequence[str]) -> None:
+    from mm_pin.scenarios import CONTROLLERS
+
+    unknown = [n for n in names if n not in CONTROLLERS]
+    if unknown:
+        which = f"controller {unknown[0]!r}" if len(unknown) == 1 else f"controllers {unknown}"
+        raise InvalidInputError(f"unknown {which}; choose from {sorted(CONTROLLERS)}")
+
+
+def _output_file(name: str, suffixes: tuple[str, ...], force: bool, *, ignore_case: bool = False) -> Path:
+    """The file a result will be written to, refused now (before any work) if it exists.
+
+    ``suffixes[0]`` is appended when the name has none of ``suffixes`` (as the writers do).
+    """
+    target = Path(name)
+    suffix = target.suffix.lower() if ignore_case else target.suffix
+    if suffix not in suffixes:
+        target = target.with_name(target.name + suffixes[0])
+    if target.exists() and not force:
+        raise ResultExistsError(f"{str(target)!r} exists; pass --force to replace it")
+    if not target.parent.is_dir():
+        raise InvalidInputError(f"cannot write {str(target)!r}: folder {str(target.parent)!r} does not exist")
+    return target
+
+
+def _accepts(function: Callable[..., Any], parameter: str) -> bool:
+    try:
+        return parameter in inspect.signature(function).parameters
+    except (TypeError, ValueError):  # pragma: no cover
+        return False
+
+
+# ---------------------------------------------------------------------------- progress
+def progress_enabled(quiet: bool, stream: TextIO | None = None) -> bool:
+    """Whether to draw a progress bar: not with ``--quiet``, and only on a terminal."""
+    if quiet:
+        return False
+    stream = sys.stderr if stream is None else stream
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
+class Progress:
+    """A tqdm bar over the simulated seconds of one or several consecutive runs.
+
+    It is a simulator callback (``progress(t, q, nu)``); a time smaller than the last one
+    seen (times grow within a run) means the next run has started. The bar is drawn on ``file`` only once
+    ``delay`` wall-clock seconds have passed, so short runs print nothing.
+
+    Parameters
+    ----------
+    durations : sequence of float
+        Simulated duration in [s] of each run, in the order they will run.
+    desc : str
+        Label left of the bar.
+    file : text stream, optional
+        Where to draw (default ``sys.stderr``).
+    delay : float, optional
+        Wall-clock seconds before the bar appears.
+    """
+
+    def __init__(
+        self, durations: Sequence[float], desc: str, *, file: TextIO | None = None, delay: float = PROGRESS_DELAY_S
+    ) -> None:
+        from tqdm import tqdm
+
+        self._durations = [float(d) for d in durations]
+        self.total = float(sum(self._durations))
+        self._run = 0
+        self._base = 0.0
+        self._last_t = -np.inf
+        self.bar = tqdm(
+            total=self.total,
+            desc=desc,
+            file=sys.stderr if file is None else file,
+            delay=delay,
+            leave=False,
+            ncols=min(shutil.get_terminal_size((100, 24)).columns, 120) or 100,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}<{remaining}]",
+        )
+
+    def __call__(self, t: float, q: FloatArray | None = None, nu: FloatArray | None = None) -> None:
+        if t <= self._last_t and self._run < len(self._durations) - 1:
+            self._base += self._durations[self._run]
+            self._run += 1
+        self._last_t = t
+        position = min(self._base + float(t), self.total)
+        if position > self.bar.n:
+            self.bar.update(position - self.bar.n)
+
+    def close(self) -> None:
+        """Remove the bar."""
+        self.bar.close()
+
+
+def _callbacks(*functions: Callable[[float, FloatArray, FloatArray], None] | None) -> Any:
+    """One simulator callback calling every non-None function, or None if there are none."""
+    active = [f for f in functions if f is not None]
+    if not active:
+        return None
+    if len(active) == 1:
+        return active[0]
+
+    def fan_out(t: float, q: FloatArray, nu: FloatArray) -> None:
+        for f in active:
+            f(t, q, nu)
+
+    return fan_out
+
+
+# ---------------------------------------------------------------------------- meshcat
+def _paper_paths(runs: Sequence[SimResult]) -> tuple[FloatArray | None, FloatArray | None]:
+    """The paper's reference paths of F and of the tip (K, 2) over the runs of the paper's scenarios."""
+    from mm_pin.scenarios import PAPER_SCENARIOS, paper_reference
+
+    ends = [float(r.t[-1]) for r in runs if r.metadata.get("scenario") in PAPER_SCENARIOS]
+    if not ends:
+        return None, None
+    t = np.linspace(0.0, max(max(ends), 0.05), 600)
+    path = paper_reference().path(t)  # (K, 5): x_F, y_F, phi, x_E, y_E
+    return path[:, 0:2], path[:, 3:5]
+
+
+def _frame_live_scene(live: LiveViewer, scenario: Scenario) -> None:
+    """Draw the paper's reference paths over the run and frame the camera on them."""
+    from mm_pin.scenarios import paper_reference
+
+    path = paper_reference().path(np.linspace(0.0, scenario.duration, 600))  # x_F, y_F, phi, x_E, y_E
+    reference_F, reference_tip = path[:, 0:2], path[:, 3:5]
+    if hasattr(live, "show_references"):  # the public method proposed in .notes/cli.md
+        live.show_references(reference_F, reference_tip)
+        return
+    # Meanwhile, with the helpers replay() draws its scene with.
+    from mm_pin.viz import meshcat as vz
+
+    options = vz.ReplayOptions()
+    for label, xy, z, color in zip(
+        ("F", "tip"), (reference_F, reference_tip), live.scene.frame_heights(), options.reference_colors, strict=True
+    ):
+        points = np.column_stack([xy, np.full(len(xy), z)])
+        live.viewer[f"{vz.DEFAULT_ROOT}/reference/{label}"].set_object(vz._line(points, color, options.line_width))
+    xy = np.vstack([reference_F, reference_tip])
+    vz._frame_scene(live.viewer, vz.DEFAULT_ROOT, xy, ground_z=-live.robot.geometry.r, opts=options)
+
+
+class LiveSession:
+    """``simulate --live``: a meshcat server on 127.0.0.1 and a :class:`LiveViewer` streaming one run.
+
+    It is a simulator callback (``session(t, q, nu)``). If the server stops answering
+    for ``LIVE_REPLY_TIMEOUT_MS`` (a meshcat server that misses a request would otherwise
+    block this process forever), streaming stops with one warning and the run goes on.
+
+    Parameters
+    ----------
+    robot : MobileManipulator
+        The simulated robot.
+    scenario : Scenario
+        The run (its duration frames the camera on the paper's reference paths).
+    q0 : array_like, shape (7,)
+        Initial configuration, shown before the run starts.
+    wait : bool
+        On a terminal, wait for Enter (the user opens the page first) before returning.
+    viewer : meshcat.Visualizer, optional
+        Stream to this viewer (default: a new server on loopback, stopped by :meth:`close`).
+    """
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        scenario: Scenario,
+        q0: FloatArray,
+        *,
+        wait: bool,
+        viewer: meshcat.Visualizer | None = None,
+    ) -> None:
+        from mm_pin.viz.meshcat import LiveOptions, LiveViewer, create_viewer
+
+        self.viewer = create_viewer() if viewer is None else viewer
+        self.stopped = False
+        try:
+            self.live = LiveViewer(robot, self.viewer, options=LiveOptions(realtime=True))
+            _frame_live_scene(self.live, scenario)
+            self.live.show(q0, force=True)
+            print(f"meshcat viewer at {self.url}", flush=True)
+            if wait and sys.stdin is not None and sys.stdin.isatty():
+                # Not viewer.wait(): after a wait that has to poll, meshcat 0.3.2's server
+                # no longer reads this client's next command (see .notes/cli.md).
+                with contextlib.suppress(EOFError):
+                    input("open it in a browser, then press Enter to start (Ctrl-C to stop) ")
+            self._set_reply_timeout(LIVE_REPLY_TIMEOUT_MS)
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def url(self) -> str:
+        """The viewer's page."""
+        return str(self.viewer.url())
+
+    def _set_reply_timeout(self, milliseconds: int) -> None:
+        socket = getattr(getattr(self.viewer, "window", None), "zmq_socket", None)
+        if socket is not None:
+            import zmq
+
+            socket.setsockopt(zmq.RCVTIMEO, milliseconds)
+
+    def _guard(self, send: Callable[[], object]) -> None:
+        if self.stopped:
+            return
+        import zmq
+
+        try:
+            send()
+        except zmq.ZMQError as exc:
+            self.stopped = True
+            print(
+                f"mm-pin: warning: the meshcat server stopped answering ({exc}); live view stopped, the run goes on",
+                file=sys.stderr,
+            )
+
+    def __call__(self, t: float, q: FloatArray, nu: FloatArray | None = None) -> None:
+        self._guard(lambda: self.live(t, q))
+
+    def flush(self) -> None:
+        """Show the last pose the rate limit dropped."""
+        self._guard(self.live.flush)
+
+    def close(self) -> None:
+        """Stop the server started for this session (nothing for a viewer passed in)."""
+        from mm_pin.viz.meshcat import shutdown_viewer
+
+        shutdown_viewer(self.viewer)
+
+
+def _serve_until_interrupted(viewer: meshcat.Visualizer) -> None:
+    """Keep the meshcat server (and this process) alive until Ctrl-C."""
+    proc = getattr(getattr(viewer, "window", None), "server_proc", None)
+    try:
+        while proc is None or proc.poll() is None:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("stopped")
+        return
+    raise MMPinError(f"the meshcat server exited unexpectedly (exit code {proc.returncode})")
+
+
+# ---------------------------------------------------------------------------- commands
 def _cmd_info(args: argparse.Namespace) -> int:
-    robot = MobileManipulator.from_urdf(args.urdf)
+    robot = _robot(args)
     g = robot.geometry
     print(f"robot: {robot.source}")
     print(f"  wheel radius r = {g.r} m, half track b = {g.b} m, G to F d = {g.d} m")
@@ -37,64 +321,105 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _scenarios(names: Sequence[str], quick: bool) -> list[Scenario]:
-    from mm_pin.scenarios import PAPER_SCENARIOS
-
-    out = []
-    for name in names:
-        if name not in PAPER_SCENARIOS:
-            raise InvalidInputError(f"unknown disturbance {name!r}; choose from {sorted(PAPER_SCENARIOS)}")
-        scenario = PAPER_SCENARIOS[name]
-        out.append(dataclasses.replace(scenario, duration=3.0, settle=1.0) if quick else scenario)
-    return out
-
-
-def _gains(name: str) -> GainSet:
-    from mm_pin.scenarios import GAIN_SETS
-
-    if name not in GAIN_SETS:
-        raise InvalidInputError(f"unknown gain set {name!r}; choose from {sorted(GAIN_SETS)}")
-    return GAIN_SETS[name]
-
-
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from mm_pin.compare import run_one
 
-    robot = MobileManipulator.from_urdf(args.urdf)
-    scenario = _scenarios([args.disturbance], quick=False)[0]
-    scenario = dataclasses.replace(scenario, duration=args.duration, settle=min(scenario.settle, 0.5 * args.duration))
-    if args.output and Path(args.output).exists() and not args.force:
-        raise ResultExistsError(f"{args.output!r} exists; pass --force to replace it")
-    outcome = run_one(robot, args.controller, scenario, gains=_gains(args.gains))
-    print(outcome.result.summary())
-    m = outcome.metrics
-    if not m.diverged:
-        print(
-            f"  tip error mean {1e3 * m.tip_error_mean_m:.4g} mm, max {1e3 * m.tip_error_max_m:.4g} mm; "
-            f"F error mean {1e3 * m.F_error_mean_m:.4g} mm (after {m.settle_s:g} s)"
+    config = _config(args)
+    _check_controllers([args.controller])
+    names = config.disturbance_names([args.disturbance] if args.disturbance is not None else None)
+    if len(names) != 1:
+        raise InvalidInputError(
+            f"config key [scenario].disturbance lists {len(names)} disturbances {names}; "
+            "simulate runs one: pass --disturbance NAME"
         )
-    if args.output:
-        path = outcome.result.save(args.output, overwrite=args.force)
-        print(f"saved {path}")
+    scenario = config.scenario(names[0], duration=args.duration)
+    gains = config.gain_set(args.gains)
+    output = _output_file(args.output, (".npz",), args.force) if args.output else None
+    robot = _robot(args, config)
+
+    with contextlib.ExitStack() as stack:
+        live = None
+        if args.live:
+            from mm_pin.scenarios import paper_initial_state
+
+            live = LiveSession(robot, scenario, paper_initial_state(robot)[0], wait=not args.no_wait)
+            stack.callback(live.close)
+        progress = None
+        if progress_enabled(args.quiet):
+            progress = Progress([scenario.duration], f"{args.controller} / {scenario.name}")
+            stack.callback(progress.close)
+        outcome = run_one(
+            robot,
+            args.controller,
+            scenario,
+            gains=gains,
+            callback=_callbacks(live, progress),
+            callback_every=LIVE_EVERY if live is not None else PROGRESS_EVERY,
+        )
+        if progress is not None:
+            progress.close()
+        if live is not None:
+            live.flush()
+        print(outcome.result.summary())
+        m = outcome.metrics
+        if not m.diverged:
+            print(
+                f"  tip error mean {1e3 * m.tip_error_mean_m:.4g} mm, max {1e3 * m.tip_error_max_m:.4g} mm; "
+                f"F error mean {1e3 * m.F_error_mean_m:.4g} mm (after {m.settle_s:g} s)"
+            )
+        if output is not None:
+            path = outcome.result.save(output, overwrite=args.force)
+            print(f"saved {path}")
+        if live is not None and not args.no_wait and not live.stopped:
+            print(f"run finished; the viewer stays at {live.url} until Ctrl-C", flush=True)
+            _serve_until_interrupted(live.viewer)
     return 1 if m.diverged else 0
+
+
+def _check_compare_targets(out: Path, controllers: Sequence[str], scenarios: Sequence[Scenario]) -> None:
+    """Refuse, before any run, every file of ``compare --out`` that exists (without --force)."""
+    from mm_pin.viz.report import FIGURES
+
+    planned = [out / f"{c}_{s.name}.npz" for c in controllers for s in scenarios]
+    planned += [out / "metrics.md", out / "fig10_path.png", out / "afc_estimate_vibration.png"]
+    planned += [out / FIGURES[s.name][0] for s in scenarios if s.name in FIGURES]
+    for path in planned:
+        if path.exists():
+            raise ResultExistsError(f"{str(path)!r} exists; pass --force to replace it")
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from mm_pin.compare import compare
-    from mm_pin.scenarios import paper_reference
 
-    robot = MobileManipulator.from_urdf(args.urdf)
-    scenarios = _scenarios(args.disturbances, args.quick)
+    config = _config(args)
+    _check_controllers(args.controllers)
+    names = config.disturbance_names(args.disturbances, default=DEFAULT_DISTURBANCES)
+    quick = {"duration": 3.0, "settle": 1.0} if args.quick else {}
+    scenarios = [config.scenario(name, **quick) for name in names]
+    gains = config.gain_set(args.gains)
     out = Path(args.out) if args.out else None
-    table = compare(
-        args.controllers, scenarios, robot=robot, gains=_gains(args.gains), out_dir=out, overwrite=args.force
-    )
+    if out is not None and not args.force:
+        _check_compare_targets(out, args.controllers, scenarios)
+    robot = _robot(args, config)
+    extra: dict[str, Any] = {}
+    progress = None
+    if progress_enabled(args.quiet) and _accepts(compare, "callback"):
+        progress = Progress([s.duration for s in scenarios for _ in args.controllers], "compare")
+        extra = {"callback": progress, "callback_every": PROGRESS_EVERY}
+    try:
+        table = compare(
+            args.controllers, scenarios, robot=robot, gains=gains, out_dir=out, overwrite=args.force, **extra
+        )
+    finally:
+        if progress is not None:
+            progress.close()
     if args.json:
         print(json.dumps(table.records(), indent=1))
         return 0
     print(f"gains: {table.gains}; errors after a settling window of {table.rows[0].settle_s:g} s")
     print(table.to_markdown())
     if out is not None:
+        from mm_pin.scenarios import paper_reference
         from mm_pin.viz.report import write_report
 
         written = write_report(table, robot, paper_reference(), out, overwrite=args.force)
@@ -104,6 +429,62 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay_robots(args: argparse.Namespace, runs: Sequence[SimResult]) -> list[MobileManipulator]:
+    """``--urdf`` for every run, else each run's own robot file when it is here, else the packaged robot."""
+    if args.urdf is not None:
+        return [MobileManipulator.from_urdf(args.urdf)] * len(runs)
+    cache: dict[str | None, MobileManipulator] = {}
+    robots = []
+    for run in runs:
+        source = run.metadata.get("robot_source")
+        key = source if isinstance(source, str) and Path(source).is_file() else None
+        if key not in cache:
+            cache[key] = MobileManipulator.from_urdf(key)
+        robots.append(cache[key])
+    return robots
+
+
+def _run_names(paths: Sequence[str]) -> list[str]:
+    stems = [Path(p).stem for p in paths]
+    if len(set(stems)) == len(stems):
+        return stems
+    return [f"{i}_{stem}" for i, stem in enumerate(stems)]
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from mm_pin.simulator import SimResult
+
+    html = _output_file(args.html, (".html", ".htm"), args.force, ignore_case=True) if args.html else None
+    runs = [SimResult.load(p) for p in args.runs]
+    robots = _replay_robots(args, runs)
+    reference_F, reference_tip = _paper_paths(runs)
+    common = {
+        "names": _run_names(args.runs),
+        "reference_F": reference_F,
+        "reference_tip": reference_tip,
+        "speed": args.speed,
+        "fps": args.fps,
+    }
+    what = f"{len(runs)} run(s) at speed x{args.speed:g}" + (
+        ", with the paper's reference paths" if reference_F is not None else ""
+    )
+    from mm_pin.viz.meshcat import create_viewer, export_html, replay, shutdown_viewer
+
+    if html is not None:
+        path = export_html(runs, html, robots, overwrite=args.force, **common)
+        print(f"saved {path}: {what}; open it in a browser (plays offline)")
+        return 0
+    viewer = create_viewer()
+    try:
+        replay(runs, robots, viewer=viewer, **common)
+        print(f"meshcat viewer at {viewer.url()}: {what}; press Ctrl-C to stop", flush=True)
+        _serve_until_interrupted(viewer)
+    finally:
+        shutdown_viewer(viewer)
+    return 0
+
+
+# ---------------------------------------------------------------------------- parser
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -114,53 +495,150 @@ def _positive_float(text: str) -> float:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``mm-pin simulate: error: ...; see --help``)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _add_urdf(command: argparse.ArgumentParser) -> None:
+    # Also accepted after the command; SUPPRESS keeps a value given before it.
+    command.add_argument("--urdf", default=argparse.SUPPRESS, help="robot URDF (as before the command)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``mm-pin``."""
-    parser = argparse.ArgumentParser(prog="mm-pin", description="Mobile manipulator on Pinocchio: RAC / AFC / PIAFC.")
-    parser.add_argument("--urdf", default=None, help="robot URDF (default: the packaged robot)")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(
+        prog="mm-pin",
+        description="Mobile manipulator on Pinocchio: RAC / AFC / PIAFC.",
+        epilog="Every command has --help. Bad input exits with code 2 and one line on stderr.",
+    )
+    parser.add_argument(
+        "--urdf", default=None, help="robot URDF (default: the config's [robot].urdf, or the packaged robot)"
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{info,simulate,compare,view}")
 
-    info = sub.add_parser("info", help="the robot's parameters and reduced inertia")
+    info = sub.add_parser(
+        "info",
+        help="the robot's parameters and reduced inertia",
+        description="The robot: parameters read from the URDF and the reduced inertia at rest.",
+    )
     info.set_defaults(func=_cmd_info)
+    _add_urdf(info)
 
     from mm_pin.scenarios import CONTROLLERS, GAIN_SETS, PAPER_SCENARIOS
 
     controllers, disturbances, gains = sorted(CONTROLLERS), sorted(PAPER_SCENARIOS), sorted(GAIN_SETS)
-    sim = sub.add_parser("simulate", help="simulate one controller on the paper's task")
+    config_help = "TOML file with [gains], [robot] and [scenario] (see mm_pin.config); flags override it"
+
+    sim = sub.add_parser(
+        "simulate",
+        help="simulate one controller on the paper's task",
+        description="Simulate one controller on the paper's task (F and the tip on their circles).",
+    )
     sim.add_argument("--controller", default="rac-piafc", help=f"one of {controllers} (default rac-piafc)")
-    sim.add_argument("--disturbance", default="none", help=f"one of {disturbances} (default none)")
-    sim.add_argument("--gains", default="tuned", help=f"gain set, one of {gains} (default tuned)")
-    sim.add_argument("--duration", type=_positive_float, default=15.0, help="simulated time in s (default 15)")
+    sim.add_argument("--disturbance", default=None, help=f"one of {disturbances} (default: the config's, or none)")
+    sim.add_argument(
+        "--gains", default=None, help=f"gain set, one of {gains}; replaces the config's [gains] (default tuned)"
+    )
+    sim.add_argument(
+        "--duration", type=_positive_float, default=None, help="simulated time in s (default: the config's, or 15)"
+    )
+    sim.add_argument("--config", default=None, metavar="FILE.toml", help=config_help)
     sim.add_argument("-o", "--output", default=None, help="save the run to this .npz file")
     sim.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    sim.add_argument("-q", "--quiet", action="store_true", help="no progress bar (there is none off a terminal)")
+    sim.add_argument(
+        "--live",
+        action="store_true",
+        help="stream the run at real-time pace to a meshcat viewer on 127.0.0.1: prints its URL, waits for Enter "
+        "(on a terminal) so that you can open it first, keeps serving after the run until Ctrl-C",
+    )
+    sim.add_argument("--no-wait", action="store_true", help="with --live: start at once and exit when the run ends")
     sim.set_defaults(func=_cmd_simulate)
+    _add_urdf(sim)
 
-    cmp_ = sub.add_parser("compare", help="the paper's comparison: controllers x disturbances")
+    cmp_ = sub.add_parser(
+        "compare",
+        help="the paper's comparison: controllers x disturbances",
+        description="The paper's comparison: every controller on every disturbance, as a table of metrics.",
+    )
     cmp_.add_argument(
         "--controllers",
         nargs="+",
         default=["rac", "rac-afc", "rac-piafc", "computed-torque"],
         help=f"from {controllers}",
     )
-    cmp_.add_argument("--disturbances", nargs="+", default=["none", "vibration", "impact"], help=f"from {disturbances}")
-    cmp_.add_argument("--gains", default="tuned", help=f"gain set, one of {gains} (default tuned)")
+    cmp_.add_argument(
+        "--disturbances",
+        nargs="+",
+        default=None,
+        help=f"from {disturbances} (default: the config's, or none vibration impact)",
+    )
+    cmp_.add_argument(
+        "--gains", default=None, help=f"gain set, one of {gains}; replaces the config's [gains] (default tuned)"
+    )
+    cmp_.add_argument("--config", default=None, metavar="FILE.toml", help=config_help)
     cmp_.add_argument("--json", action="store_true", help="print one JSON record per run instead of a table")
     cmp_.add_argument("--out", default=None, help="save every run, the figures and the table in this folder")
     cmp_.add_argument("--force", action="store_true", help="overwrite existing files in --out")
     cmp_.add_argument("--quick", action="store_true", help="3 s runs (1 s settling), for smoke tests")
+    cmp_.add_argument("-q", "--quiet", action="store_true", help="no progress bar (there is none off a terminal)")
     cmp_.set_defaults(func=_cmd_compare)
+    _add_urdf(cmp_)
+
+    view = sub.add_parser(
+        "view",
+        help="replay saved runs in meshcat (or write them as one HTML file)",
+        description="Replay saved runs (.npz) in 3-D: the first opaque, the others as ghosts, with the traces of F "
+        "and of the tip and, for the paper's scenarios, their reference paths. Without --html, a meshcat server "
+        "is started on 127.0.0.1 and its URL printed; Ctrl-C stops it.",
+    )
+    view.add_argument("runs", nargs="+", metavar="RUN.npz", help="run files written by simulate -o or compare --out")
+    view.add_argument("--html", default=None, metavar="OUT.html", help="write one self-contained HTML file instead")
+    view.add_argument("--speed", type=_positive_float, default=1.0, help="playback speed factor (default 1)")
+    view.add_argument("--fps", type=_positive_float, default=30.0, help="playback frame rate (default 30)")
+    view.add_argument("--force", action="store_true", help="overwrite an existing --html file")
+    view.set_defaults(func=_cmd_view)
+    _add_urdf(view)
     return parser
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``mm-pin``; returns the exit code."""
+    """Entry point of ``mm-pin``; returns the exit code.
+
+    SIGTERM is handled like Ctrl-C, so that a meshcat server started here is stopped too.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = None
+    with contextlib.suppress(ValueError):  # not in the main thread: leave signals alone
+        previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
+        sys.stdout.flush()  # so that a closed pipe is reported here, not at exit
+        return code
     except MMPinError as exc:
         print(f"mm-pin: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`mm-pin compare --json | head`): stop quietly
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except OSError as exc:  # a file system problem: still one line
+        print(f"mm-pin: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mm-pin: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

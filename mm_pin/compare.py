@@ -128,6 +128,8 @@ def compare(
     gains: GainSet = TUNED_GAINS,
     out_dir: str | Path | None = None,
     overwrite: bool = False,
+    callback: StepCallback | None = None,
+    callback_every: int = 1,
 ) -> ComparisonTable:
     """Run every controller on every scenario and tabulate the metrics.
 
@@ -146,6 +148,9 @@ def compare(
     overwrite : bool
         Allow replacing existing run files (otherwise an existing file stops the
         comparison before any run starts).
+    callback, callback_every : optional
+        Passed to every run (see :func:`run_one`); the runs go scenario by scenario,
+        then controller by controller, each from ``t = 0``.
     """
     robot = MobileManipulator.from_urdf() if robot is None else robot
     unknown = [c for c in controllers if c not in CONTROLLERS]
@@ -173,7 +178,7 @@ def compare(
     results: dict[tuple[str, str], SimResult] = {}
     for s in resolved:
         for c in controllers:
-            outcome = run_one(robot, c, s, gains=gains)
+            outcome = run_one(robot, c, s, gains=gains, callback=callback, callback_every=callback_every)
             rows.append(outcome.metrics)
             results[(c, s.name)] = outcome.result
             if (c, s.name) in targets:

@@ -1033,3 +1033,34 @@ class LiveViewer:
         self._trace_F.clear()
         self._trace_E.clear()
         self.viewer[f"{self.scene.prefix}/traces"].delete()
+
+    def show_references(
+        self,
+        reference_F: ArrayLike | None = None,
+        reference_tip: ArrayLike | None = None,
+        *,
+        options: ReplayOptions | None = None,
+    ) -> None:
+        """Draw reference paths (K, 2) of F and of the tip, and frame the camera on them.
+
+        As :func:`replay` does: lines in ``options.reference_colors`` at the frames' heights
+        under ``<root>/reference``, ground grid, background, and the root node (the first
+        component of ``prefix``) shifted so that meshcat's camera looks at the paths.
+        """
+        opts = ReplayOptions() if options is None else options
+        ref_F = _as_path(reference_F, "reference_F")
+        ref_E = _as_path(reference_tip, "reference_tip")
+        paths = [p for p in (ref_F, ref_E) if p is not None]
+        if not paths:
+            raise InvalidInputError("show_references needs reference_F or reference_tip, got neither")
+        root = self.scene.prefix.split("/")[0]
+        zF, zE = self._heights
+        for label, ref, z, color in (
+            ("F", ref_F, zF, opts.reference_colors[0]),
+            ("tip", ref_E, zE, opts.reference_colors[1]),
+        ):
+            if ref is not None:
+                ref = ref[_decimate(len(ref), opts.max_trace_points)]
+                points = np.column_stack([ref, np.full(len(ref), z)])
+                self.viewer[f"{root}/reference/{label}"].set_object(_line(points, color, opts.line_width))
+        _frame_scene(self.viewer, root, np.vstack(paths), ground_z=-self.robot.geometry.r, opts=opts)

@@ -1,0 +1,335 @@
+"""Run configuration from a TOML file (``mm-pin simulate|compare --config FILE.toml``).
+
+The file has up to three tables, every key optional; what is not given keeps the
+defaults of the command line (the tuned gains, the packaged robot, the paper's 15 s
+scenarios with a 1 ms step and ideal sensors). Flags given on the command line override
+the file (``--gains NAME`` replaces the whole ``[gains]`` table, ``--duration`` the
+duration, ``--disturbance(s)`` the disturbance, ``--urdf`` the robot).
+
+Example (every key shown)::
+
+    [robot]
+    urdf = "my_robot.urdf"     # relative to this file's folder; default: the packaged robot
+
+    [gains]
+    base = "tuned"             # start from "tuned" or "paper", then override single gains
+    # task order x_F, y_F, phi, x_E, y_E
+    Kp = [450.0, 450.0, 0.004, 325.0, 325.0]     # 1/s^2, >= 0
+    Kd = [320.0, 320.0, 0.001, 260.0, 260.0]     # 1/s, >= 0
+    heading_weight = 1.0                          # >= 0
+    # actuator order wheel L, wheel R, joint 1, joint 2
+    IN = [0.3, 0.3, 0.08, 0.01]                   # kg m^2, > 0 (RAC, RAC-AFC)
+    IN_P = [0.3, 0.3, 0.08, 0.01]                 # kg m^2, > 0 (RAC-PIAFC)
+    IN_I = [0.01, 0.01, 0.03, 0.03]               # kg m^2/s, >= 0 (RAC-PIAFC)
+
+    [scenario]
+    disturbance = "vibration"  # "none", "vibration", "impact", or a list of them (compare)
+    duration = 15.0            # s, > 0
+    dt = 0.001                 # plant step in s, > 0
+    Ts = 0.001                 # control period in s, an integer multiple of dt (default: dt)
+    sensors = "ideal"          # "ideal" (the paper's simulation) or "prototype"
+    payload_kg = 0.0           # mass added at the tip of the plant, >= 0
+    settle = 5.0               # s, metrics ignore [0, settle); default min(5, duration / 2)
+
+Every unknown key, wrong type or out-of-range value raises
+:class:`~mm_pin.errors.InvalidInputError` naming the key, for example
+``config key [gains].IN has 3 values, expected 4 (wheel_left, wheel_right, arm_joint_1,
+arm_joint_2)`` or ``unknown config key [gains].Kq (did you mean Kp?); valid keys: ...``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mm_pin.controllers import RACGains
+from mm_pin.errors import InvalidInputError
+from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES
+from mm_pin.scenarios import GAIN_SETS, PAPER_SCENARIOS, GainSet, Scenario
+from mm_pin.sensors import SensorSpec
+
+__all__ = ["SENSOR_PRESETS", "RunConfig", "load_config", "parse_config"]
+
+#: Sensor presets accepted by ``[scenario].sensors``.
+SENSOR_PRESETS = {"ideal": SensorSpec.ideal, "prototype": SensorSpec.prototype}
+
+_VALID: dict[str, tuple[str, ...]] = {
+    "robot": ("urdf",),
+    "gains": ("base", "Kp", "Kd", "heading_weight", "IN", "IN_P", "IN_I"),
+    "scenario": ("disturbance", "duration", "dt", "Ts", "sensors", "payload_kg", "settle"),
+}
+_DEFAULT_SETTLE = 5.0
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """A validated configuration file; ``None`` marks what the file does not set.
+
+    Attributes
+    ----------
+    source : Path or None
+        The file read (None when parsed from a mapping).
+    urdf : Path or None
+        ``[robot].urdf``, resolved against the file's folder.
+    gains : GainSet or None
+        ``[gains]`` applied on its ``base`` set (None without a ``[gains]`` table).
+    disturbances : tuple of str or None
+        ``[scenario].disturbance``, one or several names of ``PAPER_SCENARIOS``.
+    duration, dt, Ts, payload_kg, settle : float or None
+        ``[scenario]`` values in [s] and [kg].
+    sensors : str or None
+        ``[scenario].sensors``, a key of :data:`SENSOR_PRESETS`.
+    """
+
+    source: Path | None = None
+    urdf: Path | None = None
+    gains: GainSet | None = None
+    disturbances: tuple[str, ...] | None = None
+    duration: float | None = None
+    dt: float | None = None
+    Ts: float | None = None
+    sensors: str | None = None
+    payload_kg: float | None = None
+    settle: float | None = None
+
+    def gain_set(self, name: str | None = None) -> GainSet:
+        """The gains to use: the named set when given (command line), else the file's, else tuned."""
+        if name is not None:
+            if name not in GAIN_SETS:
+                raise InvalidInputError(f"unknown gain set {name!r}; choose from {sorted(GAIN_SETS)}")
+            return GAIN_SETS[name]
+        return GAIN_SETS["tuned"] if self.gains is None else self.gains
+
+    def disturbance_names(self, names: Sequence[str] | None = None, default: Sequence[str] = ("none",)) -> list[str]:
+        """The disturbances to run: ``names`` (command line), else the file's, else ``default``."""
+        chosen = list(names) if names is not None else list(self.disturbances or default)
+        for name in chosen:
+            if name not in PAPER_SCENARIOS:
+                raise InvalidInputError(f"unknown disturbance {name!r}; choose from {sorted(PAPER_SCENARIOS)}")
+        return chosen
+
+    def scenario(self, disturbance: str, *, duration: float | None = None, settle: float | None = None) -> Scenario:
+        """The paper's scenario ``disturbance`` with this file's settings applied.
+
+        Parameters
+        ----------
+        disturbance : str
+            A key of :data:`mm_pin.scenarios.PAPER_SCENARIOS`; it stays the scenario's name.
+        duration, settle : float, optional
+            Command-line values, overriding the file's.
+
+        Raises
+        ------
+        InvalidInputError
+            Unknown disturbance, or a settling window not shorter than the duration.
+        """
+        if disturbance not in PAPER_SCENARIOS:
+            raise InvalidInputError(f"unknown disturbance {disturbance!r}; choose from {sorted(PAPER_SCENARIOS)}")
+        base = PAPER_SCENARIOS[disturbance]
+        T = _first(duration, self.duration, base.duration)
+        if settle is None and self.settle is not None:
+            if self.settle >= T:
+                raise InvalidInputError(
+                    f"config key [scenario].settle = {self.settle:g} s must be shorter than the duration {T:g} s"
+                )
+            settle = self.settle
+        if settle is None:
+            settle = min(_DEFAULT_SETTLE, 0.5 * T)
+        dt = _first(self.dt, base.dt)
+        Ts = _first(self.Ts, self.dt, base.Ts)
+        changes: dict[str, Any] = {"duration": T, "settle": settle, "dt": dt, "Ts": Ts}
+        if self.sensors is not None:
+            changes["sensors"] = SENSOR_PRESETS[self.sensors]()
+        if self.payload_kg is not None:
+            changes["payload_kg"] = self.payload_kg
+        return dataclasses.replace(base, **changes)
+
+
+def _first(*values: float | None) -> float:
+    for value in values:
+        if value is not None:
+            return float(value)
+    raise AssertionError("no default")  # pragma: no cover
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read and validate a TOML configuration file (format: the module docstring).
+
+    Raises
+    ------
+    InvalidInputError
+        The file is missing, unreadable or not TOML, or a key is unknown or has a bad
+        value; the message starts with the file's name and names the key.
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise InvalidInputError(f"config file {str(file)!r} does not exist")
+    try:
+        text = file.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidInputError(f"cannot read config file {str(file)!r}: {exc}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInputError(f"config file {str(file)!r} is not valid TOML: {exc}") from exc
+    try:
+        return parse_config(data, source=file)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{file}: {exc}") from exc
+
+
+def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -> RunConfig:
+    """Validate an already-parsed TOML document (a mapping) into a :class:`RunConfig`.
+
+    ``source`` is the file the mapping came from: relative ``[robot].urdf`` paths are
+    resolved against its folder (against the working directory without it).
+    """
+    src = None if source is None else Path(source)
+    if not isinstance(data, Mapping):
+        raise InvalidInputError(f"config must be a TOML table, got {type(data).__name__}")
+    for key, value in data.items():
+        if key not in _VALID:
+            hint = _owner_hint(key)
+            raise InvalidInputError(
+                f"unknown config key {key!r} at the top level{hint}; valid tables: "
+                + ", ".join(f"[{t}]" for t in sorted(_VALID))
+            )
+        if not isinstance(value, Mapping):
+            raise InvalidInputError(f"config key [{key}] must be a table (a [{key}] section), got {_show(value)}")
+        for sub in value:
+            if sub not in _VALID[key]:
+                close = difflib.get_close_matches(sub, _VALID[key], n=1, cutoff=0.5)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                raise InvalidInputError(
+                    f"unknown config key [{key}].{sub}{hint}; valid keys: {', '.join(sorted(_VALID[key]))}"
+                )
+    robot = data.get("robot", {})
+    gains = data.get("gains")
+    scenario = data.get("scenario", {})
+
+    urdf = None
+    if "urdf" in robot:
+        raw = robot["urdf"]
+        if not isinstance(raw, str) or not raw:
+            raise InvalidInputError(f"config key [robot].urdf = {_show(raw)}, expected a file path (a string)")
+        urdf = Path(raw).expanduser()
+        if not urdf.is_absolute() and src is not None:
+            urdf = src.parent / urdf
+        if not urdf.is_file():
+            raise InvalidInputError(f"config key [robot].urdf = {raw!r}: file {str(urdf)!r} does not exist")
+
+    values: dict[str, Any] = {}
+    if "disturbance" in scenario:
+        values["disturbances"] = _disturbances(scenario["disturbance"])
+    for key, allow_zero in (("duration", False), ("dt", False), ("Ts", False), ("payload_kg", True), ("settle", True)):
+        if key in scenario:
+            values[key] = _number(scenario[key], f"[scenario].{key}", allow_zero=allow_zero)
+    if "sensors" in scenario:
+        preset = scenario["sensors"]
+        if preset not in SENSOR_PRESETS:
+            choices = ", ".join(repr(p) for p in SENSOR_PRESETS)
+            raise InvalidInputError(f"config key [scenario].sensors = {_show(preset)}, expected one of {choices}")
+        values["sensors"] = preset
+    if "Ts" in values:
+        dt = values.get("dt", PAPER_SCENARIOS["none"].dt)
+        ratio = values["Ts"] / dt
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise InvalidInputError(
+                f"config key [scenario].Ts = {values['Ts']:g} s, expected an integer multiple of dt = {dt:g} s"
+            )
+    if "settle" in values and "duration" in values and values["settle"] >= values["duration"]:
+        raise InvalidInputError(
+            f"config key [scenario].settle = {values['settle']:g} s must be shorter than "
+            f"[scenario].duration = {values['duration']:g} s"
+        )
+    gain_set = None if gains is None else _gain_set(gains, src)
+    return RunConfig(source=src, urdf=urdf, gains=gain_set, **values)
+
+
+def _owner_hint(key: str) -> str:
+    for table, keys in _VALID.items():
+        if key in keys:
+            return f" (did you mean [{table}].{key}?)"
+    return ""
+
+
+def _show(value: Any) -> str:
+    """A value as the message shows it: repr for scalars, the type for tables."""
+    if isinstance(value, Mapping):
+        return "a table"
+    return repr(value)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _number(value: Any, key: str, *, allow_zero: bool = False) -> float:
+    expected = "a finite number >= 0" if allow_zero else "a finite number > 0"
+    if not _is_number(value) or not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        raise InvalidInputError(f"config key {key} = {_show(value)}, expected {expected}")
+    return float(value)
+
+
+def _disturbances(value: Any) -> tuple[str, ...]:
+    names = [value] if isinstance(value, str) else value
+    choices = sorted(PAPER_SCENARIOS)
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise InvalidInputError(
+            f"config key [scenario].disturbance = {_show(value)}, expected a name or a list of names from {choices}"
+        )
+    for name in names:
+        if name not in PAPER_SCENARIOS:
+            raise InvalidInputError(f"config key [scenario].disturbance = {name!r}, expected one of {choices}")
+    if len(set(names)) != len(names):
+        raise InvalidInputError(f"config key [scenario].disturbance = {names!r} lists a disturbance twice")
+    return tuple(names)
+
+
+def _vector(value: Any, key: str, labels: tuple[str, ...], *, positive: bool) -> np.ndarray:
+    size = len(labels)
+    names = ", ".join(labels)
+    if not isinstance(value, list):
+        raise InvalidInputError(f"config key {key} = {_show(value)}, expected a list of {size} numbers ({names})")
+    if len(value) != size:
+        raise InvalidInputError(f"config key {key} has {len(value)} values, expected {size} ({names})")
+    for i, x in enumerate(value):
+        bound = "> 0" if positive else ">= 0"
+        if not _is_number(x) or not math.isfinite(x):
+            raise InvalidInputError(f"config key {key}[{i}] ({labels[i]}) = {_show(x)}, expected a finite number")
+        if x < 0 or (positive and x == 0):
+            raise InvalidInputError(f"config key {key}[{i}] ({labels[i]}) = {x!r}, expected {bound}")
+    return np.array(value, dtype=np.float64)
+
+
+def _gain_set(table: Mapping[str, Any], source: Path | None) -> GainSet:
+    base_name = table.get("base", "tuned")
+    if base_name not in GAIN_SETS:
+        choices = ", ".join(repr(n) for n in sorted(GAIN_SETS))
+        raise InvalidInputError(f"config key [gains].base = {_show(base_name)}, expected one of {choices}")
+    base = GAIN_SETS[base_name]
+    Kp = _vector(table["Kp"], "[gains].Kp", TASK_NAMES, positive=False) if "Kp" in table else base.rac.Kp
+    Kd = _vector(table["Kd"], "[gains].Kd", TASK_NAMES, positive=False) if "Kd" in table else base.rac.Kd
+    weight = base.rac.heading_weight
+    if "heading_weight" in table:
+        weight = _number(table["heading_weight"], "[gains].heading_weight", allow_zero=True)
+    diagonals = {}
+    for key, positive in (("IN", True), ("IN_P", True), ("IN_I", False)):
+        if key in table:
+            diagonals[key] = _vector(table[key], f"[gains].{key}", ACTUATOR_NAMES, positive=positive)
+        else:
+            diagonals[key] = getattr(base, key)
+    changed = set(table) - {"base"}
+    name = base.name if not changed else f"{base.name}+{source.name if source is not None else 'config'}"
+    try:
+        return GainSet(rac=RACGains(Kp=Kp, Kd=Kd, heading_weight=weight), name=name, **diagonals)
+    except InvalidInputError as exc:  # pragma: no cover - the checks above are stricter
+        raise InvalidInputError(f"config table [gains]: {exc}") from exc
