@@ -451,6 +451,34 @@ def _run_names(paths: Sequence[str]) -> list[str]:
     return [f"{i}_{stem}" for i, stem in enumerate(stems)]
 
 
+def _cmd_margins(args: argparse.Namespace) -> int:
+    import warnings
+
+    from mm_pin.scenarios import GAIN_SETS
+    from mm_pin.sensors import SensorSpec
+    from mm_pin.stability.linearise import LAWS
+    from mm_pin.stability.margins import margins_markdown, margins_table
+
+    unknown = [c for c in args.controllers if c not in LAWS]
+    if unknown:
+        raise InvalidInputError(f"no linear model for controller {unknown[0]!r}; choose from {list(LAWS)}")
+    bad = [g for g in args.gains if g not in GAIN_SETS]
+    if bad:
+        raise InvalidInputError(f"unknown gain set {bad[0]!r}; choose from {sorted(GAIN_SETS)}")
+    sensors = SensorSpec.prototype() if args.prototype_sensors else None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        records = margins_table(
+            _robot(args), args.controllers, [GAIN_SETS[g] for g in args.gains], Ts=args.Ts, sensors=sensors
+        )
+    if args.json:
+        print(json.dumps(records, indent=1))
+    else:
+        print(f"linearised on the paper's circle, Ts = {args.Ts:g} s, sensors {'prototype' if sensors else 'ideal'}")
+        print(margins_markdown(records))
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from mm_pin.simulator import SimResult
 
@@ -517,7 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--urdf", default=None, help="robot URDF (default: the config's [robot].urdf, or the packaged robot)"
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{info,simulate,compare,view}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{info,simulate,compare,margins,view}")
 
     info = sub.add_parser(
         "info",
@@ -587,6 +615,27 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("-q", "--quiet", action="store_true", help="no progress bar (there is none off a terminal)")
     cmp_.set_defaults(func=_cmd_compare)
     _add_urdf(cmp_)
+
+    margins = sub.add_parser(
+        "margins",
+        help="stability margins of the linearised closed loops",
+        description="Closed-loop poles, loop-at-a-time margins, disk margins and sensitivity peaks, linearised on "
+        "the paper's circle at each controller's relative equilibrium (mm_pin.stability).",
+    )
+    margins.add_argument(
+        "--controllers",
+        nargs="+",
+        default=["rac", "rac-afc", "rac-piafc", "computed-torque"],
+        help="from rac, rac-afc, rac-piafc, computed-torque",
+    )
+    margins.add_argument("--gains", nargs="+", default=["paper", "tuned"], help=f"gain sets from {gains}")
+    margins.add_argument("--Ts", type=_positive_float, default=1e-3, help="control period in s (default 0.001)")
+    margins.add_argument(
+        "--prototype-sensors", action="store_true", help="model the 30 Hz filter of SensorSpec.prototype()"
+    )
+    margins.add_argument("--json", action="store_true", help="print JSON records instead of a table")
+    margins.set_defaults(func=_cmd_margins)
+    _add_urdf(margins)
 
     view = sub.add_parser(
         "view",

@@ -368,3 +368,17 @@ def test_analysis_scripts_run_in_quick_mode(script: list[str], tmp_path: Path) -
         assert (tmp_path / "out" / "metrics.md").is_file()
     if script[0] == "analysis/tune_in.py":
         assert "tuned IN = [0.3, 0.3, 0.08, 0.01]" in out.stdout
+
+
+def test_margins_json_and_bad_controller() -> None:
+    out = run("margins", "--json", "--controllers", "rac-afc", "--gains", "tuned", "paper")
+    assert out.returncode == 0, out.stderr
+    records = json.loads(out.stdout)
+    assert [(r["law"], r["gains"], r["stable"]) for r in records] == [
+        ("rac-afc", "tuned", True),
+        ("rac-afc", "paper", False),
+    ]
+    assert {"disk_margin", "sensitivity_peak", "critical_loop", "loops"} <= set(records[0])
+    bad = run("margins", "--controllers", "pd")
+    assert bad.returncode == 2 and "no linear model for controller 'pd'" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
