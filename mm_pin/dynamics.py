@@ -46,8 +46,7 @@ def forward_dynamics(
 ) -> FloatArray:
     """``nu_dot = M_r^-1 (tau_total - h_r)``, shape (4,), where ``tau_total = tau + tau_d``."""
     M_r, h_r = reduced_dynamics(model, data, S_pin, q_pin, nu)
-    nu_dot: FloatArray = np.linalg.solve(M_r, tau_total - h_r)
-    return nu_dot
+    return np.asarray(np.linalg.solve(M_r, tau_total - h_r), dtype=np.float64)
 
 
 def constraint_forces(
@@ -106,20 +105,34 @@ def task_kinematics(
     (``LOCAL_WORLD_ALIGNED``), multiplied by S; the heading row ``heading_row`` (4,) is omega's row of S.
     ``J_dot nu`` is the frames' classical acceleration at zero ``nu_dot`` (``S`` is
     constant, so ``v_dot = 0``); the heading's is zero.
+
+    This is evaluated at every control sample, so it makes the fewest Pinocchio and
+    NumPy calls that give these numbers (the same numbers as the straightforward
+    sequence, to the last bit): the joint Jacobians are computed from the placements
+    ``forwardKinematics`` has just computed, only the two frames' placements are
+    updated (the same product ``updateFramePlacements`` makes for every frame), and the
+    small vectors are assembled from Python floats.
     """
-    v = S_pin @ nu
-    pin.forwardKinematics(model, data, q_pin, v, np.zeros(model.nv))
-    pin.computeJointJacobians(model, data, q_pin)
-    pin.updateFramePlacements(model, data)
-    J_F = pin.getFrameJacobian(model, data, fid_F, pin.LOCAL_WORLD_ALIGNED)
-    J_E = pin.getFrameJacobian(model, data, fid_E, pin.LOCAL_WORLD_ALIGNED)
-    a_F = pin.getFrameClassicalAcceleration(model, data, fid_F, pin.LOCAL_WORLD_ALIGNED).linear
-    a_E = pin.getFrameClassicalAcceleration(model, data, fid_E, pin.LOCAL_WORLD_ALIGNED).linear
-    J = np.empty((5, 4))
-    J[0:2] = J_F[0:2] @ S_pin
+    v = S_pin.dot(nu)
+    _forward_kinematics(model, data, q_pin, v, _zeros(v.shape[0]))
+    _joint_jacobians(model, data)
+    J = _empty((5, 4))
+    J[0:2] = _frame_jacobian(model, data, fid_F, _LWA)[0:2].dot(S_pin)
     J[2] = heading_row  # omega's row of S: d(phi)/dt = omega
-    J[3:5] = J_E[0:2] @ S_pin
-    J_dot_nu = np.array([a_F[0], a_F[1], 0.0, a_E[0], a_E[1]])
-    F = data.oMf[fid_F].translation
-    E = data.oMf[fid_E].translation
-    return np.array([F[0], F[1], phi, E[0], E[1]]), J, J_dot_nu
+    J[3:5] = _frame_jacobian(model, data, fid_E, _LWA)[0:2].dot(S_pin)
+    aFx, aFy, _ = _frame_acceleration(model, data, fid_F, _LWA).linear.tolist()
+    aEx, aEy, _ = _frame_acceleration(model, data, fid_E, _LWA).linear.tolist()
+    Fx, Fy, _ = _frame_placement(model, data, fid_F).translation.tolist()
+    Ex, Ey, _ = _frame_placement(model, data, fid_E).translation.tolist()
+    return _array((Fx, Fy, phi, Ex, Ey)), J, _array((aFx, aFy, 0.0, aEx, aEy))
+
+
+_forward_kinematics = pin.forwardKinematics
+_joint_jacobians = pin.computeJointJacobians
+_frame_jacobian = pin.getFrameJacobian
+_frame_acceleration = pin.getFrameClassicalAcceleration
+_frame_placement = pin.updateFramePlacement
+_LWA = pin.LOCAL_WORLD_ALIGNED
+_zeros = np.zeros
+_empty = np.empty
+_array = np.array

@@ -19,6 +19,8 @@ import numpy as np
 from mm_pin._validation import FloatArray, as_positive
 from mm_pin.errors import InvalidInputError
 
+_concatenate = np.concatenate
+
 
 @dataclass(frozen=True)
 class Measurement:
@@ -172,10 +174,21 @@ class ActuatorSensors(Sensors):
         self.reset()
 
     def reset(self) -> None:
-        self._rng = np.random.default_rng(self.spec.seed)
+        spec = self.spec
+        self._rng = np.random.default_rng(spec.seed)
         self._filtered: tuple[FloatArray, FloatArray] | None = None
         self._queue: deque[tuple[FloatArray, FloatArray]] = deque()
         self._angles: deque[FloatArray] = deque(maxlen=3)
+        # Fast path of measure() for noise-free, unquantised torque and the true acceleration
+        # (the ideal spec, with or without filter and delay): the same arithmetic on one
+        # stacked vector (tau, nu_dot) of 8, scaled by (k, .., k, 1, .., 1) so that the torque
+        # goes through k (tau / k) and the acceleration through (a / 1) 1 = a exactly.
+        self._plain = spec.current_noise_A <= 0 and spec.current_lsb_A <= 0 and spec.acceleration == "true"
+        k = spec.Ktn * spec.gear_ratio
+        self._scale = np.array([k, k, k, k, 1.0, 1.0, 1.0, 1.0])
+        self._alpha0 = np.array(self._alpha)
+        self._state: FloatArray | None = None
+        self._delay_line: deque[FloatArray] = deque()
 
     def _raw(self, truth: Measurement) -> tuple[FloatArray, FloatArray]:
         spec = self.spec
@@ -201,6 +214,19 @@ class ActuatorSensors(Sensors):
         return tau, accel
 
     def measure(self, truth: Measurement) -> Measurement:
+        if self._plain:
+            scale = self._scale
+            raw = _concatenate((truth.tau, truth.nu_dot)) / scale * scale
+            state = self._state
+            self._state = state = raw if state is None else state + self._alpha0 * (raw - state)
+            if self.spec.extra_delay_samples:
+                line = self._delay_line
+                line.append(state)
+                while len(line) > self.spec.extra_delay_samples + 1:
+                    line.popleft()
+                state = line[0]
+            out = state.copy()
+            return Measurement(truth.t, truth.q, truth.nu, out[4:], out[:4])
         tau, accel = self._raw(truth)
         if self._filtered is None:
             self._filtered = (tau, accel)

@@ -20,6 +20,7 @@ between samples; the disturbance ``tau_d(t)`` is evaluated at every stage time.
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -29,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._fastpath import PlantKernel
+from mm_pin._fastpath import PhysicalState, PlantKernel, solve
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.controllers.base import Controller
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError, SimulationDivergedError
@@ -40,6 +41,8 @@ from mm_pin.sensors import IdealSensors, Measurement, Sensors
 DisturbanceFn = Callable[[float], FloatArray]
 #: A per-step observer: ``callback(t, q, nu)``.
 StepCallback = Callable[[float, FloatArray, FloatArray], None]
+
+_isfinite = math.isfinite
 
 _FORMAT = "mm_pin.SimResult/1"
 _ARRAYS = ("t", "q", "nu", "nu_dot", "tau", "tau_d")
@@ -343,44 +346,73 @@ class Simulator:
         sig_log: dict[str, FloatArray] = {}
         limits = robot.arm_joint_limits
         nu_max = self.bounds.nu_max
+        check_limits = limits if self.bounds.joint_limits else None
 
+        # The loop is the straightforward one, written with the cheapest operations that give
+        # the same numbers (.notes/sweep.md): the plant kernel is fetched once, the physical
+        # configuration is continued on Python floats (PhysicalState), the bound and
+        # finiteness tests run on Python floats and defer to _check_state / np.isfinite only
+        # to word a failure, the torque-step correction uses the kernel's LAPACK solve, and
+        # the disturbance at the end of a step serves as the next sample's tau_d when the
+        # two times are the same number (it is a function of time).
+        kernel = self._kernel()
+        accel, step = kernel.accel, kernel.step
+        h = self.dt
+        ratio = self._ratio
+        times = t_log.tolist()
+        (lo1, hi1), (lo2, hi2) = limits
         q_pin = robot._q_to_pin(q)
-        q_phys = q.copy()
+        state = PhysicalState(robot, q.tolist())
         tau = np.zeros(4)
         zero = np.zeros(4)
         tau_d = zero if disturbance is None else self._disturbance_at(disturbance, 0.0)
-        problem = _check_state(q_phys, nu, nu_max, limits if self.bounds.joint_limits else None)
+        problem = _check_state(q, nu, nu_max, check_limits)
         if problem:
             raise InvalidInputError(f"initial state is not admissible: {problem}")
-        nu_dot_before, M_r_before = self._accel(q_pin, nu, tau + tau_d)
+        nu_dot_before, M_r_before = accel(q_pin, nu, tau + tau_d)
         status, reason, last = "completed", "", n - 1
         signals: Mapping[str, FloatArray] = {}
+        nu_list = nu.tolist()
         for k in range(n):
-            t = t_log[k]
+            t = times[k]
             # Record the state; check bounds.
-            q_log[k] = q_phys
+            values = state.values
+            q_log[k] = values
             nu_log[k] = nu
-            problem = _check_state(q_phys, nu, nu_max, limits if self.bounds.joint_limits else None)
-            if problem:
-                status, reason, last = "diverged", problem, k - 1
-                break
+            v0, v1, v2, v3 = nu_list
+            if (
+                v0 > nu_max
+                or v0 < -nu_max
+                or v1 > nu_max
+                or v1 < -nu_max
+                or v2 > nu_max
+                or v2 < -nu_max
+                or v3 > nu_max
+                or v3 < -nu_max
+                or (check_limits is not None and not (lo1 <= values[5] <= hi1 and lo2 <= values[6] <= hi2))
+            ):
+                problem = _check_state(q_log[k], nu, nu_max, check_limits)
+                if problem:
+                    status, reason, last = "diverged", problem, k - 1
+                    break
             if callback is not None and k % callback_every == 0:
-                callback(float(t), q_log[k].copy(), nu_log[k].copy())
-            if k % self._ratio == 0:
-                truth = Measurement(t, q_phys.copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
+                callback(t, q_log[k].copy(), nu_log[k].copy())
+            if k % ratio == 0:
+                truth = Measurement(t, q_log[k].copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
                 new_tau = controller.compute(t, sensors.measure(truth))
-                new_tau = np.asarray(new_tau, dtype=np.float64)
+                if type(new_tau) is not np.ndarray or new_tau.dtype != np.float64:
+                    new_tau = np.asarray(new_tau, dtype=np.float64)
                 if new_tau.shape != (4,):
                     raise InvalidInputError(
                         f"controller {controller.name!r} returned tau of shape {new_tau.shape}, expected (4,)"
                     )
-                if not np.all(np.isfinite(new_tau)):
+                if not _isfinite(new_tau.dot(new_tau)) and not np.all(np.isfinite(new_tau)):
                     status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
                     break
                 signals = controller.signals()
                 if k == 0:
                     sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
-                a1 = nu_dot_before + np.linalg.solve(M_r_before, new_tau - tau)
+                a1 = nu_dot_before + solve(M_r_before, new_tau - tau)
                 tau = new_tau
             else:
                 a1 = nu_dot_before
@@ -388,17 +420,29 @@ class Simulator:
             tau_d_log[k] = tau_d
             nu_dot_log[k] = a1
             for key, array in sig_log.items():
-                array[k] = np.ravel(signals.get(key, np.nan))
+                value = signals.get(key, np.nan)
+                try:
+                    array[k] = value
+                except (ValueError, TypeError):
+                    array[k] = np.ravel(value)
             if k == n - 1:
                 break
-            q_pin, nu = self._step(q_pin, nu, a1, tau, t, disturbance)
-            if disturbance is not None:
-                tau_d = self._disturbance_at(disturbance, t_log[k + 1])
-            if not np.all(np.isfinite(nu)) or not np.all(np.isfinite(q_pin)):
+            t_next = times[k + 1]
+            if disturbance is None:
+                q_pin, nu = step(q_pin, nu, a1, tau, tau)
+            else:
+                d_mid = disturbance(t + 0.5 * h)
+                d_end = disturbance(t + h)
+                q_pin, nu = step(q_pin, nu, a1, tau + d_mid, tau + d_end)
+                tau_d = _checked(d_end if t + h == t_next else disturbance(t_next), t_next)
+            nu_list = nu.tolist()
+            q_list = q_pin.tolist()
+            total = sum(nu_list) + sum(q_list)  # finite iff every entry is (unless it overflows)
+            if not _isfinite(total) and not (np.all(np.isfinite(nu)) and np.all(np.isfinite(q_pin))):
                 status, reason, last = "diverged", f"state became non-finite after t = {t:.6g} s", k
                 break
-            q_phys = _unwrap_update(q_phys, robot._q_from_pin(q_pin))
-            nu_dot_before, M_r_before = self._accel(q_pin, nu, tau + tau_d)
+            state.update(q_pin, q_list)
+            nu_dot_before, M_r_before = accel(q_pin, nu, tau + tau_d)
 
         keep = slice(0, last + 1)
         meta = {
@@ -439,6 +483,13 @@ class Simulator:
     @staticmethod
     def _disturbance_at(disturbance: DisturbanceFn, t: float) -> FloatArray:
         return as_vector(disturbance(t), 4, f"disturbance({t:g})", ACTUATOR_NAMES)
+
+
+def _checked(value: Any, t: float) -> FloatArray:
+    """``as_vector(value, 4, ...)`` of a disturbance sample; a finite float (4,) array passes as it is."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (4,) and _isfinite(value.dot(value)):
+        return value
+    return as_vector(value, 4, f"disturbance({t:g})", ACTUATOR_NAMES)
 
 
 def _unwrap_update(previous: FloatArray, wrapped: FloatArray) -> FloatArray:

@@ -169,3 +169,158 @@ def test_a_failed_lapack_solve_falls_back_to_numpy(robot: MobileManipulator, mon
     q_ref, nu_ref = Reference(robot).step(q_pin, nu, tau, 0.0, 1e-3)
     assert np.abs(q_fast - q_ref).max() <= TOL
     assert np.abs(nu_fast - nu_ref).max() <= TOL
+
+
+# --------------------------------------------------------------------------- the closed loop
+# A straightforward RAC-PIAFC closed loop written from the public API and the docstrings
+# only: the RAC law of mm_pin.controllers.rac (weighted least squares, here by
+# numpy.linalg.lstsq on W^1/2 J), robot.task_kinematics, eq. 21 of mm_pin.controllers.afc,
+# ideal sensors (the torque held over the previous period and the acceleration at its
+# end), robot.forward_dynamics and the Reference RK4 step above.
+
+
+def reference_closed_loop(
+    robot: MobileManipulator, duration: float, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    from mm_pin.disturbances import Vibration
+    from mm_pin.scenarios import TUNED_GAINS, paper_initial_state, paper_reference
+
+    ref, gains, vibration = paper_reference(), TUNED_GAINS, Vibration.paper()
+    Kp, Kd, w = gains.rac.Kp, gains.rac.Kd, gains.rac.heading_weight
+    sqrt_w = np.sqrt(np.array([1.0, 1.0, w, 1.0, 1.0]))
+    plant = Reference(robot)
+    q, nu = paper_initial_state(robot)
+    q_pin = robot.q_to_pinocchio(q)
+    tau_held, sigma = np.zeros(4), np.zeros(4)
+    a_meas = robot.forward_dynamics(q, nu, tau_held + vibration(0.0))
+    qs, nus, taus = [q], [nu], []
+    for k in range(round(duration / dt) + 1):
+        t = k * dt
+        sample = ref.sample(t)
+        p, J, J_dot_nu = robot.task_kinematics(q, nu)
+        error = sample.position - p
+        error[2] = np.angle(np.exp(1j * error[2]))  # the heading error, wrapped
+        a = sample.acceleration + Kd * (sample.velocity - J @ nu) + Kp * error
+        nu_dot_ref = np.linalg.lstsq(sqrt_w[:, None] * J, sqrt_w * (a - J_dot_nu), rcond=None)[0]
+        e = nu_dot_ref - a_meas  # tau_m = tau_held, a_m = a_meas (ideal sensors)
+        sigma = sigma + dt * e
+        tau = tau_held + gains.IN_P * e + gains.IN_I * sigma
+        taus.append(tau)
+        if k == round(duration / dt):
+            break
+        q_pin, nu = plant.step(q_pin, nu, tau, t, dt, vibration)
+        q_next = robot.q_from_pinocchio(q_pin)
+        q_next[2:5] = q[2:5] + np.angle(np.exp(1j * (q_next[2:5] - q[2:5])))  # continuous angles
+        q = q_next
+        tau_held = tau
+        a_meas = robot.forward_dynamics(q, nu, tau_held + vibration((k + 1) * dt))
+        qs.append(q)
+        nus.append(nu)
+    return np.array(qs), np.array(nus), np.array(taus), np.array([k * dt for k in range(len(qs))])
+
+
+def test_closed_loop_rac_piafc_run_equals_the_straightforward_loop(robot: MobileManipulator) -> None:
+    """1 s of the paper's RAC-PIAFC run under vibration: Simulator.run vs the loop above."""
+    from mm_pin.disturbances import Vibration
+    from mm_pin.scenarios import TUNED_GAINS, make_controller, paper_initial_state, paper_reference
+    from mm_pin.sensors import ActuatorSensors, SensorSpec
+
+    dt = 1e-3
+    controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, dt)
+    q0, nu0 = paper_initial_state(robot)
+    res = Simulator(robot, dt=dt, Ts=dt).run(
+        controller, q0, nu0, 1.0, disturbance=Vibration.paper(), sensors=ActuatorSensors(SensorSpec.ideal(), dt)
+    )
+    q_ref, nu_ref, tau_ref, t_ref = reference_closed_loop(robot, 1.0, dt)
+    assert len(res) == len(q_ref) == 1001
+    assert np.abs(res.t - t_ref).max() <= 1e-15
+    assert np.abs(res.q - q_ref).max() <= TOL
+    assert np.abs(res.nu - nu_ref).max() <= TOL
+    # Torques reach 174 N m in the start transient: compare relative to their scale.
+    assert np.abs(res.tau - tau_ref).max() <= TOL * max(1.0, float(np.abs(tau_ref).max()))
+
+
+def test_task_kinematics_kernel_equals_the_robot_path_bitwise(robot: MobileManipulator) -> None:
+    """The controller's kernel converts q with math.cos/sin: the same doubles as np.cos/np.sin."""
+    from mm_pin._fastpath import TaskKinematicsKernel
+
+    kernel = TaskKinematicsKernel(robot)
+    rng = np.random.default_rng(9)
+    for _ in range(300):
+        q = np.concatenate([rng.uniform(-10, 10, 2), rng.uniform(-50, 50, 3), rng.uniform(-2.5, 2.5, 2)])
+        nu = rng.uniform(-30, 30, 4)
+        for fast, slow in zip(kernel(q, nu), robot.task_kinematics(q, nu), strict=True):
+            assert fast.shape == slow.shape and np.array_equal(fast, slow)
+    # Anything but a float vector goes the validated way.
+    p, _, _ = kernel(list(Q0), NU0)
+    assert np.array_equal(p, robot.task_kinematics(Q0, NU0)[0])
+
+
+def test_task_kinematics_equals_the_straightforward_pinocchio_sequence(robot: MobileManipulator) -> None:
+    """forwardKinematics + computeJointJacobians(q) + updateFramePlacements + frame Jacobians, written out."""
+    model, data = robot.model, robot.model.createData()
+    S, lwa = robot._S_pin, pin.LOCAL_WORLD_ALIGNED
+    fid_F, fid_E = model.getFrameId("arm_joint_1"), model.getFrameId("tip")
+    rng = np.random.default_rng(10)
+    for _ in range(200):
+        q = np.concatenate([rng.uniform(-10, 10, 2), rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2.5, 2.5, 2)])
+        nu = rng.uniform(-30, 30, 4)
+        q_pin = robot.q_to_pinocchio(q)
+        pin.forwardKinematics(model, data, q_pin, S @ nu, np.zeros(model.nv))
+        pin.computeJointJacobians(model, data, q_pin)
+        pin.updateFramePlacements(model, data)
+        J_F = pin.getFrameJacobian(model, data, fid_F, lwa)[:2] @ S
+        J_E = pin.getFrameJacobian(model, data, fid_E, lwa)[:2] @ S
+        a_F = pin.getFrameClassicalAcceleration(model, data, fid_F, lwa).linear
+        a_E = pin.getFrameClassicalAcceleration(model, data, fid_E, lwa).linear
+        F, E = data.oMf[fid_F].translation, data.oMf[fid_E].translation
+        p, J, J_dot_nu = dynamics.task_kinematics(
+            robot.model, robot.model.createData(), S, q_pin, nu, fid_F, fid_E, S[2], q[2]
+        )
+        assert np.array_equal(p, [F[0], F[1], q[2], E[0], E[1]])
+        assert np.array_equal(J, np.vstack([J_F, S[2], J_E]))
+        assert np.array_equal(J_dot_nu, [a_F[0], a_F[1], 0.0, a_E[0], a_E[1]])
+
+
+def test_physical_state_equals_the_simulator_unwrap_bitwise(robot: MobileManipulator) -> None:
+    """PhysicalState (Python floats, one arctan2 call) vs _unwrap_update(prev, robot._q_from_pin(q_pin))."""
+    from mm_pin._fastpath import PhysicalState
+    from mm_pin.simulator import _unwrap_update
+
+    rng = np.random.default_rng(11)
+    q = np.concatenate([rng.uniform(-10, 10, 2), rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2.5, 2.5, 2)])
+    state, previous = PhysicalState(robot, q.tolist()), q.copy()
+    for _ in range(2000):
+        q_next = previous + np.concatenate([rng.normal(0, 0.05, 2), rng.normal(0, 1.0, 3), rng.normal(0, 0.05, 2)])
+        q_pin = robot.q_to_pinocchio(q_next)
+        previous = _unwrap_update(previous, robot._q_from_pin(q_pin))
+        assert state.update(q_pin) == previous.tolist()
+
+
+def test_fast_solve_equals_numpy_solve_and_raises_alike() -> None:
+    from mm_pin._fastpath import solve
+
+    rng = np.random.default_rng(12)
+    for _ in range(200):
+        a = rng.normal(size=(4, 4)) + 4 * np.eye(4)
+        b = rng.normal(size=4) * 100
+        assert np.array_equal(solve(a, b), np.linalg.solve(a, b))
+    with pytest.raises(np.linalg.LinAlgError):
+        solve(np.zeros((4, 4)), np.ones(4))
+
+
+def test_ideal_actuator_sensors_fast_path_equals_the_general_formulas() -> None:
+    """The stacked (tau, nu_dot) path of ActuatorSensors vs _raw + filter + delay, per sample."""
+    from mm_pin.sensors import ActuatorSensors, Measurement, SensorSpec
+
+    rng = np.random.default_rng(13)
+    for spec in (SensorSpec.ideal(), SensorSpec(filter_cutoff_hz=30.0), SensorSpec(extra_delay_samples=2)):
+        fast, slow = ActuatorSensors(spec, 1e-3), ActuatorSensors(spec, 1e-3)
+        slow._plain = False  # force the general path
+        for k in range(50):
+            truth = Measurement(
+                k * 1e-3, rng.normal(size=7), rng.normal(size=4), rng.normal(size=4) * 300, rng.normal(size=4) * 50
+            )
+            a, b = fast.measure(truth), slow.measure(truth)
+            assert np.array_equal(a.tau, b.tau) and np.array_equal(a.nu_dot, b.nu_dot)
+            assert a.q is truth.q and a.nu is truth.nu and a.t == truth.t

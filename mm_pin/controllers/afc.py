@@ -103,18 +103,21 @@ class RACPIAFC(RAC):
 
     def compute(self, t: float, y: Measurement) -> FloatArray:
         nu_dot_ref, error = self.law(t, y)
-        e = nu_dot_ref - y.nu_dot
+        tau_m, a_m, IN_P = y.tau, y.nu_dot, self.IN_P
+        e = nu_dot_ref - a_m
         sigma = self._sigma + self.Ts * e
-        command = y.tau + self.IN_P * e + self.IN_I * sigma
-        tau = self.saturate(command)
-        if self.torque_limit is not None:
+        command = tau_m + IN_P * e + self.IN_I * sigma
+        if self.torque_limit is None:
+            tau = command
+        else:
+            tau = self.saturate(command)
             pushing = (command != tau) & (np.sign(e) == np.sign(command))
             sigma = np.where(pushing, self._sigma, sigma)
         self._sigma = sigma
         self._signals = {
             "nu_dot_ref": nu_dot_ref,
             "task_error": error,
-            "Q_hat": y.tau - self.IN_P * y.nu_dot,
+            "Q_hat": tau_m - IN_P * a_m,
             "integral": sigma.copy(),
         }
         return tau

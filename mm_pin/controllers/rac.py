@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mm_pin._fastpath import TaskKinematicsKernel, solve
 from mm_pin._validation import FloatArray, as_vector
 from mm_pin.controllers.base import Controller
 from mm_pin.errors import InvalidGainsError
@@ -50,6 +51,10 @@ def check_gain_vector(
         raise InvalidGainsError(f"{name}[{i}] ({labels[i]}) = {array[i]:g}, expected {expected}")
     array.setflags(write=False)
     return array
+
+
+_PI = float(np.pi)
+_TWO_PI = 2.0 * float(np.pi)
 
 
 def task_error(reference_position: FloatArray, position: FloatArray) -> FloatArray:
@@ -107,15 +112,30 @@ class ResolvedAcceleration:
         self.reference = reference
         self.gains = gains
         self._w = np.array([1.0, 1.0, gains.heading_weight, 1.0, 1.0])
+        self._kinematics: TaskKinematicsKernel | None = None
+
+    def _kernel(self) -> TaskKinematicsKernel:
+        """The task-kinematics kernel of :attr:`robot` (rebuilt if the robot is replaced)."""
+        kernel = self._kinematics
+        if kernel is None or not kernel.matches(self.robot):
+            kernel = self._kinematics = TaskKinematicsKernel(self.robot)
+        return kernel
 
     def __call__(self, t: float, y: Measurement) -> tuple[FloatArray, FloatArray]:
         """``nu_dot_ref`` (4,) in [rad/s^2] and the task error ``p_ref - p`` (5,)."""
+        # The formulas of the class docstring with the fewest NumPy calls (the same
+        # numbers, to the last bit, as task_error, ``@`` and numpy.linalg.solve).
         ref = self.reference.sample(t)
-        p, J, J_dot_nu = self.robot._task_kinematics(y.q, y.nu)
-        error = task_error(ref.position, p)
-        a = ref.acceleration + self.gains.Kd * (ref.velocity - J @ y.nu) + self.gains.Kp * error
+        kernel = self._kinematics
+        if kernel is None or not kernel.matches(self.robot):
+            kernel = self._kernel()
+        p, J, J_dot_nu = kernel(y.q, y.nu)
+        error = ref.position - p
+        error[2] = (float(error[2]) + _PI) % _TWO_PI - _PI  # task_error's wrap, on a float
+        gains = self.gains
+        a = ref.acceleration + gains.Kd * (ref.velocity - J.dot(y.nu)) + gains.Kp * error
         JW = J.T * self._w
-        nu_dot_ref = np.linalg.solve(JW @ J, JW @ (a - J_dot_nu))
+        nu_dot_ref = solve(JW.dot(J), JW.dot(a - J_dot_nu))
         return nu_dot_ref, error
 
 

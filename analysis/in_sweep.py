@@ -1,0 +1,209 @@
+"""The paper's IN sweep, simulated: divergence and tip error of RAC-PIAFC vs the fixed inertia IN per actuator group.
+
+The paper (section 4) swept IN from 1.0 to 2.8 kg m^2 in steps of 0.1. Here each actuator
+group's IN (= IN_P) is swept with :func:`mm_pin.sweep.sweep` while the other groups keep
+the tuned values (scenarios.TUNED_GAINS; IN = (0.3, 0.3, 0.08, 0.01)), under the paper's
+vibration, with the paper's gains otherwise:
+
+* wheels (both): the paper's grid 1.0..2.8 step 0.1, and a finer 0.05..1.0 step 0.05
+  around the tuned 0.3;
+* joint 1: 0.01..0.30 step 0.01 (tuned 0.08); joint 2: 0.0025..0.06 step 0.0025 (tuned 0.01).
+
+Each point is a full run (``--duration``, default 15 s, errors after 5 s); a point
+"diverges" when the simulator stops it (|nu| > 100 rad/s or an arm joint beyond its
+URDF limit). The linear prediction of the README (stable iff every eigenvalue of
+``M_r^-1 IN`` at the start lies in (0, 2)) is tabulated beside it.
+
+Writes ``in_sweep.md``, ``in_sweep.json`` and ``in_sweep.png`` to ``--out``.
+
+    python analysis/in_sweep.py [--out out/in_sweep] [--workers 2] [--quick] [--speedup]
+
+``--speedup`` runs the sweep once with 1 worker and once with ``--workers``, checks that
+the rows are identical and reports both wall times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mm_pin.robot import MobileManipulator
+from mm_pin.scenarios import TUNED_GAINS, paper_initial_state
+from mm_pin.sweep import SweepTable, default_workers, simulate_point, sweep
+
+GROUPS = {"wheel": [0, 1], "joint1": [2], "joint2": [3]}
+LABELS = {"wheel": "wheels (L and R)", "joint1": "joint 1", "joint2": "joint 2"}
+
+
+def axes(quick: bool) -> dict[str, list[tuple[str, float]]]:
+    """Per group, the swept IN values with the name of the grid they belong to."""
+    if quick:
+        return {
+            "wheel": [("paper", 1.0), ("paper", 2.4), ("fine", 0.1), ("fine", 0.3), ("fine", 0.6)],
+            "joint1": [("fine", 0.04), ("fine", 0.08), ("fine", 0.3)],
+            "joint2": [("fine", 0.005), ("fine", 0.01), ("fine", 0.05)],
+        }
+    r = np.round
+    return {
+        "wheel": [("paper", float(v)) for v in r(np.arange(1.0, 2.801, 0.1), 4)]
+        + [("fine", float(v)) for v in r(np.arange(0.05, 1.001, 0.05), 4)],
+        "joint1": [("fine", float(v)) for v in r(np.arange(0.01, 0.301, 0.01), 4)],
+        "joint2": [("fine", float(v)) for v in r(np.arange(0.0025, 0.0601, 0.0025), 5)],
+    }
+
+
+def points(quick: bool, duration: float, settle: float) -> list[dict]:
+    out = []
+    for group, values in axes(quick).items():
+        for grid_name, value in values:
+            out.append(
+                {
+                    "group": group,
+                    "grid": grid_name,
+                    f"IN_{group}": value,
+                    "controller": "rac-piafc",
+                    "disturbance": "vibration",
+                    "duration": duration,
+                    "settle": settle,
+                }
+            )
+    return out
+
+
+def run_point(params: dict, seed: int) -> dict:
+    """simulate_point without the two labels (group, grid), which it does not know."""
+    sim_params = {k: v for k, v in params.items() if k not in ("group", "grid")}
+    return simulate_point(sim_params, seed)
+
+
+def predicted_stable(robot: MobileManipulator, group: str, value: float) -> tuple[bool, float]:
+    """The linear prediction: every eig(M_r^-1 IN) in (0, 2) at the paper's start; and the largest."""
+    q0, _ = paper_initial_state(robot)
+    M_r, _ = robot.reduced_dynamics(q0, np.zeros(4))
+    IN = np.array(TUNED_GAINS.IN, dtype=float)
+    IN[GROUPS[group]] = value
+    lam = np.linalg.eigvals(np.linalg.solve(M_r, np.diag(IN)))
+    stable = bool(np.abs(lam.imag).max() < 1e-9 and lam.real.min() > 0 and lam.real.max() < 2)
+    return stable, float(lam.real.max())
+
+
+def timed(items: list[dict], workers: int) -> tuple[SweepTable, float]:
+    t0 = time.perf_counter()
+    table = sweep(run_point, items, workers=workers)
+    return table, time.perf_counter() - t0
+
+
+def markdown(table: SweepTable, robot: MobileManipulator) -> str:
+    lines = []
+    for group in GROUPS:
+        rows = [r for r in table.rows if r["group"] == group]
+        lines += [
+            f"### {LABELS[group]} (tuned IN = {TUNED_GAINS.IN[GROUPS[group][0]]:g} kg m^2)",
+            "",
+            "| grid | IN [kg m^2] | max eig(M_r^-1 IN) | linear: stable | simulated | stopped at [s] "
+            "| tip mean [mm] | tip max [mm] |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            value = r[f"IN_{group}"]
+            stable, lam = predicted_stable(robot, group, value)
+            sim = "diverged" if r["diverged"] else "stable"
+            stop = f"{r['t_end_s']:.3f}" if r["diverged"] else "—"
+            mean = "—" if r["diverged"] else f"{1e3 * r['tip_error_mean_m']:.4g}"
+            peak = "—" if r["diverged"] else f"{1e3 * r['tip_error_max_m']:.4g}"
+            lines.append(
+                f"| {r['grid']} | {value:g} | {lam:.3f} | {'yes' if stable else 'no'} | {sim} | {stop} "
+                f"| {mean} | {peak} |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def linear_limit(robot: MobileManipulator, group: str, lo: float, hi: float) -> float | None:
+    """The IN of ``group`` above which the linear prediction turns unstable (bisection), if below ``hi``."""
+    if not predicted_stable(robot, group, lo)[0] or predicted_stable(robot, group, hi)[0]:
+        return None
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if predicted_stable(robot, group, mid)[0] else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def plot(table: SweepTable, robot: MobileManipulator, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
+
+    fig, axs = plt.subplots(1, 3, figsize=(13, 4))
+    for ax, group in zip(axs, GROUPS, strict=True):
+        rows = sorted((r for r in table.rows if r["group"] == group), key=lambda r: r[f"IN_{group}"])
+        x = np.array([r[f"IN_{group}"] for r in rows])
+        tip = np.array([1e3 * r["tip_error_mean_m"] for r in rows])
+        div = np.array([r["diverged"] for r in rows], dtype=bool)
+        ax.semilogy(x[~div], tip[~div], "o-", color="C0", label="stable: mean tip error")
+        top = np.nanmax(tip[~div]) * 3 if (~div).any() else 1.0
+        ax.plot(x[div], np.full(div.sum(), top), "x", color="C3", ms=8, label="diverged")
+        tuned = TUNED_GAINS.IN[GROUPS[group][0]]
+        ax.axvline(tuned, color="k", ls="--", lw=1, label=f"tuned {tuned:g}")
+        limit = linear_limit(robot, group, tuned, float(x.max()))
+        if limit is not None:
+            ax.axvline(limit, color="C3", ls=":", lw=1, label=f"linear limit {limit:.3g}")
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel(f"IN of {LABELS[group]} [kg m$^2$]")
+        ax.set_ylabel("mean tip error after settling [mm]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8, loc="center left")
+    fig.suptitle("RAC-PIAFC under the paper's vibration: IN sweep per actuator group (others tuned)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("out/in_sweep"))
+    parser.add_argument("--workers", type=int, default=default_workers(), help="worker processes (default: CPUs)")
+    parser.add_argument("--quick", action="store_true", help="a few points, 1 s runs (for CI)")
+    parser.add_argument("--duration", type=float, default=None, help="simulated seconds per point (default 15)")
+    parser.add_argument("--speedup", action="store_true", help="also run with 1 worker and compare")
+    args = parser.parse_args(argv)
+    duration = args.duration if args.duration is not None else (1.0 if args.quick else 15.0)
+    settle = min(5.0, duration / 2)
+    robot = MobileManipulator.from_urdf()
+    items = points(args.quick, duration, settle)
+    table, wall = timed(items, args.workers)
+    report = {"points": len(items), "workers": args.workers, "wall_s": wall, "duration_s": duration}
+    if args.speedup:
+        serial, wall_1 = timed(items, 1)
+        if serial.to_json() != table.to_json():
+            raise SystemExit("the 1-worker and the parallel sweeps differ")
+        report.update(wall_1_worker_s=wall_1, speedup=wall_1 / wall, identical=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    text = [
+        f"RAC-PIAFC, paper's vibration, {duration:g} s runs (errors after {settle:g} s); "
+        f"{len(items)} points in {wall:.1f} s on {args.workers} worker(s).",
+    ]
+    if args.speedup:
+        text.append(
+            f"Same sweep on 1 worker: {report['wall_1_worker_s']:.1f} s; speed-up {report['speedup']:.2f}x, "
+            "identical rows."
+        )
+    (args.out / "in_sweep.md").write_text("\n".join(text) + "\n\n" + markdown(table, robot), encoding="utf-8")
+    (args.out / "in_sweep.json").write_text(
+        json.dumps({"report": report, "rows": json.loads(table.to_json())}, indent=1) + "\n", encoding="utf-8"
+    )
+    plot(table, robot, args.out / "in_sweep.png")
+    print("\n".join(text))
+    print(f"wrote {args.out / 'in_sweep.md'}, in_sweep.json, in_sweep.png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
