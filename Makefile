@@ -1,5 +1,5 @@
 # make run  : create .venv, install mm_pin, run the main job on the packaged robot
-# make test : create .venv if needed, install, run the whole test suite
+# make test : create .venv if needed, install, lint (ruff, mypy), run the whole test suite
 PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
@@ -19,6 +19,7 @@ run: $(STAMP)
 test: $(STAMP)
 	bash scripts/install_chromium.sh
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
