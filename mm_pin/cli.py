@@ -469,12 +469,13 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
         records = margins_table(
-            _robot(args), args.controllers, [GAIN_SETS[g] for g in args.gains], Ts=args.Ts, sensors=sensors
+            _robot(args), args.controllers, [GAIN_SETS[g] for g in args.gains], Ts=args.Ts, sensors=sensors, at=args.at
         )
     if args.json:
         print(json.dumps(records, indent=1))
     else:
-        print(f"linearised on the paper's circle, Ts = {args.Ts:g} s, sensors {'prototype' if sensors else 'ideal'}")
+        where = "on the paper's circle" if args.at == "circle" else "at the paper's start, held at rest"
+        print(f"linearised {where}, Ts = {args.Ts:g} s, sensors {'prototype' if sensors else 'ideal'}")
         print(margins_markdown(records))
     return 0
 
@@ -632,6 +633,12 @@ def build_parser() -> argparse.ArgumentParser:
     margins.add_argument("--Ts", type=_positive_float, default=1e-3, help="control period in s (default 0.001)")
     margins.add_argument(
         "--prototype-sensors", action="store_true", help="model the 30 Hz filter of SensorSpec.prototype()"
+    )
+    margins.add_argument(
+        "--at",
+        choices=["circle", "start"],
+        default="circle",
+        help="linearise on the paper's circle (steady run, default) or at its start configuration held at rest",
     )
     margins.add_argument("--json", action="store_true", help="print JSON records instead of a table")
     margins.set_defaults(func=_cmd_margins)

@@ -13,6 +13,7 @@ from mm_pin.errors import InvalidGainsError
 from mm_pin.references import CircleReference, PointToPointReference
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import PAPER_GAINS, PAPER_SCENARIOS, TUNED_GAINS, paper_initial_state
+from mm_pin.sensors import Measurement
 from mm_pin.simulator import Simulator
 
 IN = TUNED_GAINS.IN
@@ -83,22 +84,53 @@ def test_piafc_without_integral_equals_afc_sample_for_sample(robot: MobileManipu
     np.testing.assert_allclose(piafc.q, afc.q, atol=1e-12)
 
 
-def test_piafc_integral_accumulates_the_acceleration_error(robot: MobileManipulator) -> None:
-    q0, nu0 = paper_initial_state(robot)
-    ctrl = RACPIAFC(robot, CircleReference.paper(), RACGains.paper(), IN, [0.01, 0.01, 0.03, 0.03], 1e-3)
-    res = Simulator(robot).run(ctrl, q0, nu0, 0.05)
-    e = res.signals["nu_dot_ref"] - res.nu_dot  # nu_dot logged just after t; measured is just before
-    assert res.signals["integral"].shape == (len(res), 4)
-    assert np.all(np.isfinite(res.signals["integral"])) and np.abs(e).max() > 0
+def piafc_at_rest(robot: MobileManipulator, limit=None) -> tuple[RACPIAFC, np.ndarray]:
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.9, 1.2])
+    task = robot.task_position(q)
+    goal = task + np.array([0.01, 0.0, 0.0, 0.0, 0.02])  # a constant task error: a constant nu_dot_ref
+    ctrl = RACPIAFC(
+        robot, PointToPointReference(goal, goal, 1.0), RACGains.paper(), IN, [0.5, 0.5, 0.2, 0.1], 1e-3, limit
+    )
+    return ctrl, q
+
+
+def measurement(q: np.ndarray, k: int, tau: np.ndarray, a: np.ndarray) -> Measurement:
+    return Measurement(1e-3 * k, q, np.zeros(4), a, tau)
+
+
+def test_piafc_sums_the_acceleration_error_by_the_rectangle_rule(robot: MobileManipulator) -> None:
+    """sigma_k = sigma_(k-1) + Ts (nu_dot_ref - a_m,k); tau_k = tau_m,k + IN_P e_k + IN_I sigma_k."""
+    ctrl, q = piafc_at_rest(robot)
+    rng = np.random.default_rng(3)
+    sigma = np.zeros(4)
+    for k in range(20):
+        tau_m, a_m = rng.normal(0, 1, 4), rng.normal(0, 5, 4)
+        tau = ctrl.compute(1e-3 * k, measurement(q, k, tau_m, a_m))
+        e = ctrl.signals()["nu_dot_ref"] - a_m
+        sigma = sigma + 1e-3 * e
+        np.testing.assert_allclose(ctrl.signals()["integral"], sigma, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(tau, tau_m + ctrl.IN_P * e + ctrl.IN_I * sigma, rtol=1e-13, atol=1e-13)
+    ctrl.reset()
+    ctrl.compute(0.0, measurement(q, 0, np.zeros(4), np.zeros(4)))
+    np.testing.assert_allclose(ctrl.signals()["integral"], 1e-3 * ctrl.signals()["nu_dot_ref"])
 
 
 def test_saturation_limits_torque_and_freezes_the_integral(robot: MobileManipulator) -> None:
-    q0, nu0 = paper_initial_state(robot)
-    limit = np.array([10.0, 10.0, 2.0, 2.0])
-    ctrl = RACPIAFC(robot, CircleReference.paper(), RACGains.paper(), IN, [0.01, 0.01, 0.03, 0.03], 1e-3, limit)
-    res = Simulator(robot).run(ctrl, q0, nu0, 0.3)
-    assert np.all(np.abs(res.tau) <= limit + 1e-12)
-    assert np.any(np.isclose(np.abs(res.tau), limit))
+    """Conditional integration: a saturated actuator whose error pushes further keeps its sigma."""
+    limit = np.array([1e-3, 1e3, 1e-3, 1e3])  # wheel L and joint 1 saturate, the others never
+    ctrl, q = piafc_at_rest(robot, limit)
+    before = None
+    for k in range(10):
+        tau = ctrl.compute(1e-3 * k, measurement(q, k, np.zeros(4), np.zeros(4)))
+        assert np.all(np.abs(tau) <= limit)
+        sigma = ctrl.signals()["integral"]
+        e = ctrl.signals()["nu_dot_ref"]
+        if before is not None:
+            saturated = np.abs(tau) == limit
+            np.testing.assert_array_equal(saturated, [True, False, True, False])
+            np.testing.assert_array_equal(sigma[saturated], before[saturated])  # frozen
+            np.testing.assert_allclose(sigma[~saturated], before[~saturated] + 1e-3 * e[~saturated])
+        before = sigma.copy()
 
 
 def test_paper_gains_diverge_and_are_reported_as_diverged(robot: MobileManipulator) -> None:

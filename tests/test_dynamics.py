@@ -82,7 +82,6 @@ def test_reduced_dynamics_invariant_to_platform_pose_and_wheel_angles(robot: Mob
 def test_velocity_terms_are_quadratic_and_power_neutral(robot: MobileManipulator) -> None:
     """h_r(q, k nu) = k^2 h_r(q, nu) and nu^T (M_r_dot/2 nu - h_r) = 0 (skew symmetry)."""
     eps = 1e-6
-    S = robot.constraint_basis()
     for q, nu, _ in random_states(5, 20, robot):
         _M_r, h_r = robot.reduced_dynamics(q, nu)
         _, h_r2 = robot.reduced_dynamics(q, 2.0 * nu)
@@ -94,7 +93,6 @@ def test_velocity_terms_are_quadratic_and_power_neutral(robot: MobileManipulator
         M_minus, _ = robot.reduced_dynamics(q - dq, nu)
         M_r_dot = (M_plus - M_minus) / (2 * eps)
         assert abs(nu @ (0.5 * M_r_dot @ nu - h_r)) < 1e-8
-        assert S.shape == (7, 4)
 
 
 def eq8_platform_and_tip(robot: MobileManipulator, q: np.ndarray) -> np.ndarray:

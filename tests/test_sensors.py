@@ -46,7 +46,7 @@ def test_first_order_filter_step_response() -> None:
 
 
 def test_encoder_acceleration_is_the_second_difference_of_counts() -> None:
-    spec = SensorSpec(acceleration="encoder", encoder_counts_per_rev=1e6)
+    spec = SensorSpec(acceleration="encoder", encoder_counts_per_rev=1e9)
     s = ActuatorSensors(spec, 1e-3)
     a = 3.0
     out = []
@@ -55,7 +55,9 @@ def test_encoder_acceleration_is_the_second_difference_of_counts() -> None:
         q = np.zeros(7)
         q[3:] = 0.5 * a * t**2
         out.append(s.measure(Measurement(t, q, np.zeros(4), np.zeros(4), np.zeros(4))).nu_dot[0])
-    assert out[-1] == pytest.approx(a, abs=2 * (2 * np.pi / 1e6) / 1e-6)
+    # quantisation error of a second difference: at most 2 counts / Ts^2 = 0.0126 rad/s^2 here
+    assert out[-1] == pytest.approx(a, abs=2 * (2 * np.pi / 1e9) / 1e-6)
+    assert out[:2] == [0.0, 0.0]  # two samples are needed before the first difference
 
 
 @pytest.mark.parametrize(

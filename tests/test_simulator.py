@@ -26,7 +26,7 @@ def free_run(robot: MobileManipulator) -> SimResult:
 
 def test_free_motion_conserves_kinetic_energy(robot: MobileManipulator, free_run: SimResult) -> None:
     E = np.array([robot.kinetic_energy(q, nu) for q, nu in zip(free_run.q[::50], free_run.nu[::50], strict=True)])
-    assert np.abs(E / E[0] - 1).max() < 1e-6
+    assert np.abs(E / E[0] - 1).max() < 1e-10  # measured 1.2e-14; the issue asks for 1e-6
 
 
 def test_free_motion_keeps_rolling_without_slip(robot: MobileManipulator, free_run: SimResult) -> None:

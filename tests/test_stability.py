@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mm_pin.controllers import RACAFC
-from mm_pin.errors import SimulationDivergedError
+from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.references import PointToPointReference
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import TUNED_GAINS, GainSet, paper_initial_state, paper_reference
@@ -256,3 +256,26 @@ def test_nonlinear_simulation_diverges_exactly_where_the_linear_model_says(
             simulated = False
         agree += predicted == simulated
     assert agree == len(scales)
+
+
+def test_linearisation_refuses_what_it_cannot_model(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
+    q0, _ = paper_initial_state(robot)
+    task = robot.task_position(q0)
+    moving = PointToPointReference(task, task + np.array([1.0, 0, 0, 1.0, 0]), 5.0)
+    with pytest.raises(InvalidInputError, match=r"moves at t = 0\.5 s"):
+        operating_point(robot, moving, TUNED_GAINS, "rac-afc")
+    lopsided = dataclasses.replace(
+        TUNED_GAINS, rac=dataclasses.replace(TUNED_GAINS.rac, Kp=[450, 300, 0.004, 325, 325])
+    )
+    with pytest.raises(InvalidInputError, match=r"Kp\[x_F\] == Kp\[y_F\]"):
+        operating_point(robot, paper_reference(), lopsided, "rac-afc")
+    with pytest.raises(InvalidInputError, match="encoder"):
+        closed_loop(circle_plant, "rac-afc", TUNED_GAINS, sensors=SensorSpec(acceleration="encoder"))
+
+
+def test_disk_gain_margin_is_a_factor_consistent_with_the_disk_size(circle_plant: LinearPlant) -> None:
+    """Balanced disk of size alpha: gain factor (1 + alpha/2) / (1 - alpha/2) (Seiler et al. 2020)."""
+    report = analyse(closed_loop(circle_plant, "rac-afc", TUNED_GAINS))
+    alpha = report.disk_margin
+    assert report.disk_gain_margin == pytest.approx((1 + alpha / 2) / (1 - alpha / 2), rel=1e-6)
+    assert report.disk_gain_margin_dB == pytest.approx(20 * np.log10(report.disk_gain_margin), rel=1e-9)

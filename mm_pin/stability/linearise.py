@@ -128,16 +128,36 @@ class OperatingPoint:
     residual: float
 
 
-def _rate(reference: TaskReference) -> float:
+def _rate(reference: TaskReference, t0: float) -> float:
+    """The reference's angular rate about the origin, or 0 at rest; other references are refused."""
     if isinstance(reference, CircleReference):
         return float(reference.rate)
-    probe = reference.sample(0.0)
-    if np.any(probe.velocity != 0.0) or np.any(probe.acceleration != 0.0):
-        raise InvalidInputError(
-            f"reference {reference.name!r} is neither a circle about the origin nor at rest: "
-            "the closed loop has no time-invariant linearisation along it"
-        )
+    first = reference.sample(t0)
+    for t in (t0, t0 + 0.5, t0 + 1.0, t0 + 10.0, t0 + 100.0):
+        probe = reference.sample(t)
+        if (
+            np.any(probe.velocity != 0.0)
+            or np.any(probe.acceleration != 0.0)
+            or np.any(probe.position != first.position)
+        ):
+            raise InvalidInputError(
+                f"reference {reference.name!r} moves at t = {t:g} s: it is neither a circle about the origin nor "
+                "at rest, so the closed loop has no time-invariant linearisation along it"
+            )
     return 0.0
+
+
+def _check_symmetric_gains(gains: GainSet, rate: float) -> None:
+    """On a circle, time-invariance needs equal gains within the F pair and within the tip pair."""
+    if rate == 0.0:
+        return
+    for name in ("Kp", "Kd"):
+        k = getattr(gains.rac, name)
+        if k[0] != k[1] or k[3] != k[4]:
+            raise InvalidInputError(
+                f"{name} = {k.tolist()}: on the circle the linear model needs {name}[x_F] == {name}[y_F] and "
+                f"{name}[x_E] == {name}[y_E] (otherwise the loop is not time-invariant in the rotating frame)"
+            )
 
 
 def world_state(s: FloatArray, rate: float, t: float) -> tuple[FloatArray, FloatArray]:
@@ -258,7 +278,8 @@ def operating_point(
     """
     if law not in LAWS:
         raise InvalidInputError(f"unknown control law {law!r}; choose from {list(LAWS)}")
-    rate = _rate(reference)
+    rate = _rate(reference, t0)
+    _check_symmetric_gains(gains, rate)
     rac = _rac_law(robot, reference, gains)
     ref = reference.sample(t0)
     if guess is None:
@@ -409,12 +430,23 @@ def closed_loop(
     """The sampled closed loop of ``law`` with ``gains`` and ``sensors`` on ``plant``.
 
     Noise and quantisation of the sensor model are ignored (they are not linear); its
-    filter and extra delay are modelled exactly.
+    filter and extra delay are modelled exactly. The encoder acceleration (a second
+    backward difference of quantised angles) is not modelled and is refused.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown law, bad Ts, or ``sensors.acceleration == "encoder"``.
     """
     if law not in LAWS:
         raise InvalidInputError(f"unknown control law {law!r}; choose from {list(LAWS)}")
     Ts = as_positive(Ts, "Ts")
     sensors = SensorSpec.ideal() if sensors is None else sensors
+    if sensors.acceleration == "encoder":
+        raise InvalidInputError(
+            "sensors.acceleration = 'encoder' has no linear model here (its double difference adds lag); "
+            "use 'true' or 'accelerometer' (noise is ignored by the linear model)"
+        )
     IN = check_gain_vector(gains.IN, 4, "IN", ACTUATOR_NAMES, positive=True)
     IN_P, IN_I = gains.IN_P, gains.IN_I
     cutoff = sensors.filter_cutoff_hz

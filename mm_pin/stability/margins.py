@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mm_pin._validation import FloatArray
+from mm_pin.errors import InvalidInputError
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.scenarios import GainSet
@@ -73,7 +74,9 @@ class StabilityReport:
     """Everything the analysis says about one closed loop (SI units, plain floats).
 
     ``spectral_radius`` is the largest |z| of the non-structural poles (``marginal_poles``
-    counts those at z = 1); rates are ``-Re(ln z)/Ts`` in [rad/s].
+    counts those at z = 1); rates are ``-Re(ln z)/Ts`` in [rad/s]. ``disk_gain_margin`` is
+    a factor k (all loop gains may change within [1/k, k] at once), ``disk_gain_margin_dB``
+    the same in dB (python-control's unit); ``disk_margin`` is the disk size alpha.
     """
 
     law: str
@@ -86,6 +89,7 @@ class StabilityReport:
     loops: tuple[LoopMargins, ...]
     disk_margin: float
     disk_gain_margin: float
+    disk_gain_margin_dB: float
     disk_phase_margin_deg: float
     sensitivity_peak: float
     complementary_peak: float
@@ -247,7 +251,8 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
         min_damping=float(damping.min()) if damping.size else float("nan"),
         loops=tuple(loops),
         disk_margin=float(dm),
-        disk_gain_margin=float(dgm),
+        disk_gain_margin=float(10.0 ** (float(dgm) / 20.0)),  # python-control returns dB
+        disk_gain_margin_dB=float(dgm),
         disk_phase_margin_deg=float(dpm),
         sensitivity_peak=S_peak,
         complementary_peak=T_peak,
@@ -262,15 +267,27 @@ def margins_table(
     Ts: float = 1e-3,
     sensors: SensorSpec | None = None,
     reference: TaskReference | None = None,
+    at: str = "circle",
 ) -> list[dict[str, object]]:
     """One record per law x gain set: stability, poles, every margin (JSON-ready).
 
-    Linearised on the paper's circle (default) at the law's relative equilibrium.
-    An unstable loop gets its growth radius and no margins.
+    Linearised at the law's (relative) equilibrium: ``at="circle"`` on the paper's circle
+    (the steady run), ``at="start"`` at the paper's start configuration held at rest (the
+    arm configuration of the start transient, whose reduced inertia is more coupled). An
+    explicit ``reference`` overrides ``at``. An unstable loop gets its growth radius and
+    no margins.
     """
-    from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
+    from mm_pin.references import PointToPointReference
+    from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_initial_state, paper_reference
 
-    reference = paper_reference() if reference is None else reference
+    if reference is None:
+        if at == "circle":
+            reference = paper_reference()
+        elif at == "start":
+            task = robot.task_position(paper_initial_state(robot)[0])
+            reference = PointToPointReference(task, task, 1.0, name="paper start, at rest")
+        else:
+            raise InvalidInputError(f"at = {at!r}, expected 'circle' or 'start'")
     gain_sets = tuple(gain_sets) or (PAPER_GAINS, TUNED_GAINS)
     records: list[dict[str, object]] = []
     for law in laws:
@@ -282,6 +299,7 @@ def margins_table(
             else:
                 record = {"law": law, "stable": False, "spectral_radius": model.growth_radius()}
             record["gains"] = gains.name
+            record["at"] = reference.name
             records.append(record)
     return records
 
@@ -289,7 +307,7 @@ def margins_table(
 def margins_markdown(records: Sequence[dict[str, object]]) -> str:
     """A Markdown table of :func:`margins_table` records (critical loop's margins)."""
     lines = [
-        "| law | gains | stable | max\\|z\\| | slowest rate [rad/s] | disk margin | disk GM | disk PM [deg] "
+        "| law | gains | stable | max\\|z\\| | slowest rate [rad/s] | disk margin | disk GM (factor) | disk PM [deg] "
         "| \\|S\\|max | \\|T\\|max | critical loop | its gain interval | its PM [deg] | its delay margin [ms] |",
         "|" + "---|" * 14,
     ]
