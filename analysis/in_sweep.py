@@ -31,9 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
+from mm_pin.errors import MMPinError
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import TUNED_GAINS, paper_initial_state
 from mm_pin.sweep import SweepTable, default_workers, simulate_point, sweep
+from mm_pin.viz.report import claim_output_dir
 
 GROUPS = {"wheel": [0, 1], "joint1": [2], "joint2": [3]}
 LABELS = {"wheel": "wheels (L and R)", "joint1": "joint 1", "joint2": "joint 2"}
@@ -169,6 +171,7 @@ def plot(table: SweepTable, robot: MobileManipulator, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("out/in_sweep"))
+    parser.add_argument("--force", action="store_true", help="overwrite results already in --out")
     parser.add_argument("--workers", type=int, default=default_workers(), help="worker processes (default: CPUs)")
     parser.add_argument("--quick", action="store_true", help="a few points, 1 s runs (for CI)")
     parser.add_argument("--duration", type=float, default=None, help="simulated seconds per point (default 15)")
@@ -185,7 +188,10 @@ def main(argv: list[str] | None = None) -> int:
         if serial.to_json() != table.to_json():
             raise SystemExit("the 1-worker and the parallel sweeps differ")
         report.update(wall_1_worker_s=wall_1, speedup=wall_1 / wall, identical=True)
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        claim_output_dir(args.out, args.force)
+    except MMPinError as exc:
+        raise SystemExit(f"in_sweep.py: error: {exc}") from None
     text = [
         f"RAC-PIAFC, paper's vibration, {duration:g} s runs (errors after {settle:g} s); "
         f"{len(items)} points in {wall:.1f} s on {args.workers} worker(s).",

@@ -13,15 +13,16 @@ import argparse
 import dataclasses
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 
+from mm_pin.errors import MMPinError
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import closed_loop, linear_plant, operating_point, stability_boundary
 from mm_pin.stability.margins import loop_at, margins_markdown, margins_table
+from mm_pin.viz.report import claim_output_dir
 
 
 def paper_groups(robot: MobileManipulator) -> list[str]:
@@ -56,6 +57,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print JSON records instead of tables")
     parser.add_argument("--prototype-sensors", action="store_true", help="the 30 Hz filter of SensorSpec.prototype()")
     parser.add_argument("--out", default=None, help="also write margins.md and Bode/Nyquist PNGs there")
+    parser.add_argument("--force", action="store_true", help="overwrite results already in --out")
     args = parser.parse_args()
     warnings.simplefilter("ignore", FutureWarning)
     robot = MobileManipulator.from_urdf()
@@ -73,8 +75,10 @@ def main() -> None:
         from mm_pin.stability.margins import frequency_grid
         from mm_pin.viz.plots import loop_figure
 
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out = claim_output_dir(args.out, args.force)
+        except MMPinError as exc:
+            raise SystemExit(f"margins.py: error: {exc}") from None
         (out / "margins.md").write_text(table + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n")
         ref = paper_reference()
         plant = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))

@@ -30,7 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
+from mm_pin.errors import MMPinError
 from mm_pin.sweep import SweepTable, default_workers, monte_carlo, simulate_point, sweep
+from mm_pin.viz.report import claim_output_dir
 
 CONTROLLERS = ("rac", "rac-afc", "rac-piafc", "computed-torque")
 PHASES = ("phase_wheel_left", "phase_wheel_right", "phase_joint1", "phase_joint2")
@@ -126,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, default=None, help="samples (default 25; 2 with --quick)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/monte_carlo"))
+    parser.add_argument("--force", action="store_true", help="overwrite results already in --out")
     parser.add_argument("--workers", type=int, default=default_workers(), help="worker processes (default: CPUs)")
     parser.add_argument("--quick", action="store_true", help="2 samples, 1 s runs (for CI)")
     parser.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default 10)")
@@ -142,7 +145,10 @@ def main(argv: list[str] | None = None) -> int:
         if serial.to_json() != table.to_json():
             raise SystemExit("the 1-worker and the parallel sweeps differ")
         report.update(wall_1_worker_s=wall_1, speedup=wall_1 / wall, identical=True)
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        claim_output_dir(args.out, args.force)
+    except MMPinError as exc:
+        raise SystemExit(f"monte_carlo.py: error: {exc}") from None
     head = [
         f"{n} samples (seed {args.seed}) x {len(CONTROLLERS)} controllers, paper's vibration with random phases, "
         f"{duration:g} s runs (errors after {settle:g} s); {len(items)} runs in {wall:.1f} s on "

@@ -10,30 +10,34 @@ the paper's and our tuned gains are marked. Writes PNGs.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mm_pin.errors import MMPinError
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
 from mm_pin.stability.linearise import linear_plant, operating_point
 from mm_pin.stability.maps import GROUPS, inertia_filter_map, piafc_map
 from mm_pin.viz.plots import stability_map_figure
+from mm_pin.viz.report import claim_output_dir
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/maps")
     parser.add_argument("--quick", action="store_true", help="coarse grids (for CI)")
+    parser.add_argument("--force", action="store_true", help="overwrite results already in --out")
     args = parser.parse_args()
     n = 6 if args.quick else 24
     robot = MobileManipulator.from_urdf()
     ref = paper_reference()
     plant = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))
     D = np.diag(plant.M_r)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out = claim_output_dir(args.out, args.force)
+    except MMPinError as exc:
+        raise SystemExit(f"stability_map.py: error: {exc}") from None
     ratios = np.linspace(0.05, 7.0, n)
     cutoffs = np.geomspace(2.0, 500.0, n)
     for group, idx in GROUPS.items():

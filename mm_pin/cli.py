@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import inspect
 import json
 import os
 import shutil
@@ -81,13 +80,6 @@ def _output_file(name: str, suffixes: tuple[str, ...], force: bool, *, ignore_ca
     if not target.parent.is_dir():
         raise InvalidInputError(f"cannot write {str(target)!r}: folder {str(target.parent)!r} does not exist")
     return target
-
-
-def _accepts(function: Callable[..., Any], parameter: str) -> bool:
-    try:
-        return parameter in inspect.signature(function).parameters
-    except (TypeError, ValueError):  # pragma: no cover
-        return False
 
 
 # ---------------------------------------------------------------------------- progress
@@ -189,20 +181,7 @@ def _frame_live_scene(live: LiveViewer, scenario: Scenario) -> None:
 
     path = paper_reference().path(np.linspace(0.0, scenario.duration, 600))  # x_F, y_F, phi, x_E, y_E
     reference_F, reference_tip = path[:, 0:2], path[:, 3:5]
-    if hasattr(live, "show_references"):  # the public method proposed in .notes/cli.md
-        live.show_references(reference_F, reference_tip)
-        return
-    # Meanwhile, with the helpers replay() draws its scene with.
-    from mm_pin.viz import meshcat as vz
-
-    options = vz.ReplayOptions()
-    for label, xy, z, color in zip(
-        ("F", "tip"), (reference_F, reference_tip), live.scene.frame_heights(), options.reference_colors, strict=True
-    ):
-        points = np.column_stack([xy, np.full(len(xy), z)])
-        live.viewer[f"{vz.DEFAULT_ROOT}/reference/{label}"].set_object(vz._line(points, color, options.line_width))
-    xy = np.vstack([reference_F, reference_tip])
-    vz._frame_scene(live.viewer, vz.DEFAULT_ROOT, xy, ground_z=-live.robot.geometry.r, opts=options)
+    live.show_references(reference_F, reference_tip)
 
 
 class LiveSession:
@@ -403,7 +382,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     robot = _robot(args, config)
     extra: dict[str, Any] = {}
     progress = None
-    if progress_enabled(args.quiet) and _accepts(compare, "callback"):
+    if progress_enabled(args.quiet):
         progress = Progress([s.duration for s in scenarios for _ in args.controllers], "compare")
         extra = {"callback": progress, "callback_every": PROGRESS_EVERY}
     try:
@@ -413,16 +392,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     finally:
         if progress is not None:
             progress.close()
+    written = []
+    if out is not None:
+        from mm_pin.scenarios import paper_reference
+        from mm_pin.viz.report import write_report
+
+        written = write_report(table, robot, paper_reference(), out, overwrite=args.force)
     if args.json:
         print(json.dumps(table.records(), indent=1))
         return 0
     print(f"gains: {table.gains}; errors after a settling window of {table.rows[0].settle_s:g} s")
     print(table.to_markdown())
     if out is not None:
-        from mm_pin.scenarios import paper_reference
-        from mm_pin.viz.report import write_report
-
-        written = write_report(table, robot, paper_reference(), out, overwrite=args.force)
         print(f"runs saved in {out}/ (*.npz); figures and table:")
         for path in written:
             print(f"  {path}")

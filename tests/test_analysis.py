@@ -38,3 +38,16 @@ def test_stability_map_script_writes_pngs(tmp_path: Path) -> None:
         "map_piafc_joints.png",
         "map_piafc_wheels.png",
     ]
+
+
+def test_analysis_scripts_do_not_overwrite_without_force(tmp_path: Path) -> None:
+    (tmp_path / "keep.md").write_text("a user's file")
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "analysis" / "stability_map.py"), "--quick", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode != 0 and "already holds results" in out.stderr
+    assert (tmp_path / "keep.md").read_text() == "a user's file"
+    assert not list(tmp_path.glob("*.png"))

@@ -382,3 +382,25 @@ def test_margins_json_and_bad_controller() -> None:
     bad = run("margins", "--controllers", "pd")
     assert bad.returncode == 2 and "no linear model for controller 'pd'" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_view_refuses_an_absurd_frame_count(tmp_path: Path) -> None:
+    run_file = tmp_path / "run.npz"
+    assert run("simulate", "--duration", "0.5", "-q", "-o", str(run_file)).returncode == 0
+    out = run("view", str(run_file), "--html", str(tmp_path / "x.html"), "--speed", "1e-9")
+    assert out.returncode == 2 and "frames" in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_compare_json_with_out_writes_the_report_too(tmp_path: Path) -> None:
+    out_dir = tmp_path / "out"
+    args = ["compare", "--json", "--quick", "--controllers", "rac-afc", "--disturbances", "vibration", "--out"]
+    out = run(*args, str(out_dir))
+    assert out.returncode == 0, out.stderr
+    assert (out_dir / "metrics.md").is_file() and (out_dir / "fig8_vibration.png").is_file()
+    stale = out_dir / "fig7_no_disturbance.png"
+    stale.write_bytes(b"old")
+    again = run(*args, str(out_dir))
+    assert again.returncode == 2 and "exists" in again.stderr
+    forced = run(*args, str(out_dir), "--force")
+    assert forced.returncode == 0, forced.stderr

@@ -198,6 +198,10 @@ class OfflineWindow:
         """Nothing to release."""
 
 
+#: Largest number of animation frames a replay may have (memory and HTML size).
+MAX_FRAMES = 20000
+
+
 def create_viewer(zmq_url: str | None = None, *, offline: bool = False) -> meshcat.Visualizer:
     """Make a meshcat viewer; never opens a browser.
 
@@ -691,6 +695,11 @@ def replay(
     t0 = min(float(run.t[0]) for run in runs)
     t_end = max(float(run.t[-1]) for run in runs)
     n_frames = int(np.floor((t_end - t0) * opts.fps / opts.speed + 1e-9)) + 1
+    if n_frames > MAX_FRAMES:
+        raise InvalidInputError(
+            f"{t_end - t0:g} s at speed {opts.speed:g} and {opts.fps:g} fps would need {n_frames} frames; "
+            f"at most {MAX_FRAMES}: raise the speed or lower the frame rate"
+        )
     frame_index = np.arange(n_frames, dtype=np.float64)
     frame_times = frame_index / opts.fps
     sim_times = t0 + frame_index * opts.speed / opts.fps

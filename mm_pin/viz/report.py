@@ -43,6 +43,8 @@ def write_report(
     existing = [p for p in planned if p.exists()]
     if existing and not overwrite:
         raise ResultExistsError(f"{str(existing[0])!r} exists; pass overwrite=True (or --force) to replace it")
+    for path in existing:  # overwrite=True: a figure this table cannot redraw must not survive from a former run
+        path.unlink()
     written = []
     md = folder / "metrics.md"
     md.write_text(
@@ -76,3 +78,18 @@ def write_report(
         plt.close(fig)
         written.append(folder / "afc_estimate_vibration.png")
     return written
+
+
+def claim_output_dir(path: str | Path, force: bool) -> Path:
+    """Create ``path`` for a script's output; refuse a non-empty folder unless ``force``.
+
+    Raises
+    ------
+    ResultExistsError
+        The folder holds files and ``force`` is False.
+    """
+    folder = Path(path)
+    if folder.is_dir() and any(folder.iterdir()) and not force:
+        raise ResultExistsError(f"{str(folder)!r} already holds results; pass --force to overwrite them")
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
