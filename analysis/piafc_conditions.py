@@ -12,15 +12,13 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-import numpy as np
-
 from mm_pin.compare import run_one
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import PAPER_SCENARIOS, TUNED_GAINS, GainSet
 from mm_pin.sensors import SensorSpec
 
 
-def conditions(quick: bool) -> list[tuple[str, dict, GainSet]]:
+def conditions() -> list[tuple[str, dict, GainSet]]:
     g = TUNED_GAINS
     half_IN = dataclasses.replace(g, IN=0.5 * g.IN, IN_P=0.5 * g.IN_P, name="tuned-IN/2")
     big_I = dataclasses.replace(g, IN_I=10 * g.IN_I, name="tuned-10xIN_I")
@@ -54,7 +52,7 @@ def main() -> None:
         "| condition | RAC-AFC tip mean [mm] | RAC-PIAFC tip mean [mm] | PIAFC / AFC |",
         "|---|---|---|---|",
     ]
-    for label, changes, gains in conditions(args.quick):
+    for label, changes, gains in conditions():
         scenario = dataclasses.replace(base, **changes)
         a = run_one(robot, "rac-afc", scenario, gains=gains).metrics
         p = run_one(robot, "rac-piafc", scenario, gains=gains).metrics
@@ -67,7 +65,6 @@ def main() -> None:
         print(lines[-1], flush=True)
     target.write_text("Vibration scenario, mean tip error after the settling window.\n\n" + "\n".join(lines) + "\n")
     print(f"wrote {target}")
-    _ = np
 
 
 if __name__ == "__main__":

@@ -66,7 +66,6 @@ class ComparisonTable:
         )
         lines = [head, "|" + "---|" * 11]
         for r in self.rows:
-
             mm = _dash if r.diverged else _millimetres
             friction = "—" if r.diverged else f"{r.friction_ratio_max:.2f} / {r.friction_ratio_settled_max:.2f}"
 

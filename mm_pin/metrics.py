@@ -106,7 +106,12 @@ def friction_ratio(robot: MobileManipulator, result: SimResult, mu: float = 0.6,
 
 @dataclass(frozen=True)
 class RunMetrics:
-    """Summary numbers of one run, SI units (the keys of ``mm-pin compare --json``)."""
+    """Summary numbers of one run, SI units (the keys of ``mm-pin compare --json``).
+
+    ``energy_J`` is the net mechanical work of the actuators, the integral of tau . nu:
+    negative when the disturbances feed energy in. A diverged run has NaN errors and
+    ``slip = None`` (unknown).
+    """
 
     controller: str
     disturbance: str
@@ -123,7 +128,7 @@ class RunMetrics:
     peak_torque_Nm: float
     friction_ratio_max: float
     friction_ratio_settled_max: float
-    slip: bool
+    slip: bool | None
 
     def as_dict(self) -> dict[str, object]:
         """A JSON-ready record."""
@@ -166,7 +171,7 @@ def compute_metrics(
     if result.diverged:
         nan = float("nan")
         return RunMetrics(
-            controller, disturbance, True, settle, nan, nan, nan, nan, nan, nan, nan, energy, peak, nan, nan, False
+            controller, disturbance, True, settle, nan, nan, nan, nan, nan, nan, nan, energy, peak, nan, nan, None
         )
     errors = track_errors(robot, result, reference)
     window = errors.t >= settle

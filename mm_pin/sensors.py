@@ -87,6 +87,9 @@ class SensorSpec:
         Standard deviation of the current sensor's noise in [A].
     current_lsb_A : float
         Quantisation step of the current measurement in [A] (0: none).
+    current_range_A : float or None
+        Range of the current sensor in [A]: readings saturate at +/- this (None: no
+        limit). 10 A is +/-62.5 N m at the joint through Ktn x gear = 6.25 N m/A.
     acceleration : {"true", "accelerometer", "encoder"}
         ``"true"``: the plant's acceleration; ``"accelerometer"``: plus white noise of
         ``accel_noise`` [rad/s^2]; ``"encoder"``: the second backward difference of
@@ -107,6 +110,7 @@ class SensorSpec:
     gear_ratio: float = 100.0
     current_noise_A: float = 0.0
     current_lsb_A: float = 0.0
+    current_range_A: float | None = None
     acceleration: str = "true"
     accel_noise: float = 0.0
     encoder_counts_per_rev: float = 2000.0 * 100.0
@@ -122,6 +126,8 @@ class SensorSpec:
             )
         as_positive(self.Ktn, "Ktn")
         as_positive(self.gear_ratio, "gear_ratio")
+        if self.current_range_A is not None:
+            as_positive(self.current_range_A, "current_range_A")
         for name in ("current_noise_A", "current_lsb_A", "accel_noise"):
             as_positive(getattr(self, name), name, allow_zero=True)
         as_positive(self.encoder_counts_per_rev, "encoder_counts_per_rev")
@@ -138,13 +144,15 @@ class SensorSpec:
         """Our estimate of the paper's prototype (section 6); the paper gives no sensor data.
 
         A DAS-1602 card (12-bit ADC) reads a current sensor of +/-10 A range: LSB 4.9 mA
-        (0.031 N m at the joint through Ktn = 0.0625 N m/A and a 100:1 gear), noise 10 mA.
+        (0.031 N m at the joint through Ktn = 0.0625 N m/A and a 100:1 gear), noise 10 mA;
+        readings saturate at +/-10 A (+/-62.5 N m, below the start transient's 174 N m).
         The acceleration comes from an accelerometer with 0.5 rad/s^2 noise per sample;
         both signals pass a 30 Hz first-order filter, as analogue anti-alias stages do.
         """
         return cls(
             current_noise_A=0.010,
             current_lsb_A=20.0 / 4096,
+            current_range_A=10.0,
             acceleration="accelerometer",
             accel_noise=0.5,
             filter_cutoff_hz=30.0,
@@ -183,7 +191,12 @@ class ActuatorSensors(Sensors):
         # (the ideal spec, with or without filter and delay): the same arithmetic on one
         # stacked vector (tau, nu_dot) of 8, scaled by (k, .., k, 1, .., 1) so that the torque
         # goes through k (tau / k) and the acceleration through (a / 1) 1 = a exactly.
-        self._plain = spec.current_noise_A <= 0 and spec.current_lsb_A <= 0 and spec.acceleration == "true"
+        self._plain = (
+            spec.current_noise_A <= 0
+            and spec.current_lsb_A <= 0
+            and spec.current_range_A is None
+            and spec.acceleration == "true"
+        )
         k = spec.Ktn * spec.gear_ratio
         self._scale = np.array([k, k, k, k, 1.0, 1.0, 1.0, 1.0])
         self._alpha0 = np.array(self._alpha)
@@ -196,6 +209,8 @@ class ActuatorSensors(Sensors):
         current = truth.tau / k
         if spec.current_noise_A > 0:
             current = current + self._rng.normal(0.0, spec.current_noise_A, 4)
+        if spec.current_range_A is not None:
+            current = np.clip(current, -spec.current_range_A, spec.current_range_A)
         if spec.current_lsb_A > 0:
             current = np.round(current / spec.current_lsb_A) * spec.current_lsb_A
         tau = k * current

@@ -72,3 +72,13 @@ def test_encoder_acceleration_is_the_second_difference_of_counts() -> None:
 def test_bad_sensor_specs_raise(kwargs: dict, match: str) -> None:
     with pytest.raises(InvalidInputError, match=match):
         SensorSpec(**kwargs)
+
+
+def test_current_sensor_saturates_at_its_range() -> None:
+    spec = SensorSpec(current_range_A=10.0)
+    s = ActuatorSensors(spec, 1e-3)
+    limit = 10.0 * spec.Ktn * spec.gear_ratio  # 62.5 N m
+    y = s.measure(Measurement(0.0, np.zeros(7), np.zeros(4), np.zeros(4), np.array([100.0, -100.0, 30.0, -70.0])))
+    np.testing.assert_allclose(y.tau, [limit, -limit, 30.0, -limit])
+    with pytest.raises(InvalidInputError, match="current_range_A = 0"):
+        SensorSpec(current_range_A=0)

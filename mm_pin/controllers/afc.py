@@ -36,8 +36,6 @@ direction the error pushes.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -121,6 +119,3 @@ class RACPIAFC(RAC):
             "integral": sigma.copy(),
         }
         return tau
-
-    def signals(self) -> Mapping[str, FloatArray]:
-        return self._signals
