@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mm_pin.controllers import Controller
 from mm_pin.disturbances import with_payload
 from mm_pin.errors import InvalidInputError, ResultExistsError, SimulationDivergedError
 from mm_pin.metrics import RunMetrics, compute_metrics
@@ -80,7 +81,7 @@ class ComparisonTable:
 
 def run_one(
     robot: MobileManipulator,
-    controller_name: str,
+    controller: str | Controller,
     scenario: Scenario,
     *,
     gains: GainSet = TUNED_GAINS,
@@ -90,13 +91,16 @@ def run_one(
 ) -> RunOutcome:
     """Simulate one controller on one scenario from the paper's initial state.
 
-    A diverging run is not an error here: its metrics say ``diverged`` and carry NaN
-    errors, and its partial result is kept. ``callback`` / ``callback_every`` are passed
-    to :meth:`Simulator.run` (live viewers, progress bars).
+    ``controller`` is a name of :data:`mm_pin.scenarios.CONTROLLERS` (built with ``gains``
+    on ``robot``) or a controller instance, used as it is. A diverging run is not an error
+    here: its metrics say ``diverged`` and carry NaN errors, and its partial result is
+    kept. ``callback`` / ``callback_every`` are passed to :meth:`Simulator.run` (live
+    viewers, progress bars).
     """
     reference = paper_reference() if reference is None else reference
     plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
-    controller = make_controller(controller_name, robot, reference, gains, scenario.Ts)
+    if isinstance(controller, str):
+        controller = make_controller(controller, robot, reference, gains, scenario.Ts)
     sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts)
     q0, nu0 = paper_initial_state(robot)
     try:
@@ -114,7 +118,7 @@ def run_one(
     except SimulationDivergedError as exc:
         result = exc.result
     metrics = compute_metrics(
-        plant, result, reference, controller=controller_name, disturbance=scenario.name, settle=scenario.settle
+        plant, result, reference, controller=controller.name, disturbance=scenario.name, settle=scenario.settle
     )
     return RunOutcome(metrics, result)
 

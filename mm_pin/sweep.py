@@ -591,13 +591,10 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
     numbers (errors in [m], NaN when diverged), ``diverged`` and ``slip`` as bools, and
     ``t_end_s``, the last simulated time.
     """
+    from mm_pin.compare import run_one
     from mm_pin.controllers import ComputedTorque, Controller
-    from mm_pin.disturbances import Impact, NoDisturbance, Vibration, with_payload
-    from mm_pin.errors import SimulationDivergedError
-    from mm_pin.metrics import compute_metrics
-    from mm_pin.scenarios import GAIN_SETS, GainSet, Scenario, make_controller, paper_initial_state, paper_reference
-    from mm_pin.sensors import ActuatorSensors
-    from mm_pin.simulator import Simulator
+    from mm_pin.disturbances import Impact, NoDisturbance, Vibration
+    from mm_pin.scenarios import GAIN_SETS, GainSet, Scenario, make_controller, paper_reference
 
     unknown = sorted(set(params) - set(POINT_DEFAULTS))
     if unknown:
@@ -648,24 +645,8 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
         controller.name = name
     else:
         controller = make_controller(name, robot, reference, gains, scenario.Ts)
-    # What mm_pin.compare.run_one does, with this controller instance.
-    plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
-    sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts)
-    q0, nu0 = paper_initial_state(robot)
-    try:
-        result = sim.run(
-            controller,
-            q0,
-            nu0,
-            scenario.duration,
-            disturbance=scenario.disturbance,
-            sensors=ActuatorSensors(scenario.sensors, scenario.Ts),
-        )
-    except SimulationDivergedError as exc:
-        result = exc.result
-    metrics = compute_metrics(
-        plant, result, reference, controller=name, disturbance=scenario.name, settle=scenario.settle
-    )
+    outcome = run_one(robot, controller, scenario, gains=gains, reference=reference)
+    metrics, result = outcome.metrics, outcome.result
     out: dict[str, Any] = {}
     for key, value in ((f.name, getattr(metrics, f.name)) for f in fields(metrics)):
         if isinstance(value, bool | np.bool_):
