@@ -357,11 +357,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _check_compare_targets(out: Path, controllers: Sequence[str], scenarios: Sequence[Scenario]) -> None:
     """Refuse, before any run, every file of ``compare --out`` that exists (without --force)."""
-    from mm_pin.viz.report import FIGURES
+    from mm_pin.viz.report import report_files
 
     planned = [out / f"{c}_{s.name}.npz" for c in controllers for s in scenarios]
-    planned += [out / "metrics.md", out / "fig10_path.png", out / "afc_estimate_vibration.png"]
-    planned += [out / FIGURES[s.name][0] for s in scenarios if s.name in FIGURES]
+    planned += report_files(out, [s.name for s in scenarios])
     for path in planned:
         if path.exists():
             raise ResultExistsError(f"{str(path)!r} exists; pass --force to replace it")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -18,6 +19,13 @@ FIGURES = {
     "vibration": ("fig8_vibration.png", "Track errors with vibration (figs. 7c-d, 8)"),
     "impact": ("fig9_impact.png", "Track errors with impacts (fig. 9)"),
 }
+
+
+def report_files(out_dir: str | Path, scenarios: Sequence[str]) -> list[Path]:
+    """The files :func:`write_report` writes into ``out_dir`` for these scenario names."""
+    folder = Path(out_dir)
+    planned = [folder / "metrics.md", folder / "fig10_path.png", folder / "afc_estimate_vibration.png"]
+    return planned + [folder / FIGURES[s][0] for s in scenarios if s in FIGURES]
 
 
 def write_report(
@@ -38,8 +46,7 @@ def write_report(
     folder = Path(out_dir)
     folder.mkdir(parents=True, exist_ok=True)
     scenarios = list(dict.fromkeys(s for _, s in table.results))
-    planned = [folder / "metrics.md", folder / "fig10_path.png", folder / "afc_estimate_vibration.png"]
-    planned += [folder / FIGURES[s][0] for s in scenarios if s in FIGURES]
+    planned = report_files(folder, scenarios)
     existing = [p for p in planned if p.exists()]
     if existing and not overwrite:
         raise ResultExistsError(f"{str(existing[0])!r} exists; pass overwrite=True (or --force) to replace it")
