@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +33,7 @@ import numpy as np
 from mm_pin.errors import MMPinError
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import TUNED_GAINS, paper_initial_state
-from mm_pin.sweep import SweepTable, default_workers, simulate_point, sweep
+from mm_pin.sweep import SweepTable, default_workers, simulate_point, timed_sweep
 from mm_pin.viz.report import claim_output_dir
 
 GROUPS = {"wheel": [0, 1], "joint1": [2], "joint2": [3]}
@@ -91,12 +90,6 @@ def predicted_stable(robot: MobileManipulator, group: str, value: float) -> tupl
     lam = np.linalg.eigvals(np.linalg.solve(M_r, np.diag(IN)))
     stable = bool(np.abs(lam.imag).max() < 1e-9 and lam.real.min() > 0 and lam.real.max() < 2)
     return stable, float(lam.real.max())
-
-
-def timed(items: list[dict], workers: int) -> tuple[SweepTable, float]:
-    t0 = time.perf_counter()
-    table = sweep(run_point, items, workers=workers)
-    return table, time.perf_counter() - t0
 
 
 def markdown(table: SweepTable, robot: MobileManipulator) -> str:
@@ -177,21 +170,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=None, help="simulated seconds per point (default 15)")
     parser.add_argument("--speedup", action="store_true", help="also run with 1 worker and compare")
     args = parser.parse_args(argv)
+    try:  # before any work: never overwrite without --force
+        claim_output_dir(args.out, args.force)
+    except MMPinError as exc:
+        raise SystemExit(f"in_sweep.py: error: {exc}") from None
     duration = args.duration if args.duration is not None else (1.0 if args.quick else 15.0)
     settle = min(5.0, duration / 2)
     robot = MobileManipulator.from_urdf()
     items = points(args.quick, duration, settle)
-    table, wall = timed(items, args.workers)
+    timing = timed_sweep(run_point, items, args.workers, speedup=args.speedup)
+    table, wall = timing.table, timing.wall_s
     report = {"points": len(items), "workers": args.workers, "wall_s": wall, "duration_s": duration}
-    if args.speedup:
-        serial, wall_1 = timed(items, 1)
-        if serial.to_json() != table.to_json():
-            raise SystemExit("the 1-worker and the parallel sweeps differ")
-        report.update(wall_1_worker_s=wall_1, speedup=wall_1 / wall, identical=True)
-    try:
-        claim_output_dir(args.out, args.force)
-    except MMPinError as exc:
-        raise SystemExit(f"in_sweep.py: error: {exc}") from None
+    if timing.wall_1_worker_s is not None:
+        report.update(wall_1_worker_s=timing.wall_1_worker_s, speedup=timing.speedup, identical=True)
     text = [
         f"RAC-PIAFC, paper's vibration, {duration:g} s runs (errors after {settle:g} s); "
         f"{len(items)} points in {wall:.1f} s on {args.workers} worker(s).",

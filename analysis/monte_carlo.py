@@ -25,13 +25,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 
 from mm_pin.errors import MMPinError
-from mm_pin.sweep import SweepTable, default_workers, monte_carlo, simulate_point, sweep
+from mm_pin.sweep import SweepTable, default_workers, monte_carlo, simulate_point, timed_sweep
 from mm_pin.viz.report import claim_output_dir
 
 CONTROLLERS = ("rac", "rac-afc", "rac-piafc", "computed-torque")
@@ -60,12 +59,6 @@ def points(draws: list[dict], duration: float, settle: float) -> list[dict]:
 def run_point(params: dict, seed: int) -> dict:
     """simulate_point without the sample label."""
     return simulate_point({k: v for k, v in params.items() if k != "sample"}, seed)
-
-
-def timed(items: list[dict], workers: int) -> tuple[SweepTable, float]:
-    t0 = time.perf_counter()
-    table = sweep(run_point, items, workers=workers)
-    return table, time.perf_counter() - t0
 
 
 def summary(table: SweepTable) -> str:
@@ -135,20 +128,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speedup", action="store_true", help="also run with 1 worker and compare")
     args = parser.parse_args(argv)
     n = args.n if args.n is not None else (2 if args.quick else 25)
-    duration = args.duration if args.duration is not None else (1.0 if args.quick else 10.0)
-    settle = min(5.0, duration / 2)
-    items = points(samples(n, args.seed), duration, settle)
-    table, wall = timed(items, args.workers)
-    report = {"samples": n, "runs": len(items), "workers": args.workers, "wall_s": wall, "duration_s": duration}
-    if args.speedup:
-        serial, wall_1 = timed(items, 1)
-        if serial.to_json() != table.to_json():
-            raise SystemExit("the 1-worker and the parallel sweeps differ")
-        report.update(wall_1_worker_s=wall_1, speedup=wall_1 / wall, identical=True)
-    try:
+    try:  # before any work: never overwrite without --force
         claim_output_dir(args.out, args.force)
     except MMPinError as exc:
         raise SystemExit(f"monte_carlo.py: error: {exc}") from None
+    duration = args.duration if args.duration is not None else (1.0 if args.quick else 10.0)
+    settle = min(5.0, duration / 2)
+    items = points(samples(n, args.seed), duration, settle)
+    timing = timed_sweep(run_point, items, args.workers, speedup=args.speedup)
+    table, wall = timing.table, timing.wall_s
+    report = {"samples": n, "runs": len(items), "workers": args.workers, "wall_s": wall, "duration_s": duration}
+    if timing.wall_1_worker_s is not None:
+        report.update(wall_1_worker_s=timing.wall_1_worker_s, speedup=timing.speedup, identical=True)
     head = [
         f"{n} samples (seed {args.seed}) x {len(CONTROLLERS)} controllers, paper's vibration with random phases, "
         f"{duration:g} s runs (errors after {settle:g} s); {len(items)} runs in {wall:.1f} s on "

@@ -42,6 +42,7 @@ import os
 import pickle
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
@@ -663,3 +664,53 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class TimedSweep:
+    """A sweep with its wall time, and, if asked, the 1-worker reference and the speed-up.
+
+    Attributes
+    ----------
+    table : SweepTable
+        The rows (from the ``workers`` run).
+    wall_s : float
+        Wall time of that run in [s].
+    workers : int
+        Worker processes used.
+    wall_1_worker_s : float or None
+        Wall time of the same sweep on 1 worker, when measured.
+    """
+
+    table: SweepTable
+    wall_s: float
+    workers: int
+    wall_1_worker_s: float | None = None
+
+    @property
+    def speedup(self) -> float | None:
+        """``wall_1_worker_s / wall_s`` when the 1-worker run was measured."""
+        return None if self.wall_1_worker_s is None else self.wall_1_worker_s / self.wall_s
+
+
+def timed_sweep(
+    fn: Callable[..., Mapping[str, Any]], items: Sequence[Mapping[str, Any]], workers: int, *, speedup: bool = False
+) -> TimedSweep:
+    """Run :func:`sweep` on ``workers`` processes and time it; with ``speedup``, also on 1.
+
+    Raises
+    ------
+    MMPinError
+        The two runs' rows differ (they must be identical on every executor).
+    """
+    t0 = time.perf_counter()
+    table = sweep(fn, list(items), workers=workers)
+    wall = time.perf_counter() - t0
+    if not speedup:
+        return TimedSweep(table, wall, workers)
+    t0 = time.perf_counter()
+    serial = sweep(fn, list(items), workers=1)
+    wall_1 = time.perf_counter() - t0
+    if serial.to_json() != table.to_json():
+        raise MMPinError("the 1-worker and the parallel sweeps gave different rows")
+    return TimedSweep(table, wall, workers, wall_1)

@@ -233,3 +233,16 @@ def test_analysis_sweep_scripts_run_in_quick_mode(script: str, tmp_path) -> None
     for suffix in (".md", ".json", ".png"):
         assert (tmp_path / f"{stem}{suffix}").stat().st_size > 0
     assert json.loads((tmp_path / f"{stem}.json").read_text())["rows"]
+
+
+def _square(params: dict) -> dict:
+    return {"y": float(params["x"]) ** 2}
+
+
+def test_timed_sweep_measures_the_speedup_on_identical_rows() -> None:
+    from mm_pin.sweep import timed_sweep
+
+    timing = timed_sweep(_square, grid(x=[1, 2, 3, 4]), 2, speedup=True)
+    assert [r["y"] for r in timing.table.rows] == [1.0, 4.0, 9.0, 16.0]
+    assert timing.wall_1_worker_s is not None and timing.speedup == timing.wall_1_worker_s / timing.wall_s
+    assert timed_sweep(_square, grid(x=[1]), 1).speedup is None
