@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mm_pin import _native_loop
 from mm_pin._fastpath import PhysicalState, PlantKernel, solve
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.controllers.base import Controller
@@ -287,6 +288,7 @@ class Simulator:
         raise_on_divergence: bool = True,
         callback: StepCallback | None = None,
         callback_every: int = 1,
+        backend: str = "auto",
     ) -> SimResult:
         """Simulate ``duration`` seconds from ``(q0, nu0)``.
 
@@ -316,6 +318,12 @@ class Simulator:
             recorded: for live viewers and progress bars. It must not raise.
         callback_every : int, optional
             Calling period in plant steps (>= 1).
+        backend : {"auto", "native", "python"}, optional
+            Which loop runs: ``"native"`` the compiled loop (:mod:`mm_pin._native_loop`:
+            the RAC, RAC-AFC and RAC-PIAFC controllers with the package's sensors, no
+            callback), ``"python"`` this module's loop, ``"auto"`` (default) the compiled
+            one whenever it applies. Both give the same run to 1e-12;
+            ``metadata["backend"]`` says which ran.
 
         Raises
         ------
@@ -334,6 +342,12 @@ class Simulator:
         sensors = IdealSensors() if sensors is None else sensors
         if not isinstance(callback_every, int) or callback_every < 1:
             raise InvalidInputError(f"callback_every = {callback_every!r}, expected an integer >= 1")
+        if backend not in _native_loop.BACKENDS:
+            raise InvalidInputError(f"backend = {backend!r}, expected one of {', '.join(_native_loop.BACKENDS)}")
+        why_not = "" if backend == "python" else _native_loop.unsupported(controller, sensors, callback)
+        if backend == "native" and why_not:
+            raise InvalidInputError(f"backend 'native' cannot run this simulation: {why_not}")
+        native = backend != "python" and not why_not
         controller.reset()
         sensors.reset()
         n = n_steps + 1
@@ -369,80 +383,108 @@ class Simulator:
         problem = _check_state(q, nu, nu_max, check_limits)
         if problem:
             raise InvalidInputError(f"initial state is not admissible: {problem}")
-        nu_dot_before, M_r_before = accel(q_pin, nu, tau + tau_d)
         status, reason, last = "completed", "", n - 1
-        signals: Mapping[str, FloatArray] = {}
-        nu_list = nu.tolist()
-        for k in range(n):
-            t = times[k]
-            # Record the state; check bounds.
-            values = state.values
-            q_log[k] = values
-            nu_log[k] = nu
-            v0, v1, v2, v3 = nu_list
-            if (
-                v0 > nu_max
-                or v0 < -nu_max
-                or v1 > nu_max
-                or v1 < -nu_max
-                or v2 > nu_max
-                or v2 < -nu_max
-                or v3 > nu_max
-                or v3 < -nu_max
-                or (check_limits is not None and not (lo1 <= values[5] <= hi1 and lo2 <= values[6] <= hi2))
-            ):
-                problem = _check_state(q_log[k], nu, nu_max, check_limits)
-                if problem:
-                    status, reason, last = "diverged", problem, k - 1
-                    break
-            if callback is not None and k % callback_every == 0:
-                callback(t, q_log[k].copy(), nu_log[k].copy())
-            if k % ratio == 0:
-                truth = Measurement(t, q_log[k].copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
-                new_tau = controller.compute(t, sensors.measure(truth))
-                if type(new_tau) is not np.ndarray or new_tau.dtype != np.float64:
-                    new_tau = np.asarray(new_tau, dtype=np.float64)
-                if new_tau.shape != (4,):
-                    raise InvalidInputError(
-                        f"controller {controller.name!r} returned tau of shape {new_tau.shape}, expected (4,)"
-                    )
-                if not _isfinite(new_tau.dot(new_tau)) and not np.all(np.isfinite(new_tau)):
-                    status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
-                    break
-                signals = controller.signals()
-                if k == 0:
-                    sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
-                a1 = nu_dot_before + solve(M_r_before, new_tau - tau)
-                tau = new_tau
-            else:
-                a1 = nu_dot_before
-            tau_log[k] = tau
-            tau_d_log[k] = tau_d
-            nu_dot_log[k] = a1
-            for key, array in sig_log.items():
-                value = signals.get(key, np.nan)
-                try:
-                    array[k] = value
-                except (ValueError, TypeError):
-                    array[k] = np.ravel(value)
-            if k == n - 1:
-                break
-            t_next = times[k + 1]
-            if disturbance is None:
-                q_pin, nu = step(q_pin, nu, a1, tau, tau)
-            else:
-                d_mid = disturbance(t + 0.5 * h)
-                d_end = disturbance(t + h)
-                q_pin, nu = step(q_pin, nu, a1, tau + d_mid, tau + d_end)
-                tau_d = _checked(d_end if t + h == t_next else disturbance(t_next), t_next)
-            nu_list = nu.tolist()
-            q_list = q_pin.tolist()
-            total = sum(nu_list) + sum(q_list)  # finite iff every entry is (unless it overflows)
-            if not _isfinite(total) and not (np.all(np.isfinite(nu)) and np.all(np.isfinite(q_pin))):
-                status, reason, last = "diverged", f"state became non-finite after t = {t:.6g} s", k
-                break
-            state.update(q_pin, q_list)
+        if native:
+            outcome = _native_loop.run(
+                robot,
+                controller,
+                sensors,
+                disturbance,
+                q_pin0=q_pin,
+                q0=q,
+                nu0=nu,
+                times=times,
+                dt=h,
+                ratio=ratio,
+                nu_max=nu_max,
+                limits=check_limits,
+                tau_d0=tau_d,
+                checked=_checked,
+                logs=(q_log, nu_log, nu_dot_log, tau_log, tau_d_log),
+            )
+            k = outcome.k
+            if outcome.status == _native_loop.BOUND:
+                status, reason, last = "diverged", _check_state(q_log[k], nu_log[k], nu_max, check_limits), k - 1
+            elif outcome.status == _native_loop.TAU_NOT_FINITE:
+                reason = f"controller output tau = {outcome.bad_tau} is not finite"
+                status, last = "diverged", k - 1
+            elif outcome.status == _native_loop.STATE_NOT_FINITE:
+                status, reason, last = "diverged", f"state became non-finite after t = {times[k]:.6g} s", k
+            sig_log = dict(outcome.signals) if last >= 0 else {}
+        else:
             nu_dot_before, M_r_before = accel(q_pin, nu, tau + tau_d)
+            signals: Mapping[str, FloatArray] = {}
+            nu_list = nu.tolist()
+            for k in range(n):
+                t = times[k]
+                # Record the state; check bounds.
+                values = state.values
+                q_log[k] = values
+                nu_log[k] = nu
+                v0, v1, v2, v3 = nu_list
+                if (
+                    v0 > nu_max
+                    or v0 < -nu_max
+                    or v1 > nu_max
+                    or v1 < -nu_max
+                    or v2 > nu_max
+                    or v2 < -nu_max
+                    or v3 > nu_max
+                    or v3 < -nu_max
+                    or (check_limits is not None and not (lo1 <= values[5] <= hi1 and lo2 <= values[6] <= hi2))
+                ):
+                    problem = _check_state(q_log[k], nu, nu_max, check_limits)
+                    if problem:
+                        status, reason, last = "diverged", problem, k - 1
+                        break
+                if callback is not None and k % callback_every == 0:
+                    callback(t, q_log[k].copy(), nu_log[k].copy())
+                if k % ratio == 0:
+                    truth = Measurement(t, q_log[k].copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
+                    new_tau = controller.compute(t, sensors.measure(truth))
+                    if type(new_tau) is not np.ndarray or new_tau.dtype != np.float64:
+                        new_tau = np.asarray(new_tau, dtype=np.float64)
+                    if new_tau.shape != (4,):
+                        raise InvalidInputError(
+                            f"controller {controller.name!r} returned tau of shape {new_tau.shape}, expected (4,)"
+                        )
+                    if not _isfinite(new_tau.dot(new_tau)) and not np.all(np.isfinite(new_tau)):
+                        status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
+                        break
+                    signals = controller.signals()
+                    if k == 0:
+                        sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
+                    a1 = nu_dot_before + solve(M_r_before, new_tau - tau)
+                    tau = new_tau
+                else:
+                    a1 = nu_dot_before
+                tau_log[k] = tau
+                tau_d_log[k] = tau_d
+                nu_dot_log[k] = a1
+                for key, array in sig_log.items():
+                    value = signals.get(key, np.nan)
+                    try:
+                        array[k] = value
+                    except (ValueError, TypeError):
+                        array[k] = np.ravel(value)
+                if k == n - 1:
+                    break
+                t_next = times[k + 1]
+                if disturbance is None:
+                    q_pin, nu = step(q_pin, nu, a1, tau, tau)
+                else:
+                    d_mid = disturbance(t + 0.5 * h)
+                    d_end = disturbance(t + h)
+                    q_pin, nu = step(q_pin, nu, a1, tau + d_mid, tau + d_end)
+                    tau_d = _checked(d_end if t + h == t_next else disturbance(t_next), t_next)
+                nu_list = nu.tolist()
+                q_list = q_pin.tolist()
+                total = sum(nu_list) + sum(q_list)  # finite iff every entry is (unless it overflows)
+                if not _isfinite(total) and not (np.all(np.isfinite(nu)) and np.all(np.isfinite(q_pin))):
+                    status, reason, last = "diverged", f"state became non-finite after t = {t:.6g} s", k
+                    break
+                state.update(q_pin, q_list)
+                nu_dot_before, M_r_before = accel(q_pin, nu, tau + tau_d)
 
         keep = slice(0, last + 1)
         meta = {
@@ -455,6 +497,7 @@ class Simulator:
             "robot_source": robot.source,
             "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
             "sensors": type(sensors).__name__,
+            "backend": "native" if native else "python",
             "q_names": list(Q_NAMES),
             "actuator_names": list(ACTUATOR_NAMES),
         }

@@ -1,0 +1,597 @@
+// The closed loop of mm_pin.simulator.Simulator.run in compiled code.
+//
+// What this file computes is the Python loop of Simulator.run for the paper's controllers
+// (RAC, RAC-AFC, RAC-PIAFC), the package's sensor models and any disturbance and task
+// reference given as samples: the same formulas, in the same order, on Pinocchio's own
+// C++ algorithms (crba, nonLinearEffects, integrate, forwardKinematics, frame Jacobians and
+// classical accelerations) instead of its Python bindings. Only the per-call overhead of
+// some hundred Python -> C calls per step goes away; no physics is written here.
+//
+// The Python side (mm_pin/_native_loop.py) decides when this loop applies, samples the
+// reference and the disturbance (functions of time) into arrays, allocates the logs, and
+// words any divergence; tests/test_native_loop.py checks it against the Python loop to
+// 1e-12. The round-off differs from the Python loop only where the operations differ:
+// Eigen's LU and products instead of LAPACK's and NumPy's, glibc's atan2 instead of
+// NumPy's.
+//
+// Sizes are those MobileManipulator enforces: nq = 10, nv = 7, four actuators, five tasks.
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <deque>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/LU>
+
+#include "pinocchio/multibody.hpp"
+#include "pinocchio/algorithm/crba.hpp"
+#include "pinocchio/algorithm/frames.hpp"
+#include "pinocchio/algorithm/jacobian.hpp"
+#include "pinocchio/algorithm/joint-configuration.hpp"
+#include "pinocchio/algorithm/kinematics.hpp"
+#include "pinocchio/algorithm/rnea.hpp"
+
+namespace py = pybind11;
+namespace pin = pinocchio;
+
+namespace {
+
+constexpr int NQ = 10;
+constexpr int NV = 7;
+constexpr int M = 4;  // actuators
+constexpr int T = 5;  // tasks (x_F, y_F, phi, x_E, y_E)
+
+using Vec4 = Eigen::Matrix<double, M, 1>;
+using Vec5 = Eigen::Matrix<double, T, 1>;
+using Mat4 = Eigen::Matrix<double, M, M>;
+using Mat54 = Eigen::Matrix<double, T, M>;
+using Mat45 = Eigen::Matrix<double, M, T>;
+using MatS = Eigen::Matrix<double, NV, M>;
+using MatST = Eigen::Matrix<double, M, NV>;
+using VecV = Eigen::Matrix<double, NV, 1>;
+using VecQ = Eigen::Matrix<double, NQ, 1>;
+using Mat6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+
+using RowArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+const double PI = M_PI;  // math.pi, the same double
+const double TWO_PI = 2.0 * PI;
+
+// Python's float modulo (fmod, then the sign of the divisor): what `x % y` gives in Python.
+inline double py_mod(double x, double y) {
+  double mod = std::fmod(x, y);
+  if (mod != 0.0) {
+    if ((y < 0.0) != (mod < 0.0)) mod += y;
+  } else {
+    mod = std::copysign(0.0, y);
+  }
+  return mod;
+}
+
+inline double py_sign(double x) { return (x > 0.0) - (x < 0.0); }
+
+template <typename Derived>
+bool all_finite(const Eigen::MatrixBase<Derived>& x) {
+  return std::isfinite(x.sum());  // finite iff every entry is (an overflow of the sum only widens the check)
+}
+
+pin::SE3 se3_from(const py::array_t<double, py::array::c_style | py::array::forcecast>& H) {
+  if (H.ndim() != 2 || H.shape(0) != 4 || H.shape(1) != 4) throw std::invalid_argument("a placement must be 4x4");
+  auto h = H.unchecked<2>();
+  Eigen::Matrix3d R;
+  Eigen::Vector3d p;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) R(i, j) = h(i, j);
+    p(i) = h(i, 3);
+  }
+  return pin::SE3(R, p);
+}
+
+pin::JointModel joint_from(const std::string& kind, const Eigen::Vector3d& axis) {
+  if (kind == "JointModelPlanar") return pin::JointModelPlanar();
+  if (kind == "JointModelRX") return pin::JointModelRX();
+  if (kind == "JointModelRY") return pin::JointModelRY();
+  if (kind == "JointModelRZ") return pin::JointModelRZ();
+  if (kind == "JointModelRUBX") return pin::JointModelRUBX();
+  if (kind == "JointModelRUBY") return pin::JointModelRUBY();
+  if (kind == "JointModelRUBZ") return pin::JointModelRUBZ();
+  if (kind == "JointModelRevoluteUnaligned") return pin::JointModelRevoluteUnaligned(axis);
+  if (kind == "JointModelRevoluteUnboundedUnaligned") return pin::JointModelRevoluteUnboundedUnaligned(axis);
+  throw std::invalid_argument("joint type " + kind + " is not supported by the compiled loop");
+}
+
+// A Pinocchio model rebuilt joint by joint from the Python model's own numbers, with the
+// two frames the RAC needs (F and the tip E), the constraint basis and the layout of q.
+struct KinematicModel {
+  pin::Model model;
+  pin::Data data;
+  MatS S;
+  MatST ST;
+  Vec4 heading_row;
+  pin::FrameIndex fid_F = 0, fid_E = 0;
+  int iq_root = 0;
+  std::array<int, 4> iq{};  // Pinocchio q index of wheel L, wheel R, joint 1, joint 2
+
+  KinematicModel(const std::vector<py::tuple>& joints, const py::tuple& frame_F, const py::tuple& frame_E,
+                 const RowArray& S_pin, int iq_root_, const std::vector<int>& iq_, const RowArray& heading) {
+    for (std::size_t k = 0; k < joints.size(); ++k) {
+      const py::tuple& j = joints[k];
+      if (j.size() != 7) throw std::invalid_argument("a joint is (kind, parent, placement, mass, lever, inertia, axis)");
+      auto kind = j[0].cast<std::string>();
+      auto parent = j[1].cast<pin::JointIndex>();
+      auto placement = se3_from(j[2].cast<RowArray>());
+      auto mass = j[3].cast<double>();
+      auto lever = j[4].cast<RowArray>().unchecked<1>();
+      auto I = j[5].cast<RowArray>().unchecked<2>();
+      auto ax = j[6].cast<RowArray>().unchecked<1>();
+      Eigen::Vector3d axis(ax(0), ax(1), ax(2));
+      Eigen::Matrix3d inertia;
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) inertia(a, b) = I(a, b);
+      auto jid = model.addJoint(parent, joint_from(kind, axis), placement, "joint_" + std::to_string(k + 1));
+      // Assigned, not appended: appending to a zero inertia rescales the lever by m (1/m).
+      model.inertias[jid] = pin::Inertia(mass, Eigen::Vector3d(lever(0), lever(1), lever(2)), pin::Symmetric3(inertia));
+    }
+    if (model.nq != NQ || model.nv != NV)
+      throw std::invalid_argument("the compiled loop needs nq = 10 and nv = 7, got nq = " + std::to_string(model.nq) +
+                                  ", nv = " + std::to_string(model.nv));
+    fid_F = model.addFrame(pin::Frame("F", frame_F[0].cast<pin::JointIndex>(), se3_from(frame_F[1].cast<RowArray>()),
+                                      pin::OP_FRAME),
+                           false);
+    fid_E = model.addFrame(pin::Frame("E", frame_E[0].cast<pin::JointIndex>(), se3_from(frame_E[1].cast<RowArray>()),
+                                      pin::OP_FRAME),
+                           false);
+    data = pin::Data(model);
+    if (S_pin.ndim() != 2 || S_pin.shape(0) != NV || S_pin.shape(1) != M) throw std::invalid_argument("S must be 7x4");
+    auto s = S_pin.unchecked<2>();
+    for (int i = 0; i < NV; ++i)
+      for (int j = 0; j < M; ++j) S(i, j) = s(i, j);
+    ST = S.transpose();
+    auto hr = heading.unchecked<1>();
+    for (int j = 0; j < M; ++j) heading_row(j) = hr(j);
+    iq_root = iq_root_;
+    if (iq_.size() != 4) throw std::invalid_argument("iq must list 4 indices");
+    for (int j = 0; j < 4; ++j) iq[j] = iq_[j];
+  }
+
+  // M_r = S^T (M S) and the reduced acceleration under tau_total (the plant's forward dynamics).
+  void accel(const VecQ& q, const Vec4& nu, const Vec4& tau_total, Vec4& nu_dot, Mat4& M_r) {
+    VecV v = S * nu;
+    accel_v(q, v, tau_total, nu_dot, M_r);
+  }
+
+  void accel_v(const VecQ& q, const VecV& v, const Vec4& tau_total, Vec4& nu_dot, Mat4& M_r) {
+    pin::crba(model, data, q, pin::Convention::LOCAL);
+    data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
+    M_r.noalias() = ST * (data.M * S);
+    const auto& h = pin::nonLinearEffects(model, data, q, v);
+    Vec4 rhs = tau_total - ST * h;
+    nu_dot = M_r.partialPivLu().solve(rhs);
+  }
+
+  // Physical configuration (x, y, phi, theta_L, theta_R, theta_1, theta_2) to Pinocchio's.
+  VecQ q_to_pin(const std::array<double, 7>& q) const {
+    VecQ out;
+    out(iq_root) = q[0];
+    out(iq_root + 1) = q[1];
+    out(iq_root + 2) = std::cos(q[2]);
+    out(iq_root + 3) = std::sin(q[2]);
+    out(iq[0]) = std::cos(q[3]);
+    out(iq[0] + 1) = std::sin(q[3]);
+    out(iq[1]) = std::cos(q[4]);
+    out(iq[1] + 1) = std::sin(q[4]);
+    out(iq[2]) = q[5];
+    out(iq[3]) = q[6];
+    return out;
+  }
+
+  // Task position p (5,), Jacobian J (5, 4) and J_dot nu (5,) (mm_pin.dynamics.task_kinematics).
+  void task_kinematics(const VecQ& q, const Vec4& nu, double phi, Vec5& p, Mat54& J, Vec5& Jdot_nu) {
+    VecV v = S * nu;
+    pin::forwardKinematics(model, data, q, v, VecV::Zero());
+    pin::computeJointJacobians(model, data);
+    Mat6x JF = Mat6x::Zero(6, NV), JE = Mat6x::Zero(6, NV);
+    pin::getFrameJacobian(model, data, fid_F, pin::LOCAL_WORLD_ALIGNED, JF);
+    pin::getFrameJacobian(model, data, fid_E, pin::LOCAL_WORLD_ALIGNED, JE);
+    J.topRows<2>().noalias() = JF.topRows<2>() * S;
+    J.row(2) = heading_row.transpose();
+    J.bottomRows<2>().noalias() = JE.topRows<2>() * S;
+    // Copies: linear() of the returned temporary would dangle.
+    const Eigen::Vector3d aF = pin::getFrameClassicalAcceleration(model, data, fid_F, pin::LOCAL_WORLD_ALIGNED).linear();
+    const Eigen::Vector3d aE = pin::getFrameClassicalAcceleration(model, data, fid_E, pin::LOCAL_WORLD_ALIGNED).linear();
+    const Eigen::Vector3d F = pin::updateFramePlacement(model, data, fid_F).translation();
+    const Eigen::Vector3d E = pin::updateFramePlacement(model, data, fid_E).translation();
+    p << F(0), F(1), phi, E(0), E(1);
+    Jdot_nu << aF(0), aF(1), 0.0, aE(0), aE(1);
+  }
+};
+
+// The commutator-free RK4 step of mm_pin._fastpath.PlantKernel on a KinematicModel (the plant).
+void rk4_step(KinematicModel& km, double h, const VecQ& q, const Vec4& nu, const Vec4& a1, const Vec4& tau_mid,
+              const Vec4& tau_end, VecQ& q_new, Vec4& nu_new) {
+  const pin::Model& model = km.model;
+  const double hh = 0.5 * h;
+  const double c = h * h / 12.0;
+  Mat4 M_r;
+  VecV inc1 = (hh * km.S) * nu;  // h/2 S nu_1
+  VecQ q2, q3, q4, qa;
+  pin::integrate(model, q, inc1, q2);
+  Vec4 nu2 = nu + hh * a1;
+  VecV v2 = km.S * nu2;
+  Vec4 a2, a3, a4;
+  km.accel_v(q2, v2, tau_mid, a2, M_r);
+
+  pin::integrate(model, q, (hh * v2).eval(), q3);
+  Vec4 nu3 = nu + hh * a2;
+  VecV v3 = km.S * nu3;
+  km.accel_v(q3, v3, tau_mid, a3, M_r);
+
+  pin::integrate(model, q2, (h * v3 - inc1).eval(), q4);  // h S (nu_3 - nu_1 / 2)
+  Vec4 nu4 = nu + h * a3;                                  // = nu_2 + h (a_3 - a_1 / 2)
+  VecV v4 = km.S * nu4;
+  km.accel_v(q4, v4, tau_end, a4, M_r);
+
+  // The two configuration increments and the velocity update of the Python kernel's K.
+  VecV w1 = (hh * km.S) * nu + km.S * (c * (a1 + a2 - a3));
+  VecV w2 = (hh * km.S) * nu + km.S * (c * (a1 + a2 + 3.0 * a3));
+  Vec4 w3 = (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+  pin::integrate(model, q, w1, qa);
+  pin::integrate(model, qa, w2, q_new);
+  nu_new = nu + w3;
+}
+
+enum Status : int { COMPLETED = 0, BOUND = 1, TAU_NOT_FINITE = 2, STATE_NOT_FINITE = 3 };
+enum ControllerKind : int { RAC = 0, RAC_AFC = 1, RAC_PIAFC = 2 };
+enum SensorKind : int { IDEAL = 0, ACTUATOR = 1 };
+enum AccelKind : int { ACC_TRUE = 0, ACC_ACCELEROMETER = 1, ACC_ENCODER = 2 };
+
+// ActuatorSensors (mm_pin.sensors) over one run: current x Ktn x gear with noise, range and
+// quantisation; true, noisy or encoder-differenced acceleration; first-order filter; delay.
+struct ActuatorSensorModel {
+  double k = 1.0, alpha = 1.0, Ts = 1.0;
+  double current_noise = 0.0, current_lsb = 0.0, current_range = -1.0;  // range < 0: none
+  int accel_kind = ACC_TRUE;
+  double accel_noise = 0.0, encoder_step = 1.0;
+  int extra_delay = 0;
+  const double* z = nullptr;  // standard normal draws, z_per_sample per sample, current first
+  int z_per_sample = 0;
+
+  bool have_filtered = false;
+  Vec4 f_tau, f_acc;
+  std::deque<std::array<Vec4, 2>> queue;
+  std::deque<Vec4> angles;
+
+  void measure(std::int64_t sample, const std::array<double, 7>& q, const Vec4& tau_true, const Vec4& accel_true,
+               Vec4& tau_out, Vec4& accel_out) {
+    const double* zs = z == nullptr ? nullptr : z + sample * z_per_sample;
+    int used = 0;
+    Vec4 current = tau_true / k;
+    if (current_noise > 0.0) {
+      for (int i = 0; i < M; ++i) current(i) = current(i) + (0.0 + current_noise * zs[used + i]);
+      used += M;
+    }
+    if (current_range >= 0.0) current = current.cwiseMax(-current_range).cwiseMin(current_range);
+    if (current_lsb > 0.0) {
+      for (int i = 0; i < M; ++i) current(i) = std::nearbyint(current(i) / current_lsb) * current_lsb;
+    }
+    Vec4 tau = k * current;
+    Vec4 accel;
+    if (accel_kind == ACC_ENCODER) {
+      Vec4 quantised;
+      for (int i = 0; i < M; ++i) quantised(i) = std::nearbyint(q[3 + i] / encoder_step) * encoder_step;
+      angles.push_back(quantised);
+      if (angles.size() > 3) angles.pop_front();
+      if (angles.size() == 3) {
+        accel = (angles[2] - 2.0 * angles[1] + angles[0]) / std::pow(Ts, 2.0);
+      } else {
+        accel.setZero();
+      }
+    } else {
+      accel = accel_true;
+      if (accel_kind == ACC_ACCELEROMETER && accel_noise > 0.0) {
+        for (int i = 0; i < M; ++i) accel(i) = accel(i) + (0.0 + accel_noise * zs[used + i]);
+      }
+    }
+    if (!have_filtered) {
+      f_tau = tau;
+      f_acc = accel;
+      have_filtered = true;
+    } else {
+      f_tau = f_tau + alpha * (tau - f_tau);
+      f_acc = f_acc + alpha * (accel - f_acc);
+    }
+    queue.push_back({f_tau, f_acc});
+    while (static_cast<int>(queue.size()) > extra_delay + 1) queue.pop_front();
+    tau_out = queue.front()[0];
+    accel_out = queue.front()[1];
+  }
+};
+
+// A log the loop writes into: it must be the caller's own float64, C-ordered, writeable
+// array (a converted copy would swallow the writes).
+double* data_of(py::array& a, std::int64_t rows, std::int64_t cols, const char* name) {
+  const bool ok = a.dtype().is(py::dtype::of<double>()) && (a.flags() & py::array::c_style) && a.writeable() &&
+                  a.ndim() == (cols > 0 ? 2 : 1) && a.shape(0) >= rows && (cols == 0 || a.shape(1) == cols);
+  if (!ok) throw std::invalid_argument(std::string(name) + " must be a writeable C-ordered float64 array of " +
+                                       std::to_string(rows) + " x " + std::to_string(cols));
+  return static_cast<double*>(a.mutable_data());
+}
+
+const double* cdata_of(const RowArray& a, std::int64_t rows, std::int64_t cols, const char* name) {
+  if (a.ndim() != 2 || a.shape(0) < rows || a.shape(1) != cols)
+    throw std::invalid_argument(std::string(name) + " has the wrong shape");
+  return a.data();
+}
+
+using OutArray = py::array_t<double, py::array::c_style>;
+using LogArray = py::array;
+
+// Simulator.run's loop. Returns (status, k, tau) where k is the step at which the run stopped
+// (see Status) and tau the controller output that was not finite (status 2).
+py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& cfg, const RowArray& q_pin0,
+                   const RowArray& q0, const RowArray& nu0, const RowArray& ref, const RowArray& d_mid,
+                   const RowArray& d_end, const RowArray& d_log, const RowArray& noise, LogArray q_log,
+                   LogArray nu_log, LogArray nu_dot_log, LogArray tau_log, LogArray tau_d_log, LogArray sig_log,
+                   LogArray final_sigma) {
+  const auto n = cfg["n"].cast<std::int64_t>();
+  const auto ratio = cfg["ratio"].cast<std::int64_t>();
+  const auto h = cfg["dt"].cast<double>();
+  const auto nu_max = cfg["nu_max"].cast<double>();
+  const auto check_limits = cfg["check_limits"].cast<bool>();
+  const auto limits = cfg["limits"].cast<std::array<double, 4>>();
+  const auto kind = cfg["controller"].cast<int>();
+  const auto Kp = cfg["Kp"].cast<std::array<double, 5>>();
+  const auto Kd = cfg["Kd"].cast<std::array<double, 5>>();
+  const auto w = cfg["w"].cast<std::array<double, 5>>();
+  const auto IN_a = cfg["IN"].cast<std::array<double, 4>>();
+  const auto IN_I_a = cfg["IN_I"].cast<std::array<double, 4>>();
+  const auto Ts_c = cfg["Ts_controller"].cast<double>();
+  const bool has_limit = !cfg["torque_limit"].is_none();
+  std::array<double, 4> lim_a{};
+  if (has_limit) lim_a = cfg["torque_limit"].cast<std::array<double, 4>>();
+  const auto sensor_kind = cfg["sensors"].cast<int>();
+  const auto nsig = cfg["n_signals"].cast<int>();
+  const std::int64_t n_samples = (n - 1) / ratio + 1;
+
+  ActuatorSensorModel sensors;
+  if (sensor_kind == ACTUATOR) {
+    sensors.k = cfg["k"].cast<double>();
+    sensors.alpha = cfg["alpha"].cast<double>();
+    sensors.Ts = cfg["Ts_sensors"].cast<double>();
+    sensors.current_noise = cfg["current_noise"].cast<double>();
+    sensors.current_lsb = cfg["current_lsb"].cast<double>();
+    sensors.current_range = cfg["current_range"].cast<double>();
+    sensors.accel_kind = cfg["accel_kind"].cast<int>();
+    sensors.accel_noise = cfg["accel_noise"].cast<double>();
+    sensors.encoder_step = cfg["encoder_step"].cast<double>();
+    sensors.extra_delay = cfg["extra_delay"].cast<int>();
+    sensors.z_per_sample = cfg["z_per_sample"].cast<int>();
+    if (sensors.z_per_sample > 0) sensors.z = cdata_of(noise, n_samples, sensors.z_per_sample, "noise");
+  } else if (sensor_kind != IDEAL) {
+    throw std::invalid_argument("unknown sensor kind");
+  }
+  if (kind < RAC || kind > RAC_PIAFC) throw std::invalid_argument("unknown controller kind");
+  const int expected_sig = kind == RAC ? 9 : (kind == RAC_AFC ? 13 : 17);
+  if (nsig != expected_sig) throw std::invalid_argument("n_signals does not match the controller");
+
+  const double* R = cdata_of(ref, n_samples, 15, "ref");
+  const double* Dm = cdata_of(d_mid, n - 1, 4, "d_mid");
+  const double* De = cdata_of(d_end, n - 1, 4, "d_end");
+  const double* Dl = cdata_of(d_log, n, 4, "d_log");
+  double* Q = data_of(q_log, n, 7, "q_log");
+  double* NU = data_of(nu_log, n, 4, "nu_log");
+  double* NUD = data_of(nu_dot_log, n, 4, "nu_dot_log");
+  double* TAU = data_of(tau_log, n, 4, "tau_log");
+  double* TAUD = data_of(tau_d_log, n, 4, "tau_d_log");
+  double* SIG = data_of(sig_log, n, nsig, "sig_log");
+  double* SIGMA_OUT = data_of(final_sigma, 4, 0, "final_sigma");
+  if (q_pin0.size() != NQ || q0.size() != 7 || nu0.size() != M) throw std::invalid_argument("bad initial state");
+
+  VecQ q_pin;
+  for (int i = 0; i < NQ; ++i) q_pin(i) = q_pin0.data()[i];
+  std::array<double, 7> phys;
+  for (int i = 0; i < 7; ++i) phys[i] = q0.data()[i];
+  Vec4 nu;
+  for (int i = 0; i < M; ++i) nu(i) = nu0.data()[i];
+  Vec5 Kp5, Kd5, w5;
+  for (int i = 0; i < T; ++i) {
+    Kp5(i) = Kp[i];
+    Kd5(i) = Kd[i];
+    w5(i) = w[i];
+  }
+  Vec4 IN, IN_I, lim;
+  for (int i = 0; i < M; ++i) {
+    IN(i) = IN_a[i];
+    IN_I(i) = IN_I_a[i];
+    lim(i) = lim_a[i];
+  }
+
+  int status = COMPLETED;
+  std::int64_t stop = n - 1;
+  Vec4 bad_tau = Vec4::Zero();
+  {
+    py::gil_scoped_release release;
+    const int ip = plant.iq_root;
+    Vec4 tau = Vec4::Zero();
+    Vec4 tau_d = Eigen::Map<const Vec4>(Dl);
+    Vec4 nu_dot_before, a1, a_meas, tau_meas;
+    Mat4 M_r_before;
+    plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
+    Vec4 sigma = Vec4::Zero();
+    Eigen::Matrix<double, 17, 1> signals = Eigen::Matrix<double, 17, 1>::Zero();
+    Vec5 p, Jdot_nu;
+    Mat54 J;
+    VecQ q_next;
+    Vec4 nu_next;
+    for (std::int64_t k = 0; k < n; ++k) {
+      for (int i = 0; i < 7; ++i) Q[k * 7 + i] = phys[i];
+      for (int i = 0; i < M; ++i) NU[k * 4 + i] = nu(i);
+      bool out = (nu.array().abs() > nu_max).any();
+      if (check_limits && !(limits[0] <= phys[5] && phys[5] <= limits[1] && limits[2] <= phys[6] && phys[6] <= limits[3]))
+        out = true;
+      if (out) {
+        status = BOUND;
+        stop = k;
+        break;
+      }
+      if (k % ratio == 0) {
+        const std::int64_t s = k / ratio;
+        // What the controller reads.
+        if (sensor_kind == ACTUATOR) {
+          sensors.measure(s, phys, tau, nu_dot_before, tau_meas, a_meas);
+        } else {
+          tau_meas = tau;
+          a_meas = nu_dot_before;
+        }
+        // The RAC law (mm_pin.controllers.rac.ResolvedAcceleration).
+        const double* r = R + s * 15;
+        VecQ qc = ctrl.q_to_pin(phys);
+        ctrl.task_kinematics(qc, nu, phys[2], p, J, Jdot_nu);
+        Vec5 error;
+        for (int i = 0; i < T; ++i) error(i) = r[i] - p(i);
+        error(2) = py_mod(error(2) + PI, TWO_PI) - PI;
+        Vec5 a;
+        Vec5 Jnu = J * nu;
+        for (int i = 0; i < T; ++i) a(i) = r[10 + i] + Kd5(i) * (r[5 + i] - Jnu(i)) + Kp5(i) * error(i);
+        Mat45 JW = J.transpose();
+        for (int i = 0; i < T; ++i) JW.col(i) *= w5(i);
+        Mat4 A = JW * J;
+        Vec4 b = JW * (a - Jdot_nu);
+        Vec4 nu_dot_ref = A.partialPivLu().solve(b);
+        // The force loop (mm_pin.controllers.rac.RAC, afc.RACAFC, afc.RACPIAFC).
+        Vec4 new_tau;
+        signals.segment<4>(0) = nu_dot_ref;
+        signals.segment<5>(4) = error;
+        if (kind == RAC) {
+          new_tau = IN.cwiseProduct(nu_dot_ref);
+          if (has_limit) new_tau = new_tau.cwiseMax(-lim).cwiseMin(lim);
+        } else if (kind == RAC_AFC) {
+          Vec4 Q_hat = tau_meas - IN.cwiseProduct(a_meas);
+          new_tau = IN.cwiseProduct(nu_dot_ref) + Q_hat;
+          if (has_limit) new_tau = new_tau.cwiseMax(-lim).cwiseMin(lim);
+          signals.segment<4>(9) = Q_hat;
+        } else {
+          Vec4 e = nu_dot_ref - a_meas;
+          Vec4 sig_new = sigma + Ts_c * e;
+          Vec4 command = tau_meas + IN.cwiseProduct(e) + IN_I.cwiseProduct(sig_new);
+          if (!has_limit) {
+            new_tau = command;
+          } else {
+            new_tau = command.cwiseMax(-lim).cwiseMin(lim);
+            for (int i = 0; i < M; ++i) {
+              const bool pushing = command(i) != new_tau(i) && py_sign(e(i)) == py_sign(command(i));
+              if (pushing) sig_new(i) = sigma(i);
+            }
+          }
+          sigma = sig_new;
+          signals.segment<4>(9) = tau_meas - IN.cwiseProduct(a_meas);
+          signals.segment<4>(13) = sigma;
+        }
+        if (!all_finite(new_tau)) {
+          status = TAU_NOT_FINITE;
+          stop = k;
+          bad_tau = new_tau;
+          break;
+        }
+        a1 = nu_dot_before + M_r_before.partialPivLu().solve(new_tau - tau);
+        tau = new_tau;
+      } else {
+        a1 = nu_dot_before;
+      }
+      for (int i = 0; i < M; ++i) {
+        TAU[k * 4 + i] = tau(i);
+        TAUD[k * 4 + i] = tau_d(i);
+        NUD[k * 4 + i] = a1(i);
+      }
+      for (int i = 0; i < nsig; ++i) SIG[k * nsig + i] = signals(i);
+      if (k == n - 1) break;
+      const Vec4 tau_mid = tau + Eigen::Map<const Vec4>(Dm + k * 4);
+      const Vec4 tau_end = tau + Eigen::Map<const Vec4>(De + k * 4);
+      rk4_step(plant, h, q_pin, nu, a1, tau_mid, tau_end, q_next, nu_next);
+      tau_d = Eigen::Map<const Vec4>(Dl + (k + 1) * 4);
+      if (!all_finite(nu_next) || !all_finite(q_next)) {
+        status = STATE_NOT_FINITE;
+        stop = k;
+        break;
+      }
+      q_pin = q_next;
+      nu = nu_next;
+      // The physical configuration, continued by unwrapping (mm_pin._fastpath.PhysicalState).
+      const double w0 = std::atan2(q_pin(ip + 3), q_pin(ip + 2));
+      const double wL = std::atan2(q_pin(plant.iq[0] + 1), q_pin(plant.iq[0]));
+      const double wR = std::atan2(q_pin(plant.iq[1] + 1), q_pin(plant.iq[1]));
+      const double p2 = phys[2], p3 = phys[3], p4 = phys[4];
+      phys[0] = q_pin(ip);
+      phys[1] = q_pin(ip + 1);
+      phys[2] = p2 + py_mod(w0 - p2 + PI, TWO_PI) - PI;
+      phys[3] = p3 + py_mod(wL - p3 + PI, TWO_PI) - PI;
+      phys[4] = p4 + py_mod(wR - p4 + PI, TWO_PI) - PI;
+      phys[5] = q_pin(plant.iq[2]);
+      phys[6] = q_pin(plant.iq[3]);
+      plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
+    }
+    for (int i = 0; i < M; ++i) SIGMA_OUT[i] = sigma(i);
+  }
+  OutArray tau_out(4);
+  for (int i = 0; i < M; ++i) tau_out.mutable_data()[i] = bad_tau(i);
+  return py::make_tuple(status, stop, tau_out);
+}
+
+// M (7, 7, symmetric), nle (7,) of a KinematicModel at (q, v): for the tests against Python's Pinocchio.
+py::tuple crba_nle(KinematicModel& km, const RowArray& q, const RowArray& v) {
+  if (q.size() != NQ || v.size() != NV) throw std::invalid_argument("q must be (10,) and v (7,)");
+  VecQ qq;
+  VecV vv;
+  for (int i = 0; i < NQ; ++i) qq(i) = q.data()[i];
+  for (int i = 0; i < NV; ++i) vv(i) = v.data()[i];
+  pin::crba(km.model, km.data, qq, pin::Convention::LOCAL);
+  km.data.M.triangularView<Eigen::StrictlyLower>() = km.data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  OutArray Mo({NV, NV});
+  for (int i = 0; i < NV; ++i)
+    for (int j = 0; j < NV; ++j) Mo.mutable_at(i, j) = km.data.M(i, j);
+  const auto& h = pin::nonLinearEffects(km.model, km.data, qq, vv);
+  OutArray ho(NV);
+  for (int i = 0; i < NV; ++i) ho.mutable_at(i) = h(i);
+  return py::make_tuple(Mo, ho);
+}
+
+// Task position (5,), J (5, 4) and J_dot nu (5,) at physical q (7,) and nu (4,): for the tests.
+py::tuple task_kinematics(KinematicModel& km, const RowArray& q, const RowArray& nu) {
+  if (q.size() != 7 || nu.size() != M) throw std::invalid_argument("q must be (7,) and nu (4,)");
+  std::array<double, 7> phys;
+  for (int i = 0; i < 7; ++i) phys[i] = q.data()[i];
+  Vec4 n4 = Eigen::Map<const Vec4>(nu.data());
+  Vec5 p, Jdot_nu;
+  Mat54 J;
+  km.task_kinematics(km.q_to_pin(phys), n4, phys[2], p, J, Jdot_nu);
+  OutArray po(T), Jo({T, M}), ao(T);
+  for (int i = 0; i < T; ++i) {
+    po.mutable_at(i) = p(i);
+    ao.mutable_at(i) = Jdot_nu(i);
+    for (int j = 0; j < M; ++j) Jo.mutable_at(i, j) = J(i, j);
+  }
+  return py::make_tuple(po, Jo, ao);
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_closed_loop, m) {
+  m.doc() = "mm_pin's closed loop (plant RK4 + RAC family + sensors + logging) on Pinocchio's C++ algorithms";
+  m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+  py::class_<KinematicModel>(m, "KinematicModel")
+      .def(py::init<const std::vector<py::tuple>&, const py::tuple&, const py::tuple&, const RowArray&, int,
+                    const std::vector<int>&, const RowArray&>(),
+           py::arg("joints"), py::arg("frame_F"), py::arg("frame_E"), py::arg("S_pin"), py::arg("iq_root"),
+           py::arg("iq"), py::arg("heading_row"));
+  m.def("crba_nle", &crba_nle, py::arg("model"), py::arg("q"), py::arg("v"));
+  m.def("task_kinematics", &task_kinematics, py::arg("model"), py::arg("q"), py::arg("nu"));
+  m.def("run_loop", &run_loop);
+}

@@ -1,0 +1,303 @@
+"""The compiled closed loop: when it applies, and how :meth:`Simulator.run` hands a run to it.
+
+The extension ``mm_pin._closed_loop`` (``csrc/closed_loop.cpp``) is the loop of
+:meth:`mm_pin.simulator.Simulator.run`, plant RK4, RAC law, force loop, sensors and logs,
+written on Pinocchio's C++ algorithms, so that a step costs a few microseconds instead of
+about a hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``). It
+covers what the paper compares:
+
+* controllers :class:`~mm_pin.controllers.rac.RAC`, :class:`~mm_pin.controllers.afc.RACAFC`
+  and :class:`~mm_pin.controllers.afc.RACPIAFC` (exactly these classes, with their RAC law);
+* sensors :class:`~mm_pin.sensors.IdealSensors` and :class:`~mm_pin.sensors.ActuatorSensors`
+  with any :class:`~mm_pin.sensors.SensorSpec` (noise, range, quantisation, accelerometer or
+  encoder, filter, delay; the noise is the same generator's draws);
+* any task reference and any disturbance, which are functions of time: they are sampled
+  here, at the very times the Python loop evaluates them, into arrays the loop reads;
+* any robot whose model the extension can rebuild (planar root, revolute joints).
+
+Anything else (another controller, a per-step callback) runs the Python loop. Both loops
+agree to 1e-12 (``tests/test_native_loop.py``); where they differ in the last bits it is
+because Eigen's LU and products and glibc's ``atan2`` round differently from LAPACK's,
+NumPy's and NumPy's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mm_pin._validation import FloatArray
+from mm_pin.controllers.afc import RACAFC, RACPIAFC
+from mm_pin.controllers.base import Controller
+from mm_pin.controllers.rac import RAC, ResolvedAcceleration
+from mm_pin.sensors import ActuatorSensors, IdealSensors, Sensors
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mm_pin.robot import MobileManipulator
+
+try:
+    from mm_pin import _closed_loop as _ext  # type: ignore[attr-defined]
+
+    _IMPORT_ERROR = ""
+except ImportError as exc:  # pragma: no cover - depends on the build
+    _ext = None
+    _IMPORT_ERROR = f"the extension mm_pin._closed_loop is not built ({exc})"
+
+#: The values of ``Simulator.run(backend=...)``.
+BACKENDS: tuple[str, ...] = ("auto", "native", "python")
+
+_KINDS: dict[type, int] = {RAC: 0, RACAFC: 1, RACPIAFC: 2}
+_SIGNALS: dict[int, tuple[tuple[str, int], ...]] = {
+    0: (("nu_dot_ref", 4), ("task_error", 5)),
+    1: (("nu_dot_ref", 4), ("task_error", 5), ("Q_hat", 4)),
+    2: (("nu_dot_ref", 4), ("task_error", 5), ("Q_hat", 4), ("integral", 4)),
+}
+_ACCEL_KINDS = {"true": 0, "accelerometer": 1, "encoder": 2}
+
+#: Codes of the loop's return status.
+COMPLETED, BOUND, TAU_NOT_FINITE, STATE_NOT_FINITE = 0, 1, 2, 3
+
+
+def available() -> bool:
+    """True when the compiled loop is built and importable."""
+    return _ext is not None
+
+
+def unavailable_reason() -> str:
+    """Why the compiled loop cannot be imported (empty when it can)."""
+    return _IMPORT_ERROR
+
+
+def kinematic_model(robot: MobileManipulator) -> Any:
+    """The extension's copy of ``robot``'s model: the same joints, placements and inertias.
+
+    Raises
+    ------
+    ValueError
+        A joint type the extension does not rebuild (the loop then does not apply).
+    """
+    if _ext is None:
+        raise ValueError(_IMPORT_ERROR)
+    model = robot.model
+    joints = []
+    for i in range(1, model.njoints):
+        joint = model.joints[i]
+        kind = joint.shortname()
+        axis = np.zeros(3)
+        if "Unaligned" in kind:
+            axis = np.asarray(joint.extract().axis, dtype=np.float64)
+        Y = model.inertias[i]
+        joints.append(
+            (
+                kind,
+                int(model.parents[i]),
+                np.asarray(model.jointPlacements[i].homogeneous),
+                float(Y.mass),
+                np.asarray(Y.lever),
+                np.asarray(Y.inertia),
+                axis,
+            )
+        )
+    frames = []
+    for fid in (robot._fid_F, robot._fid_E):
+        frame = model.frames[fid]
+        frames.append((int(frame.parentJoint), np.asarray(frame.placement.homogeneous)))
+    return _ext.KinematicModel(
+        joints, frames[0], frames[1], robot._S_pin, int(robot._iq_root), [int(i) for i in robot._iq], robot._S[2]
+    )
+
+
+def unsupported(controller: Controller, sensors: Sensors, callback: Callable[..., None] | None) -> str:
+    """Why the compiled loop cannot run this configuration (empty when it can)."""
+    if _ext is None:
+        return _IMPORT_ERROR
+    if callback is not None:
+        return "a per-step callback runs in the Python loop"
+    if type(controller) not in _KINDS:
+        return f"controller {type(controller).__name__} is not one of RAC, RACAFC, RACPIAFC"
+    if type(getattr(controller, "law", None)) is not ResolvedAcceleration:
+        return f"controller {controller.name!r} does not use the RAC law ResolvedAcceleration"
+    if type(sensors) not in (IdealSensors, ActuatorSensors):
+        return f"sensors {type(sensors).__name__} are not IdealSensors or ActuatorSensors"
+    return ""
+
+
+@dataclass(frozen=True)
+class NativeRun:
+    """What the compiled loop returns to :meth:`Simulator.run`.
+
+    Attributes
+    ----------
+    status : int
+        One of ``COMPLETED``, ``BOUND``, ``TAU_NOT_FINITE``, ``STATE_NOT_FINITE``.
+    k : int
+        The step at which the loop stopped (``n - 1`` when completed).
+    bad_tau : ndarray, shape (4,)
+        The non-finite controller output (``TAU_NOT_FINITE``).
+    signals : dict of str to ndarray
+        The controller's logged signals, each (n, k).
+    """
+
+    status: int
+    k: int
+    bad_tau: FloatArray
+    signals: Mapping[str, FloatArray]
+
+
+def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], FloatArray]:
+    if type(sensors) is IdealSensors:
+        return {"sensors": 0}, np.zeros((0, 0))
+    assert isinstance(sensors, ActuatorSensors)
+    spec = sensors.spec
+    noisy_current = spec.current_noise_A > 0
+    noisy_accel = spec.acceleration == "accelerometer" and spec.accel_noise > 0
+    per_sample = 4 * int(noisy_current) + 4 * int(noisy_accel)
+    # The draws ActuatorSensors makes, in its order (current, then acceleration, per sample):
+    # Generator.normal(0, s, 4) is 0 + s z with z the generator's next standard normals.
+    noise = np.zeros((0, 0))
+    if per_sample:
+        noise = np.random.default_rng(spec.seed).standard_normal((n_samples, per_sample))
+    config = {
+        "sensors": 1,
+        "k": spec.Ktn * spec.gear_ratio,
+        "alpha": float(sensors._alpha),
+        "Ts_sensors": float(sensors.Ts),
+        "current_noise": float(spec.current_noise_A),
+        "current_lsb": float(spec.current_lsb_A),
+        "current_range": -1.0 if spec.current_range_A is None else float(spec.current_range_A),
+        "accel_kind": _ACCEL_KINDS[spec.acceleration],
+        "accel_noise": float(spec.accel_noise),
+        "encoder_step": 2.0 * np.pi / spec.encoder_counts_per_rev,
+        "extra_delay": int(spec.extra_delay_samples),
+        "z_per_sample": per_sample,
+    }
+    return config, noise
+
+
+def _reference_samples(law: ResolvedAcceleration, times: list[float], ratio: int) -> FloatArray:
+    sample_times = times[::ratio]
+    out = np.empty((len(sample_times), 15))
+    sample = law.reference.sample
+    for s, t in enumerate(sample_times):
+        ref = sample(t)
+        row = out[s]
+        row[0:5] = ref.position
+        row[5:10] = ref.velocity
+        row[10:15] = ref.acceleration
+    return out
+
+
+def _disturbance_samples(
+    disturbance: Callable[[float], Any] | None,
+    times: list[float],
+    h: float,
+    tau_d0: FloatArray,
+    checked: Callable[[Any, float], FloatArray],
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The disturbance at every time the Python loop evaluates it: mid-step, end of step, logged."""
+    n = len(times)
+    d_log = np.zeros((n, 4))
+    d_log[0] = tau_d0
+    if disturbance is None:
+        zeros = np.zeros((n - 1, 4))
+        return zeros, zeros, d_log
+    d_mid = np.empty((n - 1, 4))
+    d_end = np.empty((n - 1, 4))
+    for k in range(n - 1):
+        t, t_next = times[k], times[k + 1]
+        d_mid[k] = disturbance(t + 0.5 * h)
+        end = disturbance(t + h)
+        d_end[k] = end
+        d_log[k + 1] = checked(end if t + h == t_next else disturbance(t_next), t_next)
+    return d_mid, d_end, d_log
+
+
+def run(
+    plant: MobileManipulator,
+    controller: Controller,
+    sensors: Sensors,
+    disturbance: Callable[[float], Any] | None,
+    *,
+    q_pin0: FloatArray,
+    q0: FloatArray,
+    nu0: FloatArray,
+    times: list[float],
+    dt: float,
+    ratio: int,
+    nu_max: float,
+    limits: tuple[tuple[float, float], ...] | None,
+    tau_d0: FloatArray,
+    checked: Callable[[Any, float], FloatArray],
+    logs: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+) -> NativeRun:
+    """Run :meth:`Simulator.run`'s loop in the extension, writing into ``logs``.
+
+    ``logs`` are the simulator's (q, nu, nu_dot, tau, tau_d) arrays of n rows;
+    ``checked`` validates a logged disturbance sample as the Python loop does.
+    """
+    assert _ext is not None
+    kind = _KINDS[type(controller)]
+    law: ResolvedAcceleration = controller.law  # type: ignore[attr-defined]
+    n = len(times)
+    n_samples = (n - 1) // ratio + 1
+    sensor_config, noise = _sensor_config(sensors, n_samples)
+    ref = _reference_samples(law, times, ratio)
+    d_mid, d_end, d_log = _disturbance_samples(disturbance, times, dt, tau_d0, checked)
+    IN = np.asarray(controller.IN, dtype=np.float64)  # type: ignore[attr-defined]
+    limit = controller.torque_limit  # type: ignore[attr-defined]
+    config: dict[str, Any] = {
+        "n": n,
+        "ratio": ratio,
+        "dt": dt,
+        "nu_max": nu_max,
+        "check_limits": limits is not None,
+        "limits": [limits[0][0], limits[0][1], limits[1][0], limits[1][1]] if limits is not None else [0.0] * 4,
+        "controller": kind,
+        "Kp": law.gains.Kp.tolist(),
+        "Kd": law.gains.Kd.tolist(),
+        "w": law._w.tolist(),
+        "IN": IN.tolist(),
+        "IN_I": controller.IN_I.tolist() if isinstance(controller, RACPIAFC) else [0.0] * 4,
+        "Ts_controller": controller.Ts if isinstance(controller, RACPIAFC) else 0.0,
+        "torque_limit": None if limit is None else np.asarray(limit, dtype=np.float64).tolist(),
+        "n_signals": sum(size for _, size in _SIGNALS[kind]),
+        **sensor_config,
+    }
+    sig = np.zeros((n, config["n_signals"]))
+    sigma = np.zeros(4)
+    q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
+    status, k, bad_tau = _ext.run_loop(
+        kinematic_model(plant),
+        kinematic_model(law.robot),
+        config,
+        q_pin0,
+        q0,
+        nu0,
+        ref,
+        d_mid,
+        d_end,
+        d_log,
+        noise,
+        q_log,
+        nu_log,
+        nu_dot_log,
+        tau_log,
+        tau_d_log,
+        sig,
+        sigma,
+    )
+    signals: dict[str, FloatArray] = {}
+    start = 0
+    for name, size in _SIGNALS[kind]:
+        signals[name] = sig[:, start : start + size]
+        start += size
+    # Leave the controller as the Python loop leaves it: its last signals and integral.
+    last = k if status in (COMPLETED, STATE_NOT_FINITE) else k - 1
+    if last >= 0:
+        controller._signals = {name: array[last].copy() for name, array in signals.items()}  # type: ignore[attr-defined]
+        if isinstance(controller, RACPIAFC):
+            controller._sigma = sigma
+    return NativeRun(int(status), int(k), np.asarray(bad_tau), signals)
