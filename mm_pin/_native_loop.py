@@ -28,11 +28,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 
 from mm_pin._validation import FloatArray
 from mm_pin.controllers.afc import RACAFC, RACPIAFC
 from mm_pin.controllers.base import Controller
 from mm_pin.controllers.rac import RAC, ResolvedAcceleration
+from mm_pin.disturbances.base import Disturbance
+from mm_pin.references.base import TaskReference
 from mm_pin.sensors import ActuatorSensors, IdealSensors, Sensors
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -82,13 +85,16 @@ def kinematic_model(robot: MobileManipulator) -> Any:
     if _ext is None:
         raise ValueError(_IMPORT_ERROR)
     model = robot.model
+    neutral = pin.neutral(model)
     joints = []
     for i in range(1, model.njoints):
         joint = model.joints[i]
         kind = joint.shortname()
         axis = np.zeros(3)
-        if "Unaligned" in kind:
-            axis = np.asarray(joint.extract().axis, dtype=np.float64)
+        if "Unaligned" in kind:  # the axis is the angular part of the joint's motion subspace
+            jdata = joint.createData()
+            joint.calc(jdata, neutral[joint.idx_q : joint.idx_q + joint.nq])
+            axis = np.array(np.asarray(jdata.S).reshape(6, -1)[3:, 0], dtype=np.float64)
         Y = model.inertias[i]
         joints.append(
             (
@@ -178,15 +184,15 @@ def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], Fl
 
 
 def _reference_samples(law: ResolvedAcceleration, times: list[float], ratio: int) -> FloatArray:
+    """The reference at every control instant, rows (position, velocity, acceleration)."""
     sample_times = times[::ratio]
-    out = np.empty((len(sample_times), 15))
-    sample = law.reference.sample
+    reference = law.reference
+    if isinstance(reference, TaskReference):
+        return np.ascontiguousarray(np.hstack(reference.samples(sample_times)))
+    out = np.empty((len(sample_times), 15))  # pragma: no cover - any reference is a TaskReference
     for s, t in enumerate(sample_times):
-        ref = sample(t)
-        row = out[s]
-        row[0:5] = ref.position
-        row[5:10] = ref.velocity
-        row[10:15] = ref.acceleration
+        ref = reference.sample(t)
+        out[s] = np.concatenate((ref.position, ref.velocity, ref.acceleration))
     return out
 
 
@@ -197,21 +203,39 @@ def _disturbance_samples(
     tau_d0: FloatArray,
     checked: Callable[[Any, float], FloatArray],
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The disturbance at every time the Python loop evaluates it: mid-step, end of step, logged."""
+    """The disturbance at every time the Python loop evaluates it: mid-step, end of step, logged.
+
+    The logged sample at t_(k+1) is the end-of-step one when ``t_k + h == t_(k+1)``
+    (as in the Python loop). A :class:`Disturbance` is sampled at all times at once;
+    any other callable, or samples that are not finite, go through one call per time,
+    with ``checked`` naming the first bad sample.
+    """
     n = len(times)
     d_log = np.zeros((n, 4))
     d_log[0] = tau_d0
     if disturbance is None:
         zeros = np.zeros((n - 1, 4))
         return zeros, zeros, d_log
+    if isinstance(disturbance, Disturbance):
+        t = np.array(times[:-1])
+        t_next = np.array(times[1:])
+        t_end = t + h
+        d_mid = disturbance.samples(t + 0.5 * h)
+        d_end = disturbance.samples(t_end)
+        d_log[1:] = d_end
+        other = t_end != t_next
+        if other.any():
+            d_log[1:][other] = disturbance.samples(t_next[other])
+        if np.isfinite(d_log).all():
+            return d_mid, d_end, d_log
     d_mid = np.empty((n - 1, 4))
     d_end = np.empty((n - 1, 4))
     for k in range(n - 1):
-        t, t_next = times[k], times[k + 1]
-        d_mid[k] = disturbance(t + 0.5 * h)
-        end = disturbance(t + h)
+        t_k, t_k1 = times[k], times[k + 1]
+        d_mid[k] = disturbance(t_k + 0.5 * h)
+        end = disturbance(t_k + h)
         d_end[k] = end
-        d_log[k + 1] = checked(end if t + h == t_next else disturbance(t_next), t_next)
+        d_log[k + 1] = checked(end if t_k + h == t_k1 else disturbance(t_k1), t_k1)
     return d_mid, d_end, d_log
 
 

@@ -297,6 +297,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print("  reduced inertia M_r at rest, arm stretched ahead [kg m^2]:")
     for row in M_r:
         print("    " + "  ".join(f"{x:+.4f}" for x in row))
+    from mm_pin import _native_loop
+
+    if _native_loop.available():
+        print("simulation loop: compiled (mm_pin._closed_loop) for RAC, RAC-AFC and RAC-PIAFC; Python for the others")
+    else:
+        print(f"simulation loop: Python only ({_native_loop.unavailable_reason()})")
     return 0
 
 

@@ -73,6 +73,7 @@ def test_info_prints_the_urdf_parameters() -> None:
     out = run("info")
     assert out.returncode == 0
     assert "wheel radius r = 0.11 m" in out.stdout and "reduced inertia" in out.stdout
+    assert "simulation loop: compiled" in out.stdout
 
 
 def test_simulate_save_and_refuse_overwrite(tmp_path: Path) -> None:

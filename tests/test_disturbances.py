@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_pin.disturbances import ConstantLoad, Impact, Vibration, from_paper_order, with_payload
+from mm_pin.disturbances import (
+    ConstantLoad,
+    Disturbance,
+    Impact,
+    NoDisturbance,
+    Vibration,
+    from_paper_order,
+    with_payload,
+)
 from mm_pin.errors import InvalidInputError
 from mm_pin.robot import MobileManipulator
 
@@ -65,3 +73,38 @@ def test_bad_disturbance_parameters_raise(robot: MobileManipulator) -> None:
         Impact(width=-0.1)
     with pytest.raises(InvalidInputError, match="payload mass = -1"):
         with_payload(robot, -1)
+
+
+def _sample_times() -> np.ndarray:
+    # Onsets and ends of the paper's impact halves exactly, plus the 1 ms grid around them.
+    edges = np.array([0.0, 8.5, 8.8, 9.1, 9.5, 9.8, 10.0, 10.3, 10.6, 11.0, 11.3, 11.6])
+    return np.concatenate([edges, np.arange(0.0, 12.0, 1e-3), [-1.0, 100.0]])
+
+
+class _PerCall(Vibration):
+    """A Vibration that samples through the base class's call-by-call default."""
+
+    def samples(self, t):  # type: ignore[no-untyped-def]
+        return super(Vibration, self).samples(t)
+
+
+@pytest.mark.parametrize(
+    "disturbance",
+    [
+        Vibration.paper(),
+        Impact.paper(),
+        ConstantLoad(torque=[1.0, -2.0, 0.3, 0.0], t_on=9.5),
+        NoDisturbance(),
+        Vibration.paper() + Impact.paper() + ConstantLoad(torque=[0.1, 0.2, 0.3, 0.4], t_on=1.0),
+        _PerCall(amplitude=[1.0, 2.0, 3.0, 4.0], omega=[1.0, 2.0, 3.0, 4.0]),
+    ],
+    ids=["vibration", "impact", "constant", "none", "sum", "default"],
+)
+def test_samples_are_the_disturbance_at_each_time(disturbance: Disturbance) -> None:
+    t = _sample_times()
+    rows = np.array([disturbance(float(ti)) for ti in t])
+    table = disturbance.samples(t)
+    assert table.shape == (t.size, 4)
+    assert np.abs(table - rows).max() <= 1e-15 * max(1.0, float(np.abs(rows).max()))
+    # The impact's halves switch at the same instants (no rounding at the edges).
+    assert np.array_equal(table != 0, rows != 0)

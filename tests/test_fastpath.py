@@ -219,8 +219,9 @@ def reference_closed_loop(
     return np.array(qs), np.array(nus), np.array(taus), np.array([k * dt for k in range(len(qs))])
 
 
-def test_closed_loop_rac_piafc_run_equals_the_straightforward_loop(robot: MobileManipulator) -> None:
-    """1 s of the paper's RAC-PIAFC run under vibration: Simulator.run vs the loop above."""
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_closed_loop_rac_piafc_run_equals_the_straightforward_loop(robot: MobileManipulator, backend: str) -> None:
+    """1 s of the paper's RAC-PIAFC run under vibration: Simulator.run (either loop) vs the loop above."""
     from mm_pin.disturbances import Vibration
     from mm_pin.scenarios import TUNED_GAINS, make_controller, paper_initial_state, paper_reference
     from mm_pin.sensors import ActuatorSensors, SensorSpec
@@ -229,8 +230,15 @@ def test_closed_loop_rac_piafc_run_equals_the_straightforward_loop(robot: Mobile
     controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, dt)
     q0, nu0 = paper_initial_state(robot)
     res = Simulator(robot, dt=dt, Ts=dt).run(
-        controller, q0, nu0, 1.0, disturbance=Vibration.paper(), sensors=ActuatorSensors(SensorSpec.ideal(), dt)
+        controller,
+        q0,
+        nu0,
+        1.0,
+        disturbance=Vibration.paper(),
+        sensors=ActuatorSensors(SensorSpec.ideal(), dt),
+        backend=backend,
     )
+    assert res.metadata["backend"] == backend
     q_ref, nu_ref, tau_ref, t_ref = reference_closed_loop(robot, 1.0, dt)
     assert len(res) == len(q_ref) == 1001
     assert np.abs(res.t - t_ref).max() <= 1e-15

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.references import CircleReference, LineReference, PointToPointReference
+from mm_pin.references import CircleReference, LineReference, PointToPointReference, TaskReference
 
 REFERENCES = [
     CircleReference.paper(),
@@ -49,3 +49,22 @@ def test_bad_reference_parameters_raise() -> None:
         PointToPointReference([0, 0, 0], [0] * 5, 1.0)
     with pytest.raises(InvalidInputError, match=r"duration = 0"):
         PointToPointReference([0] * 5, [0] * 5, 0.0)
+
+
+@pytest.mark.parametrize(
+    "reference",
+    [
+        CircleReference.paper(),
+        CircleReference(radius_F=3.0, rate=-0.1, phase_F=1.0, radius_E=3.5, phase_E=1.2, heading0=0.3),
+        LineReference(start=[1.0, 2.0], direction=0.4, speed=0.3),
+        PointToPointReference(start=np.zeros(5), goal=np.array([1.0, 0.5, 0.2, 1.3, 0.4]), duration=2.0),
+    ],
+    ids=["circle", "circle-cw", "line", "point-to-point"],
+)
+def test_samples_are_the_reference_at_each_time(reference: TaskReference) -> None:
+    t = np.concatenate([np.arange(0.0, 3.0, 1e-3), [137.0, -1.0]])
+    position, velocity, acceleration = reference.samples(t)
+    for table, attr in ((position, "position"), (velocity, "velocity"), (acceleration, "acceleration")):
+        rows = np.array([getattr(reference.sample(float(ti)), attr) for ti in t])
+        assert table.shape == (t.size, 5)
+        assert np.abs(table - rows).max() <= 1e-15 * max(1.0, float(np.abs(rows).max())), attr

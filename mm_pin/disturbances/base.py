@@ -37,6 +37,19 @@ class Disturbance(ABC):
     def __call__(self, t: float) -> FloatArray:
         """Disturbance torque (4,) in [N m] at time ``t`` in [s]."""
 
+    def samples(self, t: ArrayLike) -> FloatArray:
+        """Disturbance torques (K, 4) in [N m] at the times ``t`` (K,) in [s].
+
+        Row i is ``self(t[i])``; the package's disturbances compute all rows at once
+        (the compiled loop samples a run's disturbance this way). This default calls
+        the disturbance at each time.
+        """
+        times = np.asarray(t, dtype=np.float64).reshape(-1)
+        out = np.empty((times.shape[0], 4))
+        for i, ti in enumerate(times.tolist()):
+            out[i] = self(ti)
+        return out
+
     def __add__(self, other: Disturbance) -> SumOfDisturbances:
         if not isinstance(other, Disturbance):
             return NotImplemented
@@ -50,6 +63,9 @@ class NoDisturbance(Disturbance):
 
     def __call__(self, t: float) -> FloatArray:
         return np.zeros(4)
+
+    def samples(self, t: ArrayLike) -> FloatArray:
+        return np.zeros((np.asarray(t).reshape(-1).shape[0], 4))
 
 
 class SumOfDisturbances(Disturbance):
@@ -66,6 +82,12 @@ class SumOfDisturbances(Disturbance):
         total = np.zeros(4)
         for part in self.parts:
             total += part(t)
+        return total
+
+    def samples(self, t: ArrayLike) -> FloatArray:
+        total = np.zeros((np.asarray(t).reshape(-1).shape[0], 4))
+        for part in self.parts:
+            total += part.samples(t)
         return total
 
 

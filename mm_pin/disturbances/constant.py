@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray, as_vector
 from mm_pin.disturbances.base import Disturbance
@@ -32,3 +33,7 @@ class ConstantLoad(Disturbance):
 
     def __call__(self, t: float) -> FloatArray:
         return self.torque.copy() if t >= self.t_on else np.zeros(4)
+
+    def samples(self, t: ArrayLike) -> FloatArray:
+        on = np.asarray(t, dtype=np.float64).reshape(-1, 1) >= self.t_on
+        return np.where(on, self.torque, 0.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.disturbances.base import Disturbance, from_paper_order
@@ -45,7 +46,13 @@ class Impact(Disturbance):
         )
 
     def __call__(self, t: float) -> FloatArray:
-        u = t - self.start
+        return self._at(t - self.start)
+
+    def samples(self, t: ArrayLike) -> FloatArray:
+        return self._at(np.asarray(t, dtype=np.float64).reshape(-1, 1) - self.start)
+
+    def _at(self, u: FloatArray) -> FloatArray:
+        """The pulse at times ``u`` since each actuator's onset."""
         w = self.width
         return np.where(
             (u >= 0) & (u < w), self.amplitude, np.where((u >= w) & (u < 2 * w), -0.5 * self.amplitude, 0.0)

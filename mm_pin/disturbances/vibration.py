@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray, as_vector
 from mm_pin.disturbances.base import Disturbance, from_paper_order
@@ -51,3 +52,7 @@ class Vibration(Disturbance):
 
     def __call__(self, t: float) -> FloatArray:
         return self.amplitude * np.sin(self.omega * t + self.phase)
+
+    def samples(self, t: ArrayLike) -> FloatArray:
+        times = np.asarray(t, dtype=np.float64).reshape(-1, 1)
+        return self.amplitude * np.sin(self.omega * times + self.phase)

@@ -11,6 +11,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray
 
@@ -43,6 +44,19 @@ class TaskReference(ABC):
     @abstractmethod
     def sample(self, t: float) -> TaskSample:
         """The reference at time ``t`` in [s]."""
+
+    def samples(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Positions, velocities and accelerations (K, 5) each at the times ``t`` (K,).
+
+        Row i is ``self.sample(t[i])``; the circle computes all rows at once (the compiled
+        loop samples a run's reference this way). This default samples each time.
+        """
+        times = np.asarray(t, dtype=np.float64).reshape(-1).tolist()
+        out = np.empty((3, len(times), 5))
+        for i, ti in enumerate(times):
+            ref = self.sample(ti)
+            out[0, i], out[1, i], out[2, i] = ref.position, ref.velocity, ref.acceleration
+        return out[0], out[1], out[2]
 
     def path(self, t: FloatArray) -> FloatArray:
         """Reference positions at the times ``t`` (K,), shape (K, 5)."""

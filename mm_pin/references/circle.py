@@ -22,8 +22,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from mm_pin._validation import as_positive
+from mm_pin._validation import FloatArray, as_positive
 from mm_pin.errors import InvalidInputError
 from mm_pin.references.base import TaskReference, TaskSample
 
@@ -78,6 +79,19 @@ class CircleReference(TaskReference):
         velocity = np.array([-RF * w * sF, RF * w * cF, w, -RE * w * sE, RE * w * cE])
         acceleration = np.array([-RF * w * w * cF, -RF * w * w * sF, 0.0, -RE * w * w * cE, -RE * w * w * sE])
         return TaskSample(position, velocity, acceleration)
+
+    def samples(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        # sample()'s expressions, evaluated in the same order on arrays.
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        w = self.rate
+        aF, aE = self.phase_F + w * t, self.phase_E + w * t
+        RF, RE = self.radius_F, self.radius_E
+        cF, sF, cE, sE = np.cos(aF), np.sin(aF), np.cos(aE), np.sin(aE)
+        position = np.column_stack([RF * cF, RF * sF, self.heading0 + w * t, RE * cE, RE * sE])
+        velocity = np.column_stack([-RF * w * sF, RF * w * cF, np.full_like(t, w), -RE * w * sE, RE * w * cE])
+        zero = np.zeros_like(t)
+        acceleration = np.column_stack([-RF * w * w * cF, -RF * w * w * sF, zero, -RE * w * w * cE, -RE * w * w * sE])
+        return position, velocity, acceleration
 
     def path(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=float)

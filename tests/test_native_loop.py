@@ -1,0 +1,250 @@
+"""The compiled closed loop (mm_pin._closed_loop) against Pinocchio's Python bindings and the Python loop.
+
+The extension rebuilds the model from the Python model's numbers and runs Simulator.run's
+loop on Pinocchio's C++ algorithms. Checked here:
+
+* its model gives Pinocchio's (Python) M, h and task kinematics, on the packaged robot and
+  on one whose wheel axis is reversed (an unaligned joint);
+* a run on it equals the same run on the Python loop to 1e-12 (relative to each signal's
+  scale), for every controller, sensor model and disturbance it covers, with torque
+  saturation, with a plant that differs from the controller's model, and when a run
+  diverges (same status, reason and partial result);
+* it refuses what it does not cover when asked for explicitly, and ``auto`` falls back.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mm_pin import _native_loop
+from mm_pin.controllers import RAC, RACPIAFC
+from mm_pin.disturbances import ConstantLoad, Impact, Vibration, with_payload
+from mm_pin.errors import InvalidInputError
+from mm_pin.references import CircleReference
+from mm_pin.robot import MobileManipulator
+from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller, paper_initial_state, paper_reference
+from mm_pin.sensors import ActuatorSensors, IdealSensors, SensorSpec
+from mm_pin.simulator import SimResult, Simulator
+from tests.conftest import random_states
+
+REL = 1e-12
+
+
+def test_the_extension_is_built() -> None:
+    assert _native_loop.available(), _native_loop.unavailable_reason()
+
+
+@pytest.mark.parametrize("which", ["robot", "flipped_robot"])
+def test_rebuilt_model_gives_pinocchios_mass_matrix_and_nonlinear_effects(which: str, request: Any) -> None:
+    robot: MobileManipulator = request.getfixturevalue(which)
+    model = _native_loop.kinematic_model(robot)
+    data = robot.model.createData()
+    rng = np.random.default_rng(3)
+    for q, _, _ in random_states(5, 40, robot):
+        q_pin = robot.q_to_pinocchio(q)
+        v = rng.normal(size=7)
+        M, h = _native_loop._ext.crba_nle(model, q_pin, v)
+        M_py = pin.crba(robot.model, data, q_pin)
+        h_py = pin.nonLinearEffects(robot.model, data, q_pin, v)
+        assert np.abs(M - M_py).max() <= 1e-14 * max(1.0, float(np.abs(M_py).max()))
+        assert np.abs(h - h_py).max() <= 1e-14 * max(1.0, float(np.abs(h_py).max()))
+
+
+@pytest.mark.parametrize("which", ["robot", "flipped_robot"])
+def test_rebuilt_model_gives_the_robots_task_kinematics(which: str, request: Any) -> None:
+    robot: MobileManipulator = request.getfixturevalue(which)
+    model = _native_loop.kinematic_model(robot)
+    for q, nu, _ in random_states(6, 40, robot):
+        p, J, J_dot_nu = _native_loop._ext.task_kinematics(model, q, nu)
+        p_py, J_py, J_dot_nu_py = robot.task_kinematics(q, nu)
+        assert np.abs(p - p_py).max() <= 1e-14 * max(1.0, float(np.abs(p_py).max()))
+        assert np.abs(J - J_py).max() <= 1e-14
+        assert np.abs(J_dot_nu - J_dot_nu_py).max() <= 1e-13 * max(1.0, float(np.abs(J_dot_nu_py).max()))
+
+
+def _both(run: Callable[[str], SimResult]) -> tuple[SimResult, SimResult]:
+    python, native = run("python"), run("native")
+    assert python.metadata["backend"] == "python"
+    assert native.metadata["backend"] == "native"
+    return python, native
+
+
+def _assert_same_run(python: SimResult, native: SimResult) -> None:
+    assert len(python) == len(native)
+    assert python.metadata["status"] == native.metadata["status"]
+    assert python.metadata["reason"] == native.metadata["reason"]
+    assert np.array_equal(python.t, native.t)
+    assert np.abs(python.q - native.q).max(initial=0.0) <= REL * max(1.0, float(np.abs(python.q).max(initial=0.0)))
+    for name in ("nu", "nu_dot", "tau", "tau_d"):
+        a, b = getattr(python, name), getattr(native, name)
+        assert np.abs(a - b).max(initial=0.0) <= REL * max(1.0, float(np.abs(a).max(initial=0.0))), name
+    assert python.signals.keys() == native.signals.keys()
+    for name, a in python.signals.items():
+        b = native.signals[name]
+        assert a.shape == b.shape
+        assert np.abs(a - b).max(initial=0.0) <= REL * max(1.0, float(np.abs(a).max(initial=0.0))), name
+
+
+#: (controller, sensors spec or None for IdealSensors, disturbance, Ts)
+CASES: dict[str, tuple[str, SensorSpec | None, Any, float]] = {
+    "rac-ideal-none": ("rac", None, None, 1e-3),
+    "rac-afc-prototype-impact": (
+        "rac-afc",
+        SensorSpec.prototype(seed=4),
+        Impact(amplitude=[5.0, 5.0, 0.9, 0.9], start=[0.1, 0.2, 0.3, 0.4], width=0.1),
+        1e-3,
+    ),
+    "rac-piafc-ideal-vibration": ("rac-piafc", SensorSpec.ideal(), Vibration.paper(), 1e-3),
+    "rac-piafc-filter-delay-Ts2ms": (
+        "rac-piafc",
+        SensorSpec(filter_cutoff_hz=30.0, extra_delay_samples=2),
+        Vibration.paper() + ConstantLoad(torque=[0.5, -0.5, 0.1, 0.05], t_on=0.3),
+        2e-3,
+    ),
+    "rac-afc-encoder": ("rac-afc", SensorSpec(acceleration="encoder", current_lsb_A=0.005), Vibration.paper(), 1e-3),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_native_run_equals_the_python_run(robot: MobileManipulator, case: str) -> None:
+    name, spec, disturbance, Ts = CASES[case]
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller(name, robot, paper_reference(), TUNED_GAINS, Ts)
+        sensors = IdealSensors() if spec is None else ActuatorSensors(spec, Ts)
+        sim = Simulator(robot, dt=1e-3, Ts=Ts)
+        return sim.run(controller, q0, nu0, 0.8, disturbance=disturbance, sensors=sensors, backend=backend)
+
+    _assert_same_run(*_both(run))
+
+
+def test_native_run_with_saturation_and_anti_windup_equals_the_python_run(robot: MobileManipulator) -> None:
+    """The start transient asks 174 N m of a wheel: limits of 40 N m saturate it and freeze the integral."""
+    q0, nu0 = paper_initial_state(robot)
+    limits = np.array([40.0, 40.0, 2.0, 1.0])
+    gains = TUNED_GAINS
+    sigmas: dict[str, np.ndarray] = {}
+
+    def run(backend: str) -> SimResult:
+        controller = RACPIAFC(robot, paper_reference(), gains.rac, gains.IN_P, 10 * gains.IN_I, 1e-3, limits)
+        sensors = ActuatorSensors(SensorSpec(), 1e-3)
+        res = Simulator(robot).run(
+            controller, q0, nu0, 0.8, disturbance=Vibration.paper(), sensors=sensors, backend=backend
+        )
+        sigmas[backend] = controller._sigma.copy()
+        return res
+
+    python, native = _both(run)
+    assert np.abs(python.tau).max() == pytest.approx(40.0)  # the limit is reached
+    _assert_same_run(python, native)
+    scale = max(1.0, float(np.abs(sigmas["python"]).max()))
+    assert np.abs(sigmas["python"] - sigmas["native"]).max() <= REL * scale
+
+
+def test_native_run_of_a_heavier_plant_under_the_nominal_controller(robot: MobileManipulator) -> None:
+    """Plant and controller models differ: the plant carries 1.5 kg at the tip."""
+    plant = with_payload(robot, 1.5)
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("rac-afc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+        return Simulator(plant).run(controller, q0, nu0, 0.8, disturbance=Vibration.paper(), backend=backend)
+
+    python, native = _both(run)
+    _assert_same_run(python, native)
+    nominal = Simulator(robot).run(
+        make_controller("rac-afc", robot, paper_reference(), TUNED_GAINS, 1e-3), q0, nu0, 0.8
+    )
+    assert np.abs(native.tau - nominal.tau).max() > 1e-3  # the payload is felt
+
+
+def test_a_diverging_run_stops_alike_on_both_loops(robot: MobileManipulator) -> None:
+    """The paper's IN diverge within 10 ms: same status, reason and partial result."""
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("rac-piafc", robot, paper_reference(), PAPER_GAINS, 1e-3)
+        return Simulator(robot).run(controller, q0, nu0, 1.0, raise_on_divergence=False, backend=backend)
+
+    python, native = _both(run)
+    assert native.diverged
+    assert "exceeds nu_max" in native.metadata["reason"]
+    _assert_same_run(python, native)
+
+
+def test_a_non_finite_controller_output_stops_alike_on_both_loops(robot: MobileManipulator) -> None:
+    class Broken(CircleReference):
+        def sample(self, t: float) -> Any:
+            s = super().sample(t)
+            return type(s)(s.position * (np.nan if t >= 0.25 else 1.0), s.velocity, s.acceleration)
+
+        def samples(self, t: Any) -> Any:  # the default, per-sample path
+            return super(CircleReference, self).samples(t)
+
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str) -> SimResult:
+        controller = RAC(robot, Broken(), TUNED_GAINS.rac, TUNED_GAINS.IN)
+        return Simulator(robot).run(controller, q0, nu0, 1.0, raise_on_divergence=False, backend=backend)
+
+    python, native = _both(run)
+    assert native.diverged
+    assert "is not finite" in native.metadata["reason"]
+    assert native.t[-1] == pytest.approx(0.249)
+    _assert_same_run(python, native)
+
+
+def test_a_plain_function_disturbance_is_sampled_call_by_call(robot: MobileManipulator) -> None:
+    vibration = Vibration.paper()
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("rac-afc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+        return Simulator(robot).run(controller, q0, nu0, 0.5, disturbance=lambda t: vibration(t), backend=backend)
+
+    _assert_same_run(*_both(run))
+
+
+def test_a_disturbance_that_is_not_finite_is_refused_with_its_time(robot: MobileManipulator) -> None:
+    q0, nu0 = paper_initial_state(robot)
+    controller = make_controller("rac-afc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    with pytest.raises(InvalidInputError, match=r"disturbance\(0\.1"):
+        Simulator(robot).run(
+            controller, q0, nu0, 0.5, disturbance=lambda t: np.full(4, np.nan if t >= 0.1 else 0.0), backend="native"
+        )
+
+
+def test_backend_choice_is_validated_and_auto_falls_back(robot: MobileManipulator) -> None:
+    q0, nu0 = paper_initial_state(robot)
+    ct = make_controller("computed-torque", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    with pytest.raises(InvalidInputError, match="backend = 'fast'"):
+        Simulator(robot).run(ct, q0, nu0, 0.01, backend="fast")
+    with pytest.raises(InvalidInputError, match="ComputedTorque is not one of RAC"):
+        Simulator(robot).run(ct, q0, nu0, 0.01, backend="native")
+    assert Simulator(robot).run(ct, q0, nu0, 0.01).metadata["backend"] == "python"
+    rac = make_controller("rac", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    assert Simulator(robot).run(rac, q0, nu0, 0.01).metadata["backend"] == "native"
+    seen: list[float] = []
+    with_callback = Simulator(robot).run(rac, q0, nu0, 0.01, callback=lambda t, q, nu: seen.append(t))
+    assert with_callback.metadata["backend"] == "python"
+    assert len(seen) == 11
+
+
+def test_the_controller_is_left_as_the_python_loop_leaves_it(robot: MobileManipulator) -> None:
+    q0, nu0 = paper_initial_state(robot)
+    left = {}
+    for backend in ("python", "native"):
+        controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+        Simulator(robot).run(controller, q0, nu0, 0.3, disturbance=Vibration.paper(), backend=backend)
+        left[backend] = (controller.signals(), controller._sigma)  # type: ignore[attr-defined]
+    (sig_py, sigma_py), (sig_nat, sigma_nat) = left["python"], left["native"]
+    assert sig_py.keys() == sig_nat.keys()
+    for name in sig_py:
+        assert np.abs(sig_py[name] - sig_nat[name]).max() <= REL * max(1.0, float(np.abs(sig_py[name]).max()))
+    assert np.abs(sigma_py - sigma_nat).max() <= 1e-15
