@@ -16,16 +16,21 @@ the real-time factor is given on both clocks.
   ``forwardKinematics`` (with velocity and zero acceleration) + ``computeJointJacobians``
   + ``updateFramePlacements`` + two frame Jacobians and two frame classical
   accelerations (F and the tip E);
-* plant step: ``Simulator._step`` (three stages) + ``Simulator._accel`` (the fourth,
-  which ``Simulator.run`` evaluates after each step), with the paper's vibration;
-* controller step: RAC-PIAFC (tuned gains) on ``ActuatorSensors(SensorSpec.ideal(), Ts)``,
-  ``controller.compute(t, sensors.measure(truth))`` plus ``controller.signals()``;
+* plant step (Python loop): ``Simulator._step`` (three stages) + ``Simulator._accel`` (the
+  fourth, which ``Simulator.run`` evaluates after each step), with the paper's vibration;
+* controller step (Python loop): RAC-PIAFC (tuned gains) on
+  ``ActuatorSensors(SensorSpec.ideal(), Ts)``, ``controller.compute(t, sensors.measure(truth))``
+  plus ``controller.signals()``;
+* floor called from C++: the same Pinocchio calls made by the compiled extension in a C++
+  loop (``mm_pin._closed_loop.floor_step_seconds``, wall clock): Pinocchio's work alone;
 * closed-loop step: ``Simulator.run`` of the paper's RAC-PIAFC run (dt = Ts = 1 ms,
   tuned gains, the paper's initial state and circle reference, vibration, ideal
   ActuatorSensors) divided by its number of steps: plant + controller + sensors +
-  logging; its real-time factor is simulated seconds per wall second (best of
-  ``--run-repeats``). The same run through :func:`mm_pin.compare.run_one` (which adds
-  the metrics) is timed once as well.
+  logging, and for the compiled loop the sampling of reference and disturbance too; on
+  the compiled loop (``backend="native"``) and on the Python loop (``"python"``); its
+  real-time factor is simulated seconds per wall second (best of ``--run-repeats``).
+  The same run through :func:`mm_pin.compare.run_one` (which adds the metrics) is timed
+  once as well.
 
 Usage::
 
@@ -47,6 +52,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from mm_pin import _native_loop
 from mm_pin.compare import run_one
 from mm_pin.disturbances import Vibration
 from mm_pin.robot import MobileManipulator
@@ -150,45 +156,66 @@ def measure(repeats: int = 200, n: int = 250, duration: float = 20.0, run_repeat
         "controller_step_us": us * _min_per_call(controller_step, n, repeats),
     }
 
-    # The paper's run, as run_one sets it up (without the metrics), timed alone.
+    # Pinocchio's work per closed-loop step called from C++ (no Python call overhead).
+    if _native_loop.available():
+        native_model = _native_loop.kinematic_model(robot)
+        r["floor_native_step_us"] = us * min(
+            _native_loop._ext.floor_step_seconds(native_model, q_pin, v_pin, n) for _ in range(repeats)
+        )
+
+    # The paper's run, as run_one sets it up (without the metrics), timed alone, on each loop.
     scenario = Scenario("vibration", Vibration.paper(), duration=duration, settle=min(5.0, duration / 2))
     q0, nu0 = paper_initial_state(robot)
     run_sim = Simulator(robot, dt=scenario.dt, Ts=scenario.Ts)
     run_controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, scenario.Ts)
     run_sensors = ActuatorSensors(scenario.sensors, scenario.Ts)
     statuses: list[str] = []
-
-    def paper_run() -> None:
-        res = run_sim.run(run_controller, q0, nu0, duration, disturbance=scenario.disturbance, sensors=run_sensors)
-        statuses.append(str(res.metadata["status"]))
-
     n_steps = round(duration / DT)
-    best_wall = best_cpu = float("inf")
-    paper_run()  # warm-up
-    for _ in range(run_repeats):
-        w0, c0 = time.perf_counter(), time.process_time()
-        paper_run()
-        best_wall = min(best_wall, time.perf_counter() - w0)
-        best_cpu = min(best_cpu, time.process_time() - c0)
+    backends = ["native", "python"] if _native_loop.available() else ["python"]
+    for backend in backends:
+
+        def paper_run(backend: str = backend) -> None:
+            res = run_sim.run(
+                run_controller,
+                q0,
+                nu0,
+                duration,
+                disturbance=scenario.disturbance,
+                sensors=run_sensors,
+                backend=backend,
+            )
+            statuses.append(f"{res.metadata['backend']}: {res.metadata['status']}")
+
+        best_wall = best_cpu = float("inf")
+        paper_run()  # warm-up
+        for _ in range(run_repeats):
+            w0, c0 = time.perf_counter(), time.process_time()
+            paper_run()
+            best_wall = min(best_wall, time.perf_counter() - w0)
+            best_cpu = min(best_cpu, time.process_time() - c0)
+        per_run = best_cpu if _clock is _CLOCKS["cpu"] else best_wall
+        suffix = "" if backend == backends[0] else "_python"
+        r[f"closed_loop_step{suffix}_us"] = us * per_run / n_steps
+        r[f"run{suffix}_wall_s"] = best_wall
+        r[f"run{suffix}_cpu_s"] = best_cpu
+        r[f"real_time_factor{suffix}"] = duration / best_wall
+        r[f"real_time_factor{suffix}_cpu"] = duration / best_cpu
+        r[f"ratio_closed_loop{suffix}_to_floor_step"] = r[f"closed_loop_step{suffix}_us"] / r["floor_step_us"]
     w0, c0 = time.perf_counter(), time.process_time()
     outcome = run_one(robot, "rac-piafc", scenario)
     wall_run_one, cpu_run_one = time.perf_counter() - w0, time.process_time() - c0
-    per_run = best_cpu if _clock is _CLOCKS["cpu"] else best_wall
-    r["closed_loop_step_us"] = us * per_run / n_steps
-    r["run_wall_s"] = best_wall
-    r["run_cpu_s"] = best_cpu
-    r["real_time_factor"] = duration / best_wall
-    r["real_time_factor_cpu"] = duration / best_cpu
     r["run_one_wall_s"] = wall_run_one
     r["run_one_real_time_factor"] = duration / wall_run_one
     r["run_one_real_time_factor_cpu"] = duration / cpu_run_one
     r["ratio_plant_to_floor_pairs"] = r["plant_step_us"] / r["floor_pairs_us"]
     r["ratio_controller_to_floor_kinematics"] = r["controller_step_us"] / r["floor_kinematics_us"]
-    r["ratio_closed_loop_to_floor_step"] = r["closed_loop_step_us"] / r["floor_step_us"]
+    if "floor_native_step_us" in r:
+        r["ratio_closed_loop_to_native_floor"] = r["closed_loop_step_us"] / r["floor_native_step_us"]
     return {
         "results": r,
         "run": {
             "status": sorted(set(statuses)),
+            "backends": backends,
             "tip_error_mean_m": outcome.metrics.tip_error_mean_m,
             "diverged": outcome.metrics.diverged,
         },
@@ -221,19 +248,40 @@ def table(report: dict[str, Any]) -> str:
         ("floor: 4 x (crba + nonLinearEffects)", f"{r['floor_pairs_us']:10.2f} us"),
         ("floor: task kinematics (FK + Jacobians + 2 frames)", f"{r['floor_kinematics_us']:10.2f} us"),
         ("floor: closed-loop step (both)", f"{r['floor_step_us']:10.2f} us"),
-        ("plant step (_step + _accel)", f"{r['plant_step_us']:10.2f} us"),
-        ("controller step (sensors + RAC-PIAFC)", f"{r['controller_step_us']:10.2f} us"),
-        ("closed-loop step (Simulator.run / steps)", f"{r['closed_loop_step_us']:10.2f} us"),
-        ("ratio plant / floor pairs", f"{r['ratio_plant_to_floor_pairs']:10.2f}"),
-        ("ratio controller / floor kinematics", f"{r['ratio_controller_to_floor_kinematics']:10.2f}"),
-        ("ratio closed loop / floor step", f"{r['ratio_closed_loop_to_floor_step']:10.2f}"),
-        (f"paper run {d:g} s: wall / CPU (Simulator.run)", f"{r['run_wall_s']:7.3f} / {r['run_cpu_s']:.3f} s"),
-        ("real-time factor, wall (CPU)", f"{r['real_time_factor']:10.2f} ({r['real_time_factor_cpu']:.2f})"),
+    ]
+    if "floor_native_step_us" in r:
+        rows.append(("floor called from C++ (no call overhead)", f"{r['floor_native_step_us']:10.2f} us"))
+    rows += [
+        ("Python loop: plant step (_step + _accel)", f"{r['plant_step_us']:10.2f} us"),
+        ("Python loop: controller step (sensors + RAC-PIAFC)", f"{r['controller_step_us']:10.2f} us"),
+        ("ratio Python plant / floor pairs", f"{r['ratio_plant_to_floor_pairs']:10.2f}"),
+        ("ratio Python controller / floor kinematics", f"{r['ratio_controller_to_floor_kinematics']:10.2f}"),
+    ]
+    for suffix, label in (("", report["run"]["backends"][0]), ("_python", "python")):
+        if f"closed_loop_step{suffix}_us" not in r or (suffix and label == report["run"]["backends"][0]):
+            continue
+        rows += [
+            (f"{label} loop: closed-loop step (run / steps)", f"{r[f'closed_loop_step{suffix}_us']:10.2f} us"),
+            (f"{label} loop: ratio closed loop / floor step", f"{r[f'ratio_closed_loop{suffix}_to_floor_step']:10.2f}"),
+            (
+                f"{label} loop: paper run {d:g} s, wall / CPU",
+                f"{r[f'run{suffix}_wall_s']:7.3f} / {r[f'run{suffix}_cpu_s']:.3f} s",
+            ),
+            (
+                f"{label} loop: real-time factor, wall (CPU)",
+                f"{r[f'real_time_factor{suffix}']:10.2f} ({r[f'real_time_factor{suffix}_cpu']:.2f})",
+            ),
+        ]
+    if "ratio_closed_loop_to_native_floor" in r:
+        rows.append(
+            ("native loop: ratio closed loop / floor from C++", f"{r['ratio_closed_loop_to_native_floor']:10.2f}")
+        )
+    rows.append(
         (
             "real-time factor via run_one (+ metrics), wall (CPU)",
             f"{r['run_one_real_time_factor']:10.2f} ({r['run_one_real_time_factor_cpu']:.2f})",
-        ),
-    ]
+        )
+    )
     width = max(len(name) for name, _ in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
 

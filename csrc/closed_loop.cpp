@@ -21,6 +21,7 @@
 #include <pybind11/stl.h>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <deque>
@@ -177,6 +178,17 @@ struct KinematicModel {
     nu_dot = M_r.partialPivLu().solve(rhs);
   }
 
+  // M_r (symmetrised) and h_r at (q, nu) (mm_pin.dynamics.reduced_dynamics): the computed torque's model.
+  void reduced_dynamics(const VecQ& q, const Vec4& nu, Mat4& M_r, Vec4& h_r) {
+    pin::crba(model, data, q, pin::Convention::LOCAL);
+    data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
+    VecV v = S * nu;
+    const auto& h = pin::nonLinearEffects(model, data, q, v);
+    Mat4 MS = ST * data.M * S;
+    M_r = 0.5 * (MS + MS.transpose());
+    h_r = ST * h;
+  }
+
   // Physical configuration (x, y, phi, theta_L, theta_R, theta_1, theta_2) to Pinocchio's.
   VecQ q_to_pin(const std::array<double, 7>& q) const {
     VecQ out;
@@ -249,7 +261,7 @@ void rk4_step(KinematicModel& km, double h, const VecQ& q, const Vec4& nu, const
 }
 
 enum Status : int { COMPLETED = 0, BOUND = 1, TAU_NOT_FINITE = 2, STATE_NOT_FINITE = 3 };
-enum ControllerKind : int { RAC = 0, RAC_AFC = 1, RAC_PIAFC = 2 };
+enum ControllerKind : int { RAC = 0, RAC_AFC = 1, RAC_PIAFC = 2, COMPUTED_TORQUE = 3, PD = 4 };
 enum SensorKind : int { IDEAL = 0, ACTUATOR = 1 };
 enum AccelKind : int { ACC_TRUE = 0, ACC_ACCELEROMETER = 1, ACC_ENCODER = 2 };
 
@@ -354,6 +366,8 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   const auto IN_a = cfg["IN"].cast<std::array<double, 4>>();
   const auto IN_I_a = cfg["IN_I"].cast<std::array<double, 4>>();
   const auto Ts_c = cfg["Ts_controller"].cast<double>();
+  const auto scale = cfg["inertia_scale"].cast<double>();
+  const auto Kv_a = cfg["Kv"].cast<std::array<double, 4>>();
   const bool has_limit = !cfg["torque_limit"].is_none();
   std::array<double, 4> lim_a{};
   if (has_limit) lim_a = cfg["torque_limit"].cast<std::array<double, 4>>();
@@ -378,8 +392,8 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   } else if (sensor_kind != IDEAL) {
     throw std::invalid_argument("unknown sensor kind");
   }
-  if (kind < RAC || kind > RAC_PIAFC) throw std::invalid_argument("unknown controller kind");
-  const int expected_sig = kind == RAC ? 9 : (kind == RAC_AFC ? 13 : 17);
+  if (kind < RAC || kind > PD) throw std::invalid_argument("unknown controller kind");
+  const int expected_sig = kind == RAC_AFC ? 13 : (kind == RAC_PIAFC ? 17 : 9);
   if (nsig != expected_sig) throw std::invalid_argument("n_signals does not match the controller");
 
   const double* R = cdata_of(ref, n_samples, 15, "ref");
@@ -407,11 +421,12 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
     Kd5(i) = Kd[i];
     w5(i) = w[i];
   }
-  Vec4 IN, IN_I, lim;
+  Vec4 IN, IN_I, lim, Kv;
   for (int i = 0; i < M; ++i) {
     IN(i) = IN_a[i];
     IN_I(i) = IN_I_a[i];
     lim(i) = lim_a[i];
+    Kv(i) = Kv_a[i];
   }
 
   int status = COMPLETED;
@@ -458,14 +473,20 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
         Vec5 error;
         for (int i = 0; i < T; ++i) error(i) = r[i] - p(i);
         error(2) = py_mod(error(2) + PI, TWO_PI) - PI;
+        // PD (mm_pin.controllers.pd): a resolved velocity; the others: a resolved acceleration.
         Vec5 a;
-        Vec5 Jnu = J * nu;
-        for (int i = 0; i < T; ++i) a(i) = r[10 + i] + Kd5(i) * (r[5 + i] - Jnu(i)) + Kp5(i) * error(i);
+        if (kind == PD) {
+          for (int i = 0; i < T; ++i) a(i) = r[5 + i] + Kp5(i) * error(i);
+        } else {
+          Vec5 Jnu = J * nu;
+          for (int i = 0; i < T; ++i) a(i) = r[10 + i] + Kd5(i) * (r[5 + i] - Jnu(i)) + Kp5(i) * error(i);
+          a -= Jdot_nu;
+        }
         Mat45 JW = J.transpose();
         for (int i = 0; i < T; ++i) JW.col(i) *= w5(i);
         Mat4 A = JW * J;
-        Vec4 b = JW * (a - Jdot_nu);
-        Vec4 nu_dot_ref = A.partialPivLu().solve(b);
+        Vec4 b = JW * a;
+        Vec4 nu_dot_ref = A.partialPivLu().solve(b);  // nu_cmd for PD
         // The force loop (mm_pin.controllers.rac.RAC, afc.RACAFC, afc.RACPIAFC).
         Vec4 new_tau;
         signals.segment<4>(0) = nu_dot_ref;
@@ -473,6 +494,14 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
         if (kind == RAC) {
           new_tau = IN.cwiseProduct(nu_dot_ref);
           if (has_limit) new_tau = new_tau.cwiseMax(-lim).cwiseMin(lim);
+        } else if (kind == COMPUTED_TORQUE) {
+          Mat4 Mc;
+          Vec4 hc;
+          ctrl.reduced_dynamics(qc, nu, Mc, hc);
+          new_tau = scale * (Mc * nu_dot_ref + hc);
+          if (has_limit) new_tau = new_tau.cwiseMax(-lim).cwiseMin(lim);
+        } else if (kind == PD) {
+          new_tau = Kv.cwiseProduct(nu_dot_ref - nu);
         } else if (kind == RAC_AFC) {
           Vec4 Q_hat = tau_meas - IN.cwiseProduct(a_meas);
           new_tau = IN.cwiseProduct(nu_dot_ref) + Q_hat;
@@ -581,6 +610,37 @@ py::tuple task_kinematics(KinematicModel& km, const RowArray& q, const RowArray&
   return py::make_tuple(po, Jo, ao);
 }
 
+// The floor of bench/bench_closed_loop.py called from C++: mean wall time in [s] of `calls`
+// repetitions of 4 x (crba + nonLinearEffects) + the task kinematics' Pinocchio calls at
+// (q, v). Pinocchio's own work per closed-loop step, without any call overhead.
+double floor_step_seconds(KinematicModel& km, const RowArray& q, const RowArray& v, int calls) {
+  if (q.size() != NQ || v.size() != NV || calls < 1) throw std::invalid_argument("q (10,), v (7,), calls >= 1");
+  const VecQ qq = Eigen::Map<const VecQ>(q.data());
+  const VecV vv = Eigen::Map<const VecV>(v.data());
+  const VecV zero = VecV::Zero();
+  Mat6x JF = Mat6x::Zero(6, NV), JE = Mat6x::Zero(6, NV);
+  double sink = 0.0;
+  py::gil_scoped_release release;
+  const auto start = std::chrono::steady_clock::now();
+  for (int c = 0; c < calls; ++c) {
+    for (int stage = 0; stage < 4; ++stage) {
+      pin::crba(km.model, km.data, qq, pin::Convention::LOCAL);
+      pin::nonLinearEffects(km.model, km.data, qq, vv);
+    }
+    pin::forwardKinematics(km.model, km.data, qq, vv, zero);
+    pin::computeJointJacobians(km.model, km.data, qq);
+    pin::updateFramePlacements(km.model, km.data);
+    pin::getFrameJacobian(km.model, km.data, km.fid_F, pin::LOCAL_WORLD_ALIGNED, JF);
+    pin::getFrameJacobian(km.model, km.data, km.fid_E, pin::LOCAL_WORLD_ALIGNED, JE);
+    sink += pin::getFrameClassicalAcceleration(km.model, km.data, km.fid_F, pin::LOCAL_WORLD_ALIGNED).linear()(0);
+    sink += pin::getFrameClassicalAcceleration(km.model, km.data, km.fid_E, pin::LOCAL_WORLD_ALIGNED).linear()(0);
+    sink += km.data.M(0, 0) + km.data.nle(0) + JF(0, 0) + JE(0, 0);
+  }
+  const auto stop = std::chrono::steady_clock::now();
+  if (!std::isfinite(sink)) throw std::runtime_error("non-finite floor computation");
+  return std::chrono::duration<double>(stop - start).count() / calls;
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_closed_loop, m) {
@@ -593,5 +653,6 @@ PYBIND11_MODULE(_closed_loop, m) {
            py::arg("iq"), py::arg("heading_row"));
   m.def("crba_nle", &crba_nle, py::arg("model"), py::arg("q"), py::arg("v"));
   m.def("task_kinematics", &task_kinematics, py::arg("model"), py::arg("q"), py::arg("nu"));
+  m.def("floor_step_seconds", &floor_step_seconds, py::arg("model"), py::arg("q"), py::arg("v"), py::arg("calls"));
   m.def("run_loop", &run_loop);
 }

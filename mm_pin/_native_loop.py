@@ -1,24 +1,27 @@
 """The compiled closed loop: when it applies, and how :meth:`Simulator.run` hands a run to it.
 
 The extension ``mm_pin._closed_loop`` (``csrc/closed_loop.cpp``) is the loop of
-:meth:`mm_pin.simulator.Simulator.run`, plant RK4, RAC law, force loop, sensors and logs,
-written on Pinocchio's C++ algorithms, so that a step costs a few microseconds instead of
-about a hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``). It
-covers what the paper compares:
+:meth:`mm_pin.simulator.Simulator.run`, plant RK4, controller, sensors and logs, written on
+Pinocchio's C++ algorithms, so that a step costs a few microseconds instead of about a
+hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``). It covers:
 
-* controllers :class:`~mm_pin.controllers.rac.RAC`, :class:`~mm_pin.controllers.afc.RACAFC`
-  and :class:`~mm_pin.controllers.afc.RACPIAFC` (exactly these classes, with their RAC law);
+* the package's controllers, exactly these classes: :class:`~mm_pin.controllers.rac.RAC`,
+  :class:`~mm_pin.controllers.afc.RACAFC`, :class:`~mm_pin.controllers.afc.RACPIAFC` (on
+  their RAC law), :class:`~mm_pin.controllers.computed_torque.ComputedTorque` (exact or
+  mismatched model) and :class:`~mm_pin.controllers.pd.DecentralisedPD`; a subclass, which
+  may change ``compute``, runs in Python;
 * sensors :class:`~mm_pin.sensors.IdealSensors` and :class:`~mm_pin.sensors.ActuatorSensors`
   with any :class:`~mm_pin.sensors.SensorSpec` (noise, range, quantisation, accelerometer or
   encoder, filter, delay; the noise is the same generator's draws);
 * any task reference and any disturbance, which are functions of time: they are sampled
-  here, at the very times the Python loop evaluates them, into arrays the loop reads;
+  here, at the very times the Python loop evaluates them, into arrays the loop reads
+  (:meth:`Disturbance.samples`, :meth:`TaskReference.samples`);
 * any robot whose model the extension can rebuild (planar root, revolute joints).
 
-Anything else (another controller, a per-step callback) runs the Python loop. Both loops
-agree to 1e-12 (``tests/test_native_loop.py``); where they differ in the last bits it is
+Anything else (a user's controller or sensors, a per-step callback) runs the Python loop.
+Both loops agree to 1e-12 (``tests/test_native_loop.py``); they differ in the last bits
 because Eigen's LU and products and glibc's ``atan2`` round differently from LAPACK's,
-NumPy's and NumPy's.
+NumPy's and NumPy's. The loop releases the GIL, so runs in threads proceed in parallel.
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ import pinocchio as pin
 from mm_pin._validation import FloatArray
 from mm_pin.controllers.afc import RACAFC, RACPIAFC
 from mm_pin.controllers.base import Controller
+from mm_pin.controllers.computed_torque import ComputedTorque
+from mm_pin.controllers.pd import DecentralisedPD
 from mm_pin.controllers.rac import RAC, ResolvedAcceleration
 from mm_pin.disturbances.base import Disturbance
 from mm_pin.references.base import TaskReference
@@ -52,11 +57,13 @@ except ImportError as exc:  # pragma: no cover - depends on the build
 #: The values of ``Simulator.run(backend=...)``.
 BACKENDS: tuple[str, ...] = ("auto", "native", "python")
 
-_KINDS: dict[type, int] = {RAC: 0, RACAFC: 1, RACPIAFC: 2}
+_KINDS: dict[type, int] = {RAC: 0, RACAFC: 1, RACPIAFC: 2, ComputedTorque: 3, DecentralisedPD: 4}
 _SIGNALS: dict[int, tuple[tuple[str, int], ...]] = {
     0: (("nu_dot_ref", 4), ("task_error", 5)),
     1: (("nu_dot_ref", 4), ("task_error", 5), ("Q_hat", 4)),
     2: (("nu_dot_ref", 4), ("task_error", 5), ("Q_hat", 4), ("integral", 4)),
+    3: (("nu_dot_ref", 4), ("task_error", 5)),
+    4: (("nu_cmd", 4), ("task_error", 5)),
 }
 _ACCEL_KINDS = {"true": 0, "accelerometer": 1, "encoder": 2}
 
@@ -123,8 +130,9 @@ def unsupported(controller: Controller, sensors: Sensors, callback: Callable[...
     if callback is not None:
         return "a per-step callback runs in the Python loop"
     if type(controller) not in _KINDS:
-        return f"controller {type(controller).__name__} is not one of RAC, RACAFC, RACPIAFC"
-    if type(getattr(controller, "law", None)) is not ResolvedAcceleration:
+        names = ", ".join(kind.__name__ for kind in _KINDS)
+        return f"controller {type(controller).__name__} is not one of {names}"
+    if type(controller) is not DecentralisedPD and type(getattr(controller, "law", None)) is not ResolvedAcceleration:
         return f"controller {controller.name!r} does not use the RAC law ResolvedAcceleration"
     if type(sensors) not in (IdealSensors, ActuatorSensors):
         return f"sensors {type(sensors).__name__} are not IdealSensors or ActuatorSensors"
@@ -183,10 +191,40 @@ def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], Fl
     return config, noise
 
 
-def _reference_samples(law: ResolvedAcceleration, times: list[float], ratio: int) -> FloatArray:
+def _controller_config(controller: Controller) -> tuple[int, MobileManipulator, TaskReference, dict[str, Any]]:
+    """The loop's controller kind, the controller's robot model, its reference and its parameters."""
+    kind = _KINDS[type(controller)]
+    zeros = [0.0] * 4
+    config: dict[str, Any] = {
+        "controller": kind,
+        "IN": zeros,
+        "IN_I": zeros,
+        "Ts_controller": 0.0,
+        "inertia_scale": 1.0,
+        "Kv": zeros,
+        "torque_limit": None,
+    }
+    if isinstance(controller, DecentralisedPD):
+        config.update(Kp=controller.Kp.tolist(), Kd=[0.0] * 5, w=controller._w.tolist(), Kv=controller.Kv.tolist())
+        return kind, controller.robot, controller.reference, config
+    law: ResolvedAcceleration = controller.law  # type: ignore[attr-defined]
+    config.update(Kp=law.gains.Kp.tolist(), Kd=law.gains.Kd.tolist(), w=law._w.tolist())
+    limit = getattr(controller, "torque_limit", None)
+    if limit is not None:
+        config["torque_limit"] = np.asarray(limit, dtype=np.float64).tolist()
+    if isinstance(controller, ComputedTorque):
+        config["inertia_scale"] = float(controller.inertia_scale)
+        return kind, controller.model, law.reference, config
+    assert isinstance(controller, RAC)
+    config["IN"] = np.asarray(controller.IN, dtype=np.float64).tolist()
+    if isinstance(controller, RACPIAFC):
+        config.update(IN_I=controller.IN_I.tolist(), Ts_controller=controller.Ts)
+    return kind, law.robot, law.reference, config
+
+
+def _reference_samples(reference: TaskReference, times: list[float], ratio: int) -> FloatArray:
     """The reference at every control instant, rows (position, velocity, acceleration)."""
     sample_times = times[::ratio]
-    reference = law.reference
     if isinstance(reference, TaskReference):
         return np.ascontiguousarray(np.hstack(reference.samples(sample_times)))
     out = np.empty((len(sample_times), 15))  # pragma: no cover - any reference is a TaskReference
@@ -263,15 +301,12 @@ def run(
     ``checked`` validates a logged disturbance sample as the Python loop does.
     """
     assert _ext is not None
-    kind = _KINDS[type(controller)]
-    law: ResolvedAcceleration = controller.law  # type: ignore[attr-defined]
+    kind, model_robot, reference, controller_config = _controller_config(controller)
     n = len(times)
     n_samples = (n - 1) // ratio + 1
     sensor_config, noise = _sensor_config(sensors, n_samples)
-    ref = _reference_samples(law, times, ratio)
+    ref = _reference_samples(reference, times, ratio)
     d_mid, d_end, d_log = _disturbance_samples(disturbance, times, dt, tau_d0, checked)
-    IN = np.asarray(controller.IN, dtype=np.float64)  # type: ignore[attr-defined]
-    limit = controller.torque_limit  # type: ignore[attr-defined]
     config: dict[str, Any] = {
         "n": n,
         "ratio": ratio,
@@ -279,15 +314,8 @@ def run(
         "nu_max": nu_max,
         "check_limits": limits is not None,
         "limits": [limits[0][0], limits[0][1], limits[1][0], limits[1][1]] if limits is not None else [0.0] * 4,
-        "controller": kind,
-        "Kp": law.gains.Kp.tolist(),
-        "Kd": law.gains.Kd.tolist(),
-        "w": law._w.tolist(),
-        "IN": IN.tolist(),
-        "IN_I": controller.IN_I.tolist() if isinstance(controller, RACPIAFC) else [0.0] * 4,
-        "Ts_controller": controller.Ts if isinstance(controller, RACPIAFC) else 0.0,
-        "torque_limit": None if limit is None else np.asarray(limit, dtype=np.float64).tolist(),
         "n_signals": sum(size for _, size in _SIGNALS[kind]),
+        **controller_config,
         **sensor_config,
     }
     sig = np.zeros((n, config["n_signals"]))
@@ -295,7 +323,7 @@ def run(
     q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
     status, k, bad_tau = _ext.run_loop(
         kinematic_model(plant),
-        kinematic_model(law.robot),
+        kinematic_model(model_robot),
         config,
         q_pin0,
         q0,

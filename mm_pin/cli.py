@@ -300,7 +300,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from mm_pin import _native_loop
 
     if _native_loop.available():
-        print("simulation loop: compiled (mm_pin._closed_loop) for RAC, RAC-AFC and RAC-PIAFC; Python for the others")
+        print("simulation loop: compiled (mm_pin._closed_loop) for the package's controllers and sensors")
     else:
         print(f"simulation loop: Python only ({_native_loop.unavailable_reason()})")
     return 0

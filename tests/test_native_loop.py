@@ -6,7 +6,7 @@ loop on Pinocchio's C++ algorithms. Checked here:
 * its model gives Pinocchio's (Python) M, h and task kinematics, on the packaged robot and
   on one whose wheel axis is reversed (an unaligned joint);
 * a run on it equals the same run on the Python loop to 1e-12 (relative to each signal's
-  scale), for every controller, sensor model and disturbance it covers, with torque
+  scale), for every controller (the package's five), sensor model and disturbance it covers, with torque
   saturation, with a plant that differs from the controller's model, and when a run
   diverges (same status, reason and partial result);
 * it refuses what it does not cover when asked for explicitly, and ``auto`` falls back.
@@ -22,7 +22,7 @@ import pinocchio as pin
 import pytest
 
 from mm_pin import _native_loop
-from mm_pin.controllers import RAC, RACPIAFC
+from mm_pin.controllers import RAC, RACPIAFC, FunctionController
 from mm_pin.disturbances import ConstantLoad, Impact, Vibration, with_payload
 from mm_pin.errors import InvalidInputError
 from mm_pin.references import CircleReference
@@ -90,13 +90,15 @@ def _assert_same_run(python: SimResult, native: SimResult) -> None:
         assert np.abs(a - b).max(initial=0.0) <= REL * max(1.0, float(np.abs(a).max(initial=0.0))), name
 
 
+EARLY_IMPACT = Impact(amplitude=[5.0, 5.0, 0.9, 0.9], start=[0.1, 0.2, 0.3, 0.4], width=0.1)
+
 #: (controller, sensors spec or None for IdealSensors, disturbance, Ts)
 CASES: dict[str, tuple[str, SensorSpec | None, Any, float]] = {
     "rac-ideal-none": ("rac", None, None, 1e-3),
     "rac-afc-prototype-impact": (
         "rac-afc",
         SensorSpec.prototype(seed=4),
-        Impact(amplitude=[5.0, 5.0, 0.9, 0.9], start=[0.1, 0.2, 0.3, 0.4], width=0.1),
+        EARLY_IMPACT,
         1e-3,
     ),
     "rac-piafc-ideal-vibration": ("rac-piafc", SensorSpec.ideal(), Vibration.paper(), 1e-3),
@@ -107,6 +109,9 @@ CASES: dict[str, tuple[str, SensorSpec | None, Any, float]] = {
         2e-3,
     ),
     "rac-afc-encoder": ("rac-afc", SensorSpec(acceleration="encoder", current_lsb_A=0.005), Vibration.paper(), 1e-3),
+    "computed-torque-exact": ("computed-torque", None, Vibration.paper(), 1e-3),
+    "computed-torque-120-Ts5ms": ("computed-torque-120", SensorSpec.prototype(), EARLY_IMPACT, 5e-3),
+    "pd": ("pd", None, Vibration.paper(), 1e-3),
 }
 
 
@@ -222,14 +227,19 @@ def test_a_disturbance_that_is_not_finite_is_refused_with_its_time(robot: Mobile
 
 def test_backend_choice_is_validated_and_auto_falls_back(robot: MobileManipulator) -> None:
     q0, nu0 = paper_initial_state(robot)
-    ct = make_controller("computed-torque", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    own = FunctionController(lambda t, y: np.zeros(4), name="own")
     with pytest.raises(InvalidInputError, match="backend = 'fast'"):
-        Simulator(robot).run(ct, q0, nu0, 0.01, backend="fast")
-    with pytest.raises(InvalidInputError, match="ComputedTorque is not one of RAC"):
-        Simulator(robot).run(ct, q0, nu0, 0.01, backend="native")
-    assert Simulator(robot).run(ct, q0, nu0, 0.01).metadata["backend"] == "python"
+        Simulator(robot).run(own, q0, nu0, 0.01, backend="fast")
+    with pytest.raises(InvalidInputError, match="FunctionController is not one of RAC"):
+        Simulator(robot).run(own, q0, nu0, 0.01, backend="native")
+    assert Simulator(robot).run(own, q0, nu0, 0.01).metadata["backend"] == "python"
+
+    class MySensors(IdealSensors):
+        pass
+
     rac = make_controller("rac", robot, paper_reference(), TUNED_GAINS, 1e-3)
     assert Simulator(robot).run(rac, q0, nu0, 0.01).metadata["backend"] == "native"
+    assert Simulator(robot).run(rac, q0, nu0, 0.01, sensors=MySensors()).metadata["backend"] == "python"
     seen: list[float] = []
     with_callback = Simulator(robot).run(rac, q0, nu0, 0.01, callback=lambda t, q, nu: seen.append(t))
     assert with_callback.metadata["backend"] == "python"
