@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pinocchio as pin
 
+from mm_pin import dynamics
 from mm_pin._validation import FloatArray, as_positive
 from mm_pin.errors import InvalidInputError
 from mm_pin.references.base import TaskReference
@@ -58,7 +59,7 @@ def track_errors(robot: MobileManipulator, result: SimResult, reference: TaskRef
     t = result.t[::stride]
     q = result.q[::stride]
     ref = reference.path(t)
-    pos = np.array([robot.task_position(qi) for qi in q]) if len(q) else np.zeros((0, 5))
+    pos = robot.task_positions(q) if len(q) else np.zeros((0, 5))
     tip = np.linalg.norm(pos[:, 3:5] - ref[:, 3:5], axis=1)
     F = np.linalg.norm(pos[:, 0:2] - ref[:, 0:2], axis=1)
     heading = (ref[:, 2] - pos[:, 2] + np.pi) % (2 * np.pi) - np.pi
@@ -67,21 +68,31 @@ def track_errors(robot: MobileManipulator, result: SimResult, reference: TaskRef
 
 def static_normal_forces(robot: MobileManipulator, q: FloatArray) -> FloatArray:
     """Static normal loads (N_left, N_right, N_caster) in [N] at configuration ``q``."""
-    model = robot.model
-    data = model.createData()
-    q_pin = robot.q_to_pinocchio(np.concatenate([[0.0, 0.0, 0.0], q[3:]]))  # platform frame = world
-    com = pin.centerOfMass(model, data, q_pin)
-    mass = pin.computeTotalMass(model)
-    caster_id = model.getFrameId("caster")
-    if caster_id >= len(model.frames):
-        raise InvalidInputError(f"{robot.source}: no 'caster' frame; cannot compute normal loads")
-    x_caster = model.frames[caster_id].placement.translation[0]
-    weight = mass * GRAVITY
-    N_c = weight * com[0] / x_caster
-    N_w = weight - N_c
-    b = robot.geometry.b
-    N_L = 0.5 * N_w + 0.5 * weight * com[1] / b
-    return np.array([N_L, N_w - N_L, N_c])
+    return _NormalLoads(robot)(robot.check_q(q))
+
+
+class _NormalLoads:
+    """:func:`static_normal_forces` of one robot, with its data and constants kept between calls."""
+
+    def __init__(self, robot: MobileManipulator) -> None:
+        model = robot.model
+        caster_id = model.getFrameId("caster")
+        if caster_id >= len(model.frames):
+            raise InvalidInputError(f"{robot.source}: no 'caster' frame; cannot compute normal loads")
+        self._robot = robot
+        self._data = model.createData()
+        self._x_caster = model.frames[caster_id].placement.translation[0]
+        self._weight = pin.computeTotalMass(model) * GRAVITY
+
+    def __call__(self, q: FloatArray) -> FloatArray:
+        robot = self._robot
+        q_pin = robot._q_to_pin(np.concatenate([[0.0, 0.0, 0.0], q[3:]]))  # platform frame = world
+        com = pin.centerOfMass(robot.model, self._data, q_pin)
+        weight = self._weight
+        N_c = weight * com[0] / self._x_caster
+        N_w = weight - N_c
+        N_L = 0.5 * N_w + 0.5 * weight * com[1] / robot.geometry.b
+        return np.array([N_L, N_w - N_L, N_c])
 
 
 def friction_ratio(robot: MobileManipulator, result: SimResult, mu: float = 0.6, stride: int = 10) -> FloatArray:
@@ -90,11 +101,15 @@ def friction_ratio(robot: MobileManipulator, result: SimResult, mu: float = 0.6,
     Above 1, the rolling-without-slip assumption is violated.
     """
     mu = as_positive(mu, "mu")
+    normal_loads = _NormalLoads(robot)
+    model, data = robot.model, robot.model.createData()
+    S, A, B = robot._S_pin, robot._A_pin, robot._B_pin
     out = []
     for k in range(0, len(result), stride):
-        q, nu = result.q[k], result.nu[k]
-        lateral, long_L, long_R = robot.constraint_forces(q, nu, result.tau[k], result.tau_d[k])
-        N_L, N_R, _ = static_normal_forces(robot, q)
+        q, nu = result.q[k], result.nu[k]  # a SimResult holds finite float arrays of these shapes
+        total = result.tau[k] + result.tau_d[k]
+        lateral, long_L, long_R = dynamics.constraint_forces(model, data, S, A, B, robot._q_to_pin(q), nu, total)
+        N_L, N_R, _ = normal_loads(q)
         if N_L <= 0 or N_R <= 0:
             out.append(np.inf)
             continue

@@ -282,6 +282,20 @@ class MobileManipulator:
         out[i2] = q[6]
         return out
 
+    def _q_to_pin_rows(self, q: FloatArray) -> FloatArray:
+        """:meth:`_q_to_pin` of every row of ``q`` (N, 7): shape (N, 10)."""
+        out = np.empty((q.shape[0], 10))
+        i = self._iq_root
+        iL, iR, i1, i2 = self._iq
+        out[:, i] = q[:, 0]
+        out[:, i + 1] = q[:, 1]
+        for j, col in ((i + 2, 2), (iL, 3), (iR, 4)):
+            out[:, j] = np.cos(q[:, col])
+            out[:, j + 1] = np.sin(q[:, col])
+        out[:, i1] = q[:, 5]
+        out[:, i2] = q[:, 6]
+        return out
+
     def _q_from_pin(self, qp: FloatArray) -> FloatArray:
         i = self._iq_root
         iL, iR, i1, i2 = self._iq
@@ -461,6 +475,26 @@ class MobileManipulator:
         q = self.check_q(q)
         qp = self._q_to_pin(q)
         return dynamics.task_position(self._model, self._data, qp, self._fid_F, self._fid_E, q[2])
+
+    def task_positions(self, q: ArrayLike) -> FloatArray:
+        """:meth:`task_position` of every row of ``q`` (N, 7): shape (N, 5), [m] and [rad].
+
+        The input is validated once, not row by row (what makes it cheap on a logged run).
+        """
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != 7:
+            raise InvalidInputError(f"q has shape {q.shape}, expected (N, 7)")
+        if not np.isfinite(q).all():
+            row = int(np.flatnonzero(~np.isfinite(q).all(axis=1))[0])
+            raise InvalidInputError(f"q[{row}] = {q[row]} is not finite")
+        model, data, fid_F, fid_E = self._model, self._data, self._fid_F, self._fid_E
+        out = np.empty((q.shape[0], 5))
+        out[:, 2] = q[:, 2]
+        for k, qp in enumerate(self._q_to_pin_rows(q)):
+            pin.forwardKinematics(model, data, qp)
+            out[k, 0:2] = pin.updateFramePlacement(model, data, fid_F).translation[:2]
+            out[k, 3:5] = pin.updateFramePlacement(model, data, fid_E).translation[:2]
+        return out
 
     def task_jacobian(self, q: ArrayLike, nu: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Task Jacobian of (x_F, y_F, phi, x_E, y_E) with respect to nu, and J_dot nu.

@@ -136,3 +136,14 @@ def test_bad_input_raises_a_package_error(robot: MobileManipulator, method: str,
 def test_urdf_string_parse_error_is_a_package_error() -> None:
     with pytest.raises(URDFError):
         MobileManipulator.from_urdf_string(io.StringIO("x").read())
+
+
+def test_task_positions_are_task_position_row_by_row(robot: MobileManipulator) -> None:
+    q = np.random.default_rng(11).uniform(-3.0, 3.0, (200, 7))
+    rows = np.array([robot.task_position(qi) for qi in q])
+    assert np.abs(robot.task_positions(q) - rows).max() <= 1e-14
+    with pytest.raises(InvalidInputError, match=r"expected \(N, 7\)"):
+        robot.task_positions(q[:, :6])
+    q[5, 3] = np.nan
+    with pytest.raises(InvalidInputError, match=r"q\[5\]"):
+        robot.task_positions(q)
