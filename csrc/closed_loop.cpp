@@ -20,6 +20,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -81,7 +82,7 @@ inline double py_sign(double x) { return (x > 0.0) - (x < 0.0); }
 
 template <typename Derived>
 bool all_finite(const Eigen::MatrixBase<Derived>& x) {
-  return std::isfinite(x.sum());  // finite iff every entry is (an overflow of the sum only widens the check)
+  return x.allFinite();
 }
 
 pin::SE3 se3_from(const py::array_t<double, py::array::c_style | py::array::forcecast>& H) {
@@ -122,7 +123,8 @@ struct KinematicModel {
   std::array<int, 4> iq{};  // Pinocchio q index of wheel L, wheel R, joint 1, joint 2
 
   KinematicModel(const std::vector<py::tuple>& joints, const py::tuple& frame_F, const py::tuple& frame_E,
-                 const RowArray& S_pin, int iq_root_, const std::vector<int>& iq_, const RowArray& heading) {
+                 const RowArray& S_pin, int iq_root_, const std::vector<int>& iq_, const RowArray& heading,
+                 const RowArray& armature, const RowArray& gravity) {
     for (std::size_t k = 0; k < joints.size(); ++k) {
       const py::tuple& j = joints[k];
       if (j.size() != 7) throw std::invalid_argument("a joint is (kind, parent, placement, mass, lever, inertia, axis)");
@@ -130,9 +132,16 @@ struct KinematicModel {
       auto parent = j[1].cast<pin::JointIndex>();
       auto placement = se3_from(j[2].cast<RowArray>());
       auto mass = j[3].cast<double>();
-      auto lever = j[4].cast<RowArray>().unchecked<1>();
-      auto I = j[5].cast<RowArray>().unchecked<2>();
-      auto ax = j[6].cast<RowArray>().unchecked<1>();
+      // Named: a converted array must outlive the views into it.
+      const auto lever_array = j[4].cast<RowArray>();
+      const auto I_array = j[5].cast<RowArray>();
+      const auto axis_array = j[6].cast<RowArray>();
+      if (lever_array.size() != 3 || I_array.ndim() != 2 || I_array.shape(0) != 3 || I_array.shape(1) != 3 ||
+          axis_array.size() != 3)
+        throw std::invalid_argument("a joint's lever and axis are (3,), its inertia (3, 3)");
+      auto lever = lever_array.unchecked<1>();
+      auto I = I_array.unchecked<2>();
+      auto ax = axis_array.unchecked<1>();
       Eigen::Vector3d axis(ax(0), ax(1), ax(2));
       Eigen::Matrix3d inertia;
       for (int a = 0; a < 3; ++a)
@@ -150,6 +159,11 @@ struct KinematicModel {
     fid_E = model.addFrame(pin::Frame("E", frame_E[0].cast<pin::JointIndex>(), se3_from(frame_E[1].cast<RowArray>()),
                                       pin::OP_FRAME),
                            false);
+    // Pinocchio's crba adds the armature and nonLinearEffects the gravity: the Python model's own.
+    if (armature.size() != model.nv || gravity.size() != 6)
+      throw std::invalid_argument("armature must be (nv,) and gravity (6,)");
+    for (int i = 0; i < model.nv; ++i) model.armature(i) = armature.data()[i];
+    model.gravity = pin::Motion(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(gravity.data()));
     data = pin::Data(model);
     if (S_pin.ndim() != 2 || S_pin.shape(0) != NV || S_pin.shape(1) != M) throw std::invalid_argument("S must be 7x4");
     auto s = S_pin.unchecked<2>();
@@ -347,12 +361,16 @@ using OutArray = py::array_t<double, py::array::c_style>;
 using LogArray = py::array;
 
 // Simulator.run's loop. Returns (status, k, tau) where k is the step at which the run stopped
-// (see Status) and tau the controller output that was not finite (status 2).
-py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& cfg, const RowArray& q_pin0,
+// (see Status) and tau the controller output that was not finite (status 2). `callback`
+// (None or callback(t, q, nu)) is called every `callback_every` steps where the Python loop
+// calls it; pending signals (Ctrl-C) are checked every 4096 steps. Either may raise: the
+// exception leaves the loop and reaches the caller.
+py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& cfg, const py::object& callback,
+                   const RowArray& t_log, const RowArray& q_pin0,
                    const RowArray& q0, const RowArray& nu0, const RowArray& ref, const RowArray& d_mid,
                    const RowArray& d_end, const RowArray& d_log, const RowArray& noise, LogArray q_log,
                    LogArray nu_log, LogArray nu_dot_log, LogArray tau_log, LogArray tau_d_log, LogArray sig_log,
-                   LogArray final_sigma) {
+                   LogArray final_sigma, LogArray last_signals) {
   const auto n = cfg["n"].cast<std::int64_t>();
   const auto ratio = cfg["ratio"].cast<std::int64_t>();
   const auto h = cfg["dt"].cast<double>();
@@ -373,6 +391,11 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   if (has_limit) lim_a = cfg["torque_limit"].cast<std::array<double, 4>>();
   const auto sensor_kind = cfg["sensors"].cast<int>();
   const auto nsig = cfg["n_signals"].cast<int>();
+  const auto callback_every = cfg["callback_every"].cast<std::int64_t>();
+  const bool has_callback = !callback.is_none();
+  if (callback_every < 1) throw std::invalid_argument("callback_every must be >= 1");
+  if (t_log.ndim() != 1 || t_log.shape(0) < n) throw std::invalid_argument("t_log must have n entries");
+  const double* times = t_log.data();
   const std::int64_t n_samples = (n - 1) / ratio + 1;
 
   ActuatorSensorModel sensors;
@@ -407,6 +430,7 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   double* TAUD = data_of(tau_d_log, n, 4, "tau_d_log");
   double* SIG = data_of(sig_log, n, nsig, "sig_log");
   double* SIGMA_OUT = data_of(final_sigma, 4, 0, "final_sigma");
+  double* LAST_SIG = data_of(last_signals, nsig, 0, "last_signals");
   if (q_pin0.size() != NQ || q0.size() != 7 || nu0.size() != M) throw std::invalid_argument("bad initial state");
 
   VecQ q_pin;
@@ -456,6 +480,17 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
         status = BOUND;
         stop = k;
         break;
+      }
+      if (has_callback && k % callback_every == 0) {
+        py::gil_scoped_acquire acquire;
+        OutArray q_copy(7), nu_copy(4);
+        std::copy(Q + k * 7, Q + k * 7 + 7, q_copy.mutable_data());
+        std::copy(NU + k * 4, NU + k * 4 + 4, nu_copy.mutable_data());
+        callback(times[k], q_copy, nu_copy);
+      }
+      if ((k & 4095) == 4095) {
+        py::gil_scoped_acquire acquire;
+        if (PyErr_CheckSignals() != 0) throw py::error_already_set();
       }
       if (k % ratio == 0) {
         const std::int64_t s = k / ratio;
@@ -567,7 +602,9 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
       phys[6] = q_pin(plant.iq[3]);
       plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
     }
+    // What the controller holds at the end: its integral and the signals of its last sample.
     for (int i = 0; i < M; ++i) SIGMA_OUT[i] = sigma(i);
+    for (int i = 0; i < nsig; ++i) LAST_SIG[i] = signals(i);
   }
   OutArray tau_out(4);
   for (int i = 0; i < M; ++i) tau_out.mutable_data()[i] = bad_tau(i);
@@ -648,9 +685,9 @@ PYBIND11_MODULE(_closed_loop, m) {
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   py::class_<KinematicModel>(m, "KinematicModel")
       .def(py::init<const std::vector<py::tuple>&, const py::tuple&, const py::tuple&, const RowArray&, int,
-                    const std::vector<int>&, const RowArray&>(),
+                    const std::vector<int>&, const RowArray&, const RowArray&, const RowArray&>(),
            py::arg("joints"), py::arg("frame_F"), py::arg("frame_E"), py::arg("S_pin"), py::arg("iq_root"),
-           py::arg("iq"), py::arg("heading_row"));
+           py::arg("iq"), py::arg("heading_row"), py::arg("armature"), py::arg("gravity"));
   m.def("crba_nle", &crba_nle, py::arg("model"), py::arg("q"), py::arg("v"));
   m.def("task_kinematics", &task_kinematics, py::arg("model"), py::arg("q"), py::arg("nu"));
   m.def("floor_step_seconds", &floor_step_seconds, py::arg("model"), py::arg("q"), py::arg("v"), py::arg("calls"));

@@ -18,7 +18,8 @@ hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``). It co
   (:meth:`Disturbance.samples`, :meth:`TaskReference.samples`);
 * any robot whose model the extension can rebuild (planar root, revolute joints).
 
-Anything else (a user's controller or sensors, a per-step callback) runs the Python loop.
+Anything else (a user's controller or sensors) runs the Python loop. A per-step callback
+(progress bars, the live viewer) is called from the compiled loop at the same steps.
 Both loops agree to 1e-12 (``tests/test_native_loop.py``); they differ in the last bits
 because Eigen's LU and products and glibc's ``atan2`` round differently from LAPACK's,
 NumPy's and NumPy's. The loop releases the GIL, so runs in threads proceed in parallel.
@@ -119,23 +120,46 @@ def kinematic_model(robot: MobileManipulator) -> Any:
         frame = model.frames[fid]
         frames.append((int(frame.parentJoint), np.asarray(frame.placement.homogeneous)))
     return _ext.KinematicModel(
-        joints, frames[0], frames[1], robot._S_pin, int(robot._iq_root), [int(i) for i in robot._iq], robot._S[2]
+        joints,
+        frames[0],
+        frames[1],
+        robot._S_pin,
+        int(robot._iq_root),
+        [int(i) for i in robot._iq],
+        robot._S[2],
+        np.asarray(model.armature, dtype=np.float64),
+        np.asarray(model.gravity.vector, dtype=np.float64),
     )
 
 
-def unsupported(controller: Controller, sensors: Sensors, callback: Callable[..., None] | None) -> str:
+#: Methods of a controller that the compiled loop replaces: an instance that sets its own runs in Python.
+_METHODS = ("compute", "signals", "reset", "saturate")
+
+
+def unsupported(controller: Controller, sensors: Sensors, plant: MobileManipulator) -> str:
     """Why the compiled loop cannot run this configuration (empty when it can)."""
     if _ext is None:
         return _IMPORT_ERROR
-    if callback is not None:
-        return "a per-step callback runs in the Python loop"
     if type(controller) not in _KINDS:
         names = ", ".join(kind.__name__ for kind in _KINDS)
         return f"controller {type(controller).__name__} is not one of {names}"
-    if type(controller) is not DecentralisedPD and type(getattr(controller, "law", None)) is not ResolvedAcceleration:
-        return f"controller {controller.name!r} does not use the RAC law ResolvedAcceleration"
+    own = [name for name in _METHODS if name in vars(controller)]
+    if own:
+        return f"controller {controller.name!r} has its own {', '.join(own)} (set on the instance)"
+    if type(controller) is not DecentralisedPD:
+        law = getattr(controller, "law", None)
+        if type(law) is not ResolvedAcceleration:
+            return f"controller {controller.name!r} does not use the RAC law ResolvedAcceleration"
+        if isinstance(controller, ComputedTorque) and controller.model is not law.robot:
+            return f"controller {controller.name!r} has a dynamics model other than its RAC law's"
     if type(sensors) not in (IdealSensors, ActuatorSensors):
         return f"sensors {type(sensors).__name__} are not IdealSensors or ActuatorSensors"
+    robot = controller.robot if isinstance(controller, DecentralisedPD) else controller.law.robot  # type: ignore[attr-defined]
+    for which, model in (("plant", plant), ("controller", robot)):
+        try:
+            kinematic_model(model)
+        except ValueError as exc:
+            return f"the {which} model cannot be rebuilt: {exc}"
     return ""
 
 
@@ -216,9 +240,10 @@ def _controller_config(controller: Controller) -> tuple[int, MobileManipulator, 
         config["inertia_scale"] = float(controller.inertia_scale)
         return kind, controller.model, law.reference, config
     assert isinstance(controller, RAC)
-    config["IN"] = np.asarray(controller.IN, dtype=np.float64).tolist()
+    IN = controller.IN_P if isinstance(controller, RACPIAFC) else controller.IN  # what each compute reads
+    config["IN"] = np.asarray(IN, dtype=np.float64).tolist()
     if isinstance(controller, RACPIAFC):
-        config.update(IN_I=controller.IN_I.tolist(), Ts_controller=controller.Ts)
+        config.update(IN_I=np.asarray(controller.IN_I, dtype=np.float64).tolist(), Ts_controller=controller.Ts)
     return kind, law.robot, law.reference, config
 
 
@@ -235,25 +260,21 @@ def _reference_samples(reference: TaskReference, times: list[float], ratio: int)
 
 
 def _disturbance_samples(
-    disturbance: Callable[[float], Any] | None,
-    times: list[float],
-    h: float,
-    tau_d0: FloatArray,
-    checked: Callable[[Any, float], FloatArray],
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+    disturbance: Callable[[float], Any] | None, times: list[float], h: float, tau_d0: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, tuple[int, Any] | None]:
     """The disturbance at every time the Python loop evaluates it: mid-step, end of step, logged.
 
     The logged sample at t_(k+1) is the end-of-step one when ``t_k + h == t_(k+1)``
-    (as in the Python loop). A :class:`Disturbance` is sampled at all times at once;
-    any other callable, or samples that are not finite, go through one call per time,
-    with ``checked`` naming the first bad sample.
+    (as in the Python loop). A :class:`Disturbance` is sampled at all times at once, any
+    other callable once per time. The last item is ``(k, value)`` for the first logged
+    sample that is not finite (the Python loop stops with an error there), else None.
     """
     n = len(times)
     d_log = np.zeros((n, 4))
     d_log[0] = tau_d0
     if disturbance is None:
         zeros = np.zeros((n - 1, 4))
-        return zeros, zeros, d_log
+        return zeros, zeros, d_log, None
     if isinstance(disturbance, Disturbance):
         t = np.array(times[:-1])
         t_next = np.array(times[1:])
@@ -264,17 +285,23 @@ def _disturbance_samples(
         other = t_end != t_next
         if other.any():
             d_log[1:][other] = disturbance.samples(t_next[other])
-        if np.isfinite(d_log).all():
-            return d_mid, d_end, d_log
-    d_mid = np.empty((n - 1, 4))
-    d_end = np.empty((n - 1, 4))
+        finite = np.isfinite(d_log).all(axis=1)
+        if finite.all():
+            return d_mid, d_end, d_log, None
+        k = int(np.flatnonzero(~finite)[0])
+        return d_mid, d_end, d_log, (k, disturbance(times[k]))
+    d_mid = np.zeros((n - 1, 4))
+    d_end = np.zeros((n - 1, 4))
     for k in range(n - 1):
         t_k, t_k1 = times[k], times[k + 1]
         d_mid[k] = disturbance(t_k + 0.5 * h)
         end = disturbance(t_k + h)
         d_end[k] = end
-        d_log[k + 1] = checked(end if t_k + h == t_k1 else disturbance(t_k1), t_k1)
-    return d_mid, d_end, d_log
+        value = end if t_k + h == t_k1 else disturbance(t_k1)
+        d_log[k + 1] = value
+        if not np.isfinite(d_log[k + 1]).all():
+            return d_mid, d_end, d_log, (k + 1, value)
+    return d_mid, d_end, d_log, None
 
 
 def run(
@@ -293,12 +320,16 @@ def run(
     limits: tuple[tuple[float, float], ...] | None,
     tau_d0: FloatArray,
     checked: Callable[[Any, float], FloatArray],
-    logs: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    logs: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    callback: Callable[[float, FloatArray, FloatArray], None] | None = None,
+    callback_every: int = 1,
 ) -> NativeRun:
     """Run :meth:`Simulator.run`'s loop in the extension, writing into ``logs``.
 
-    ``logs`` are the simulator's (q, nu, nu_dot, tau, tau_d) arrays of n rows;
-    ``checked`` validates a logged disturbance sample as the Python loop does.
+    ``logs`` are the simulator's (t, q, nu, nu_dot, tau, tau_d) arrays of n rows;
+    ``checked`` validates a logged disturbance sample as the Python loop does (a sample it
+    refuses stops the run with its error at the same step as there);
+    ``callback(t, q, nu)`` is called every ``callback_every`` steps, as by the Python loop.
     """
     assert _ext is not None
     kind, model_robot, reference, controller_config = _controller_config(controller)
@@ -306,25 +337,29 @@ def run(
     n_samples = (n - 1) // ratio + 1
     sensor_config, noise = _sensor_config(sensors, n_samples)
     ref = _reference_samples(reference, times, ratio)
-    d_mid, d_end, d_log = _disturbance_samples(disturbance, times, dt, tau_d0, checked)
+    d_mid, d_end, d_log, bad = _disturbance_samples(disturbance, times, dt, tau_d0)
     config: dict[str, Any] = {
-        "n": n,
+        "n": n if bad is None else bad[0],  # the Python loop raises when it reaches that sample
         "ratio": ratio,
         "dt": dt,
         "nu_max": nu_max,
         "check_limits": limits is not None,
         "limits": [limits[0][0], limits[0][1], limits[1][0], limits[1][1]] if limits is not None else [0.0] * 4,
         "n_signals": sum(size for _, size in _SIGNALS[kind]),
+        "callback_every": callback_every,
         **controller_config,
         **sensor_config,
     }
     sig = np.zeros((n, config["n_signals"]))
     sigma = np.zeros(4)
-    q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
+    last_signals = np.zeros(config["n_signals"])
+    t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
     status, k, bad_tau = _ext.run_loop(
         kinematic_model(plant),
         kinematic_model(model_robot),
         config,
+        callback,
+        t_log,
         q_pin0,
         q0,
         nu0,
@@ -340,16 +375,19 @@ def run(
         tau_d_log,
         sig,
         sigma,
+        last_signals,
     )
+    if bad is not None and status == COMPLETED:
+        checked(bad[1], times[bad[0]])  # raises, as the Python loop does after step bad - 1
     signals: dict[str, FloatArray] = {}
+    held: dict[str, FloatArray] = {}
     start = 0
     for name, size in _SIGNALS[kind]:
         signals[name] = sig[:, start : start + size]
+        held[name] = last_signals[start : start + size].copy()
         start += size
     # Leave the controller as the Python loop leaves it: its last signals and integral.
-    last = k if status in (COMPLETED, STATE_NOT_FINITE) else k - 1
-    if last >= 0:
-        controller._signals = {name: array[last].copy() for name, array in signals.items()}  # type: ignore[attr-defined]
-        if isinstance(controller, RACPIAFC):
-            controller._sigma = sigma
+    controller._signals = held  # type: ignore[attr-defined]
+    if isinstance(controller, RACPIAFC):
+        controller._sigma = sigma
     return NativeRun(int(status), int(k), np.asarray(bad_tau), signals)

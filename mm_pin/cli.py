@@ -340,6 +340,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             gains=gains,
             callback=_callbacks(live, progress),
             callback_every=LIVE_EVERY if live is not None else PROGRESS_EVERY,
+            backend=args.backend,
         )
         if progress is not None:
             progress.close()
@@ -571,6 +572,13 @@ def build_parser() -> argparse.ArgumentParser:
         "(on a terminal) so that you can open it first, keeps serving after the run until Ctrl-C",
     )
     sim.add_argument("--no-wait", action="store_true", help="with --live: start at once and exit when the run ends")
+    sim.add_argument(
+        "--backend",
+        choices=("auto", "native", "python"),
+        default="auto",
+        help="simulation loop: the compiled one (native), the Python one, or the compiled one where it applies "
+        "(auto, default); both give the same run to round-off",
+    )
     sim.set_defaults(func=_cmd_simulate)
     _add_urdf(sim)
 

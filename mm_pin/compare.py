@@ -88,14 +88,15 @@ def run_one(
     reference: TaskReference | None = None,
     callback: StepCallback | None = None,
     callback_every: int = 1,
+    backend: str = "auto",
 ) -> RunOutcome:
     """Simulate one controller on one scenario from the paper's initial state.
 
     ``controller`` is a name of :data:`mm_pin.scenarios.CONTROLLERS` (built with ``gains``
     on ``robot``) or a controller instance, used as it is. A diverging run is not an error
     here: its metrics say ``diverged`` and carry NaN errors, and its partial result is
-    kept. ``callback`` / ``callback_every`` are passed to :meth:`Simulator.run` (live
-    viewers, progress bars).
+    kept. ``callback`` / ``callback_every`` (live viewers, progress bars) and ``backend``
+    (the compiled or the Python loop) are passed to :meth:`Simulator.run`.
     """
     reference = paper_reference() if reference is None else reference
     plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
@@ -114,6 +115,7 @@ def run_one(
             metadata={"scenario": scenario.name, "gains": gains.name, "payload_kg": scenario.payload_kg},
             callback=callback,
             callback_every=callback_every,
+            backend=backend,
         )
     except SimulationDivergedError as exc:
         result = exc.result

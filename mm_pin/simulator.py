@@ -320,7 +320,7 @@ class Simulator:
             Calling period in plant steps (>= 1).
         backend : {"auto", "native", "python"}, optional
             Which loop runs: ``"native"`` the compiled loop (:mod:`mm_pin._native_loop`:
-            the package's controllers and sensors, no callback; about 12 times faster),
+            the package's controllers and sensors; about 12 times faster),
             ``"python"`` this module's loop, ``"auto"`` (default) the compiled one
             whenever it applies. Both give the same run to 1e-12; ``metadata["backend"]``
             says which ran.
@@ -344,7 +344,7 @@ class Simulator:
             raise InvalidInputError(f"callback_every = {callback_every!r}, expected an integer >= 1")
         if backend not in _native_loop.BACKENDS:
             raise InvalidInputError(f"backend = {backend!r}, expected one of {', '.join(_native_loop.BACKENDS)}")
-        why_not = "" if backend == "python" else _native_loop.unsupported(controller, sensors, callback)
+        why_not = "" if backend == "python" else _native_loop.unsupported(controller, sensors, robot)
         if backend == "native" and why_not:
             raise InvalidInputError(f"backend 'native' cannot run this simulation: {why_not}")
         native = backend != "python" and not why_not
@@ -400,7 +400,9 @@ class Simulator:
                 limits=check_limits,
                 tau_d0=tau_d,
                 checked=_checked,
-                logs=(q_log, nu_log, nu_dot_log, tau_log, tau_d_log),
+                logs=(t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log),
+                callback=callback,
+                callback_every=callback_every,
             )
             k = outcome.k
             if outcome.status == _native_loop.BOUND:

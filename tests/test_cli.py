@@ -87,6 +87,15 @@ def test_simulate_save_and_refuse_overwrite(tmp_path: Path) -> None:
     assert_one_line_error(again, "exists; pass --force")
 
 
+def test_simulate_on_either_loop_prints_the_same_errors(tmp_path: Path) -> None:
+    args = ("simulate", "--controller", "rac-piafc", "--disturbance", "vibration", "--duration", "1.5")
+    outs = run_many([[*args, "--backend", backend] for backend in ("native", "python")])
+    for out in outs:
+        assert out.returncode == 0, out.stderr
+    native, python = ([line for line in out.stdout.splitlines() if "error" in line] for out in outs)
+    assert native and native == python
+
+
 def test_end_to_end_simulate_view_compare(tmp_path: Path) -> None:
     """simulate -o run.npz -> view run.npz --html out.html -> compare --json --quick, as a user would."""
     sim = run(
@@ -244,7 +253,9 @@ def test_progress_bar_on_a_terminal_and_ctrl_c() -> None:
     """On a terminal (here a pty) a run longer than a second draws a tqdm bar; Ctrl-C stops it in one line."""
     main_fd, child_fd = pty.openpty()
     fcntl.ioctl(child_fd, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
-    proc = subprocess.Popen([*MM_PIN, "simulate", "--duration", "120"], stdout=subprocess.PIPE, stderr=child_fd)
+    # The Python loop: the compiled one would finish 120 s before the bar's first second.
+    cmd = [*MM_PIN, "simulate", "--duration", "120", "--backend", "python"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=child_fd)
     os.close(child_fd)
     seen, interrupted = b"", False
     deadline = time.monotonic() + 120

@@ -216,12 +216,13 @@ def test_a_plain_function_disturbance_is_sampled_call_by_call(robot: MobileManip
     _assert_same_run(*_both(run))
 
 
-def test_a_disturbance_that_is_not_finite_is_refused_with_its_time(robot: MobileManipulator) -> None:
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_disturbance_that_is_not_finite_is_refused_with_its_time(robot: MobileManipulator, backend: str) -> None:
     q0, nu0 = paper_initial_state(robot)
     controller = make_controller("rac-afc", robot, paper_reference(), TUNED_GAINS, 1e-3)
-    with pytest.raises(InvalidInputError, match=r"disturbance\(0\.1"):
+    with pytest.raises(InvalidInputError, match=r"disturbance\(0\.1\)\[0\] \(wheel_left\) is nan"):
         Simulator(robot).run(
-            controller, q0, nu0, 0.5, disturbance=lambda t: np.full(4, np.nan if t >= 0.1 else 0.0), backend="native"
+            controller, q0, nu0, 0.5, disturbance=lambda t: np.full(4, np.nan if t >= 0.1 else 0.0), backend=backend
         )
 
 
@@ -240,10 +241,40 @@ def test_backend_choice_is_validated_and_auto_falls_back(robot: MobileManipulato
     rac = make_controller("rac", robot, paper_reference(), TUNED_GAINS, 1e-3)
     assert Simulator(robot).run(rac, q0, nu0, 0.01).metadata["backend"] == "native"
     assert Simulator(robot).run(rac, q0, nu0, 0.01, sensors=MySensors()).metadata["backend"] == "python"
-    seen: list[float] = []
-    with_callback = Simulator(robot).run(rac, q0, nu0, 0.01, callback=lambda t, q, nu: seen.append(t))
-    assert with_callback.metadata["backend"] == "python"
-    assert len(seen) == 11
+
+
+def test_the_callback_sees_the_same_samples_on_both_loops(robot: MobileManipulator) -> None:
+    q0, nu0 = paper_initial_state(robot)
+    seen: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {"python": [], "native": []}
+
+    def run(backend: str) -> SimResult:
+        def callback(t: float, q: np.ndarray, nu: np.ndarray) -> None:
+            seen[backend].append((t, q, nu))
+            q[:] = np.nan  # a copy: the run must not see this
+
+        controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+        return Simulator(robot).run(controller, q0, nu0, 0.5, callback=callback, callback_every=7, backend=backend)
+
+    python, native = _both(run)
+    _assert_same_run(python, native)
+    assert [t for t, _, _ in seen["native"]] == [t for t, _, _ in seen["python"]] == list(python.t[::7])
+    for (_, _, nu_py), (_, _, nu_nat), k in zip(seen["python"], seen["native"], range(0, len(python), 7), strict=True):
+        assert np.array_equal(nu_nat, native.nu[k])
+        assert np.abs(nu_nat - nu_py).max() <= 1e-12
+
+
+def test_an_exception_in_the_callback_leaves_the_compiled_loop(robot: MobileManipulator) -> None:
+    class StopError(Exception):
+        pass
+
+    def callback(t: float, q: np.ndarray, nu: np.ndarray) -> None:
+        if t >= 0.1:
+            raise StopError(t)
+
+    q0, nu0 = paper_initial_state(robot)
+    rac = make_controller("rac", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    with pytest.raises(StopError):
+        Simulator(robot).run(rac, q0, nu0, 1.0, callback=callback, callback_every=10, backend="native")
 
 
 def test_the_controller_is_left_as_the_python_loop_leaves_it(robot: MobileManipulator) -> None:
@@ -258,3 +289,107 @@ def test_the_controller_is_left_as_the_python_loop_leaves_it(robot: MobileManipu
     for name in sig_py:
         assert np.abs(sig_py[name] - sig_nat[name]).max() <= REL * max(1.0, float(np.abs(sig_py[name]).max()))
     assert np.abs(sigma_py - sigma_nat).max() <= 1e-15
+
+
+# --------------------------------------------------------------------------- what a user may change
+def test_a_gain_changed_after_construction_is_the_one_used(robot: MobileManipulator) -> None:
+    """RACPIAFC.compute reads IN_P; the compiled loop must read it too (not IN)."""
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+        controller.IN_P = controller.IN_P * 0.5  # type: ignore[attr-defined]
+        return Simulator(robot).run(controller, q0, nu0, 0.5, disturbance=Vibration.paper(), backend=backend)
+
+    python, native = _both(run)
+    _assert_same_run(python, native)
+    untouched = Simulator(robot).run(
+        make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3), q0, nu0, 0.5
+    )
+    assert np.abs(native.tau - untouched.tau).max() > 1e-3
+
+
+def test_methods_set_on_an_instance_run_in_python(robot: MobileManipulator) -> None:
+    q0, nu0 = paper_initial_state(robot)
+    controller = make_controller("rac-afc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    controller.saturate = lambda tau: np.clip(tau, -5.0, 5.0)  # type: ignore[method-assign]
+    res = Simulator(robot).run(controller, q0, nu0, 0.05)
+    assert res.metadata["backend"] == "python"
+    assert np.abs(res.tau).max() <= 5.0
+    with pytest.raises(InvalidInputError, match="has its own saturate"):
+        Simulator(robot).run(controller, q0, nu0, 0.05, backend="native")
+
+
+def test_subclasses_overriding_call_or_sample_are_honoured(robot: MobileManipulator) -> None:
+    class Stronger(Vibration):
+        def __call__(self, t: float) -> np.ndarray:
+            return 3.0 * super().__call__(t)
+
+    class Ahead(CircleReference):
+        def sample(self, t: float) -> Any:
+            return super().sample(t + 1.0)
+
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("rac-afc", robot, Ahead(), TUNED_GAINS, 1e-3)
+        return Simulator(robot).run(controller, q0, nu0, 0.5, disturbance=Stronger.paper(), backend=backend)
+
+    _assert_same_run(*_both(run))
+
+
+def test_a_disturbance_that_turns_bad_after_a_divergence_does_not_matter(robot: MobileManipulator) -> None:
+    """The paper's IN diverge within 10 ms; the disturbance is NaN only from 0.4 s: both loops diverge."""
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("rac-piafc", robot, paper_reference(), PAPER_GAINS, 1e-3)
+        return Simulator(robot).run(
+            controller,
+            q0,
+            nu0,
+            1.0,
+            disturbance=lambda t: np.full(4, np.nan if t >= 0.4 else 0.1),
+            raise_on_divergence=False,
+            backend=backend,
+        )
+
+    python, native = _both(run)
+    assert native.diverged
+    _assert_same_run(python, native)
+
+
+def test_the_plants_armature_and_gravity_are_kept() -> None:
+    plant = MobileManipulator.from_urdf()
+    plant.model.armature[plant.model.idx_vs[plant.model.getJointId("wheel_left_joint")]] = 0.05
+    plant.model.gravity.linear = np.array([0.3, 0.0, -9.8])  # a tilted floor
+    nominal = MobileManipulator.from_urdf()
+    q0, nu0 = paper_initial_state(nominal)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("rac-afc", nominal, paper_reference(), TUNED_GAINS, 1e-3)
+        return Simulator(plant).run(controller, q0, nu0, 0.5, backend=backend)
+
+    python, native = _both(run)
+    _assert_same_run(python, native)
+    flat = Simulator(nominal).run(
+        make_controller("rac-afc", nominal, paper_reference(), TUNED_GAINS, 1e-3), q0, nu0, 0.5
+    )
+    assert np.abs(native.signals["Q_hat"] - flat.signals["Q_hat"]).max() > 1e-3
+
+
+def test_a_model_the_extension_cannot_rebuild_runs_in_python(robot: MobileManipulator) -> None:
+    xml = robot.urdf_xml
+    head, tail = xml.split('<joint name="arm_joint_2"', 1)
+    prismatic = MobileManipulator.from_urdf_string(
+        head + '<joint name="arm_joint_2"' + tail.replace('type="revolute"', 'type="prismatic"', 1)
+    )
+    controller = make_controller("rac", prismatic, paper_reference(), TUNED_GAINS, 1e-3)
+    reason = _native_loop.unsupported(controller, IdealSensors(), prismatic)
+    assert "cannot be rebuilt" in reason and "JointModelP" in reason
+
+
+def test_computed_torque_with_a_model_other_than_its_laws_runs_in_python(robot: MobileManipulator) -> None:
+    controller = make_controller("computed-torque", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    controller.model = with_payload(robot, 1.0)  # type: ignore[attr-defined]
+    assert "dynamics model other than" in _native_loop.unsupported(controller, IdealSensors(), robot)

@@ -41,8 +41,10 @@ class Disturbance(ABC):
         """Disturbance torques (K, 4) in [N m] at the times ``t`` (K,) in [s].
 
         Row i is ``self(t[i])``; the package's disturbances compute all rows at once
-        (the compiled loop samples a run's disturbance this way). This default calls
-        the disturbance at each time.
+        (the compiled loop samples a run's disturbance this way, ahead of the run: a
+        disturbance must be a function of time, as its interface says, not draw random
+        numbers per call). This default calls the disturbance at each time; so do the
+        package's classes when a subclass overrides ``__call__`` only.
         """
         times = np.asarray(t, dtype=np.float64).reshape(-1)
         out = np.empty((times.shape[0], 4))
@@ -65,6 +67,8 @@ class NoDisturbance(Disturbance):
         return np.zeros(4)
 
     def samples(self, t: ArrayLike) -> FloatArray:
+        if type(self).__call__ is not NoDisturbance.__call__:  # a subclass's own __call__ decides
+            return super().samples(t)
         return np.zeros((np.asarray(t).reshape(-1).shape[0], 4))
 
 
@@ -85,6 +89,8 @@ class SumOfDisturbances(Disturbance):
         return total
 
     def samples(self, t: ArrayLike) -> FloatArray:
+        if type(self).__call__ is not SumOfDisturbances.__call__:  # a subclass's own __call__ decides
+            return super().samples(t)
         total = np.zeros((np.asarray(t).reshape(-1).shape[0], 4))
         for part in self.parts:
             total += part.samples(t)

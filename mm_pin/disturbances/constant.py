@@ -35,5 +35,7 @@ class ConstantLoad(Disturbance):
         return self.torque.copy() if t >= self.t_on else np.zeros(4)
 
     def samples(self, t: ArrayLike) -> FloatArray:
+        if type(self).__call__ is not ConstantLoad.__call__:  # a subclass's own __call__ decides
+            return super().samples(t)
         on = np.asarray(t, dtype=np.float64).reshape(-1, 1) >= self.t_on
         return np.where(on, self.torque, 0.0)

@@ -49,6 +49,8 @@ class Impact(Disturbance):
         return self._at(t - self.start)
 
     def samples(self, t: ArrayLike) -> FloatArray:
+        if type(self).__call__ is not Impact.__call__:  # a subclass's own __call__ decides
+            return super().samples(t)
         return self._at(np.asarray(t, dtype=np.float64).reshape(-1, 1) - self.start)
 
     def _at(self, u: FloatArray) -> FloatArray:

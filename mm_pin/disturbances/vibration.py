@@ -54,5 +54,7 @@ class Vibration(Disturbance):
         return self.amplitude * np.sin(self.omega * t + self.phase)
 
     def samples(self, t: ArrayLike) -> FloatArray:
+        if type(self).__call__ is not Vibration.__call__:  # a subclass's own __call__ decides
+            return super().samples(t)
         times = np.asarray(t, dtype=np.float64).reshape(-1, 1)
         return self.amplitude * np.sin(self.omega * times + self.phase)

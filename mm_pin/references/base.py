@@ -49,7 +49,9 @@ class TaskReference(ABC):
         """Positions, velocities and accelerations (K, 5) each at the times ``t`` (K,).
 
         Row i is ``self.sample(t[i])``; the circle computes all rows at once (the compiled
-        loop samples a run's reference this way). This default samples each time.
+        loop samples a run's reference this way, ahead of the run: a reference must be a
+        function of time). This default samples each time; so does the circle when a
+        subclass overrides ``sample`` only.
         """
         times = np.asarray(t, dtype=np.float64).reshape(-1).tolist()
         out = np.empty((3, len(times), 5))

@@ -82,6 +82,8 @@ class CircleReference(TaskReference):
 
     def samples(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         # sample()'s expressions, evaluated in the same order on arrays.
+        if type(self).sample is not CircleReference.sample:  # a subclass's own sample decides
+            return super().samples(t)
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         w = self.rate
         aF, aE = self.phase_F + w * t, self.phase_E + w * t
