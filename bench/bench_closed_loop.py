@@ -32,9 +32,14 @@ the real-time factor is given on both clocks.
   The same run through :func:`mm_pin.compare.run_one` (which adds the metrics) is timed
   once as well.
 
+* sweep speed-up (``--sweep-points N``, 0 to skip): N points of :func:`mm_pin.sweep.simulate_point`
+  (RAC-PIAFC, vibration, 10 s, ``IN_wheel`` from 0.1 to 0.45 kg m^2) through
+  :func:`mm_pin.sweep.timed_sweep` on ``--workers`` processes and on 1 (wall clock; the rows must
+  be identical).
+
 Usage::
 
-    .venv/bin/python bench/bench_closed_loop.py [--json PATH] [--repeats 7] [--duration 20]
+    .venv/bin/python bench/bench_closed_loop.py [--json PATH] [--repeats 7] [--duration 20] [--sweep-points 24]
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, paper_reference
 from mm_pin.sensors import ActuatorSensors, Measurement, SensorSpec
 from mm_pin.simulator import Simulator
+from mm_pin.sweep import default_workers, grid, simulate_point, timed_sweep
 
 DT = 1e-3
 
@@ -240,6 +246,21 @@ def measure(repeats: int = 200, n: int = 250, duration: float = 20.0, run_repeat
     }
 
 
+def measure_sweep(points: int, workers: int) -> dict[str, Any]:
+    """Wall time of a sweep of ``points`` 10 s runs on ``workers`` processes and on 1."""
+    items = grid(IN_wheel=np.linspace(0.1, 0.45, points).tolist(), duration=[10.0], settle=[5.0])
+    timing = timed_sweep(simulate_point, items, workers, speedup=True)
+    return {
+        "points": points,
+        "run_s": 10.0,
+        "workers": workers,
+        "wall_s": timing.wall_s,
+        "wall_1_worker_s": timing.wall_1_worker_s,
+        "speedup": timing.speedup,
+        "efficiency": (timing.speedup or 0.0) / workers,
+    }
+
+
 def table(report: dict[str, Any]) -> str:
     """The numbers as a fixed-width text table."""
     r = report["results"]
@@ -282,6 +303,16 @@ def table(report: dict[str, Any]) -> str:
             f"{r['run_one_real_time_factor']:10.2f} ({r['run_one_real_time_factor_cpu']:.2f})",
         )
     )
+    sweep_report = report.get("sweep")
+    if sweep_report:
+        k = sweep_report["workers"]
+        rows.append(
+            (
+                f"sweep of {sweep_report['points']} x 10 s runs: 1 / {k} workers",
+                f"{sweep_report['wall_1_worker_s']:7.2f} / {sweep_report['wall_s']:.2f} s",
+            )
+        )
+        rows.append((f"sweep speed-up on {k} workers (target >= {0.8 * k:g})", f"{sweep_report['speedup']:10.2f}"))
     width = max(len(name) for name, _ in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
 
@@ -294,10 +325,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds of the paper run (default 20)")
     parser.add_argument("--run-repeats", type=int, default=5, help="repeats of the whole run (default 5)")
     parser.add_argument("--clock", choices=sorted(_CLOCKS), default="cpu", help="timing clock (default: cpu)")
+    parser.add_argument("--sweep-points", type=int, default=24, help="points of the sweep timing (0: skip)")
+    parser.add_argument("--workers", type=int, default=default_workers(), help="workers of the sweep (default: CPUs)")
     args = parser.parse_args(argv)
     global _clock
     _clock = _CLOCKS[args.clock]
     report = measure(args.repeats, args.calls, args.duration, args.run_repeats)
+    if args.sweep_points > 0:
+        report["sweep"] = measure_sweep(args.sweep_points, args.workers)
     print(table(report))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
