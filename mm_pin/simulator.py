@@ -322,8 +322,9 @@ class Simulator:
             Which loop runs: ``"native"`` the compiled loop (:mod:`mm_pin._native_loop`:
             the package's controllers and sensors; about 12 times faster),
             ``"python"`` this module's loop, ``"auto"`` (default) the compiled one
-            whenever it applies. Both give the same run to 1e-12; ``metadata["backend"]``
-            says which ran.
+            whenever it applies. Both give the same run to round-off (1e-12 on the
+            package's runs; a run that saturates hard amplifies round-off as it would a
+            1e-15 change of ``nu0``); ``metadata["backend"]`` says which ran.
 
         Raises
         ------
