@@ -14,7 +14,7 @@ samples (common random numbers), all points in one :func:`mm_pin.sweep.sweep`. W
 error after the settling window, divergences), ``monte_carlo.json`` and
 ``monte_carlo.png`` (box plot and tip error vs payload) to ``--out``.
 
-    python analysis/monte_carlo.py [--n 25] [--seed 0] [--out out/monte_carlo] [--workers 2] [--quick] [--speedup]
+    python analysis/monte_carlo.py [--n 100] [--seed 0] [--out out/monte_carlo] [--workers 2] [--quick] [--speedup]
 
 ``--speedup`` runs the sweep once with 1 worker and once with ``--workers``, checks that
 the rows are identical and reports both wall times.
@@ -118,7 +118,7 @@ def plot(table: SweepTable, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=None, help="samples (default 25; 2 with --quick)")
+    parser.add_argument("--n", type=int, default=None, help="samples (default 100; 2 with --quick)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/monte_carlo"))
     parser.add_argument("--force", action="store_true", help="overwrite results already in --out")
@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=None, help="simulated seconds per run (default 10)")
     parser.add_argument("--speedup", action="store_true", help="also run with 1 worker and compare")
     args = parser.parse_args(argv)
-    n = args.n if args.n is not None else (2 if args.quick else 25)
+    n = args.n if args.n is not None else (2 if args.quick else 100)
     try:  # before any work: never overwrite without --force
         claim_output_dir(args.out, args.force)
     except MMPinError as exc:
