@@ -45,7 +45,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -56,6 +55,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from _protocol import CLOCKS, min_per_call, render, write_json
 
 from mm_pin import _native_loop
 from mm_pin.compare import run_one
@@ -69,22 +69,12 @@ from mm_pin.sweep import default_workers, grid, simulate_point, timed_sweep
 DT = 1e-3
 
 
-_CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
-_clock = _CLOCKS["cpu"]
+_clock = CLOCKS["cpu"]
 
 
 def _min_per_call(fn: Callable[[], object], n: int, repeats: int) -> float:
-    """Minimum over ``repeats`` of the mean time of ``n`` calls of ``fn``, in [s] (the selected clock)."""
-    for _ in range(max(1, n // 10)):  # warm-up
-        fn()
-    best = float("inf")
-    clock = _clock
-    for _ in range(repeats):
-        t0 = clock()
-        for _ in range(n):
-            fn()
-        best = min(best, (clock() - t0) / n)
-    return best
+    """:func:`min_per_call` on the clock selected by ``--clock``."""
+    return min_per_call(fn, n, repeats, _clock)
 
 
 def _mid_run_state(robot: MobileManipulator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
@@ -199,7 +189,7 @@ def measure(repeats: int = 200, n: int = 250, duration: float = 20.0, run_repeat
             paper_run()
             best_wall = min(best_wall, time.perf_counter() - w0)
             best_cpu = min(best_cpu, time.process_time() - c0)
-        per_run = best_cpu if _clock is _CLOCKS["cpu"] else best_wall
+        per_run = best_cpu if _clock is CLOCKS["cpu"] else best_wall
         suffix = "" if backend == backends[0] else "_python"
         r[f"closed_loop_step{suffix}_us"] = us * per_run / n_steps
         r[f"run{suffix}_wall_s"] = best_wall
@@ -232,7 +222,7 @@ def measure(repeats: int = 200, n: int = 250, duration: float = 20.0, run_repeat
             "controller": "rac-piafc (tuned gains, ActuatorSensors(SensorSpec.ideal(), Ts))",
             "disturbance": "vibration (paper)",
             "statistic": "min over repeats of the mean per call",
-            "clock": "process CPU time" if _clock is _CLOCKS["cpu"] else "wall (perf_counter)",
+            "clock": "process CPU time" if _clock is CLOCKS["cpu"] else "wall (perf_counter)",
             "state": {"t": t, "q": q.tolist(), "nu": nu.tolist()},
         },
         "environment": {
@@ -313,8 +303,7 @@ def table(report: dict[str, Any]) -> str:
             )
         )
         rows.append((f"sweep speed-up on {k} workers (target >= {0.8 * k:g})", f"{sweep_report['speedup']:10.2f}"))
-    width = max(len(name) for name, _ in rows)
-    return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+    return render(rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -324,19 +313,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--calls", type=int, default=250, help="calls per repeat for the per-step items (default 250)")
     parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds of the paper run (default 20)")
     parser.add_argument("--run-repeats", type=int, default=5, help="repeats of the whole run (default 5)")
-    parser.add_argument("--clock", choices=sorted(_CLOCKS), default="cpu", help="timing clock (default: cpu)")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="cpu", help="timing clock (default: cpu)")
     parser.add_argument("--sweep-points", type=int, default=24, help="points of the sweep timing (0: skip)")
     parser.add_argument("--workers", type=int, default=default_workers(), help="workers of the sweep (default: CPUs)")
     args = parser.parse_args(argv)
     global _clock
-    _clock = _CLOCKS[args.clock]
+    _clock = CLOCKS[args.clock]
     report = measure(args.repeats, args.calls, args.duration, args.run_repeats)
     if args.sweep_points > 0:
         report["sweep"] = measure_sweep(args.sweep_points, args.workers)
     print(table(report))
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    write_json(args.json, report)
     return 0
 
 

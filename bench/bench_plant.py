@@ -26,16 +26,14 @@ reaches its URDF limit of joint 1 after about 18 s, and a benchmark must not sto
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from _protocol import min_per_call, render, write_json
 
 from mm_pin.controllers.base import ZeroTorque
 from mm_pin.robot import MobileManipulator
@@ -45,19 +43,6 @@ Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.2])
 NU0 = np.array([2.0, 1.5, 0.2, -0.2])
 TAU0 = np.zeros(4)
 DT = 1e-3
-
-
-def _min_per_call(fn: Callable[[], object], n: int, repeats: int) -> float:
-    """Minimum over ``repeats`` of the mean time of ``n`` calls of ``fn``, in [s]."""
-    for _ in range(max(1, n // 10)):  # warm-up
-        fn()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best
 
 
 def measure(repeats: int = 7, n: int = 20000, duration: float = 20.0, run_repeats: int = 3) -> dict[str, Any]:
@@ -87,14 +72,14 @@ def measure(repeats: int = 7, n: int = 20000, duration: float = 20.0, run_repeat
     a1, _ = sim._accel(q_pin, NU0, TAU0)
     us = 1e6
     results: dict[str, float] = {
-        "floor_pair_us": us * _min_per_call(pair, n, repeats),
-        "floor_step_us": us * _min_per_call(four_pairs, n // 4, repeats),
-        "forward_dynamics_us": us * _min_per_call(lambda: robot.forward_dynamics(Q0, NU0, TAU0), n, repeats),
-        "accel_us": us * _min_per_call(lambda: sim._accel(q_pin, NU0, TAU0), n, repeats),
-        "step_us": us * _min_per_call(lambda: sim._step(q_pin, NU0, a1, TAU0, 0.0, None), n // 4, repeats),
+        "floor_pair_us": us * min_per_call(pair, n, repeats),
+        "floor_step_us": us * min_per_call(four_pairs, n // 4, repeats),
+        "forward_dynamics_us": us * min_per_call(lambda: robot.forward_dynamics(Q0, NU0, TAU0), n, repeats),
+        "accel_us": us * min_per_call(lambda: sim._accel(q_pin, NU0, TAU0), n, repeats),
+        "step_us": us * min_per_call(lambda: sim._step(q_pin, NU0, a1, TAU0, 0.0, None), n // 4, repeats),
     }
     controller = ZeroTorque()
-    wall = _min_per_call(lambda: sim.run(controller, Q0, NU0, duration), 1, run_repeats)
+    wall = min_per_call(lambda: sim.run(controller, Q0, NU0, duration), 1, run_repeats)
     n_steps = round(duration / DT)
     results["run_wall_s"] = wall
     results["run_per_step_us"] = us * wall / n_steps
@@ -139,8 +124,7 @@ def table(report: dict[str, Any]) -> str:
         ("ratio step / floor step", f"{r['ratio_step_to_floor_step']:10.2f}"),
         ("ratio run step / floor step", f"{r['ratio_run_step_to_floor_step']:10.2f}"),
     ]
-    width = max(len(name) for name, _ in rows)
-    return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+    return render(rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -153,9 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     report = measure(args.repeats, args.calls, args.duration, args.run_repeats)
     print(table(report))
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    write_json(args.json, report)
     return 0
 
 
