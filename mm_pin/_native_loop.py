@@ -136,31 +136,53 @@ def kinematic_model(robot: MobileManipulator) -> Any:
 _METHODS = ("compute", "signals", "reset", "saturate")
 
 
-def unsupported(controller: Controller, sensors: Sensors, plant: MobileManipulator) -> str:
-    """Why the compiled loop cannot run this configuration (empty when it can)."""
+@dataclass(frozen=True)
+class Plan:
+    """Whether the compiled loop can run a simulation, and the models it would run on.
+
+    Attributes
+    ----------
+    reason : str
+        Why it cannot (empty when it can).
+    models : tuple or None
+        The extension's models of the plant and of the controller's robot, when it can.
+    """
+
+    reason: str
+    models: tuple[Any, Any] | None = None
+
+
+def plan(controller: Controller, sensors: Sensors, plant: MobileManipulator) -> Plan:
+    """Whether the compiled loop can run ``controller`` with ``sensors`` on ``plant``."""
     if _ext is None:
-        return _IMPORT_ERROR
+        return Plan(_IMPORT_ERROR)
     if type(controller) not in _KINDS:
         names = ", ".join(kind.__name__ for kind in _KINDS)
-        return f"controller {type(controller).__name__} is not one of {names}"
+        return Plan(f"controller {type(controller).__name__} is not one of {names}")
     own = [name for name in _METHODS if name in vars(controller)]
     if own:
-        return f"controller {controller.name!r} has its own {', '.join(own)} (set on the instance)"
+        return Plan(f"controller {controller.name!r} has its own {', '.join(own)} (set on the instance)")
     if type(controller) is not DecentralisedPD:
         law = getattr(controller, "law", None)
         if type(law) is not ResolvedAcceleration:
-            return f"controller {controller.name!r} does not use the RAC law ResolvedAcceleration"
+            return Plan(f"controller {controller.name!r} does not use the RAC law ResolvedAcceleration")
         if isinstance(controller, ComputedTorque) and controller.model is not law.robot:
-            return f"controller {controller.name!r} has a dynamics model other than its RAC law's"
+            return Plan(f"controller {controller.name!r} has a dynamics model other than its RAC law's")
     if type(sensors) not in (IdealSensors, ActuatorSensors):
-        return f"sensors {type(sensors).__name__} are not IdealSensors or ActuatorSensors"
+        return Plan(f"sensors {type(sensors).__name__} are not IdealSensors or ActuatorSensors")
     robot = controller.robot if isinstance(controller, DecentralisedPD) else controller.law.robot  # type: ignore[attr-defined]
+    models = []
     for which, model in (("plant", plant), ("controller", robot)):
         try:
-            kinematic_model(model)
+            models.append(kinematic_model(model))
         except ValueError as exc:
-            return f"the {which} model cannot be rebuilt: {exc}"
-    return ""
+            return Plan(f"the {which} model cannot be rebuilt: {exc}")
+    return Plan("", (models[0], models[1]))
+
+
+def unsupported(controller: Controller, sensors: Sensors, plant: MobileManipulator) -> str:
+    """Why the compiled loop cannot run this configuration (empty when it can)."""
+    return plan(controller, sensors, plant).reason
 
 
 @dataclass(frozen=True)
@@ -215,8 +237,8 @@ def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], Fl
     return config, noise
 
 
-def _controller_config(controller: Controller) -> tuple[int, MobileManipulator, TaskReference, dict[str, Any]]:
-    """The loop's controller kind, the controller's robot model, its reference and its parameters."""
+def _controller_config(controller: Controller) -> tuple[int, TaskReference, dict[str, Any]]:
+    """The loop's controller kind, its reference and its parameters."""
     kind = _KINDS[type(controller)]
     zeros = [0.0] * 4
     config: dict[str, Any] = {
@@ -230,7 +252,7 @@ def _controller_config(controller: Controller) -> tuple[int, MobileManipulator, 
     }
     if isinstance(controller, DecentralisedPD):
         config.update(Kp=controller.Kp.tolist(), Kd=[0.0] * 5, w=controller._w.tolist(), Kv=controller.Kv.tolist())
-        return kind, controller.robot, controller.reference, config
+        return kind, controller.reference, config
     law: ResolvedAcceleration = controller.law  # type: ignore[attr-defined]
     config.update(Kp=law.gains.Kp.tolist(), Kd=law.gains.Kd.tolist(), w=law._w.tolist())
     limit = getattr(controller, "torque_limit", None)
@@ -238,13 +260,13 @@ def _controller_config(controller: Controller) -> tuple[int, MobileManipulator, 
         config["torque_limit"] = np.asarray(limit, dtype=np.float64).tolist()
     if isinstance(controller, ComputedTorque):
         config["inertia_scale"] = float(controller.inertia_scale)
-        return kind, controller.model, law.reference, config
+        return kind, law.reference, config
     assert isinstance(controller, RAC)
     IN = controller.IN_P if isinstance(controller, RACPIAFC) else controller.IN  # what each compute reads
     config["IN"] = np.asarray(IN, dtype=np.float64).tolist()
     if isinstance(controller, RACPIAFC):
         config.update(IN_I=np.asarray(controller.IN_I, dtype=np.float64).tolist(), Ts_controller=controller.Ts)
-    return kind, law.robot, law.reference, config
+    return kind, law.reference, config
 
 
 def _reference_samples(reference: TaskReference, times: list[float], ratio: int) -> FloatArray:
@@ -305,7 +327,7 @@ def _disturbance_samples(
 
 
 def run(
-    plant: MobileManipulator,
+    models: tuple[Any, Any],
     controller: Controller,
     sensors: Sensors,
     disturbance: Callable[[float], Any] | None,
@@ -324,7 +346,7 @@ def run(
     callback: Callable[[float, FloatArray, FloatArray], None] | None = None,
     callback_every: int = 1,
 ) -> NativeRun:
-    """Run :meth:`Simulator.run`'s loop in the extension, writing into ``logs``.
+    """Run :meth:`Simulator.run`'s loop in the extension on ``models`` (:attr:`Plan.models`), writing into ``logs``.
 
     ``logs`` are the simulator's (t, q, nu, nu_dot, tau, tau_d) arrays of n rows;
     ``checked`` validates a logged disturbance sample as the Python loop does (a sample it
@@ -332,7 +354,7 @@ def run(
     ``callback(t, q, nu)`` is called every ``callback_every`` steps, as by the Python loop.
     """
     assert _ext is not None
-    kind, model_robot, reference, controller_config = _controller_config(controller)
+    kind, reference, controller_config = _controller_config(controller)
     n = len(times)
     n_samples = (n - 1) // ratio + 1
     sensor_config, noise = _sensor_config(sensors, n_samples)
@@ -355,8 +377,8 @@ def run(
     last_signals = np.zeros(config["n_signals"])
     t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
     status, k, bad_tau = _ext.run_loop(
-        kinematic_model(plant),
-        kinematic_model(model_robot),
+        models[0],
+        models[1],
         config,
         callback,
         t_log,

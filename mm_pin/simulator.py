@@ -345,10 +345,12 @@ class Simulator:
             raise InvalidInputError(f"callback_every = {callback_every!r}, expected an integer >= 1")
         if backend not in _native_loop.BACKENDS:
             raise InvalidInputError(f"backend = {backend!r}, expected one of {', '.join(_native_loop.BACKENDS)}")
-        why_not = "" if backend == "python" else _native_loop.unsupported(controller, sensors, robot)
-        if backend == "native" and why_not:
-            raise InvalidInputError(f"backend 'native' cannot run this simulation: {why_not}")
-        native = backend != "python" and not why_not
+        plan = _native_loop.Plan("the Python loop was asked for")
+        if backend != "python":
+            plan = _native_loop.plan(controller, sensors, robot)
+        if backend == "native" and plan.models is None:
+            raise InvalidInputError(f"backend 'native' cannot run this simulation: {plan.reason}")
+        native = plan.models is not None
         controller.reset()
         sensors.reset()
         n = n_steps + 1
@@ -385,9 +387,9 @@ class Simulator:
         if problem:
             raise InvalidInputError(f"initial state is not admissible: {problem}")
         status, reason, last = "completed", "", n - 1
-        if native:
+        if plan.models is not None:
             outcome = _native_loop.run(
-                robot,
+                plan.models,
                 controller,
                 sensors,
                 disturbance,
