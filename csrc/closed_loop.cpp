@@ -183,10 +183,15 @@ struct KinematicModel {
     accel_v(q, v, tau_total, nu_dot, M_r);
   }
 
-  void accel_v(const VecQ& q, const VecV& v, const Vec4& tau_total, Vec4& nu_dot, Mat4& M_r) {
+  // M (nv, nv) at q, both triangles (crba fills the upper one; the Python binding mirrors it too).
+  const Eigen::MatrixXd& mass_matrix(const VecQ& q) {
     pin::crba(model, data, q, pin::Convention::LOCAL);
     data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
-    M_r.noalias() = ST * (data.M * S);
+    return data.M;
+  }
+
+  void accel_v(const VecQ& q, const VecV& v, const Vec4& tau_total, Vec4& nu_dot, Mat4& M_r) {
+    M_r.noalias() = ST * (mass_matrix(q) * S);
     const auto& h = pin::nonLinearEffects(model, data, q, v);
     Vec4 rhs = tau_total - ST * h;
     nu_dot = M_r.partialPivLu().solve(rhs);
@@ -194,11 +199,9 @@ struct KinematicModel {
 
   // M_r (symmetrised) and h_r at (q, nu) (mm_pin.dynamics.reduced_dynamics): the computed torque's model.
   void reduced_dynamics(const VecQ& q, const Vec4& nu, Mat4& M_r, Vec4& h_r) {
-    pin::crba(model, data, q, pin::Convention::LOCAL);
-    data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
+    Mat4 MS = ST * mass_matrix(q) * S;
     VecV v = S * nu;
     const auto& h = pin::nonLinearEffects(model, data, q, v);
-    Mat4 MS = ST * data.M * S;
     M_r = 0.5 * (MS + MS.transpose());
     h_r = ST * h;
   }
@@ -266,8 +269,8 @@ void rk4_step(KinematicModel& km, double h, const VecQ& q, const Vec4& nu, const
   km.accel_v(q4, v4, tau_end, a4, M_r);
 
   // The two configuration increments and the velocity update of the Python kernel's K.
-  VecV w1 = (hh * km.S) * nu + km.S * (c * (a1 + a2 - a3));
-  VecV w2 = (hh * km.S) * nu + km.S * (c * (a1 + a2 + 3.0 * a3));
+  VecV w1 = inc1 + km.S * (c * (a1 + a2 - a3));
+  VecV w2 = inc1 + km.S * (c * (a1 + a2 + 3.0 * a3));
   Vec4 w3 = (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
   pin::integrate(model, q, w1, qa);
   pin::integrate(model, qa, w2, q_new);
@@ -618,11 +621,10 @@ py::tuple crba_nle(KinematicModel& km, const RowArray& q, const RowArray& v) {
   VecV vv;
   for (int i = 0; i < NQ; ++i) qq(i) = q.data()[i];
   for (int i = 0; i < NV; ++i) vv(i) = v.data()[i];
-  pin::crba(km.model, km.data, qq, pin::Convention::LOCAL);
-  km.data.M.triangularView<Eigen::StrictlyLower>() = km.data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  const Eigen::MatrixXd& Mq = km.mass_matrix(qq);
   OutArray Mo({NV, NV});
   for (int i = 0; i < NV; ++i)
-    for (int j = 0; j < NV; ++j) Mo.mutable_at(i, j) = km.data.M(i, j);
+    for (int j = 0; j < NV; ++j) Mo.mutable_at(i, j) = Mq(i, j);
   const auto& h = pin::nonLinearEffects(km.model, km.data, qq, vv);
   OutArray ho(NV);
   for (int i = 0; i < NV; ++i) ho.mutable_at(i) = h(i);
