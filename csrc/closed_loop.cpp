@@ -1,11 +1,15 @@
-// The closed loop of mm_pin.simulator.Simulator.run in compiled code.
+// The closed loop of mm_pin.simulator.Simulator.run in compiled code: the plant and the sensors.
 //
-// What this file computes is the Python loop of Simulator.run for the paper's controllers
-// (RAC, RAC-AFC, RAC-PIAFC), the package's sensor models and any disturbance and task
-// reference given as samples: the same formulas, in the same order, on Pinocchio's own
-// C++ algorithms (crba, nonLinearEffects, integrate, forwardKinematics, frame Jacobians and
-// classical accelerations) instead of its Python bindings. Only the per-call overhead of
-// some hundred Python -> C calls per step goes away; no physics is written here.
+// What this file computes is the Python loop of Simulator.run for the package's sensor
+// models, any disturbance and task reference given as samples, and any control law of
+// the law protocol (mm_pin/controllers/law.py): the same formulas, in the same order, on
+// Pinocchio's own C++ algorithms (crba, nonLinearEffects, integrate, forwardKinematics,
+// frame Jacobians and classical accelerations) instead of its Python bindings. No physics
+// and no control law is written here: the law is called through a C function pointer (a
+// numba cfunc compiled from the law's Python step) or, for a plain Python law, as a Python
+// callable with the GIL taken; this file only hands it the measurement, the model
+// quantities it declares (task position, J, J_dot nu, M_r, h_r on its own model), the
+// reference sample, its state and its parameters.
 //
 // The Python side (mm_pin/_native_loop.py) decides when this loop applies, samples the
 // reference and the disturbance (functions of time) into arrays, allocates the logs, and
@@ -26,6 +30,7 @@
 #include <cmath>
 #include <cstdint>
 #include <deque>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -55,7 +60,6 @@ using Vec4 = Eigen::Matrix<double, M, 1>;
 using Vec5 = Eigen::Matrix<double, T, 1>;
 using Mat4 = Eigen::Matrix<double, M, M>;
 using Mat54 = Eigen::Matrix<double, T, M>;
-using Mat45 = Eigen::Matrix<double, M, T>;
 using MatS = Eigen::Matrix<double, NV, M>;
 using MatST = Eigen::Matrix<double, M, NV>;
 using VecV = Eigen::Matrix<double, NV, 1>;
@@ -78,7 +82,6 @@ inline double py_mod(double x, double y) {
   return mod;
 }
 
-inline double py_sign(double x) { return (x > 0.0) - (x < 0.0); }
 
 template <typename Derived>
 bool all_finite(const Eigen::MatrixBase<Derived>& x) {
@@ -277,8 +280,7 @@ void rk4_step(KinematicModel& km, double h, const VecQ& q, const Vec4& nu, const
   nu_new = nu + w3;
 }
 
-enum Status : int { COMPLETED = 0, BOUND = 1, TAU_NOT_FINITE = 2, STATE_NOT_FINITE = 3 };
-enum ControllerKind : int { RAC = 0, RAC_AFC = 1, RAC_PIAFC = 2, COMPUTED_TORQUE = 3, PD = 4 };
+enum Status : int { COMPLETED = 0, BOUND = 1, TAU_NOT_FINITE = 2, STATE_NOT_FINITE = 3, LAW_BAD_OUTPUT = 4 };
 enum SensorKind : int { IDEAL = 0, ACTUATOR = 1 };
 enum AccelKind : int { ACC_TRUE = 0, ACC_ACCELEROMETER = 1, ACC_ENCODER = 2 };
 
@@ -363,43 +365,97 @@ const double* cdata_of(const RowArray& a, std::int64_t rows, std::int64_t cols, 
 using OutArray = py::array_t<double, py::array::c_style>;
 using LogArray = py::array;
 
-// Simulator.run's loop. Returns (status, k, tau) where k is the step at which the run stopped
-// (see Status) and tau the controller output that was not finite (status 2). `callback`
-// (None or callback(t, q, nu)) is called every `callback_every` steps where the Python loop
-// calls it; pending signals (Ctrl-C) are checked every 4096 steps. Either may raise: the
-// exception leaves the loop and reaches the caller.
+// The law protocol's C ABI (mm_pin/controllers/_compile.py): returns 0, or 1 when the
+// step's outputs do not have the declared sizes.
+using LawFn = std::int32_t (*)(double t, const double* y, const double* mq, const double* ref, const double* x,
+                               std::int64_t n_x, const double* p, std::int64_t n_p, double* tau, double* x_next,
+                               double* sig, std::int64_t n_sig);
+
+constexpr int Y_SIZE = 19, MQ_SIZE = 50, REF_SIZE = 15;
+
+// A law: a function pointer, or a Python callable step(t, y, mq, ref, x, p) -> (tau, x_next, sig)
+// that gets the same buffers as NumPy arrays (created once, refilled before each call).
+struct LawCall {
+  LawFn fn = nullptr;
+  py::object step;
+  py::object y_arr, mq_arr, ref_arr, x_arr, p_arr;
+  std::int64_t n_x = 0, n_p = 0, n_sig = 0;
+
+  // Fills tau, x_next and sig; returns the status (COMPLETED or LAW_BAD_OUTPUT). Without the GIL.
+  int call(double t, const double* y, const double* mq, const double* ref, const double* x, const double* p,
+           double* tau, double* x_next, double* sig) {
+    if (fn != nullptr) return fn(t, y, mq, ref, x, n_x, p, n_p, tau, x_next, sig, n_sig) == 0 ? COMPLETED : LAW_BAD_OUTPUT;
+    py::gil_scoped_acquire acquire;
+    py::tuple out = step(t, y_arr, mq_arr, ref_arr, x_arr, p_arr);
+    if (out.size() != 3) return LAW_BAD_OUTPUT;
+    const auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[0]);
+    const auto b = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[1]);
+    const auto c = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[2]);
+    if (!a || !b || !c || a.size() != M || b.size() != n_x || c.size() != n_sig) return LAW_BAD_OUTPUT;
+    std::copy(a.data(), a.data() + M, tau);
+    std::copy(b.data(), b.data() + n_x, x_next);
+    std::copy(c.data(), c.data() + n_sig, sig);
+    return COMPLETED;
+  }
+};
+
+double* buffer_of(const py::array& a, std::int64_t size, const char* name) {
+  const bool ok = a.dtype().is(py::dtype::of<double>()) && (a.flags() & py::array::c_style) && a.ndim() == 1 &&
+                  a.shape(0) == size;
+  if (!ok) throw std::invalid_argument(std::string(name) + " must be a C-ordered float64 array of " + std::to_string(size));
+  return static_cast<double*>(const_cast<void*>(a.data()));
+}
+
+// Simulator.run's loop. Returns (status, k) where k is the step at which the run stopped
+// (see Status). `callback` (None or callback(t, q, nu)) is called every `callback_every`
+// steps where the Python loop calls it; pending signals (Ctrl-C) are checked every 4096
+// steps. Either, or a Python law, may raise: the exception leaves the loop and reaches the
+// caller. `y_buf`, `mq_buf`, `ref_buf`, `x_buf` (the law's state, initial on entry, final
+// on return) and `p_buf` are the law's input buffers; `ctrl` computes its model quantities.
 py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& cfg, const py::object& callback,
-                   const RowArray& t_log, const RowArray& q_pin0,
-                   const RowArray& q0, const RowArray& nu0, const RowArray& ref, const RowArray& d_mid,
-                   const RowArray& d_end, const RowArray& d_log, const RowArray& noise, LogArray q_log,
-                   LogArray nu_log, LogArray nu_dot_log, LogArray tau_log, LogArray tau_d_log, LogArray sig_log,
-                   LogArray final_sigma, LogArray last_signals) {
+                   std::uintptr_t law_address, const py::object& law_step, const py::array& y_buf,
+                   const py::array& mq_buf, const py::array& ref_buf, const py::array& x_buf, const py::array& p_buf,
+                   const RowArray& t_log, const RowArray& q_pin0, const RowArray& q0, const RowArray& nu0,
+                   const RowArray& ref, const RowArray& d_mid, const RowArray& d_end, const RowArray& d_log,
+                   const RowArray& noise, LogArray q_log, LogArray nu_log, LogArray nu_dot_log, LogArray tau_log,
+                   LogArray tau_d_log, LogArray sig_log, LogArray x_log, LogArray tau_out) {
   const auto n = cfg["n"].cast<std::int64_t>();
   const auto ratio = cfg["ratio"].cast<std::int64_t>();
   const auto h = cfg["dt"].cast<double>();
   const auto nu_max = cfg["nu_max"].cast<double>();
   const auto check_limits = cfg["check_limits"].cast<bool>();
   const auto limits = cfg["limits"].cast<std::array<double, 4>>();
-  const auto kind = cfg["controller"].cast<int>();
-  const auto Kp = cfg["Kp"].cast<std::array<double, 5>>();
-  const auto Kd = cfg["Kd"].cast<std::array<double, 5>>();
-  const auto w = cfg["w"].cast<std::array<double, 5>>();
-  const auto IN_a = cfg["IN"].cast<std::array<double, 4>>();
-  const auto IN_I_a = cfg["IN_I"].cast<std::array<double, 4>>();
-  const auto Ts_c = cfg["Ts_controller"].cast<double>();
-  const auto scale = cfg["inertia_scale"].cast<double>();
-  const auto Kv_a = cfg["Kv"].cast<std::array<double, 4>>();
-  const bool has_limit = !cfg["torque_limit"].is_none();
-  std::array<double, 4> lim_a{};
-  if (has_limit) lim_a = cfg["torque_limit"].cast<std::array<double, 4>>();
+  const auto needs_kinematics = cfg["needs_kinematics"].cast<bool>();
+  const auto needs_dynamics = cfg["needs_dynamics"].cast<bool>();
   const auto sensor_kind = cfg["sensors"].cast<int>();
-  const auto nsig = cfg["n_signals"].cast<int>();
   const auto callback_every = cfg["callback_every"].cast<std::int64_t>();
   const bool has_callback = !callback.is_none();
   if (callback_every < 1) throw std::invalid_argument("callback_every must be >= 1");
   if (t_log.ndim() != 1 || t_log.shape(0) < n) throw std::invalid_argument("t_log must have n entries");
   const double* times = t_log.data();
   const std::int64_t n_samples = (n - 1) / ratio + 1;
+
+  LawCall law;
+  law.n_x = x_buf.ndim() == 1 ? x_buf.shape(0) : -1;
+  law.n_p = p_buf.ndim() == 1 ? p_buf.shape(0) : -1;
+  law.n_sig = sig_log.ndim() == 2 ? sig_log.shape(1) : -1;
+  if (law.n_x < 0 || law.n_p < 0 || law.n_sig < 0) throw std::invalid_argument("bad law buffers");
+  double* Y = buffer_of(y_buf, Y_SIZE, "y_buf");
+  double* MQ = buffer_of(mq_buf, MQ_SIZE, "mq_buf");
+  double* REFB = buffer_of(ref_buf, REF_SIZE, "ref_buf");
+  double* X = buffer_of(x_buf, law.n_x, "x_buf");
+  const double* P = buffer_of(p_buf, law.n_p, "p_buf");
+  if (law_address != 0) {
+    law.fn = reinterpret_cast<LawFn>(law_address);
+  } else {
+    if (law_step.is_none()) throw std::invalid_argument("a law address or a Python step is needed");
+    law.step = law_step;
+    law.y_arr = y_buf;
+    law.mq_arr = mq_buf;
+    law.ref_arr = ref_buf;
+    law.x_arr = x_buf;
+    law.p_arr = p_buf;
+  }
 
   ActuatorSensorModel sensors;
   if (sensor_kind == ACTUATOR) {
@@ -418,11 +474,8 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   } else if (sensor_kind != IDEAL) {
     throw std::invalid_argument("unknown sensor kind");
   }
-  if (kind < RAC || kind > PD) throw std::invalid_argument("unknown controller kind");
-  const int expected_sig = kind == RAC_AFC ? 13 : (kind == RAC_PIAFC ? 17 : 9);
-  if (nsig != expected_sig) throw std::invalid_argument("n_signals does not match the controller");
 
-  const double* R = cdata_of(ref, n_samples, 15, "ref");
+  const double* R = cdata_of(ref, n_samples, REF_SIZE, "ref");
   const double* Dm = cdata_of(d_mid, n - 1, 4, "d_mid");
   const double* De = cdata_of(d_end, n - 1, 4, "d_end");
   const double* Dl = cdata_of(d_log, n, 4, "d_log");
@@ -431,9 +484,9 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   double* NUD = data_of(nu_dot_log, n, 4, "nu_dot_log");
   double* TAU = data_of(tau_log, n, 4, "tau_log");
   double* TAUD = data_of(tau_d_log, n, 4, "tau_d_log");
-  double* SIG = data_of(sig_log, n, nsig, "sig_log");
-  double* SIGMA_OUT = data_of(final_sigma, 4, 0, "final_sigma");
-  double* LAST_SIG = data_of(last_signals, nsig, 0, "last_signals");
+  double* SIG = law.n_sig > 0 ? data_of(sig_log, n, law.n_sig, "sig_log") : nullptr;
+  double* XLOG = law.n_x > 0 ? data_of(x_log, n, law.n_x, "x_log") : nullptr;
+  double* TAU_OUT = data_of(tau_out, 4, 0, "tau_out");
   if (q_pin0.size() != NQ || q0.size() != 7 || nu0.size() != M) throw std::invalid_argument("bad initial state");
 
   VecQ q_pin;
@@ -442,35 +495,24 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   for (int i = 0; i < 7; ++i) phys[i] = q0.data()[i];
   Vec4 nu;
   for (int i = 0; i < M; ++i) nu(i) = nu0.data()[i];
-  Vec5 Kp5, Kd5, w5;
-  for (int i = 0; i < T; ++i) {
-    Kp5(i) = Kp[i];
-    Kd5(i) = Kd[i];
-    w5(i) = w[i];
-  }
-  Vec4 IN, IN_I, lim, Kv;
-  for (int i = 0; i < M; ++i) {
-    IN(i) = IN_a[i];
-    IN_I(i) = IN_I_a[i];
-    lim(i) = lim_a[i];
-    Kv(i) = Kv_a[i];
-  }
+  std::fill(MQ, MQ + MQ_SIZE, std::numeric_limits<double>::quiet_NaN());
 
   int status = COMPLETED;
   std::int64_t stop = n - 1;
-  Vec4 bad_tau = Vec4::Zero();
+  Vec4 out_tau = Vec4::Zero();
   {
     py::gil_scoped_release release;
     const int ip = plant.iq_root;
     Vec4 tau = Vec4::Zero();
     Vec4 tau_d = Eigen::Map<const Vec4>(Dl);
-    Vec4 nu_dot_before, a1, a_meas, tau_meas;
+    Vec4 nu_dot_before, a1, a_meas, tau_meas, new_tau;
     Mat4 M_r_before;
     plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
-    Vec4 sigma = Vec4::Zero();
-    Eigen::Matrix<double, 17, 1> signals = Eigen::Matrix<double, 17, 1>::Zero();
+    std::vector<double> x_next(static_cast<std::size_t>(law.n_x), 0.0), signals(static_cast<std::size_t>(law.n_sig), 0.0);
     Vec5 p, Jdot_nu;
     Mat54 J;
+    Mat4 Mc;
+    Vec4 hc;
     VecQ q_next;
     Vec4 nu_next;
     for (std::int64_t k = 0; k < n; ++k) {
@@ -497,77 +539,53 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
       }
       if (k % ratio == 0) {
         const std::int64_t s = k / ratio;
-        // What the controller reads.
+        // What the law reads: the measurement, its model quantities and the reference sample.
         if (sensor_kind == ACTUATOR) {
           sensors.measure(s, phys, tau, nu_dot_before, tau_meas, a_meas);
         } else {
           tau_meas = tau;
           a_meas = nu_dot_before;
         }
-        // The RAC law (mm_pin.controllers.rac.ResolvedAcceleration).
-        const double* r = R + s * 15;
-        VecQ qc = ctrl.q_to_pin(phys);
-        ctrl.task_kinematics(qc, nu, phys[2], p, J, Jdot_nu);
-        Vec5 error;
-        for (int i = 0; i < T; ++i) error(i) = r[i] - p(i);
-        error(2) = py_mod(error(2) + PI, TWO_PI) - PI;
-        // PD (mm_pin.controllers.pd): a resolved velocity; the others: a resolved acceleration.
-        Vec5 a;
-        if (kind == PD) {
-          for (int i = 0; i < T; ++i) a(i) = r[5 + i] + Kp5(i) * error(i);
-        } else {
-          Vec5 Jnu = J * nu;
-          for (int i = 0; i < T; ++i) a(i) = r[10 + i] + Kd5(i) * (r[5 + i] - Jnu(i)) + Kp5(i) * error(i);
-          a -= Jdot_nu;
+        for (int i = 0; i < 7; ++i) Y[i] = phys[i];
+        for (int i = 0; i < M; ++i) {
+          Y[7 + i] = nu(i);
+          Y[11 + i] = a_meas(i);
+          Y[15 + i] = tau_meas(i);
         }
-        Mat45 JW = J.transpose();
-        for (int i = 0; i < T; ++i) JW.col(i) *= w5(i);
-        Mat4 A = JW * J;
-        Vec4 b = JW * a;
-        Vec4 nu_dot_ref = A.partialPivLu().solve(b);  // nu_cmd for PD
-        // The force loop (mm_pin.controllers.rac.RAC, afc.RACAFC, afc.RACPIAFC).
-        Vec4 new_tau;
-        signals.segment<4>(0) = nu_dot_ref;
-        signals.segment<5>(4) = error;
-        if (kind == RAC) {
-          new_tau = IN.cwiseProduct(nu_dot_ref);
-          if (has_limit) new_tau = new_tau.cwiseMax(-lim).cwiseMin(lim);
-        } else if (kind == COMPUTED_TORQUE) {
-          Mat4 Mc;
-          Vec4 hc;
-          ctrl.reduced_dynamics(qc, nu, Mc, hc);
-          new_tau = scale * (Mc * nu_dot_ref + hc);
-          if (has_limit) new_tau = new_tau.cwiseMax(-lim).cwiseMin(lim);
-        } else if (kind == PD) {
-          new_tau = Kv.cwiseProduct(nu_dot_ref - nu);
-        } else if (kind == RAC_AFC) {
-          Vec4 Q_hat = tau_meas - IN.cwiseProduct(a_meas);
-          new_tau = IN.cwiseProduct(nu_dot_ref) + Q_hat;
-          if (has_limit) new_tau = new_tau.cwiseMax(-lim).cwiseMin(lim);
-          signals.segment<4>(9) = Q_hat;
-        } else {
-          Vec4 e = nu_dot_ref - a_meas;
-          Vec4 sig_new = sigma + Ts_c * e;
-          Vec4 command = tau_meas + IN.cwiseProduct(e) + IN_I.cwiseProduct(sig_new);
-          if (!has_limit) {
-            new_tau = command;
-          } else {
-            new_tau = command.cwiseMax(-lim).cwiseMin(lim);
-            for (int i = 0; i < M; ++i) {
-              const bool pushing = command(i) != new_tau(i) && py_sign(e(i)) == py_sign(command(i));
-              if (pushing) sig_new(i) = sigma(i);
+        if (needs_kinematics || needs_dynamics) {
+          const VecQ qc = ctrl.q_to_pin(phys);
+          if (needs_kinematics) {
+            ctrl.task_kinematics(qc, nu, phys[2], p, J, Jdot_nu);
+            for (int i = 0; i < T; ++i) {
+              MQ[i] = p(i);
+              MQ[25 + i] = Jdot_nu(i);
+              for (int j = 0; j < M; ++j) MQ[5 + i * M + j] = J(i, j);
             }
           }
-          sigma = sig_new;
-          signals.segment<4>(9) = tau_meas - IN.cwiseProduct(a_meas);
-          signals.segment<4>(13) = sigma;
+          if (needs_dynamics) {
+            ctrl.reduced_dynamics(qc, nu, Mc, hc);
+            for (int i = 0; i < M; ++i) {
+              MQ[46 + i] = hc(i);
+              for (int j = 0; j < M; ++j) MQ[30 + i * M + j] = Mc(i, j);
+            }
+          }
+        }
+        std::copy(R + s * REF_SIZE, R + (s + 1) * REF_SIZE, REFB);
+        // The law (its outputs start as NaN: a compiled step that raised leaves them so).
+        new_tau.setConstant(std::numeric_limits<double>::quiet_NaN());
+        const int law_status = law.call(times[k], Y, MQ, REFB, X, P, new_tau.data(), x_next.data(), signals.data());
+        if (law_status != COMPLETED) {
+          status = law_status;
+          stop = k;
+          break;
         }
         if (!all_finite(new_tau)) {
           status = TAU_NOT_FINITE;
           stop = k;
-          bad_tau = new_tau;
+          out_tau = new_tau;
           break;
         }
+        std::copy(x_next.begin(), x_next.end(), X);
         a1 = nu_dot_before + M_r_before.partialPivLu().solve(new_tau - tau);
         tau = new_tau;
       } else {
@@ -578,7 +596,8 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
         TAUD[k * 4 + i] = tau_d(i);
         NUD[k * 4 + i] = a1(i);
       }
-      for (int i = 0; i < nsig; ++i) SIG[k * nsig + i] = signals(i);
+      for (std::int64_t i = 0; i < law.n_sig; ++i) SIG[k * law.n_sig + i] = signals[i];
+      for (std::int64_t i = 0; i < law.n_x; ++i) XLOG[k * law.n_x + i] = X[i];
       if (k == n - 1) break;
       const Vec4 tau_mid = tau + Eigen::Map<const Vec4>(Dm + k * 4);
       const Vec4 tau_end = tau + Eigen::Map<const Vec4>(De + k * 4);
@@ -605,13 +624,9 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
       phys[6] = q_pin(plant.iq[3]);
       plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
     }
-    // What the controller holds at the end: its integral and the signals of its last sample.
-    for (int i = 0; i < M; ++i) SIGMA_OUT[i] = sigma(i);
-    for (int i = 0; i < nsig; ++i) LAST_SIG[i] = signals(i);
   }
-  OutArray tau_out(4);
-  for (int i = 0; i < M; ++i) tau_out.mutable_data()[i] = bad_tau(i);
-  return py::make_tuple(status, stop, tau_out);
+  for (int i = 0; i < M; ++i) TAU_OUT[i] = out_tau(i);
+  return py::make_tuple(status, stop);
 }
 
 // M (7, 7, symmetric), nle (7,) of a KinematicModel at (q, v): for the tests against Python's Pinocchio.
@@ -683,7 +698,7 @@ double floor_step_seconds(KinematicModel& km, const RowArray& q, const RowArray&
 }  // namespace
 
 PYBIND11_MODULE(_closed_loop, m) {
-  m.doc() = "mm_pin's closed loop (plant RK4 + RAC family + sensors + logging) on Pinocchio's C++ algorithms";
+  m.doc() = "mm_pin's closed loop (plant RK4 + sensors + logging, any law of the law protocol) on Pinocchio's C++ algorithms";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   py::class_<KinematicModel>(m, "KinematicModel")
       .def(py::init<const std::vector<py::tuple>&, const py::tuple&, const py::tuple&, const RowArray&, int,

@@ -1,15 +1,15 @@
 """The compiled closed loop: when it applies, and how :meth:`Simulator.run` hands a run to it.
 
 The extension ``mm_pin._closed_loop`` (``csrc/closed_loop.cpp``) is the loop of
-:meth:`mm_pin.simulator.Simulator.run`, plant RK4, controller, sensors and logs, written on
-Pinocchio's C++ algorithms, so that a step costs a few microseconds instead of about a
-hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``). It covers:
+:meth:`mm_pin.simulator.Simulator.run`, plant RK4, sensors, model quantities and logs,
+written on Pinocchio's C++ algorithms, so that a step costs a few microseconds instead of
+about a hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``). It runs:
 
-* the package's controllers, exactly these classes: :class:`~mm_pin.controllers.rac.RAC`,
-  :class:`~mm_pin.controllers.afc.RACAFC`, :class:`~mm_pin.controllers.afc.RACPIAFC` (on
-  their RAC law), :class:`~mm_pin.controllers.computed_torque.ComputedTorque` (exact or
-  mismatched model) and :class:`~mm_pin.controllers.pd.DecentralisedPD`; a subclass, which
-  may change ``compute``, runs in Python;
+* any control law of the law protocol (:class:`~mm_pin.controllers.law.Law`, the
+  package's five and a user's alike): compiled by numba from its Python step and called
+  through a C function pointer without the GIL, or, for a law that is not compiled
+  (``jit = False``, or numba unavailable), its plain Python step called at each control
+  sample with the GIL taken. The loop knows the protocol only, never a law's class;
 * sensors :class:`~mm_pin.sensors.IdealSensors` and :class:`~mm_pin.sensors.ActuatorSensors`
   with any :class:`~mm_pin.sensors.SensorSpec` (noise, range, quantisation, accelerometer or
   encoder, filter, delay; the noise is the same generator's draws);
@@ -18,11 +18,12 @@ hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``). It co
   (:meth:`Disturbance.samples`, :meth:`TaskReference.samples`);
 * any robot whose model the extension can rebuild (planar root, revolute joints).
 
-Anything else (a user's controller or sensors) runs the Python loop. A per-step callback
-(progress bars, the live viewer) is called from the compiled loop at the same steps.
-Both loops agree to 1e-12 (``tests/test_native_loop.py``); they differ in the last bits
-because Eigen's LU and products and glibc's ``atan2`` round differently from LAPACK's,
-NumPy's and NumPy's. The loop releases the GIL, so runs in threads proceed in parallel.
+Anything else (a controller written against ``Controller.compute``, other sensors) runs
+the Python loop. A per-step callback (progress bars, the live viewer) is called from the
+compiled loop at the same steps. Both loops agree to 1e-12 (``tests/test_native_loop.py``);
+they differ in the last bits because Eigen's LU and products and glibc's ``atan2`` round
+differently from LAPACK's, NumPy's and NumPy's. The loop releases the GIL, so runs in
+threads proceed in parallel.
 """
 
 from __future__ import annotations
@@ -35,11 +36,9 @@ import numpy as np
 import pinocchio as pin
 
 from mm_pin._validation import FloatArray
-from mm_pin.controllers.afc import RACAFC, RACPIAFC
+from mm_pin.controllers import _compile
 from mm_pin.controllers.base import Controller
-from mm_pin.controllers.computed_torque import ComputedTorque
-from mm_pin.controllers.pd import DecentralisedPD
-from mm_pin.controllers.rac import RAC, ResolvedAcceleration
+from mm_pin.controllers.law import MQ_SIZE, REF_SIZE, Y_SIZE, Law, is_law, split_signals
 from mm_pin.disturbances.base import Disturbance
 from mm_pin.references.base import TaskReference
 from mm_pin.sensors import ActuatorSensors, IdealSensors, Sensors
@@ -58,18 +57,10 @@ except ImportError as exc:  # pragma: no cover - depends on the build
 #: The values of ``Simulator.run(backend=...)``.
 BACKENDS: tuple[str, ...] = ("auto", "native", "python")
 
-_KINDS: dict[type, int] = {RAC: 0, RACAFC: 1, RACPIAFC: 2, ComputedTorque: 3, DecentralisedPD: 4}
-_SIGNALS: dict[int, tuple[tuple[str, int], ...]] = {
-    0: (("nu_dot_ref", 4), ("task_error", 5)),
-    1: (("nu_dot_ref", 4), ("task_error", 5), ("Q_hat", 4)),
-    2: (("nu_dot_ref", 4), ("task_error", 5), ("Q_hat", 4), ("integral", 4)),
-    3: (("nu_dot_ref", 4), ("task_error", 5)),
-    4: (("nu_cmd", 4), ("task_error", 5)),
-}
 _ACCEL_KINDS = {"true": 0, "accelerometer": 1, "encoder": 2}
 
 #: Codes of the loop's return status.
-COMPLETED, BOUND, TAU_NOT_FINITE, STATE_NOT_FINITE = 0, 1, 2, 3
+COMPLETED, BOUND, TAU_NOT_FINITE, STATE_NOT_FINITE, LAW_BAD_OUTPUT = 0, 1, 2, 3, 4
 
 
 def available() -> bool:
@@ -132,10 +123,6 @@ def kinematic_model(robot: MobileManipulator) -> Any:
     )
 
 
-#: Methods of a controller that the compiled loop replaces: an instance that sets its own runs in Python.
-_METHODS = ("compute", "signals", "reset", "saturate")
-
-
 @dataclass(frozen=True)
 class Plan:
     """Whether the compiled loop can run a simulation, and the models it would run on.
@@ -145,7 +132,7 @@ class Plan:
     reason : str
         Why it cannot (empty when it can).
     models : tuple or None
-        The extension's models of the plant and of the controller's robot, when it can.
+        The extension's models of the plant and of the law's model, when it can.
     """
 
     reason: str
@@ -156,23 +143,19 @@ def plan(controller: Controller, sensors: Sensors, plant: MobileManipulator) -> 
     """Whether the compiled loop can run ``controller`` with ``sensors`` on ``plant``."""
     if _ext is None:
         return Plan(_IMPORT_ERROR)
-    if type(controller) not in _KINDS:
-        names = ", ".join(kind.__name__ for kind in _KINDS)
-        return Plan(f"controller {type(controller).__name__} is not one of {names}")
-    own = [name for name in _METHODS if name in vars(controller)]
-    if own:
-        return Plan(f"controller {controller.name!r} has its own {', '.join(own)} (set on the instance)")
-    if type(controller) is not DecentralisedPD:
-        law = getattr(controller, "law", None)
-        if type(law) is not ResolvedAcceleration:
-            return Plan(f"controller {controller.name!r} does not use the RAC law ResolvedAcceleration")
-        if isinstance(controller, ComputedTorque) and controller.model is not law.robot:
-            return Plan(f"controller {controller.name!r} has a dynamics model other than its RAC law's")
+    if not is_law(controller):
+        return Plan(
+            f"controller {controller.name!r} ({type(controller).__name__}) is written against Controller.compute, "
+            "not the law protocol (mm_pin.Law)"
+        )
+    if "compute" in vars(controller) or "step" in vars(controller):
+        return Plan(f"law {controller.name!r} has its own compute or step set on the instance")
     if type(sensors) not in (IdealSensors, ActuatorSensors):
         return Plan(f"sensors {type(sensors).__name__} are not IdealSensors or ActuatorSensors")
-    robot = controller.robot if isinstance(controller, DecentralisedPD) else controller.law.robot  # type: ignore[attr-defined]
+    law: Law = controller  # type: ignore[assignment]
+    own = law.model if law.model is not None else plant
     models = []
-    for which, model in (("plant", plant), ("controller", robot)):
+    for which, model in (("plant", plant), ("law's", own)):
         try:
             models.append(kinematic_model(model))
         except ValueError as exc:
@@ -192,19 +175,25 @@ class NativeRun:
     Attributes
     ----------
     status : int
-        One of ``COMPLETED``, ``BOUND``, ``TAU_NOT_FINITE``, ``STATE_NOT_FINITE``.
+        One of ``COMPLETED``, ``BOUND``, ``TAU_NOT_FINITE``, ``STATE_NOT_FINITE``, ``LAW_BAD_OUTPUT``.
     k : int
         The step at which the loop stopped (``n - 1`` when completed).
     bad_tau : ndarray, shape (4,)
-        The non-finite controller output (``TAU_NOT_FINITE``).
+        The non-finite law output (``TAU_NOT_FINITE``).
     signals : dict of str to ndarray
-        The controller's logged signals, each (n, k).
+        The law's logged signals, each (n, k).
+    states : ndarray, shape (n, n_x)
+        The law's state held after each sample.
+    mode : str
+        ``"compiled"`` (numba, no GIL) or ``"python"`` (plain step, GIL per sample).
     """
 
     status: int
     k: int
     bad_tau: FloatArray
     signals: Mapping[str, FloatArray]
+    states: FloatArray
+    mode: str
 
 
 def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], FloatArray]:
@@ -237,41 +226,11 @@ def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], Fl
     return config, noise
 
 
-def _controller_config(controller: Controller) -> tuple[int, TaskReference, dict[str, Any]]:
-    """The loop's controller kind, its reference and its parameters."""
-    kind = _KINDS[type(controller)]
-    zeros = [0.0] * 4
-    config: dict[str, Any] = {
-        "controller": kind,
-        "IN": zeros,
-        "IN_I": zeros,
-        "Ts_controller": 0.0,
-        "inertia_scale": 1.0,
-        "Kv": zeros,
-        "torque_limit": None,
-    }
-    if isinstance(controller, DecentralisedPD):
-        config.update(Kp=controller.Kp.tolist(), Kd=[0.0] * 5, w=controller._w.tolist(), Kv=controller.Kv.tolist())
-        return kind, controller.reference, config
-    law: ResolvedAcceleration = controller.law  # type: ignore[attr-defined]
-    config.update(Kp=law.gains.Kp.tolist(), Kd=law.gains.Kd.tolist(), w=law._w.tolist())
-    limit = getattr(controller, "torque_limit", None)
-    if limit is not None:
-        config["torque_limit"] = np.asarray(limit, dtype=np.float64).tolist()
-    if isinstance(controller, ComputedTorque):
-        config["inertia_scale"] = float(controller.inertia_scale)
-        return kind, law.reference, config
-    assert isinstance(controller, RAC)
-    IN = controller.IN_P if isinstance(controller, RACPIAFC) else controller.IN  # what each compute reads
-    config["IN"] = np.asarray(IN, dtype=np.float64).tolist()
-    if isinstance(controller, RACPIAFC):
-        config.update(IN_I=np.asarray(controller.IN_I, dtype=np.float64).tolist(), Ts_controller=controller.Ts)
-    return kind, law.reference, config
-
-
-def _reference_samples(reference: TaskReference, times: list[float], ratio: int) -> FloatArray:
-    """The reference at every control instant, rows (position, velocity, acceleration)."""
+def _reference_samples(reference: TaskReference | None, times: list[float], ratio: int) -> FloatArray:
+    """The reference at every control instant, rows (position, velocity, acceleration); zeros without one."""
     sample_times = times[::ratio]
+    if reference is None:
+        return np.zeros((len(sample_times), REF_SIZE))
     if isinstance(reference, TaskReference):
         return np.ascontiguousarray(np.hstack(reference.samples(sample_times)))
     out = np.empty((len(sample_times), 15))  # pragma: no cover - any reference is a TaskReference
@@ -326,15 +285,25 @@ def _disturbance_samples(
     return d_mid, d_end, d_log, None
 
 
+def law_mode(law: Law) -> tuple[str, Any]:
+    """How the compiled loop calls ``law``: ``("compiled", CompiledStep)`` or ``("python", None)``."""
+    spec = law.spec
+    if spec.jit is False:
+        return "python", None
+    compiled = _compile.compiled_step(type(law).step, spec.name, required=spec.jit is True)
+    return ("python", None) if compiled is None else ("compiled", compiled)
+
+
 def run(
     models: tuple[Any, Any],
-    controller: Controller,
+    law: Law,
     sensors: Sensors,
     disturbance: Callable[[float], Any] | None,
     *,
     q_pin0: FloatArray,
     q0: FloatArray,
     nu0: FloatArray,
+    x0: FloatArray,
     times: list[float],
     dt: float,
     ratio: int,
@@ -348,17 +317,19 @@ def run(
 ) -> NativeRun:
     """Run :meth:`Simulator.run`'s loop in the extension on ``models`` (:attr:`Plan.models`), writing into ``logs``.
 
-    ``logs`` are the simulator's (t, q, nu, nu_dot, tau, tau_d) arrays of n rows;
-    ``checked`` validates a logged disturbance sample as the Python loop does (a sample it
-    refuses stops the run with its error at the same step as there);
-    ``callback(t, q, nu)`` is called every ``callback_every`` steps, as by the Python loop.
+    ``logs`` are the simulator's (t, q, nu, nu_dot, tau, tau_d) arrays of n rows; ``x0``
+    the law's initial state; ``checked`` validates a logged disturbance sample as the
+    Python loop does (a sample it refuses stops the run with its error at the same step as
+    there); ``callback(t, q, nu)`` is called every ``callback_every`` steps, as by the
+    Python loop.
     """
     assert _ext is not None
-    kind, reference, controller_config = _controller_config(controller)
+    spec = law.spec
+    mode, compiled = law_mode(law)
     n = len(times)
     n_samples = (n - 1) // ratio + 1
     sensor_config, noise = _sensor_config(sensors, n_samples)
-    ref = _reference_samples(reference, times, ratio)
+    ref = _reference_samples(law.reference, times, ratio)
     d_mid, d_end, d_log, bad = _disturbance_samples(disturbance, times, dt, tau_d0)
     config: dict[str, Any] = {
         "n": n if bad is None else bad[0],  # the Python loop raises when it reaches that sample
@@ -367,20 +338,29 @@ def run(
         "nu_max": nu_max,
         "check_limits": limits is not None,
         "limits": [limits[0][0], limits[0][1], limits[1][0], limits[1][1]] if limits is not None else [0.0] * 4,
-        "n_signals": sum(size for _, size in _SIGNALS[kind]),
+        "needs_kinematics": spec.needs_kinematics,
+        "needs_dynamics": spec.needs_dynamics,
         "callback_every": callback_every,
-        **controller_config,
         **sensor_config,
     }
-    sig = np.zeros((n, config["n_signals"]))
-    sigma = np.zeros(4)
-    last_signals = np.zeros(config["n_signals"])
+    n_sig, n_x = spec.n_signals, spec.n_state
+    sig = np.zeros((n, n_sig))
+    states = np.zeros((n, n_x))
+    buffers = [np.zeros(Y_SIZE), np.zeros(MQ_SIZE), np.zeros(REF_SIZE), np.array(x0, dtype=np.float64)]
+    p = np.array(law.params(), dtype=np.float64).ravel()
+    for array in (*buffers, p):
+        array.setflags(write=False)  # the loop refills them; a Python step must not write into them
+    bad_tau = np.zeros(4)
     t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
-    status, k, bad_tau = _ext.run_loop(
+    status, k = _ext.run_loop(
         models[0],
         models[1],
         config,
         callback,
+        0 if compiled is None else compiled.address,
+        type(law).step if compiled is None else None,
+        *buffers,
+        p,
         t_log,
         q_pin0,
         q0,
@@ -396,20 +376,23 @@ def run(
         tau_log,
         tau_d_log,
         sig,
-        sigma,
-        last_signals,
+        states,
+        bad_tau,
     )
     if bad is not None and status == COMPLETED:
         checked(bad[1], times[bad[0]])  # raises, as the Python loop does after step bad - 1
-    signals: dict[str, FloatArray] = {}
-    held: dict[str, FloatArray] = {}
+    # Leave the law as the Python loop leaves it: its last state and signals.
+    law._x = buffers[3].copy()
+    law._last_signals = split_signals(spec, sig[max(int(k) - (status != COMPLETED), 0)]) if n_sig else {}
+    signals = {name: array for name, array in split_signals_2d(spec, sig).items()}
+    return NativeRun(int(status), int(k), bad_tau, signals, states, mode)
+
+
+def split_signals_2d(spec: Any, sig: FloatArray) -> dict[str, FloatArray]:
+    """The (n, n_sig) signal log as ``{name: (n, size)}`` views."""
+    out: dict[str, FloatArray] = {}
     start = 0
-    for name, size in _SIGNALS[kind]:
-        signals[name] = sig[:, start : start + size]
-        held[name] = last_signals[start : start + size].copy()
+    for name, size in spec.signals.items():
+        out[name] = sig[:, start : start + size]
         start += size
-    # Leave the controller as the Python loop leaves it: its last signals and integral.
-    controller._signals = held  # type: ignore[attr-defined]
-    if isinstance(controller, RACPIAFC):
-        controller._sigma = sigma
-    return NativeRun(int(status), int(k), np.asarray(bad_tau), signals)
+    return out

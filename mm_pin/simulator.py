@@ -34,6 +34,15 @@ from mm_pin import _native_loop
 from mm_pin._fastpath import PhysicalState, PlantKernel, solve
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.controllers.base import Controller
+from mm_pin.controllers.law import (
+    Law,
+    check_outputs,
+    is_law,
+    measurement_vector,
+    model_quantities,
+    reference_sample,
+    split_signals,
+)
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError, SimulationDivergedError
 from mm_pin.robot import ACTUATOR_NAMES, Q_NAMES, MobileManipulator
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
@@ -289,13 +298,17 @@ class Simulator:
         callback: StepCallback | None = None,
         callback_every: int = 1,
         backend: str = "auto",
+        law_state0: ArrayLike | None = None,
     ) -> SimResult:
         """Simulate ``duration`` seconds from ``(q0, nu0)``.
 
         Parameters
         ----------
-        controller : Controller
-            Called every ``Ts`` with the sensors' measurement; its torque is held.
+        controller : Law or Controller
+            Called every ``Ts`` with the sensors' measurement; its torque is held. A
+            :class:`~mm_pin.controllers.law.Law` (the package's laws and a user's) runs on
+            the compiled loop, compiled by numba or as plain Python; a controller written
+            against ``Controller.compute`` runs on the Python loop.
         q0 : array_like, shape (7,)
             Initial physical configuration.
         nu0 : array_like, shape (4,)
@@ -324,7 +337,11 @@ class Simulator:
             ``"python"`` this module's loop, ``"auto"`` (default) the compiled one
             whenever it applies. Both give the same run to round-off (1e-12 on the
             package's runs; a run that saturates hard amplifies round-off as it would a
-            1e-15 change of ``nu0``); ``metadata["backend"]`` says which ran.
+            1e-15 change of ``nu0``); ``metadata["backend"]`` says which ran and
+            ``metadata["law_mode"]`` how the law was called (``"compiled"`` or ``"python"``).
+        law_state0 : array_like, shape (n_x,), optional
+            The law's initial state (default: its :meth:`~Law.initial_state`): to resume a
+            saved run from its ``signals["law_state"]``.
 
         Raises
         ------
@@ -351,6 +368,14 @@ class Simulator:
         if backend == "native" and plan.models is None:
             raise InvalidInputError(f"backend 'native' cannot run this simulation: {plan.reason}")
         native = plan.models is not None
+        law: Law | None = controller if is_law(controller) else None  # type: ignore[assignment]
+        spec = None if law is None else law.spec
+        if spec is not None and spec.Ts is not None and abs(spec.Ts - self.Ts) > 1e-12 * self.Ts:
+            raise InvalidInputError(
+                f"law {spec.name!r} is built for Ts = {spec.Ts:g} s but the simulator samples at Ts = {self.Ts:g} s"
+            )
+        if law is None and law_state0 is not None:
+            raise InvalidInputError(f"law_state0 is given but controller {controller.name!r} is not a Law")
         controller.reset()
         sensors.reset()
         n = n_steps + 1
@@ -387,15 +412,30 @@ class Simulator:
         if problem:
             raise InvalidInputError(f"initial state is not admissible: {problem}")
         status, reason, last = "completed", "", n - 1
+        nu_dot_before, M_r_before = accel(q_pin, nu, tau + tau_d)
+        x = np.zeros(0)
+        if law is not None and spec is not None:
+            law_model = law.model if law.model is not None else robot
+            y0 = measurement_vector(Measurement(0.0, q, nu, nu_dot_before, tau))
+            if law_state0 is None:
+                x0 = law.initial_state(0.0, y0, model_quantities(law_model, y0, spec.needs), self._ref0(law))
+            else:
+                x0 = law_state0
+            x = as_vector(x0, spec.n_state, f"initial state of law {spec.name!r}", spec.state_names)
+            p = np.array(law.params(), dtype=np.float64).ravel()
+        state_log = np.zeros((n, 0 if spec is None else spec.n_state))
+        mode = "python"
         if plan.models is not None:
+            assert law is not None
             outcome = _native_loop.run(
                 plan.models,
-                controller,
+                law,
                 sensors,
                 disturbance,
                 q_pin0=q_pin,
                 q0=q,
                 nu0=nu,
+                x0=x,
                 times=times,
                 dt=h,
                 ratio=ratio,
@@ -415,10 +455,21 @@ class Simulator:
                 status, last = "diverged", k - 1
             elif outcome.status == _native_loop.STATE_NOT_FINITE:
                 status, reason, last = "diverged", f"state became non-finite after t = {times[k]:.6g} s", k
+            elif outcome.status == _native_loop.LAW_BAD_OUTPUT:
+                raise InvalidInputError(
+                    f"law {controller.name!r} returned outputs of other sizes than it declares: tau (4,), "
+                    f"x_next ({spec.n_state if spec else 0},), sig ({spec.n_signals if spec else 0},) "
+                    f"at t = {times[k]:.6g} s"
+                )
             sig_log = dict(outcome.signals) if last >= 0 else {}
+            state_log = outcome.states
+            mode = outcome.mode
         else:
-            nu_dot_before, M_r_before = accel(q_pin, nu, tau + tau_d)
             signals: Mapping[str, FloatArray] = {}
+            if law is not None and spec is not None:
+                law_model = law.model if law.model is not None else robot
+                step_fn, reference, needs = type(law).step, law.reference, spec.needs
+                sig_log = {key: np.zeros((n, size)) for key, size in spec.signals.items()}
             nu_list = nu.tolist()
             for k in range(n):
                 t = times[k]
@@ -446,7 +497,17 @@ class Simulator:
                     callback(t, q_log[k].copy(), nu_log[k].copy())
                 if k % ratio == 0:
                     truth = Measurement(t, q_log[k].copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
-                    new_tau = controller.compute(t, sensors.measure(truth))
+                    if law is not None and spec is not None:
+                        y = measurement_vector(sensors.measure(truth))
+                        mq = model_quantities(law_model, y, needs)
+                        out = step_fn(t, y, mq, reference_sample(reference, t), x, p)
+                        if not isinstance(out, tuple) or len(out) != 3:
+                            raise InvalidInputError(
+                                f"law {spec.name!r} returned {type(out).__name__}, expected (tau, x_next, sig)"
+                            )
+                        new_tau, x_next, sig = check_outputs(spec, *out)
+                    else:
+                        new_tau = controller.compute(t, sensors.measure(truth))
                     if type(new_tau) is not np.ndarray or new_tau.dtype != np.float64:
                         new_tau = np.asarray(new_tau, dtype=np.float64)
                     if new_tau.shape != (4,):
@@ -456,9 +517,13 @@ class Simulator:
                     if not _isfinite(new_tau.dot(new_tau)) and not np.all(np.isfinite(new_tau)):
                         status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
                         break
-                    signals = controller.signals()
-                    if k == 0:
-                        sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
+                    if law is not None and spec is not None:
+                        x = x_next
+                        signals = split_signals(spec, sig)
+                    else:
+                        signals = controller.signals()
+                        if k == 0:
+                            sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
                     a1 = nu_dot_before + solve(M_r_before, new_tau - tau)
                     tau = new_tau
                 else:
@@ -466,6 +531,8 @@ class Simulator:
                 tau_log[k] = tau
                 tau_d_log[k] = tau_d
                 nu_dot_log[k] = a1
+                if state_log.shape[1]:
+                    state_log[k] = x
                 for key, array in sig_log.items():
                     value = signals.get(key, np.nan)
                     try:
@@ -490,8 +557,13 @@ class Simulator:
                     break
                 state.update(q_pin, q_list)
                 nu_dot_before, M_r_before = accel(q_pin, nu, tau + tau_d)
+            if law is not None:
+                law._x = np.array(x)
+                law._last_signals = {key: np.array(value) for key, value in signals.items()}
 
         keep = slice(0, last + 1)
+        if state_log.shape[1] and last >= 0:
+            sig_log["law_state"] = state_log
         meta = {
             "controller": controller.name,
             "dt": self.dt,
@@ -503,6 +575,8 @@ class Simulator:
             "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
             "sensors": type(sensors).__name__,
             "backend": "native" if native else "python",
+            "law_mode": mode if law is not None else "controller",
+            "law_state_names": list(spec.state_names) if spec is not None else [],
             "q_names": list(Q_NAMES),
             "actuator_names": list(ACTUATOR_NAMES),
         }
@@ -527,6 +601,10 @@ class Simulator:
                 result=result,
             )
         return result
+
+    @staticmethod
+    def _ref0(law: Law) -> FloatArray:
+        return reference_sample(law.reference, 0.0)
 
     @staticmethod
     def _disturbance_at(disturbance: DisturbanceFn, t: float) -> FloatArray:

@@ -1,12 +1,39 @@
-"""Controllers: one interface (:class:`Controller`), one family member per file."""
+"""Control laws: one protocol (:class:`Law`), one family member per file.
 
-from mm_pin.controllers.afc import RACAFC, RACPIAFC
+The package's five laws are written through the same public extension point a user has:
+a pure ``step`` on flat arrays plus declarations (:mod:`mm_pin.controllers.law`). The
+older interface, :class:`Controller` with ``compute(t, y)``, keeps working (on the Python
+loop).
+"""
+
+from mm_pin.controllers.afc import RACAFC, RACPIAFC, afc_estimate, afc_torque
 from mm_pin.controllers.base import Controller, FunctionController, ZeroTorque
 from mm_pin.controllers.computed_torque import ComputedTorque
+from mm_pin.controllers.law import (
+    MODEL_QUANTITIES,
+    Law,
+    LawSpec,
+    jitable,
+    reduced_bias,
+    reduced_inertia,
+    task_bias,
+    task_jacobian,
+    task_position,
+    wrap_angle,
+)
 from mm_pin.controllers.pd import DecentralisedPD
-from mm_pin.controllers.rac import RAC, RACGains, ResolvedAcceleration
+from mm_pin.controllers.rac import (
+    RAC,
+    RACGains,
+    RACLaw,
+    ResolvedAcceleration,
+    resolved_acceleration,
+    saturate,
+    weighted_resolution,
+)
 
 __all__ = [
+    "MODEL_QUANTITIES",
     "RAC",
     "RACAFC",
     "RACPIAFC",
@@ -14,7 +41,22 @@ __all__ = [
     "Controller",
     "DecentralisedPD",
     "FunctionController",
+    "Law",
+    "LawSpec",
     "RACGains",
+    "RACLaw",
     "ResolvedAcceleration",
     "ZeroTorque",
+    "afc_estimate",
+    "afc_torque",
+    "jitable",
+    "reduced_bias",
+    "reduced_inertia",
+    "resolved_acceleration",
+    "saturate",
+    "task_bias",
+    "task_jacobian",
+    "task_position",
+    "weighted_resolution",
+    "wrap_angle",
 ]

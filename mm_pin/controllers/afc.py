@@ -32,6 +32,10 @@ Torque saturation: the commanded torque is clipped to the limits; the AFC's own
 memory is the *measured* torque, so it never winds up, and the PIAFC integral is
 frozen (conditional integration) on any actuator whose command is saturated in the
 direction the error pushes.
+
+Each law is a pure step (:mod:`mm_pin.controllers.law`); the estimate and the force
+loop are helpers (:func:`afc_estimate`, :func:`afc_torque`), so a variant that changes
+one of them (a filtered estimate, say) reuses the rest.
 """
 
 from __future__ import annotations
@@ -40,13 +44,59 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray
-from mm_pin.controllers.rac import RAC, RACGains, check_gain_vector
+from mm_pin.controllers.law import jitable
+from mm_pin.controllers.rac import (
+    RACGains,
+    RACLaw,
+    check_gain_vector,
+    limit_vector,
+    resolved_acceleration,
+    saturate,
+)
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
-from mm_pin.sensors import Measurement
 
 
-class RACAFC(RAC):
+@jitable
+def afc_estimate(y: FloatArray, IN: FloatArray) -> FloatArray:
+    """``Q_hat = tau_m - IN a_m`` (4,) in [N m] (eq. 18b), from the measurement ``y``."""
+    return y[15:19] - IN * y[11:15]
+
+
+@jitable
+def afc_torque(nu_dot_ref: FloatArray, Q_hat: FloatArray, IN: FloatArray, limit: FloatArray) -> FloatArray:
+    """``tau = IN nu_dot_ref + Q_hat`` (eq. 19), clipped to ``limit``."""
+    return saturate(IN * nu_dot_ref + Q_hat, limit)
+
+
+def rac_afc_step(
+    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """RAC-AFC; p = (Kp (5), Kd (5), w (5), IN (4), torque limit (4))."""
+    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
+    IN = p[15:19]
+    Q_hat = afc_estimate(y, IN)
+    tau = afc_torque(nu_dot_ref, Q_hat, IN, p[19:23])
+    return tau, x, np.concatenate((nu_dot_ref, error, Q_hat))
+
+
+def rac_piafc_step(
+    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """RAC-PIAFC (eq. 21); x = sigma (4); p = (Kp, Kd, w (5 each), IN_P, IN_I, limit (4 each), Ts)."""
+    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
+    IN_P, IN_I, limit, Ts = p[15:19], p[19:23], p[23:27], p[27]
+    tau_m, a_m = y[15:19], y[11:15]
+    e = nu_dot_ref - a_m
+    sigma = x + Ts * e
+    command = tau_m + IN_P * e + IN_I * sigma
+    tau = saturate(command, limit)
+    pushing = (command != tau) & (np.sign(e) == np.sign(command))
+    sigma = np.where(pushing, x, sigma)
+    return tau, sigma, np.concatenate((nu_dot_ref, error, tau_m - IN_P * a_m, sigma))
+
+
+class RACAFC(RACLaw):
     """RAC with active force control, ``tau = IN nu_dot_ref + tau_m - IN a_m``.
 
     Parameters are those of :class:`~mm_pin.controllers.rac.RAC`; ``IN`` (4,) is the
@@ -54,16 +104,28 @@ class RACAFC(RAC):
     """
 
     name = "rac-afc"
+    signal_sizes = {"nu_dot_ref": 4, "task_error": 5, "Q_hat": 4}
+    step = staticmethod(rac_afc_step)
 
-    def compute(self, t: float, y: Measurement) -> FloatArray:
-        nu_dot_ref, error = self.law(t, y)
-        Q_hat = y.tau - self.IN * y.nu_dot
-        tau = self.saturate(self.IN * nu_dot_ref + Q_hat)
-        self._signals = {"nu_dot_ref": nu_dot_ref, "task_error": error, "Q_hat": Q_hat}
-        return tau
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        reference: TaskReference,
+        gains: RACGains,
+        IN: ArrayLike,
+        torque_limit: ArrayLike | None = None,
+    ) -> None:
+        super().__init__(robot, reference, gains, torque_limit)
+        self.IN = check_gain_vector(IN, 4, "IN", ACTUATOR_NAMES, positive=True)
+
+    def params(self) -> FloatArray:
+        return np.concatenate([*self._rac_params(), self.IN, limit_vector(self.torque_limit)])
+
+    def param_names(self) -> tuple[str, ...]:
+        return (*self._rac_param_names(), *(f"IN_{a}" for a in ACTUATOR_NAMES), *(f"limit_{a}" for a in ACTUATOR_NAMES))
 
 
-class RACPIAFC(RAC):
+class RACPIAFC(RACLaw):
     """RAC with proportional-integral active force control (eq. 21).
 
     Parameters
@@ -79,6 +141,9 @@ class RACPIAFC(RAC):
     """
 
     name = "rac-piafc"
+    state_names = tuple(f"sigma_{a}" for a in ACTUATOR_NAMES)
+    signal_sizes = {"nu_dot_ref": 4, "task_error": 5, "Q_hat": 4, "integral": 4}
+    step = staticmethod(rac_piafc_step)
 
     def __init__(
         self,
@@ -90,32 +155,27 @@ class RACPIAFC(RAC):
         Ts: float,
         torque_limit: ArrayLike | None = None,
     ) -> None:
-        super().__init__(robot, reference, gains, IN_P, torque_limit)
-        self.IN_P = self.IN
+        super().__init__(robot, reference, gains, torque_limit)
+        self.IN_P = check_gain_vector(IN_P, 4, "IN_P", ACTUATOR_NAMES, positive=True)
         self.IN_I = check_gain_vector(IN_I, 4, "IN_I", ACTUATOR_NAMES)
         self.Ts = float(check_gain_vector([Ts], 1, "Ts", ("Ts",), positive=True)[0])
-        self._sigma = np.zeros(4)
 
-    def reset(self) -> None:
-        self._sigma = np.zeros(4)
+    @property
+    def IN(self) -> FloatArray:
+        """The proportional estimate IN_P (RAC-AFC's IN when IN_I = 0)."""
+        return self.IN_P
 
-    def compute(self, t: float, y: Measurement) -> FloatArray:
-        nu_dot_ref, error = self.law(t, y)
-        tau_m, a_m, IN_P = y.tau, y.nu_dot, self.IN_P
-        e = nu_dot_ref - a_m
-        sigma = self._sigma + self.Ts * e
-        command = tau_m + IN_P * e + self.IN_I * sigma
-        if self.torque_limit is None:
-            tau = command
-        else:
-            tau = self.saturate(command)
-            pushing = (command != tau) & (np.sign(e) == np.sign(command))
-            sigma = np.where(pushing, self._sigma, sigma)
-        self._sigma = sigma
-        self._signals = {
-            "nu_dot_ref": nu_dot_ref,
-            "task_error": error,
-            "Q_hat": tau_m - IN_P * a_m,
-            "integral": sigma.copy(),
-        }
-        return tau
+    def control_period(self) -> float | None:
+        return self.Ts
+
+    def params(self) -> FloatArray:
+        return np.concatenate(
+            [*self._rac_params(), self.IN_P, self.IN_I, limit_vector(self.torque_limit), [self.Ts]]
+        )
+
+    def param_names(self) -> tuple[str, ...]:
+        return (
+            *self._rac_param_names(),
+            *(f"{k}_{a}" for k in ("IN_P", "IN_I", "limit") for a in ACTUATOR_NAMES),
+            "Ts",
+        )

@@ -4,24 +4,32 @@ The model-based baseline. With the plant's own model and no disturbance the task
 obeys ``e_ddot + Kd e_dot + Kp e = 0`` exactly (up to sampling). A mismatched model is
 obtained by passing another robot (e.g. :func:`mm_pin.disturbances.with_payload`) or an
 ``inertia_scale`` != 1 (the model's M_r and h_r scaled by that factor, i.e. every mass
-and inertia wrong by the same percentage).
+and inertia wrong by the same percentage). M_r and h_r come to the step as model
+quantities of the law's own model, computed by the loop.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
+import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray, as_positive
-from mm_pin.controllers.base import Controller
-from mm_pin.controllers.rac import RACGains, ResolvedAcceleration, check_gain_vector
+from mm_pin.controllers.law import reduced_bias, reduced_inertia
+from mm_pin.controllers.rac import RACGains, RACLaw, limit_vector, resolved_acceleration, saturate
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
-from mm_pin.sensors import Measurement
 
 
-class ComputedTorque(Controller):
+def computed_torque_step(
+    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``tau = s (M_r nu_dot_ref + h_r)``; p = (Kp, Kd, w (5 each), limit (4), inertia scale s)."""
+    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
+    tau = saturate(p[19] * (reduced_inertia(mq).dot(nu_dot_ref) + reduced_bias(mq)), p[15:19])
+    return tau, x, np.concatenate((nu_dot_ref, error))
+
+
+class ComputedTorque(RACLaw):
     """Computed torque with the reduced dynamics of ``model``.
 
     Parameters
@@ -39,6 +47,8 @@ class ComputedTorque(Controller):
     """
 
     name = "computed-torque"
+    needs = frozenset({"task_position", "J", "Jdot_nu", "M_r", "h_r"})
+    step = staticmethod(computed_torque_step)
 
     def __init__(
         self,
@@ -48,24 +58,11 @@ class ComputedTorque(Controller):
         inertia_scale: float = 1.0,
         torque_limit: ArrayLike | None = None,
     ) -> None:
-        self.model = model
-        self.law = ResolvedAcceleration(model, reference, gains)
+        super().__init__(model, reference, gains, torque_limit)
         self.inertia_scale = as_positive(inertia_scale, "inertia_scale")
-        self.torque_limit = (
-            None
-            if torque_limit is None
-            else check_gain_vector(torque_limit, 4, "torque_limit", ACTUATOR_NAMES, positive=True)
-        )
-        self._signals: dict[str, FloatArray] = {}
 
-    def compute(self, t: float, y: Measurement) -> FloatArray:
-        nu_dot_ref, error = self.law(t, y)
-        M_r, h_r = self.model.reduced_dynamics(y.q, y.nu)
-        tau = self.inertia_scale * (M_r @ nu_dot_ref + h_r)
-        if self.torque_limit is not None:
-            tau = tau.clip(-self.torque_limit, self.torque_limit)
-        self._signals = {"nu_dot_ref": nu_dot_ref, "task_error": error}
-        return tau
+    def params(self) -> FloatArray:
+        return np.concatenate([*self._rac_params(), limit_vector(self.torque_limit), [self.inertia_scale]])
 
-    def signals(self) -> Mapping[str, FloatArray]:
-        return self._signals
+    def param_names(self) -> tuple[str, ...]:
+        return (*self._rac_param_names(), *(f"limit_{a}" for a in ACTUATOR_NAMES), "inertia_scale")

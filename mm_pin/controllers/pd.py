@@ -8,20 +8,27 @@ proportional task gain makes it a PD on position). No model and no acceleration 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray
-from mm_pin.controllers.base import Controller
-from mm_pin.controllers.rac import check_gain_vector, task_error
+from mm_pin.controllers.law import Law, task_jacobian, task_position, wrap_angle
+from mm_pin.controllers.rac import check_gain_vector, weighted_resolution
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
-from mm_pin.sensors import Measurement
 
 
-class DecentralisedPD(Controller):
+def pd_step(
+    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Resolved rate + velocity loop; p = (Kp (5), w (5), Kv (4))."""
+    error = ref[0:5] - task_position(mq)
+    error[2] = wrap_angle(error[2])
+    nu_cmd = weighted_resolution(task_jacobian(mq), p[5:10], ref[5:10] + p[0:5] * error)
+    return p[10:14] * (nu_cmd - y[7:11]), x, np.concatenate((nu_cmd, error))
+
+
+class DecentralisedPD(Law):
     """Resolved-rate command and per-actuator velocity feedback.
 
     Parameters
@@ -39,6 +46,9 @@ class DecentralisedPD(Controller):
     """
 
     name = "pd"
+    needs = frozenset({"task_position", "J"})
+    signal_sizes = {"nu_cmd": 4, "task_error": 5}
+    step = staticmethod(pd_step)
 
     def __init__(
         self,
@@ -48,23 +58,17 @@ class DecentralisedPD(Controller):
         Kv: ArrayLike,
         heading_weight: float = 1e-3,
     ) -> None:
+        self.model = robot
         self.robot = robot
         self.reference = reference
         self.Kp = check_gain_vector(Kp, 5, "Kp", TASK_NAMES)
         self.Kv = check_gain_vector(Kv, 4, "Kv", ACTUATOR_NAMES, positive=True)
-        self._w = np.array(
-            [1.0, 1.0, float(check_gain_vector([heading_weight], 1, "heading_weight", ("phi",))[0]), 1.0, 1.0]
-        )
-        self._signals: dict[str, FloatArray] = {}
+        w = float(check_gain_vector([heading_weight], 1, "heading_weight", ("phi",))[0])
+        self._w = np.array([1.0, 1.0, w, 1.0, 1.0])
+        self.reset()
 
-    def compute(self, t: float, y: Measurement) -> FloatArray:
-        ref = self.reference.sample(t)
-        p, J, _ = self.robot._task_kinematics(y.q, y.nu)
-        error = task_error(ref.position, p)
-        JW = J.T * self._w
-        nu_cmd = np.linalg.solve(JW @ J, JW @ (ref.velocity + self.Kp * error))
-        self._signals = {"nu_cmd": nu_cmd, "task_error": error}
-        return self.Kv * (nu_cmd - y.nu)
+    def params(self) -> FloatArray:
+        return np.concatenate([self.Kp, self._w, self.Kv])
 
-    def signals(self) -> Mapping[str, FloatArray]:
-        return self._signals
+    def param_names(self) -> tuple[str, ...]:
+        return (*(f"Kp_{n}" for n in TASK_NAMES), *(f"w_{n}" for n in TASK_NAMES), *(f"Kv_{a}" for a in ACTUATOR_NAMES))

@@ -20,19 +20,31 @@ met exactly by the arm joints away from arm singularities.
 "RAC only" (paper, section 3.1, "directly connected to the actuators") applies
 ``tau = IN nu_dot_ref``, a fixed diagonal inertia times the resolved acceleration, with
 no disturbance compensation.
+
+The arithmetic is written once, in :func:`resolved_acceleration` (a helper any law may
+call, from Python or compiled), and the laws of this family are pure steps on the law
+protocol (:mod:`mm_pin.controllers.law`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._fastpath import TaskKinematicsKernel, solve
 from mm_pin._validation import FloatArray, as_vector
-from mm_pin.controllers.base import Controller
+from mm_pin.controllers.law import (
+    Law,
+    jitable,
+    measurement_vector,
+    model_quantities,
+    reference_sample,
+    task_bias,
+    task_jacobian,
+    task_position,
+    wrap_angle,
+)
 from mm_pin.errors import InvalidGainsError
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
@@ -51,10 +63,6 @@ def check_gain_vector(
         raise InvalidGainsError(f"{name}[{i}] ({labels[i]}) = {array[i]:g}, expected {expected}")
     array.setflags(write=False)
     return array
-
-
-_PI = float(np.pi)
-_TWO_PI = 2.0 * float(np.pi)
 
 
 def task_error(reference_position: FloatArray, position: FloatArray) -> FloatArray:
@@ -93,9 +101,60 @@ class RACGains:
         """Section 5: Kp = diag(450, 450, 0.004, 325, 325), Kd = diag(320, 320, 0.001, 260, 260)."""
         return cls(Kp=np.array([450.0, 450.0, 0.004, 325.0, 325.0]), Kd=np.array([320.0, 320.0, 0.001, 260.0, 260.0]))
 
+    def weights(self) -> FloatArray:
+        """W's diagonal (5,): (1, 1, heading_weight, 1, 1)."""
+        return np.array([1.0, 1.0, self.heading_weight, 1.0, 1.0])
+
+
+# ----------------------------------------------------------------------------- the arithmetic, once
+@jitable
+def weighted_resolution(J: FloatArray, w: FloatArray, b: FloatArray) -> FloatArray:
+    """``argmin || W^(1/2) (J x - b) ||^2`` (4,) by the normal equations ``J^T W J x = J^T W b``."""
+    JW = J.T * w
+    return np.linalg.solve(JW.dot(J), JW.dot(b))
+
+
+@jitable
+def resolved_acceleration(
+    y: FloatArray, mq: FloatArray, ref: FloatArray, Kp: FloatArray, Kd: FloatArray, w: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``nu_dot_ref`` (4,) in [rad/s^2] and the task error ``p_ref - p`` (5,) of eqs. 12-16.
+
+    ``y``, ``mq`` and ``ref`` as in the law protocol (needs task_position, J, Jdot_nu);
+    ``Kp``, ``Kd`` (5,) the task gains, ``w`` (5,) the diagonal of W.
+    """
+    J = task_jacobian(mq)
+    error = ref[0:5] - task_position(mq)
+    error[2] = wrap_angle(error[2])
+    a = ref[10:15] + Kd * (ref[5:10] - J.dot(y[7:11])) + Kp * error
+    return weighted_resolution(J, w, a - task_bias(mq)), error
+
+
+@jitable
+def saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
+    """``tau`` clipped to ``[-limit, limit]`` (an infinite limit leaves it as it is)."""
+    return np.minimum(np.maximum(tau, -limit), limit)
+
+
+def rac_step(
+    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """RAC only: ``tau = IN nu_dot_ref``; p = (Kp (5), Kd (5), w (5), IN (4), torque limit (4))."""
+    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
+    tau = saturate(p[15:19] * nu_dot_ref, p[19:23])
+    return tau, x, np.concatenate((nu_dot_ref, error))
+
+
+def limit_vector(torque_limit: FloatArray | None) -> FloatArray:
+    """The torque limit as a parameter block (4,): infinite where there is none."""
+    return np.full(4, np.inf) if torque_limit is None else np.asarray(torque_limit, dtype=np.float64)
+
 
 class ResolvedAcceleration:
-    """The RAC law of eqs. 12-16: measurement and time in, ``nu_dot_ref`` out.
+    """The RAC law of eqs. 12-16 as a callable: measurement and time in, ``nu_dot_ref`` out.
+
+    A convenience over :func:`resolved_acceleration` with model quantities computed on
+    ``robot`` in Python (laws get them from the loop instead).
 
     Parameters
     ----------
@@ -111,35 +170,72 @@ class ResolvedAcceleration:
         self.robot = robot
         self.reference = reference
         self.gains = gains
-        self._w = np.array([1.0, 1.0, gains.heading_weight, 1.0, 1.0])
-        self._kinematics: TaskKinematicsKernel | None = None
-
-    def _kernel(self) -> TaskKinematicsKernel:
-        """The task-kinematics kernel of :attr:`robot` (rebuilt if the robot is replaced)."""
-        kernel = self._kinematics
-        if kernel is None or not kernel.matches(self.robot):
-            kernel = self._kinematics = TaskKinematicsKernel(self.robot)
-        return kernel
 
     def __call__(self, t: float, y: Measurement) -> tuple[FloatArray, FloatArray]:
         """``nu_dot_ref`` (4,) in [rad/s^2] and the task error ``p_ref - p`` (5,)."""
-        # The formulas of the class docstring with the fewest NumPy calls (the same
-        # numbers, to the last bit, as task_error, ``@`` and numpy.linalg.solve).
-        ref = self.reference.sample(t)
-        kernel = self._kinematics
-        if kernel is None or not kernel.matches(self.robot):
-            kernel = self._kernel()
-        p, J, J_dot_nu = kernel(y.q, y.nu)
-        error = ref.position - p
-        error[2] = (float(error[2]) + _PI) % _TWO_PI - _PI  # task_error's wrap, on a float
-        gains = self.gains
-        a = ref.acceleration + gains.Kd * (ref.velocity - J.dot(y.nu)) + gains.Kp * error
-        JW = J.T * self._w
-        nu_dot_ref = solve(JW.dot(J), JW.dot(a - J_dot_nu))
-        return nu_dot_ref, error
+        yy = measurement_vector(y)
+        mq = model_quantities(self.robot, yy, frozenset({"task_position", "J", "Jdot_nu"}))
+        g = self.gains
+        return resolved_acceleration(yy, mq, reference_sample(self.reference, t), g.Kp, g.Kd, g.weights())
 
 
-class RAC(Controller):
+class RACLaw(Law):
+    """Common part of the RAC family: robot, reference, task gains and torque limit.
+
+    Parameters
+    ----------
+    robot : MobileManipulator
+        The controller's model (kinematics, and dynamics for computed torque).
+    reference : TaskReference
+        Task reference.
+    gains : RACGains
+        RAC gains.
+    torque_limit : array_like, shape (4,), optional
+        Saturation |tau_i| <= limit_i in [N m].
+    """
+
+    needs = frozenset({"task_position", "J", "Jdot_nu"})
+    signal_sizes = {"nu_dot_ref": 4, "task_error": 5}
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        reference: TaskReference,
+        gains: RACGains,
+        torque_limit: ArrayLike | None = None,
+    ) -> None:
+        self.model = robot
+        self.reference = reference
+        self.gains = gains
+        self.torque_limit = (
+            None
+            if torque_limit is None
+            else check_gain_vector(torque_limit, 4, "torque_limit", ACTUATOR_NAMES, positive=True)
+        )
+        self.reset()
+
+    @property
+    def robot(self) -> MobileManipulator:
+        """The controller's model (the same as :attr:`model`)."""
+        assert self.model is not None
+        return self.model
+
+    def _rac_params(self) -> list[FloatArray]:
+        g = self.gains
+        return [g.Kp, g.Kd, g.weights()]
+
+    def _rac_param_names(self) -> list[str]:
+        return [f"{k}_{n}" for k in ("Kp", "Kd", "w") for n in TASK_NAMES]
+
+    def is_smooth(self) -> bool:
+        return self.torque_limit is None
+
+    def saturate(self, tau: FloatArray) -> FloatArray:
+        """Clip to the torque limits, if any."""
+        return saturate(tau, limit_vector(self.torque_limit))
+
+
+class RAC(RACLaw):
     """RAC only: ``tau = IN nu_dot_ref`` with a fixed diagonal inertia IN.
 
     Parameters
@@ -157,6 +253,7 @@ class RAC(Controller):
     """
 
     name = "rac"
+    step = staticmethod(rac_step)
 
     def __init__(
         self,
@@ -166,26 +263,11 @@ class RAC(Controller):
         IN: ArrayLike,
         torque_limit: ArrayLike | None = None,
     ) -> None:
-        self.law = ResolvedAcceleration(robot, reference, gains)
+        super().__init__(robot, reference, gains, torque_limit)
         self.IN = check_gain_vector(IN, 4, "IN", ACTUATOR_NAMES, positive=True)
-        self.torque_limit = (
-            None
-            if torque_limit is None
-            else check_gain_vector(torque_limit, 4, "torque_limit", ACTUATOR_NAMES, positive=True)
-        )
-        self._signals: dict[str, FloatArray] = {}
 
-    def saturate(self, tau: FloatArray) -> FloatArray:
-        """Clip to the torque limits, if any."""
-        if self.torque_limit is None:
-            return tau
-        return np.clip(tau, -self.torque_limit, self.torque_limit)
+    def params(self) -> FloatArray:
+        return np.concatenate([*self._rac_params(), self.IN, limit_vector(self.torque_limit)])
 
-    def compute(self, t: float, y: Measurement) -> FloatArray:
-        nu_dot_ref, error = self.law(t, y)
-        tau = self.saturate(self.IN * nu_dot_ref)
-        self._signals = {"nu_dot_ref": nu_dot_ref, "task_error": error}
-        return tau
-
-    def signals(self) -> Mapping[str, FloatArray]:
-        return self._signals
+    def param_names(self) -> tuple[str, ...]:
+        return (*self._rac_param_names(), *(f"IN_{a}" for a in ACTUATOR_NAMES), *(f"limit_{a}" for a in ACTUATOR_NAMES))

@@ -1,4 +1,4 @@
-"""Linear models of the closed loop: plant + RAC-family controller + sensors, about an operating point.
+"""Linear models of the sampled closed loop: plant + any control law + sensors, about an operating point.
 
 State of the plant, in a frame that rotates with the reference at its angular rate
 ``rate`` (zero at rest):
@@ -12,24 +12,25 @@ gains are equal within the F pair and within the tip pair, and the weighted leas
 squares is invariant under that rotation) and the dynamics onto themselves, so in these
 coordinates the closed loop is time-invariant and one LTI model describes the whole run
 (:func:`linear_plant` at two times gives the same matrices; tested). The wheel angles
-are left out: nothing depends on them.
+are left out: the plant does not depend on them, and a law that does is refused.
 
-Where the derivatives come from:
+The linear model is the Jacobian of the loop's one-control-period map, and it knows the
+law protocol only (:mod:`mm_pin.controllers.law`), never a law by name:
 
 * ``d nu_dot / d(theta, nu, tau)``: Pinocchio's analytic RNEA derivatives
-  (``computeRNEADerivatives``) projected through S (:func:`plant_jacobians`);
+  (``computeRNEADerivatives``) projected through S (:func:`plant_jacobians`), with the
+  exact zero-order-hold discretisation (``control.sample_system``);
 * the platform kinematics in the rotating frame: by hand (three lines, below);
-* the RAC law ``nu_dot_ref(s)`` and the computed-torque law: central finite differences
-  of the package's own controller code (``h = 1e-6``), so the model is linearised from
-  exactly the law the simulator runs.
+* the law, ``(s, a_m, tau_m, x) -> (tau, x_next)``: central finite differences of its one
+  ``step`` (the code both loops run), ``h_i = 1e-6 max(1, |v_i|)``, with the model
+  quantities recomputed at each perturbed state (:func:`law_jacobians`).
 
-The sampled loop reproduces :class:`~mm_pin.sensors.ActuatorSensors` and the
-controllers sample for sample: at t_k the sensors read the torque ``u_(k-1)`` held over
-the previous period and the acceleration at its end, ``a = F_s s_k + M_r^-1 u_(k-1)``
-(one sample of delay by construction), pass both through the same first-order filter
+The sampled loop reproduces :class:`~mm_pin.sensors.ActuatorSensors` sample for sample:
+at t_k the sensors read the torque ``u_(k-1)`` held over the previous period and the
+acceleration at its end, ``a = F_s s_k + M_r^-1 u_(k-1)`` (one sample of delay by
+construction), pass both through the same first-order filter
 ``f_k = f_(k-1) + alpha (raw_k - f_(k-1))`` and ``extra_delay_samples`` more samples of
-delay; the plant is held at ``u_k`` over ``[t_k, t_k + Ts)`` (zero-order hold, exact
-discretisation by ``control.sample_system``).
+delay; the plant is held at ``u_k`` over ``[t_k, t_k + Ts)``.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.scenarios import GainSet
 from mm_pin.sensors import SensorSpec
-from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point
+from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point  # noqa: F401
 
 
 @dataclass(frozen=True)
