@@ -10,12 +10,12 @@ which actuator group makes the paper's gains unstable.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import warnings
 
 import numpy as np
 
+from mm_pin.controllers import RACAFC
 from mm_pin.errors import MMPinError
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
@@ -28,26 +28,23 @@ from mm_pin.viz.report import claim_output_dir
 def paper_groups(robot: MobileManipulator) -> list[str]:
     """Which of the paper's IN values alone break the RAC-AFC loop (the others tuned)."""
     ref = paper_reference()
-    plant = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))
+
+    def afc(IN: np.ndarray) -> RACAFC:
+        return RACAFC(robot, ref, TUNED_GAINS.rac, IN)
+
+    plant = linear_plant(robot, operating_point(robot, ref, afc(TUNED_GAINS.IN)))
     lines = []
     D = np.diag(plant.M_r)
     for group, idx in (("wheels", [0, 1]), ("joints", [2, 3])):
         IN = TUNED_GAINS.IN.copy()
         IN[idx] = PAPER_GAINS.IN[idx]
-        g = dataclasses.replace(TUNED_GAINS, IN=IN, IN_P=IN)
-        model = closed_loop(plant, "rac-afc", g)
+        model = closed_loop(plant, afc(IN))
         lines.append(
             f"paper IN of the {group} {PAPER_GAINS.IN[idx].tolist()} (IN/diag(M_r) = "
             f"{np.round(PAPER_GAINS.IN[idx] / D[idx], 2).tolist()}), the rest tuned: "
             f"{'stable' if model.is_stable() else 'UNSTABLE'}, max|z| = {model.growth_radius():.4g}"
         )
-    c_b = stability_boundary(
-        plant,
-        "rac-afc",
-        lambda c: dataclasses.replace(TUNED_GAINS, IN=c * TUNED_GAINS.IN, IN_P=c * TUNED_GAINS.IN),
-        0.5,
-        3.0,
-    )
+    c_b = stability_boundary(plant, lambda c: afc(c * TUNED_GAINS.IN), 0.5, 3.0)
     lines.append(f"tuned IN scaled by c stays stable up to c = {c_b:.4f} (RAC-AFC, ideal sensors)")
     return lines
 
@@ -81,8 +78,8 @@ def main() -> None:
             raise SystemExit(f"margins.py: error: {exc}") from None
         (out / "margins.md").write_text(table + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n")
         ref = paper_reference()
-        plant = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))
-        model = closed_loop(plant, "rac-afc", TUNED_GAINS, sensors=sensors)
+        law = RACAFC(robot, ref, TUNED_GAINS.rac, TUNED_GAINS.IN)
+        model = closed_loop(linear_plant(robot, operating_point(robot, ref, law)), law, sensors=sensors)
         for i, name in enumerate(("wheel_left", "wheel_right", "arm_joint_1", "arm_joint_2")):
             fig = loop_figure(loop_at(model, i), frequency_grid(1e-3), f"RAC-AFC (tuned), loop broken at {name}")
             fig.savefig(out / f"loop_rac-afc_{name}.png", dpi=100)

@@ -14,13 +14,70 @@ import argparse
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mm_pin.controllers import RACAFC, RACPIAFC
 from mm_pin.errors import MMPinError
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
-from mm_pin.stability.linearise import linear_plant, operating_point
-from mm_pin.stability.maps import GROUPS, inertia_filter_map, piafc_map
+from mm_pin.sensors import SensorSpec
+from mm_pin.stability.linearise import LinearPlant, linear_plant, operating_point
+from mm_pin.stability.maps import GROUPS, StabilityMap, stability_map
 from mm_pin.viz.plots import stability_map_figure
 from mm_pin.viz.report import claim_output_dir
+
+Ts = 1e-3
+
+
+def inertia_filter_map(plant: LinearPlant, group: str, ratios: np.ndarray, cutoffs_hz: np.ndarray) -> StabilityMap:
+    """RAC-AFC over (IN / diag(M_r) of the group, filter cut-off); k scales the group's IN."""
+    idx = list(GROUPS[group])
+    D = np.diag(plant.M_r)
+    ref = paper_reference()
+
+    def law_at(ratio: float, cutoff: float, k: float) -> RACAFC:
+        IN = np.array(TUNED_GAINS.IN, dtype=float)
+        IN[idx] = k * ratio * D[idx]
+        return RACAFC(plant.robot, ref, TUNED_GAINS.rac, IN)
+
+    def sensors_at(ratio: float, cutoff: float) -> SensorSpec:
+        return SensorSpec(filter_cutoff_hz=None if not np.isfinite(cutoff) else cutoff)
+
+    return stability_map(
+        plant,
+        law_at,
+        ratios,
+        cutoffs_hz,
+        sensors_at=sensors_at,
+        Ts=Ts,
+        x_label=f"IN / diag(M_r) of the {group}",
+        y_label="filter cut-off [Hz]",
+        title=f"rac-afc: gain-scaling margin, {group}",
+    )
+
+
+def piafc_map(plant: LinearPlant, group: str, IN_P_ratios: np.ndarray, IN_I_values: np.ndarray) -> StabilityMap:
+    """RAC-PIAFC over (IN_P / diag(M_r), IN_I) of the group; k scales both."""
+    idx = list(GROUPS[group])
+    D = np.diag(plant.M_r)
+    ref = paper_reference()
+
+    def law_at(ratio: float, k_i: float, k: float) -> RACPIAFC:
+        IN_P = np.array(TUNED_GAINS.IN_P, dtype=float)
+        IN_I = np.array(TUNED_GAINS.IN_I, dtype=float)
+        IN_P[idx] = k * ratio * D[idx]
+        IN_I[idx] = k * k_i
+        return RACPIAFC(plant.robot, ref, TUNED_GAINS.rac, IN_P, IN_I, Ts)
+
+    return stability_map(
+        plant,
+        law_at,
+        IN_P_ratios,
+        IN_I_values,
+        Ts=Ts,
+        x_label=f"IN_P / diag(M_r) of the {group}",
+        y_label="IN_I [kg m^2/s]",
+        title=f"rac-piafc: gain-scaling margin, {group}",
+    )
+
 
 
 def main() -> None:
@@ -32,7 +89,7 @@ def main() -> None:
     n = 6 if args.quick else 24
     robot = MobileManipulator.from_urdf()
     ref = paper_reference()
-    plant = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))
+    plant = linear_plant(robot, operating_point(robot, ref, RACAFC(robot, ref, TUNED_GAINS.rac, TUNED_GAINS.IN)))
     D = np.diag(plant.M_r)
     try:
         out = claim_output_dir(args.out, args.force)
@@ -42,7 +99,7 @@ def main() -> None:
     cutoffs = np.geomspace(2.0, 500.0, n)
     for group, idx in GROUPS.items():
         idx = list(idx)
-        m = inertia_filter_map(plant, TUNED_GAINS, group, ratios, cutoffs)
+        m = inertia_filter_map(plant, group, ratios, cutoffs)
         marks = {
             "paper (no filter)": (float(np.mean(PAPER_GAINS.IN[idx] / D[idx])), cutoffs[-1]),
             "tuned (no filter)": (float(np.mean(TUNED_GAINS.IN[idx] / D[idx])), cutoffs[-1]),
@@ -52,7 +109,7 @@ def main() -> None:
         fig.savefig(out / f"map_inertia_filter_{group}.png", dpi=100)
         plt.close(fig)
         print(f"{group}: stable on {100 * m.stable_fraction():.1f} % of the (IN, cut-off) grid")
-        p = piafc_map(plant, TUNED_GAINS, group, np.linspace(0.05, 3.0, n), np.geomspace(1e-3, 1e3, n))
+        p = piafc_map(plant, group, np.linspace(0.05, 3.0, n), np.geomspace(1e-3, 1e3, n))
         marks = {
             "paper": (float(np.mean(PAPER_GAINS.IN_P[idx] / D[idx])), float(np.mean(PAPER_GAINS.IN_I[idx]))),
             "tuned": (float(np.mean(TUNED_GAINS.IN_P[idx] / D[idx])), float(np.mean(TUNED_GAINS.IN_I[idx]))),

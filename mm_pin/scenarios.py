@@ -16,8 +16,15 @@ Gain sets (actuator order wheel L, wheel R, joint 1, joint 2 for IN, IN_P, IN_I)
 
 from __future__ import annotations
 
+import hashlib
+import importlib
+import importlib.util
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -151,19 +158,115 @@ CONTROLLERS: dict[str, ControllerFactory] = {
     "pd": lambda robot, ref, g, Ts: DecentralisedPD(robot, ref, Kp=[2, 2, 0.0, 2, 2], Kv=[5.0, 5.0, 2.0, 0.5]),
 }
 
+#: The laws whose margins ``mm-pin margins`` and :func:`mm_pin.stability.margins_table` report by default.
+MARGIN_LAWS: tuple[str, ...] = ("rac", "rac-afc", "rac-piafc", "computed-torque")
+
+#: What names a law: a name of :data:`CONTROLLERS`, ``"path/to/file.py:Name"``, ``"package.module:Name"``,
+#: a factory ``(robot, reference, gains, Ts) -> Law`` (a Law class with that constructor is one), or an instance.
+LawChoice = str | ControllerFactory | Controller
+
 
 def _named(controller: Controller, name: str) -> Controller:
     controller.name = name
     return controller
 
 
+def load_object(spec: str) -> Any:
+    """The object ``Name`` of ``"path/to/file.py:Name"`` or ``"package.module:Name"``.
+
+    Raises
+    ------
+    InvalidInputError
+        The file or module cannot be found or imported, or has no such name.
+    """
+    where, sep, name = spec.rpartition(":")
+    if not sep or not where or not name.isidentifier():
+        raise InvalidInputError(f"controller {spec!r}: expected 'path/to/file.py:Name' or 'package.module:Name'")
+    if where.endswith(".py") or "/" in where or os.sep in where:
+        path = Path(where).expanduser().resolve()
+        if not path.is_file():
+            raise InvalidInputError(f"controller {spec!r}: no such file {str(path)!r}")
+        key = "mm_pin_user_" + hashlib.sha1(str(path).encode()).hexdigest()[:12] + "_" + path.stem.replace("-", "_")
+        module = sys.modules.get(key)
+        if module is None or getattr(module, "__file__", None) != str(path):
+            loader_spec = importlib.util.spec_from_file_location(key, path)
+            if loader_spec is None or loader_spec.loader is None:
+                raise InvalidInputError(f"controller {spec!r}: {str(path)!r} is not a Python file")
+            module = importlib.util.module_from_spec(loader_spec)
+            sys.modules[key] = module  # numba's cache and pickling find the module by this name
+            try:
+                loader_spec.loader.exec_module(module)
+            except Exception as exc:
+                del sys.modules[key]
+                raise InvalidInputError(f"controller {spec!r}: importing {str(path)!r} failed: {exc!r}") from exc
+    else:
+        try:
+            module = importlib.import_module(where)
+        except ImportError as exc:
+            raise InvalidInputError(f"controller {spec!r}: cannot import module {where!r} ({exc})") from exc
+    if not hasattr(module, name):
+        found = sorted(k for k in vars(module) if not k.startswith("_"))
+        raise InvalidInputError(f"controller {spec!r}: {where!r} has no {name!r}; it defines {found}")
+    return getattr(module, name)
+
+
+def resolve_law(
+    choice: LawChoice, robot: MobileManipulator, reference: TaskReference, gains: GainSet, Ts: float
+) -> Controller:
+    """The controller ``choice`` names (see :data:`LawChoice`), built on ``robot`` with ``gains``.
+
+    Raises
+    ------
+    InvalidInputError
+        An unknown name (the message names it and the valid choices), or a factory that
+        does not return a controller.
+    """
+    if isinstance(choice, Controller):
+        return choice
+    if isinstance(choice, str):
+        if choice in CONTROLLERS:
+            return CONTROLLERS[choice](robot, reference, gains, Ts)
+        if ":" not in choice:
+            raise InvalidInputError(
+                f"unknown controller {choice!r}; choose from {sorted(CONTROLLERS)}, "
+                "or name your own as 'path/to/file.py:Name' or 'package.module:Name'"
+            )
+        obj = load_object(choice)
+        label = choice
+    else:
+        obj, label = choice, getattr(choice, "__name__", repr(choice))
+    if isinstance(obj, Controller):
+        return obj
+    if not callable(obj):
+        raise InvalidInputError(
+            f"controller {label!r} is {type(obj).__name__}, expected a Law, a Law class or a factory"
+        )
+    try:
+        built = obj(robot, reference, gains, Ts)
+    except TypeError as exc:
+        raise InvalidInputError(
+            f"controller {label!r} could not be built as {label}(robot, reference, gains, Ts): {exc}"
+        ) from exc
+    if not isinstance(built, Controller):
+        raise InvalidInputError(f"controller {label!r} returned {type(built).__name__}, expected a Law or Controller")
+    return built
+
+
+def controller_label(choice: LawChoice) -> str:
+    """A short name for ``choice`` before it is built (for file names and tables)."""
+    if isinstance(choice, str):
+        return choice.rpartition(":")[2] if ":" in choice and choice not in CONTROLLERS else choice
+    if isinstance(choice, Controller):
+        return choice.name
+    name = getattr(choice, "name", None)
+    return name if isinstance(name, str) else str(getattr(choice, "__name__", "law"))
+
+
 def make_controller(
     name: str, robot: MobileManipulator, reference: TaskReference, gains: GainSet, Ts: float
 ) -> Controller:
-    """Build a controller by its name (``CONTROLLERS``'s keys).
+    """Build a controller by its name (``CONTROLLERS``'s keys, or ``file.py:Name`` / ``module:Name``).
 
     ``computed-torque-120`` uses a model 20 % too heavy (every inertia x 1.2).
     """
-    if name not in CONTROLLERS:
-        raise InvalidInputError(f"unknown controller {name!r}; choose from {sorted(CONTROLLERS)}")
-    return CONTROLLERS[name](robot, reference, gains, Ts)
+    return resolve_law(name, robot, reference, gains, Ts)

@@ -8,11 +8,11 @@ import control
 import numpy as np
 import pytest
 
-from mm_pin.controllers import RACAFC
+from mm_pin.controllers import RACAFC, ComputedTorque, FunctionController, Law, afc_estimate, afc_torque
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.references import PointToPointReference
 from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import TUNED_GAINS, GainSet, paper_initial_state, paper_reference
+from mm_pin.scenarios import TUNED_GAINS, paper_initial_state, paper_reference
 from mm_pin.sensors import SensorSpec
 from mm_pin.simulator import Simulator
 from mm_pin.stability.linearise import (
@@ -21,6 +21,7 @@ from mm_pin.stability.linearise import (
     closed_loop,
     continuous_afc_loop,
     filter_delay_limit,
+    law_jacobians,
     linear_plant,
     operating_point,
     plant_jacobians,
@@ -56,18 +57,57 @@ def test_pinocchio_derivatives_match_finite_differences(robot: MobileManipulator
 
 
 # ------------------------------------------------------------------ known results on an inertia
-def inertia_plant(M: np.ndarray) -> LinearPlant:
-    """A plant that is only the inertia M: nu_dot = M^-1 tau, nothing else (K_ref = 0)."""
+def inertia_plant(M: np.ndarray, n_x: int = 0) -> LinearPlant:
+    """A plant that is only the inertia M: nu_dot = M^-1 tau, nothing else (no robot, no RAC)."""
     A = np.zeros((9, 9))
     B = np.zeros((9, 4))
     B[5:9] = np.linalg.inv(M)
-    point = OperatingPoint(np.zeros(9), np.zeros(4), 0.0, 0.0, 0.0)
-    return LinearPlant(A, B, M, np.zeros((4, 9)), np.zeros((4, 9)), point)
+    point = OperatingPoint(np.zeros(9), np.zeros(4), 0.0, 0.0, 0.0, x=np.zeros(n_x))
+    return LinearPlant(A, B, M, point, None)
 
 
-def gains(IN, IN_P=None, IN_I=(0.0, 0.0, 0.0, 0.0)) -> GainSet:
-    IN = np.asarray(IN, dtype=float)
-    return GainSet(TUNED_GAINS.rac, IN, IN if IN_P is None else np.asarray(IN_P, float), np.asarray(IN_I, float))
+def estimator_afc_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    """The AFC estimator alone (nu_dot_ref = 0), from the package's building blocks; p = IN (4)."""
+    Q_hat = afc_estimate(y, p[0:4])
+    return afc_torque(np.zeros(4), Q_hat, p[0:4], np.full(4, np.inf)), x, Q_hat
+
+
+class EstimatorAFC(Law):
+    """Eq. 19 with nu_dot_ref = 0: the AFC estimator loop on its own, as a user's law."""
+
+    name = "afc-estimator"
+    signal_sizes = {"Q_hat": 4}
+    step = staticmethod(estimator_afc_step)
+
+    def __init__(self, IN) -> None:  # type: ignore[no-untyped-def]
+        self.IN = np.asarray(IN, dtype=float)
+
+    def params(self) -> np.ndarray:
+        return self.IN
+
+
+def estimator_piafc_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    """Eq. 21 with nu_dot_ref = 0; x = sigma; p = (IN_P (4), IN_I (4), Ts)."""
+    e = -y[11:15]
+    sigma = x + p[8] * e
+    return y[15:19] + p[0:4] * e + p[4:8] * sigma, sigma, sigma
+
+
+class EstimatorPIAFC(Law):
+    name = "piafc-estimator"
+    state_names = ("s0", "s1", "s2", "s3")
+    signal_sizes = {"sigma": 4}
+    step = staticmethod(estimator_piafc_step)
+
+    def __init__(self, IN_P, IN_I, Ts) -> None:  # type: ignore[no-untyped-def]
+        self.p = np.concatenate((IN_P, IN_I, [Ts]))
+
+    def params(self) -> np.ndarray:
+        return self.p
+
+
+def afc(robot: MobileManipulator, ref, IN) -> RACAFC:  # type: ignore[no-untyped-def]
+    return RACAFC(robot, ref, TUNED_GAINS.rac, np.asarray(IN, dtype=float))
 
 
 def estimator_poles(model) -> np.ndarray:
@@ -84,7 +124,7 @@ def test_afc_on_one_inertia_has_its_pole_at_one_minus_rho(rho: float, stable: bo
     J = 0.4
     M = np.diag([J, 1.0, 1.0, 1.0])
     IN = [rho * J, 1.0, 1.0, 1.0]  # the other three: IN = J, pole at 0
-    model = closed_loop(inertia_plant(M), "rac-afc", gains(IN), Ts)
+    model = closed_loop(inertia_plant(M), EstimatorAFC(IN), Ts=Ts)
     z = estimator_poles(model)
     if rho != 1.0:
         assert np.abs(z - (1.0 - rho)).min() < 1e-12
@@ -99,7 +139,8 @@ def test_piafc_on_one_inertia_matches_the_jury_conditions(p: float, q: float) ->
     """Stable iff 0 < p < 2, q > 0 and 2p + q < 4, poles of z^2 + (p + q - 2) z + (1 - p)."""
     J = 0.4
     M = np.diag([J, 1.0, 1.0, 1.0])
-    model = closed_loop(inertia_plant(M), "rac-piafc", gains([1.0] * 4, [p * J, 1, 1, 1], [q * J / Ts, 0, 0, 0]), Ts)
+    law = EstimatorPIAFC([p * J, 1, 1, 1], [q * J / Ts, 0, 0, 0], Ts)
+    model = closed_loop(inertia_plant(M, 4), law, Ts=Ts)
     expected = np.roots([1.0, p + q - 2.0, 1.0 - p])
     z = model.poles()
     for root in expected:  # a double root splits by ~sqrt(eps) numerically
@@ -112,7 +153,7 @@ def test_coupled_afc_contracts_with_the_spectral_radius_of_I_minus_Minv_IN(robot
     q0, _ = paper_initial_state(robot)
     M, _ = robot.reduced_dynamics(q0, np.zeros(4))
     IN = np.array([0.3, 0.3, 0.08, 0.01])
-    model = closed_loop(inertia_plant(M), "rac-afc", gains(IN), Ts)
+    model = closed_loop(inertia_plant(M), EstimatorAFC(IN), Ts=Ts)
     expected = 1.0 - np.linalg.eigvals(np.linalg.solve(M, np.diag(IN)))
     z = estimator_poles(model)
     for root in expected:
@@ -142,7 +183,7 @@ def test_filtered_afc_delay_limit(rho: float, g: float) -> None:
 @pytest.fixture(scope="module")
 def circle_plant(robot: MobileManipulator) -> LinearPlant:
     ref = paper_reference()
-    return linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc"))
+    return linear_plant(robot, operating_point(robot, ref, afc(robot, ref, TUNED_GAINS.IN)))
 
 
 def test_computed_torque_on_the_exact_model_has_the_poles_of_s2_kd_s_kp(robot: MobileManipulator) -> None:
@@ -150,9 +191,10 @@ def test_computed_torque_on_the_exact_model_has_the_poles_of_s2_kd_s_kp(robot: M
     task = robot.task_position(q)
     ref = PointToPointReference(task, task, 1.0)
     rac = dataclasses.replace(TUNED_GAINS.rac, Kp=[16, 16, 0, 9, 9], Kd=[10, 10, 0, 10, 10], heading_weight=0.0)
-    g = dataclasses.replace(TUNED_GAINS, rac=rac)
-    plant = linear_plant(robot, ref, g, operating_point(robot, ref, g, "computed-torque"))
-    poles = np.linalg.eigvals(plant.A + plant.B @ plant.K_ct)
+    law = ComputedTorque(robot, ref, rac)
+    plant = linear_plant(robot, operating_point(robot, ref, law))
+    K_ct = law_jacobians(plant, law).D_s
+    poles = np.linalg.eigvals(plant.A + plant.B @ K_ct)
     expected = [-2, -2, -8, -8, -1, -1, -9, -9]  # s^2 + 10 s + 16 (F), s^2 + 10 s + 9 (tip)
     for root in expected:
         assert np.abs(poles - root).min() < 1e-5
@@ -162,13 +204,15 @@ def test_computed_torque_on_the_exact_model_has_the_poles_of_s2_kd_s_kp(robot: M
 def test_the_circle_is_a_relative_equilibrium(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
     """The same LTI model at two points of the circle (t0 = 0 and 137 s)."""
     ref = paper_reference()
-    other = linear_plant(robot, ref, TUNED_GAINS, operating_point(robot, ref, TUNED_GAINS, "rac-afc", t0=137.0))
+    law = afc(robot, ref, TUNED_GAINS.IN)
+    other = linear_plant(robot, operating_point(robot, ref, law, t0=137.0))
     np.testing.assert_allclose(other.point.s, circle_plant.point.s, atol=1e-9)
     np.testing.assert_allclose(other.A, circle_plant.A, atol=1e-10)
     np.testing.assert_allclose(other.B, circle_plant.B, atol=1e-10)
-    np.testing.assert_allclose(other.K_ref, circle_plant.K_ref, atol=1e-5, rtol=1e-6)
-    z0 = closed_loop(circle_plant, "rac-afc", TUNED_GAINS).spectral_radius()
-    z1 = closed_loop(other, "rac-afc", TUNED_GAINS).spectral_radius()
+    D_other, D_circle = law_jacobians(other, law).D_s, law_jacobians(circle_plant, law).D_s
+    np.testing.assert_allclose(D_other, D_circle, atol=1e-5, rtol=1e-6)
+    z0 = closed_loop(circle_plant, law).spectral_radius()
+    z1 = closed_loop(other, law).spectral_radius()
     assert z0 == pytest.approx(z1, abs=1e-9)
 
 
@@ -182,12 +226,12 @@ def test_coupled_bound_predicted_and_confirmed_by_simulation(robot: MobileManipu
     q0, _ = paper_initial_state(robot)
     task = robot.task_position(q0)
     hold = PointToPointReference(task, task, 1.0)
-    plant = linear_plant(robot, hold, TUNED_GAINS, operating_point(robot, hold, TUNED_GAINS, "rac-afc"))
+    plant = linear_plant(robot, operating_point(robot, hold, afc(robot, hold, TUNED_GAINS.IN)))
     M = plant.M_r
     D = np.diag(M)
     c_estimator = 2.0 / np.linalg.eigvals(np.linalg.solve(M, np.diag(D))).real.max()
     assert c_estimator == pytest.approx(0.5916, abs=1e-3)
-    c_full = stability_boundary(plant, "rac-afc", lambda c: gains(c * D), 0.2, 1.0)
+    c_full = stability_boundary(plant, lambda c: afc(robot, hold, c * D), 0.2, 1.0)
     assert c_full == pytest.approx(c_estimator, rel=0.15)
     kicked = q0.copy()
     kicked[5] += 1e-3
@@ -202,7 +246,7 @@ def test_coupled_bound_predicted_and_confirmed_by_simulation(robot: MobileManipu
 
 
 def test_slowest_pole_predicts_the_decay_of_a_small_error(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
-    model = closed_loop(circle_plant, "rac-afc", TUNED_GAINS)
+    model = closed_loop(circle_plant, afc(robot, paper_reference(), TUNED_GAINS.IN))
     rates = continuous_rates(model.poles(), Ts)
     slowest = -rates.real.max()
     point = circle_plant.point
@@ -217,18 +261,19 @@ def test_slowest_pole_predicts_the_decay_of_a_small_error(robot: MobileManipulat
     assert measured == pytest.approx(slowest, rel=0.10)
 
 
-def test_report_of_tuned_and_paper_gains(circle_plant: LinearPlant) -> None:
-    tuned = analyse(closed_loop(circle_plant, "rac-afc", TUNED_GAINS))
+def test_report_of_tuned_and_paper_gains(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
+    tuned = analyse(closed_loop(circle_plant, afc(robot, paper_reference(), TUNED_GAINS.IN)))
     assert tuned.stable and 0 < tuned.disk_margin < 2
     assert all(m.gain_interval[0] < 1.0 < m.gain_interval[1] for m in tuned.loops)
-    paper = closed_loop(circle_plant, "rac-afc", gains([2.4, 2.4, 0.0925, 0.0925]))
+    paper = closed_loop(circle_plant, afc(robot, paper_reference(), [2.4, 2.4, 0.0925, 0.0925]))
     assert paper.spectral_radius() > 1.0
 
 
-def test_sensor_filter_and_delay_are_states(circle_plant: LinearPlant) -> None:
-    ideal = closed_loop(circle_plant, "rac-afc", TUNED_GAINS)
+def test_sensor_filter_and_delay_are_states(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
+    law = afc(robot, paper_reference(), TUNED_GAINS.IN)
+    ideal = closed_loop(circle_plant, law)
     spec = SensorSpec(filter_cutoff_hz=30.0, extra_delay_samples=1)
-    lagged = closed_loop(circle_plant, "rac-afc", TUNED_GAINS, sensors=spec)
+    lagged = closed_loop(circle_plant, law, sensors=spec)
     assert len(lagged.state_names) == len(ideal.state_names) + 8 + 8
     # The 30 Hz filter attenuates the estimator above its bandwidth: here it *raises* the
     # disk margin at the plant input (0.35 -> 0.77), as the prototype note of PARAMETERS.md found.
@@ -240,7 +285,8 @@ def test_nonlinear_simulation_diverges_exactly_where_the_linear_model_says(
 ) -> None:
     """24 gain sets (the tuned IN scaled by c) on both sides of the predicted boundary c_b."""
     base = TUNED_GAINS.IN
-    c_b = stability_boundary(circle_plant, "rac-afc", lambda c: gains(c * base), 0.5, 3.0)
+    ref = paper_reference()
+    c_b = stability_boundary(circle_plant, lambda c: afc(robot, ref, c * base), 0.5, 3.0)
     scales = np.concatenate([np.linspace(0.5, 0.96, 12), np.linspace(1.04, 1.5, 12)]) * c_b
     point = circle_plant.point
     kick = np.zeros(9)
@@ -248,7 +294,7 @@ def test_nonlinear_simulation_diverges_exactly_where_the_linear_model_says(
     q0, nu0 = world_state(point.s + kick, point.rate, 0.0)
     agree = 0
     for c in scales:
-        predicted = closed_loop(circle_plant, "rac-afc", gains(c * base)).is_stable()
+        predicted = closed_loop(circle_plant, afc(robot, ref, c * base)).is_stable()
         try:
             Simulator(robot).run(RACAFC(robot, paper_reference(), TUNED_GAINS.rac, c * base), q0, nu0, 1.5)
             simulated = True
@@ -263,19 +309,22 @@ def test_linearisation_refuses_what_it_cannot_model(robot: MobileManipulator, ci
     task = robot.task_position(q0)
     moving = PointToPointReference(task, task + np.array([1.0, 0, 0, 1.0, 0]), 5.0)
     with pytest.raises(InvalidInputError, match=r"moves at t = 0\.5 s"):
-        operating_point(robot, moving, TUNED_GAINS, "rac-afc")
-    lopsided = dataclasses.replace(
-        TUNED_GAINS, rac=dataclasses.replace(TUNED_GAINS.rac, Kp=[450, 300, 0.004, 325, 325])
-    )
-    with pytest.raises(InvalidInputError, match=r"Kp\[x_F\] == Kp\[y_F\]"):
-        operating_point(robot, paper_reference(), lopsided, "rac-afc")
+        operating_point(robot, moving, afc(robot, moving, TUNED_GAINS.IN))
+    lopsided = dataclasses.replace(TUNED_GAINS.rac, Kp=[450, 300, 0.004, 325, 325])
+    with pytest.raises(InvalidInputError, match=r"not invariant under the reference's rotation"):
+        operating_point(robot, paper_reference(), RACAFC(robot, paper_reference(), lopsided, TUNED_GAINS.IN))
+    law = afc(robot, paper_reference(), TUNED_GAINS.IN)
     with pytest.raises(InvalidInputError, match="encoder"):
-        closed_loop(circle_plant, "rac-afc", TUNED_GAINS, sensors=SensorSpec(acceleration="encoder"))
+        closed_loop(circle_plant, law, sensors=SensorSpec(acceleration="encoder"))
+    with pytest.raises(InvalidInputError, match="cannot be linearised; declare the state"):
+        closed_loop(circle_plant, FunctionController(lambda t, y: np.zeros(4)))
 
 
-def test_disk_gain_margin_is_a_factor_consistent_with_the_disk_size(circle_plant: LinearPlant) -> None:
+def test_disk_gain_margin_is_a_factor_consistent_with_the_disk_size(
+    robot: MobileManipulator, circle_plant: LinearPlant
+) -> None:
     """Balanced disk of size alpha: gain factor (1 + alpha/2) / (1 - alpha/2) (Seiler et al. 2020)."""
-    report = analyse(closed_loop(circle_plant, "rac-afc", TUNED_GAINS))
+    report = analyse(closed_loop(circle_plant, afc(robot, paper_reference(), TUNED_GAINS.IN)))
     alpha = report.disk_margin
     assert report.disk_gain_margin == pytest.approx((1 + alpha / 2) / (1 - alpha / 2), rel=1e-6)
     assert report.disk_gain_margin_dB == pytest.approx(20 * np.log10(report.disk_gain_margin), rel=1e-9)

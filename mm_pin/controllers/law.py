@@ -179,7 +179,9 @@ class LawSpec:
             )
         for key, size in self.signals.items():
             if not isinstance(size, int) or size < 1:
-                raise InvalidInputError(f"law {self.name!r}: signal {key!r} has size {size!r}, expected an integer >= 1")
+                raise InvalidInputError(
+                    f"law {self.name!r}: signal {key!r} has size {size!r}, expected an integer >= 1"
+                )
         object.__setattr__(self, "signals", dict(self.signals))
         object.__setattr__(self, "needs", frozenset(self.needs))
 

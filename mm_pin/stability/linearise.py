@@ -36,7 +36,7 @@ delay; the plant is held at ``u_k`` over ``[t_k, t_k + Ts)``.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import control
 import numpy as np
@@ -45,18 +45,27 @@ import scipy.optimize
 from numpy.typing import NDArray
 
 from mm_pin._validation import FloatArray, as_positive
-from mm_pin.controllers.rac import ResolvedAcceleration, check_gain_vector
+from mm_pin.controllers.law import (
+    MODEL_QUANTITIES,
+    MQ_H_R,
+    MQ_J,
+    MQ_JDOT_NU,
+    MQ_M_R,
+    MQ_P,
+    Law,
+    check_outputs,
+    is_law,
+    model_quantities,
+    reference_sample,
+)
 from mm_pin.errors import InvalidInputError, MMPinError
 from mm_pin.references.base import TaskReference
 from mm_pin.references.circle import CircleReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
-from mm_pin.scenarios import GainSet
-from mm_pin.sensors import Measurement, SensorSpec
+from mm_pin.sensors import SensorSpec
 
 #: Names of the linear model's plant states.
 STATE_NAMES: tuple[str, ...] = ("x_r", "y_r", "phi_r", "theta_1", "theta_2", "nu_L", "nu_R", "nu_1", "nu_2")
-#: Controllers the linear models cover.
-LAWS: tuple[str, ...] = ("rac", "rac-afc", "rac-piafc", "computed-torque")
 
 _FD_STEP = 1e-6
 
@@ -120,6 +129,10 @@ class OperatingPoint:
         Time in [s] at which the rotating frame is expressed.
     residual : float
         Norm of the equilibrium equations at ``s`` (a check of the solve).
+    x : ndarray, shape (n_x,)
+        The law's state at the equilibrium.
+    law : str
+        Name of the law whose equilibrium this is.
     """
 
     s: FloatArray
@@ -127,10 +140,14 @@ class OperatingPoint:
     rate: float
     t0: float
     residual: float
+    x: FloatArray = field(default_factory=lambda: np.zeros(0))
+    law: str = ""
 
 
-def _rate(reference: TaskReference, t0: float) -> float:
+def _rate(reference: TaskReference | None, t0: float) -> float:
     """The reference's angular rate about the origin, or 0 at rest; other references are refused."""
+    if reference is None:
+        return 0.0
     if isinstance(reference, CircleReference):
         return float(reference.rate)
     first = reference.sample(t0)
@@ -148,19 +165,6 @@ def _rate(reference: TaskReference, t0: float) -> float:
     return 0.0
 
 
-def _check_symmetric_gains(gains: GainSet, rate: float) -> None:
-    """On a circle, time-invariance needs equal gains within the F pair and within the tip pair."""
-    if rate == 0.0:
-        return
-    for name in ("Kp", "Kd"):
-        k = getattr(gains.rac, name)
-        if k[0] != k[1] or k[3] != k[4]:
-            raise InvalidInputError(
-                f"{name} = {k.tolist()}: on the circle the linear model needs {name}[x_F] == {name}[y_F] and "
-                f"{name}[x_E] == {name}[y_E] (otherwise the loop is not time-invariant in the rotating frame)"
-            )
-
-
 def world_state(s: FloatArray, rate: float, t: float) -> tuple[FloatArray, FloatArray]:
     """Physical q (7,) and nu (4,) of the rotating-frame state ``s`` at time ``t``."""
     c, sn = np.cos(rate * t), np.sin(rate * t)
@@ -169,11 +173,15 @@ def world_state(s: FloatArray, rate: float, t: float) -> tuple[FloatArray, Float
     return np.array([x, y, s[2] + rate * t, 0.0, 0.0, s[3], s[4]]), np.array(s[5:9])
 
 
-class LinearPlant:
-    """The plant and the RAC law linearised at an operating point (the expensive part).
+_ALL_QUANTITIES = frozenset(MODEL_QUANTITIES)
 
-    Build with :func:`linear_plant`; :func:`closed_loop` then combines it with a control
-    law, its gains and a sensor model cheaply (for maps over gains).
+
+class LinearPlant:
+    """The plant linearised at an operating point (the expensive part), for any law.
+
+    Build with :func:`linear_plant`; :func:`closed_loop` then combines it with a law and
+    a sensor model cheaply (for maps over gains): the model quantities at the perturbed
+    states the law's differentiation visits are computed once per model and kept.
 
     Attributes
     ----------
@@ -185,30 +193,22 @@ class LinearPlant:
         ``M_r^-1`` at the operating point.
     M_r : ndarray, shape (4, 4)
         The reduced inertia at the operating point.
-    K_ref : ndarray, shape (4, 9)
-        Linearised RAC law: ``nu_dot_ref = K_ref s`` (deviations).
-    K_ct : ndarray, shape (4, 9)
-        Linearised computed-torque law ``tau = K_ct s``.
     point : OperatingPoint
         Where the linearisation was made.
+    robot : MobileManipulator or None
+        The plant (None for a bare inertia, whose laws then may need no model quantities).
     """
 
     def __init__(
-        self,
-        A: FloatArray,
-        B: FloatArray,
-        M_r: FloatArray,
-        K_ref: FloatArray,
-        K_ct: FloatArray,
-        point: OperatingPoint,
+        self, A: FloatArray, B: FloatArray, M_r: FloatArray, point: OperatingPoint, robot: MobileManipulator | None
     ) -> None:
         self.A, self.B = A, B
         self.F_s = A[5:9]
         self.M_r = M_r
         self.M_r_inv = B[5:9]
-        self.K_ref = K_ref
-        self.K_ct = K_ct
         self.point = point
+        self.robot = robot
+        self._mq: dict[tuple[int, int, int], FloatArray] = {}
 
     def continuous(self) -> control.StateSpace:
         """The continuous plant as a named ``control.StateSpace``: inputs tau_*, outputs s and nu_dot."""
@@ -225,19 +225,21 @@ class LinearPlant:
             name="plant",
         )
 
+    def model_quantities_at(self, model: MobileManipulator | None, i: int, sign: int, s: FloatArray) -> FloatArray:
+        """All model quantities of ``model`` at the perturbed state ``s`` (keyed by (i, sign)), kept."""
+        if model is None:  # a law that needs no model quantities
+            return np.full(50, np.nan)
+        key = (id(model), i, sign)
+        mq = self._mq.get(key)
+        if mq is None:
+            q, nu = world_state(s, self.point.rate, self.point.t0)
+            y = np.concatenate((q, nu, np.zeros(8)))
+            mq = self._mq[key] = model_quantities(model, y, _ALL_QUANTITIES)
+        return mq
 
-def _rac_law(robot: MobileManipulator, reference: TaskReference, gains: GainSet) -> ResolvedAcceleration:
-    return ResolvedAcceleration(robot, reference, gains.rac)
 
-
-def _jacobian(fn: Callable[[FloatArray], FloatArray], x: FloatArray) -> FloatArray:
-    columns = []
-    for i in range(x.size):
-        step = _FD_STEP * max(1.0, abs(x[i]))
-        dx = np.zeros_like(x)
-        dx[i] = step
-        columns.append((fn(x + dx) - fn(x - dx)) / (2 * step))
-    return np.array(columns).T
+def _step_size(value: float) -> float:
+    return _FD_STEP * max(1.0, abs(value))
 
 
 def _kinematic_rates(robot: MobileManipulator, s: FloatArray, rate: float) -> FloatArray:
@@ -246,26 +248,48 @@ def _kinematic_rates(robot: MobileManipulator, s: FloatArray, rate: float) -> Fl
     return np.array([np.cos(s[2]) * vx + rate * s[1], np.sin(s[2]) * vx - rate * s[0], omega - rate, s[7], s[8]])
 
 
+def _masked(mq: FloatArray, needs: frozenset[str]) -> FloatArray:
+    """``mq`` with what the law does not declare set to NaN, as the loops hand it."""
+    out = mq.copy()
+    for name, block in zip(MODEL_QUANTITIES, (MQ_P, MQ_J, MQ_JDOT_NU, MQ_M_R, MQ_H_R), strict=True):
+        if name not in needs:
+            out[block] = np.nan
+    return out
+
+
+def _law_call(
+    law: Law, t: float, q: FloatArray, nu: FloatArray, a_m: FloatArray, tau_m: FloatArray, mq: FloatArray,
+    x: FloatArray, p: FloatArray,
+) -> FloatArray:
+    """(tau, x_next) of the law's step at one input, concatenated."""
+    spec = law.spec
+    y = np.concatenate((q, nu, a_m, tau_m))
+    ref = reference_sample(law.reference, t)
+    tau, x_next, _ = check_outputs(spec, *type(law).step(t, y, _masked(mq, spec.needs), ref, np.array(x), p))
+    return np.concatenate((tau, x_next))
+
+
 def operating_point(
     robot: MobileManipulator,
-    reference: TaskReference,
-    gains: GainSet,
-    law: str = "rac-afc",
+    reference: TaskReference | None,
+    law: Law,
     t0: float = 0.0,
     guess: FloatArray | None = None,
 ) -> OperatingPoint:
-    """The closed loop's (relative) equilibrium for ``law`` on ``reference``.
+    """The closed loop's (relative) equilibrium under ``law`` on ``reference``.
 
-    At it the plant state is constant in the rotating frame, so ``nu_dot = 0`` and the
-    torque is ``h_r``. For RAC-AFC, RAC-PIAFC and computed torque this requires
-    ``nu_dot_ref = 0``; for RAC only, ``IN nu_dot_ref = h_r``.
+    At it the plant state is constant in the rotating frame, so ``nu_dot = 0``, the
+    measured acceleration is 0 and the torque is ``h_r``; the law must command that
+    torque and keep its state: ``step(s, a_m = 0, tau_m = h_r, x) = (h_r, x)``.
 
     Parameters
     ----------
-    robot, reference, gains
-        The plant, the task (a circle about the origin, or a reference at rest) and gains.
-    law : str
-        One of ``LAWS``.
+    robot : MobileManipulator
+        The plant.
+    reference : TaskReference or None
+        The task (a circle about the origin, or a reference at rest); default: the law's.
+    law : Law
+        The control law (any law of the protocol).
     t0 : float
         Time at which the rotating frame is expressed.
     guess : ndarray, shape (9,), optional
@@ -274,14 +298,20 @@ def operating_point(
 
     Raises
     ------
+    InvalidInputError
+        ``law`` is not a law of the protocol, or it is not invariant under the circle's
+        rotation (then no LTI model describes it: use :func:`mm_pin.stability.margins_along`).
     MMPinError
         The equilibrium equations could not be solved.
     """
-    if law not in LAWS:
-        raise InvalidInputError(f"unknown control law {law!r}; choose from {list(LAWS)}")
+    law = _as_law(law)
+    reference = law.reference if reference is None else reference
     rate = _rate(reference, t0)
-    _check_symmetric_gains(gains, rate)
-    rac = _rac_law(robot, reference, gains)
+    spec = law.spec
+    model = law.model if law.model is not None else robot
+    p = np.array(law.params(), dtype=np.float64)
+    if reference is None:
+        raise InvalidInputError(f"law {spec.name!r} has no reference: pass one to operating_point")
     ref = reference.sample(t0)
     if guess is None:
         heading = ref.position[2]
@@ -302,39 +332,53 @@ def operating_point(
                 *nu_guess,
             ]
         )
+    n_x = spec.n_state
+    zeros = np.zeros(4)
 
-    def equations(s: FloatArray) -> FloatArray:
-        q, nu = world_state(s, rate, t0)
-        y = Measurement(t0, q, nu, np.zeros(4), np.zeros(4))
-        nu_dot_ref, _ = rac(t0, y)
-        if law == "rac":
-            _, h_r = robot.reduced_dynamics(q, nu)
-            dyn = gains.IN * nu_dot_ref - h_r
-        else:
-            dyn = nu_dot_ref
-        return np.concatenate([_kinematic_rates(robot, s, rate), dyn])
+    def output(z: FloatArray, t: float) -> tuple[FloatArray, FloatArray]:
+        q, nu = world_state(z[:9], rate, t)
+        _, h_r = robot.reduced_dynamics(q, nu)
+        y = np.concatenate((q, nu, zeros, h_r))
+        mq = model_quantities(model, y, spec.needs)
+        return _law_call(law, t, q, nu, zeros, h_r, mq, z[9:], p), h_r
 
+    def equations(z: FloatArray) -> FloatArray:
+        out, h_r = output(z, t0)
+        return np.concatenate([_kinematic_rates(robot, z[:9], rate), out[:4] - h_r, out[4:] - z[9:]])
+
+    z0 = np.concatenate((np.asarray(guess, dtype=float), np.zeros(n_x)))
     if rate == 0.0:
-        solution = scipy.optimize.least_squares(equations, guess, xtol=1e-15, ftol=1e-15, gtol=1e-15)
-        s = solution.x
+        solution = scipy.optimize.least_squares(equations, z0, xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        z = solution.x
     else:
-        s, _info, ok, message = scipy.optimize.fsolve(equations, guess, full_output=True, xtol=1e-13)
+        z, _info, ok, message = scipy.optimize.fsolve(equations, z0, full_output=True, xtol=1e-13)
         if ok != 1:
-            raise MMPinError(f"no relative equilibrium found for {law!r}: {message}")
-    s = np.array(s, dtype=float)
-    s[2] = (s[2] + np.pi) % (2 * np.pi) - np.pi  # heading in the rotating frame, in (-pi, pi]
-    residual = float(np.linalg.norm(equations(s)))
+            raise MMPinError(f"no relative equilibrium found for {spec.name!r}: {message}")
+    z = np.array(z, dtype=float)
+    z[2] = (z[2] + np.pi) % (2 * np.pi) - np.pi  # heading in the rotating frame, in (-pi, pi]
+    residual = float(np.linalg.norm(equations(z)))
     if residual > 1e-8:
-        raise MMPinError(f"equilibrium solve for {law!r} left a residual of {residual:.3g}")
-    q, nu = world_state(s, rate, t0)
+        raise MMPinError(f"equilibrium solve for {spec.name!r} left a residual of {residual:.3g}")
+    if rate != 0.0:  # the rotating-frame model needs a law that is invariant under the circle's symmetry
+        probe = z + 1e-3 * np.random.default_rng(0).standard_normal(z.size) * np.maximum(1.0, np.abs(z))
+        here, _ = output(probe, t0)
+        later, _ = output(probe, t0 + 0.37)
+        if np.abs(here - later).max() > 1e-7 * max(1.0, float(np.abs(here).max())):
+            raise InvalidInputError(
+                f"law {spec.name!r} is not invariant under the reference's rotation (e.g. unequal gains within the "
+                "x/y pairs): no time-invariant model in the rotating frame describes it; use margins_along on a run"
+            )
+    q, nu = world_state(z[:9], rate, t0)
     _, h_r = robot.reduced_dynamics(q, nu)
-    return OperatingPoint(s=s, tau=h_r, rate=rate, t0=float(t0), residual=residual)
+    return OperatingPoint(s=z[:9], tau=h_r, rate=rate, t0=float(t0), residual=residual, x=z[9:], law=spec.name)
 
 
-def linear_plant(
-    robot: MobileManipulator, reference: TaskReference, gains: GainSet, point: OperatingPoint
-) -> LinearPlant:
-    """Linearise the plant (analytic) and the RAC and computed-torque laws (numerical) at ``point``."""
+def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: object) -> LinearPlant:
+    """Linearise the plant at ``point``: Pinocchio's analytic derivatives and the rotating-frame kinematics."""
+    if _legacy:  # the older linear_plant(robot, reference, gains, point)
+        point = _legacy[-1]  # type: ignore[assignment]
+    if not isinstance(point, OperatingPoint):
+        raise InvalidInputError(f"point = {point!r}, expected an OperatingPoint (from operating_point)")
     rate, t0, s0 = point.rate, point.t0, point.s
     q, nu = world_state(s0, rate, t0)
     jac = plant_jacobians(robot, q, nu, point.tau)
@@ -350,19 +394,120 @@ def linear_plant(
     A[5:9, 3:5] = jac.dq[:, 5:7]
     A[5:9, 5:9] = jac.dnu
     B[5:9] = jac.dtau
-    rac = _rac_law(robot, reference, gains)
-
-    def nu_dot_ref(s: FloatArray) -> FloatArray:
-        qq, nn = world_state(s, rate, t0)
-        return rac(t0, Measurement(t0, qq, nn, np.zeros(4), np.zeros(4)))[0]
-
-    def computed_torque(s: FloatArray) -> FloatArray:
-        qq, nn = world_state(s, rate, t0)
-        M_r, h_r = robot.reduced_dynamics(qq, nn)
-        return M_r @ nu_dot_ref(s) + h_r
-
     M_r, _ = robot.reduced_dynamics(q, nu)
-    return LinearPlant(A, B, M_r, _jacobian(nu_dot_ref, s0), _jacobian(computed_torque, s0), point)
+    return LinearPlant(A, B, M_r, point, robot)
+
+
+@dataclass(frozen=True)
+class LawJacobians:
+    """The law's step linearised at the operating point: ``[tau; x_next] = D [s; a_m; tau_m; x]``.
+
+    Attributes
+    ----------
+    D_s, D_a, D_t, D_x : ndarray
+        Torque rows: with respect to the plant state s (4 x 9), the measured acceleration
+        (4 x 4), the measured torque (4 x 4) and the law state (4 x n_x).
+    E_s, E_a, E_t, E_x : ndarray
+        The same for the next law state (n_x rows).
+    """
+
+    D_s: FloatArray
+    D_a: FloatArray
+    D_t: FloatArray
+    D_x: FloatArray
+    E_s: FloatArray
+    E_a: FloatArray
+    E_t: FloatArray
+    E_x: FloatArray
+
+
+def _as_law(law: object) -> Law:
+    if not is_law(law):
+        raise InvalidInputError(
+            f"{law!r} is not a law of the law protocol (mm_pin.Law): a controller written against "
+            "Controller.compute keeps its state hidden, so it cannot be linearised; declare the state"
+        )
+    return law  # type: ignore[return-value]
+
+
+def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
+    """Central differences of the law's one step at ``plant.point`` (the code the loops run).
+
+    The model quantities are recomputed at each perturbed plant state (on the law's own
+    model); the wheel angles, which the rotating-frame state leaves out, are checked to
+    matter to the law no more than round-off.
+
+    Raises
+    ------
+    InvalidInputError
+        The law depends on the wheel angles.
+    """
+    law = _as_law(law)
+    point = plant.point
+    spec = law.spec
+    n_x = spec.n_state
+    model = (law.model if law.model is not None else plant.robot) if spec.needs else None
+    p = np.array(law.params(), dtype=np.float64)
+    t0, rate, s0 = point.t0, point.rate, point.s
+    x0 = np.asarray(point.x, dtype=float)
+    if x0.shape != (n_x,):
+        raise InvalidInputError(
+            f"the operating point holds a law state of shape {x0.shape}, law {spec.name!r} has ({n_x},): "
+            "build the point with operating_point(robot, reference, law)"
+        )
+    a0, tm0 = np.zeros(4), np.asarray(point.tau, dtype=float)
+    q0, nu0 = world_state(s0, rate, t0)
+    mq0 = plant.model_quantities_at(model, -1, 0, s0)
+
+    def at(i: int, sign: int, s: FloatArray, a: FloatArray, tm: FloatArray, x: FloatArray) -> FloatArray:
+        if i >= 0:
+            q, nu = world_state(s, rate, t0)
+            mq = plant.model_quantities_at(model, i, sign, s)
+        else:
+            q, nu, mq = q0, nu0, mq0
+        return _law_call(law, t0, q, nu, a, tm, mq, x, p)
+
+    columns = []
+    for i in range(9):
+        h = _step_size(s0[i])
+        ds = np.zeros(9)
+        ds[i] = h
+        columns.append((at(i, 1, s0 + ds, a0, tm0, x0) - at(i, -1, s0 - ds, a0, tm0, x0)) / (2 * h))
+    for block, value in (("a", a0), ("t", tm0), ("x", x0)):
+        for i in range(value.size):
+            h = _step_size(value[i])
+            dv = np.zeros(value.size)
+            dv[i] = h
+            args = {"a": a0, "t": tm0, "x": x0}
+            plus, minus = dict(args), dict(args)
+            plus[block], minus[block] = value + dv, value - dv
+            columns.append(
+                (at(-1, 0, s0, plus["a"], plus["t"], plus["x"]) - at(-1, 0, s0, minus["a"], minus["t"], minus["x"]))
+                / (2 * h)
+            )
+    # The wheel angles: the rotating-frame model leaves them out, so the law must not use them.
+    for j in (3, 4):
+        dq = np.zeros(7)
+        dq[j] = _FD_STEP
+        y_terms = []
+        for sign in (1.0, -1.0):
+            q = q0 + sign * dq
+            y = np.concatenate((q, nu0, a0, tm0))
+            mq = model_quantities(model, y, _ALL_QUANTITIES) if model is not None else np.full(50, np.nan)
+            y_terms.append(_law_call(law, t0, q, nu0, a0, tm0, mq, x0, p))
+        slope = np.abs(y_terms[0] - y_terms[1]).max() / (2 * _FD_STEP)
+        if slope > 1e-6 * max(1.0, float(np.abs(y_terms[0]).max())):
+            raise InvalidInputError(
+                f"law {spec.name!r} depends on the wheel angle {('theta_L', 'theta_R')[j - 3]} "
+                f"(d/d theta = {slope:.3g}): the rotating-frame linear model leaves the wheel angles out"
+            )
+    D = np.array(columns).T  # (4 + n_x, 9 + 8 + n_x)
+    rows_t, rows_x = slice(0, 4), slice(4, 4 + n_x)
+    c_s, c_a, c_t, c_x = slice(0, 9), slice(9, 13), slice(13, 17), slice(17, 17 + n_x)
+    return LawJacobians(
+        D[rows_t, c_s], D[rows_t, c_a], D[rows_t, c_t], D[rows_t, c_x],
+        D[rows_x, c_s], D[rows_x, c_a], D[rows_x, c_t], D[rows_x, c_x],
+    )
 
 
 @dataclass(frozen=True)
@@ -372,7 +517,7 @@ class ClosedLoopModel:
     Attributes
     ----------
     law : str
-        The control law (``LAWS``).
+        The control law's name.
     Ts : float
         Control period in [s].
     A_cl : ndarray
@@ -385,6 +530,9 @@ class ClosedLoopModel:
         Names of the states of ``A_cl``.
     plant : LinearPlant
         The linearised plant it was built from.
+    smooth : bool
+        False when the law declares kinks (saturation, sign): the model then holds only
+        where no branch switches near the operating point.
     """
 
     law: str
@@ -393,6 +541,7 @@ class ClosedLoopModel:
     open_loop: control.StateSpace
     state_names: tuple[str, ...]
     plant: LinearPlant
+    smooth: bool = True
 
     def poles(self) -> NDArray[np.complex128]:
         """Closed-loop poles z (complex)."""
@@ -423,71 +572,76 @@ class ClosedLoopModel:
 
 def closed_loop(
     plant: LinearPlant,
-    law: str,
-    gains: GainSet,
-    Ts: float = 1e-3,
+    law: Law,
+    Ts: float | None = None,
     sensors: SensorSpec | None = None,
 ) -> ClosedLoopModel:
-    """The sampled closed loop of ``law`` with ``gains`` and ``sensors`` on ``plant``.
+    """The sampled closed loop of ``law`` with ``sensors`` on ``plant``, for any law of the protocol.
 
     Noise and quantisation of the sensor model are ignored (they are not linear); its
     filter and extra delay are modelled exactly. The encoder acceleration (a second
     backward difference of quantised angles) is not modelled and is refused.
 
+    Parameters
+    ----------
+    plant : LinearPlant
+        From :func:`linear_plant` at the law's operating point.
+    law : Law
+        The control law.
+    Ts : float, optional
+        Control period in [s] (default: the law's, or 1 ms).
+    sensors : SensorSpec, optional
+        The measurement model (default: ideal).
+
     Raises
     ------
     InvalidInputError
-        Unknown law, bad Ts, or ``sensors.acceleration == "encoder"``.
+        Not a law of the protocol, bad or conflicting Ts, or ``sensors.acceleration == "encoder"``.
     """
-    if law not in LAWS:
-        raise InvalidInputError(f"unknown control law {law!r}; choose from {list(LAWS)}")
+    law = _as_law(law)
+    spec = law.spec
+    if Ts is None:
+        Ts = spec.Ts if spec.Ts is not None else 1e-3
     Ts = as_positive(Ts, "Ts")
+    if spec.Ts is not None and abs(spec.Ts - Ts) > 1e-12 * Ts:
+        raise InvalidInputError(f"law {spec.name!r} is built for Ts = {spec.Ts:g} s, not Ts = {Ts:g} s")
     sensors = SensorSpec.ideal() if sensors is None else sensors
     if sensors.acceleration == "encoder":
         raise InvalidInputError(
             "sensors.acceleration = 'encoder' has no linear model here (its double difference adds lag); "
             "use 'true' or 'accelerometer' (noise is ignored by the linear model)"
         )
-    IN = check_gain_vector(gains.IN, 4, "IN", ACTUATOR_NAMES, positive=True)
-    IN_P, IN_I = gains.IN_P, gains.IN_I
+    J = law_jacobians(plant, law)
     cutoff = sensors.filter_cutoff_hz
     alpha = 1.0 if cutoff is None else 1.0 - float(np.exp(-2.0 * np.pi * cutoff * Ts))
     D = sensors.extra_delay_samples
     discrete = control.sample_system(control.ss(plant.A, plant.B, np.eye(9), np.zeros((9, 4))), Ts, method="zoh")
     Phi, Gam = np.asarray(discrete.A), np.asarray(discrete.B)
-    F_s, M_inv, K_ref, K_ct = plant.F_s, plant.M_r_inv, plant.K_ref, plant.K_ct
+    F_s, M_inv = plant.F_s, plant.M_r_inv
+    n_x = spec.n_state
 
-    # State X = [s (9), u_prev (4), f_tau (4), f_a (4), delay line tau (4 D), delay line a (4 D), sigma (4)].
+    # State X = [s (9), u_prev (4), f_tau (4), f_a (4), delay line tau (4 D), delay line a (4 D), law state (n_x)].
     names = [*STATE_NAMES, *(f"u_prev_{a}" for a in ACTUATOR_NAMES)]
     names += [f"f_tau_{a}" for a in ACTUATOR_NAMES] + [f"f_a_{a}" for a in ACTUATOR_NAMES]
     names += [f"delay{j}_tau_{a}" for j in range(D) for a in ACTUATOR_NAMES]
     names += [f"delay{j}_a_{a}" for j in range(D) for a in ACTUATOR_NAMES]
-    names += [f"sigma_{a}" for a in ACTUATOR_NAMES]
+    names += list(spec.state_names)
     n = len(names)
     i_s, i_up, i_ft, i_fa = slice(0, 9), slice(9, 13), slice(13, 17), slice(17, 21)
     i_dt, i_da = slice(21, 21 + 4 * D), slice(21 + 4 * D, 21 + 8 * D)
-    i_sig = slice(21 + 8 * D, n)
+    i_x = slice(21 + 8 * D, n)
 
     def step(X: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
-        s, up = X[i_s], X[i_up]
+        s, up, x = X[i_s], X[i_up], X[i_x]
         f_tau = X[i_ft] + alpha * (up - X[i_ft])
         f_a = X[i_fa] + alpha * (F_s @ s + M_inv @ up - X[i_fa])
         line_t, line_a = X[i_dt].reshape(D, 4), X[i_da].reshape(D, 4)
         tau_m, a_m = (line_t[0], line_a[0]) if D else (f_tau, f_a)
         new_line_t = np.vstack([line_t[1:], f_tau]) if D else line_t
         new_line_a = np.vstack([line_a[1:], f_a]) if D else line_a
-        ref = K_ref @ s
-        e = ref - a_m
-        sigma = X[i_sig] + Ts * e
-        if law == "rac":
-            cmd = IN * ref
-        elif law == "rac-afc":
-            cmd = IN * ref + tau_m - IN * a_m
-        elif law == "rac-piafc":
-            cmd = tau_m + IN_P * e + IN_I * sigma
-        else:
-            cmd = K_ct @ s
-        X_next = np.concatenate([Phi @ s + Gam @ u, u, f_tau, f_a, new_line_t.ravel(), new_line_a.ravel(), sigma])
+        cmd = J.D_s @ s + J.D_a @ a_m + J.D_t @ tau_m + J.D_x @ x
+        x_next = J.E_s @ s + J.E_a @ a_m + J.E_t @ tau_m + J.E_x @ x
+        X_next = np.concatenate([Phi @ s + Gam @ u, u, f_tau, f_a, new_line_t.ravel(), new_line_a.ravel(), x_next])
         return X_next, cmd
 
     # The update is linear: read off its matrices column by column (exact).
@@ -504,17 +658,15 @@ def closed_loop(
         B[:, j], cmd = step(np.zeros(n), u)
         if np.any(cmd != 0.0):  # pragma: no cover - structural: the command uses u_(k-1) only
             raise MMPinError("the control law has a direct feedthrough of the current torque")
-    # Drop states that nothing depends on: the integral outside PIAFC, the filter memory
-    # without a filter (alpha = 1 overwrites it). Removing them changes no pole but zeros.
-    unused = list(range(i_sig.start, i_sig.stop)) if law != "rac-piafc" else []
-    if alpha == 1.0:
-        unused += list(range(i_ft.start, i_fa.stop))
+    # Drop the filter memory without a filter (alpha = 1 overwrites it): it changes no pole but zeros.
+    unused = list(range(i_ft.start, i_fa.stop)) if alpha == 1.0 else []
     if unused:
         if np.abs(A[np.ix_([i for i in range(n) if i not in unused], unused)]).max(initial=0.0) > 0:
             raise MMPinError("internal error: a dropped state is used")  # pragma: no cover
         keep = [i for i in range(n) if i not in unused]
         A, B, C = A[np.ix_(keep, keep)], B[keep], C[:, keep]
         names = [names[i] for i in keep]
+    del n_x
     open_loop = control.ss(
         A,
         B,
@@ -524,22 +676,21 @@ def closed_loop(
         states=names,
         inputs=[f"u_{a}" for a in ACTUATOR_NAMES],
         outputs=[f"-tau_cmd_{a}" for a in ACTUATOR_NAMES],
-        name=f"L_{law}",
+        name=f"L_{spec.name}",
     )
-    return ClosedLoopModel(law, Ts, A + B @ C, open_loop, tuple(names), plant)
+    return ClosedLoopModel(spec.name, Ts, A + B @ C, open_loop, tuple(names), plant, spec.smooth)
 
 
 def stability_boundary(
     plant: LinearPlant,
-    law: str,
-    gains_at: Callable[[float], GainSet],
+    law_at: Callable[[float], Law],
     lo: float,
     hi: float,
-    Ts: float = 1e-3,
+    Ts: float | None = None,
     sensors: SensorSpec | None = None,
     tol: float = 1e-6,
 ) -> float:
-    """The scale c in (lo, hi) where the closed loop with ``gains_at(c)`` loses stability.
+    """The scale c in (lo, hi) where the closed loop with the law ``law_at(c)`` loses stability.
 
     Bisection on :meth:`ClosedLoopModel.is_stable`; ``lo`` must be stable and ``hi`` unstable.
 
@@ -550,7 +701,7 @@ def stability_boundary(
     """
 
     def stable(c: float) -> bool:
-        return closed_loop(plant, law, gains_at(c), Ts, sensors).is_stable()
+        return closed_loop(plant, law_at(c), Ts, sensors).is_stable()
 
     if not stable(lo) or stable(hi):
         raise InvalidInputError(f"the boundary is not bracketed by [{lo}, {hi}] (need stable at lo, unstable at hi)")

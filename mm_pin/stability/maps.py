@@ -1,24 +1,23 @@
-"""Stability maps over a grid of two parameters, with the margin as the colour.
+"""Stability maps over a grid of two parameters, with the margin as the colour, for any law.
 
-At each grid point the margin is the *gain-scaling margin* of the mapped actuator
-group: the largest factor k (capped at ``k_max``) by which that group's estimator gains
-(IN, or IN_P and IN_I) can be multiplied with the closed loop staying stable, found by
-bisection on the closed-loop poles; 0 where the point itself is unstable. The map also
-keeps the growth radius ``max |z|`` of the non-structural poles. Each map linearises
-the plant once and rebuilds only the sampled loop per grid point.
+At each grid point ``(x, y)`` the margin is the *gain-scaling margin*: the largest factor
+k (capped at ``k_max``) for which the law ``law_at(x, y, k)`` (the caller's choice of
+which gains k scales) keeps the closed loop stable, found by bisection on the closed-loop
+poles; 0 where the point itself is unstable. The map also keeps the growth radius
+``max |z|`` of the non-structural poles. The plant is linearised once; each grid point
+rebuilds only the law's linearisation (its model quantities are kept by the plant) and
+the sampled loop.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from mm_pin._validation import FloatArray
-from mm_pin.errors import InvalidInputError
-from mm_pin.scenarios import GainSet
+from mm_pin.controllers.law import Law
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import LinearPlant, closed_loop
 
@@ -37,7 +36,7 @@ class StabilityMap:
     values : ndarray, shape (len(y), len(x))
         ``max |z|`` of the non-structural poles (< 1: stable).
     margin : ndarray, shape (len(y), len(x))
-        Gain-scaling margin of the group (> 1 stable with margin; 0 unstable).
+        Gain-scaling margin (> 1 stable with margin; 0 unstable).
     x_label, y_label : str
         Axis meanings with units.
     title : str
@@ -57,12 +56,6 @@ class StabilityMap:
         return float(np.mean(self.values < 1.0))
 
 
-def _group(group: str) -> tuple[int, ...]:
-    if group not in GROUPS:
-        raise InvalidInputError(f"unknown actuator group {group!r}; choose from {sorted(GROUPS)}")
-    return GROUPS[group]
-
-
 def _scale_margin(stable_at: Callable[[float], bool], k_max: float, steps: int = 12) -> float:
     if not stable_at(1.0):
         return 0.0
@@ -75,87 +68,32 @@ def _scale_margin(stable_at: Callable[[float], bool], k_max: float, steps: int =
     return float(lo)
 
 
-def inertia_filter_map(
+def stability_map(
     plant: LinearPlant,
-    gains: GainSet,
-    group: str,
-    ratios: FloatArray,
-    cutoffs_hz: FloatArray,
-    law: str = "rac-afc",
-    Ts: float = 1e-3,
+    law_at: Callable[[float, float, float], Law],
+    xs: FloatArray,
+    ys: FloatArray,
+    *,
+    sensors_at: Callable[[float, float], SensorSpec | None] | None = None,
+    Ts: float | None = None,
     k_max: float = 10.0,
+    x_label: str = "x",
+    y_label: str = "y",
+    title: str = "gain-scaling margin",
 ) -> StabilityMap:
-    """Map over (IN / true inertia of the group, estimator filter cut-off).
+    """Growth radius and gain-scaling margin of ``law_at(x, y, k)`` over the grid ``xs`` x ``ys``.
 
-    IN of the group's actuators is ``ratio * diag(M_r)``; the other actuators keep
-    ``gains``. The filter is :class:`SensorSpec`'s first-order filter on both AFC
-    measurements; a cut-off of ``inf`` means no filter.
+    ``sensors_at(x, y)`` gives the sensor model at a grid point (default: ideal).
     """
-    idx = _group(group)
-    D = np.diag(plant.M_r)
-    values = np.zeros((len(cutoffs_hz), len(ratios)))
+    values = np.zeros((len(ys), len(xs)))
     margin = np.zeros_like(values)
-    for i, fc in enumerate(cutoffs_hz):
-        spec = SensorSpec(filter_cutoff_hz=None if not np.isfinite(fc) else float(fc))
-        for j, ratio in enumerate(ratios):
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            spec = None if sensors_at is None else sensors_at(float(x), float(y))
 
-            def gains_at(k: float, ratio: float = ratio) -> GainSet:
-                IN = np.array(gains.IN, dtype=float)
-                IN[list(idx)] = k * ratio * D[list(idx)]
-                return dataclasses.replace(gains, IN=IN, IN_P=IN)
+            def stable_at(k: float, x: float = float(x), y: float = float(y), spec: SensorSpec | None = spec) -> bool:
+                return closed_loop(plant, law_at(x, y, k), Ts=Ts, sensors=spec).is_stable()
 
-            values[i, j] = closed_loop(plant, law, gains_at(1.0), Ts, spec).growth_radius()
-
-            def stable_at(k: float, spec: SensorSpec = spec, gains_at: Callable[[float], GainSet] = gains_at) -> bool:
-                return closed_loop(plant, law, gains_at(k), Ts, spec).is_stable()
-
+            values[i, j] = closed_loop(plant, law_at(float(x), float(y), 1.0), Ts=Ts, sensors=spec).growth_radius()
             margin[i, j] = _scale_margin(stable_at, k_max)
-    return StabilityMap(
-        np.asarray(ratios, float),
-        np.asarray(cutoffs_hz, float),
-        values,
-        margin,
-        f"IN / diag(M_r) of the {group}",
-        "filter cut-off [Hz]",
-        f"{law}: gain-scaling margin, {group}",
-    )
-
-
-def piafc_map(
-    plant: LinearPlant,
-    gains: GainSet,
-    group: str,
-    IN_P_ratios: FloatArray,
-    IN_I_values: FloatArray,
-    Ts: float = 1e-3,
-    sensors: SensorSpec | None = None,
-    k_max: float = 10.0,
-) -> StabilityMap:
-    """Map over (IN_P / true inertia, IN_I) of one actuator group for RAC-PIAFC."""
-    idx = list(_group(group))
-    D = np.diag(plant.M_r)
-    values = np.zeros((len(IN_I_values), len(IN_P_ratios)))
-    margin = np.zeros_like(values)
-    for i, k_i in enumerate(IN_I_values):
-        for j, ratio in enumerate(IN_P_ratios):
-
-            def gains_at(k: float, ratio: float = ratio, k_i: float = k_i) -> GainSet:
-                IN_P = np.array(gains.IN_P, dtype=float)
-                IN_I = np.array(gains.IN_I, dtype=float)
-                IN_P[idx] = k * ratio * D[idx]
-                IN_I[idx] = k * k_i
-                return dataclasses.replace(gains, IN_P=IN_P, IN_I=IN_I)
-
-            values[i, j] = closed_loop(plant, "rac-piafc", gains_at(1.0), Ts, sensors).growth_radius()
-            margin[i, j] = _scale_margin(
-                lambda k: closed_loop(plant, "rac-piafc", gains_at(k), Ts, sensors).is_stable(), k_max
-            )
-    return StabilityMap(
-        np.asarray(IN_P_ratios, float),
-        np.asarray(IN_I_values, float),
-        values,
-        margin,
-        f"IN_P / diag(M_r) of the {group}",
-        "IN_I [kg m^2/s]",
-        f"rac-piafc: gain-scaling margin, {group}",
-    )
+    return StabilityMap(np.asarray(xs, float), np.asarray(ys, float), values, margin, x_label, y_label, title)

@@ -19,12 +19,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mm_pin._validation import FloatArray
+from mm_pin.controllers.law import is_law
 from mm_pin.errors import InvalidInputError
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
-from mm_pin.scenarios import GainSet
+from mm_pin.scenarios import GainSet, LawChoice
 from mm_pin.sensors import SensorSpec
-from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point  # noqa: F401
+from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point
 
 
 @dataclass(frozen=True)
@@ -261,7 +262,7 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
 
 def margins_table(
     robot: MobileManipulator,
-    laws: Sequence[str] = ("rac", "rac-afc", "rac-piafc", "computed-torque"),
+    laws: Sequence[LawChoice] | None = None,
     gain_sets: Sequence[GainSet] = (),
     *,
     Ts: float = 1e-3,
@@ -271,14 +272,24 @@ def margins_table(
 ) -> list[dict[str, object]]:
     """One record per law x gain set: stability, poles, every margin (JSON-ready).
 
-    Linearised at the law's (relative) equilibrium: ``at="circle"`` on the paper's circle
-    (the steady run), ``at="start"`` at the paper's start configuration held at rest (the
-    arm configuration of the start transient, whose reduced inertia is more coupled). An
-    explicit ``reference`` overrides ``at``. An unstable loop gets its growth radius and
-    no margins.
+    ``laws`` are names (:data:`mm_pin.scenarios.CONTROLLERS`, ``file.py:Name``,
+    ``module:Name``), factories ``(robot, reference, gains, Ts) -> Law`` or Law instances
+    (used as they are, once, whatever ``gain_sets``); default
+    :data:`mm_pin.scenarios.MARGIN_LAWS`. Linearised at the law's (relative) equilibrium:
+    ``at="circle"`` on the paper's circle (the steady run), ``at="start"`` at the paper's
+    start configuration held at rest (the arm configuration of the start transient, whose
+    reduced inertia is more coupled). An explicit ``reference`` overrides ``at``. An
+    unstable loop gets its growth radius and no margins.
     """
     from mm_pin.references import PointToPointReference
-    from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_initial_state, paper_reference
+    from mm_pin.scenarios import (
+        MARGIN_LAWS,
+        PAPER_GAINS,
+        TUNED_GAINS,
+        paper_initial_state,
+        paper_reference,
+        resolve_law,
+    )
 
     if reference is None:
         if at == "circle":
@@ -290,15 +301,17 @@ def margins_table(
             raise InvalidInputError(f"at = {at!r}, expected 'circle' or 'start'")
     gain_sets = tuple(gain_sets) or (PAPER_GAINS, TUNED_GAINS)
     records: list[dict[str, object]] = []
-    for law in laws:
-        for gains in gain_sets:
-            point = operating_point(robot, reference, gains, law)
-            model = closed_loop(linear_plant(robot, reference, gains, point), law, gains, Ts, sensors)
+    for choice in MARGIN_LAWS if laws is None else laws:
+        own = is_law(choice)
+        for gains in gain_sets[:1] if own else gain_sets:
+            law = resolve_law(choice, robot, reference, gains, Ts)
+            point = operating_point(robot, reference, law)
+            model = closed_loop(linear_plant(robot, point), law, Ts, sensors)
             if model.is_stable():
                 record = analyse(model).as_dict()
             else:
-                record = {"law": law, "stable": False, "spectral_radius": model.growth_radius()}
-            record["gains"] = gains.name
+                record = {"law": model.law, "stable": False, "spectral_radius": model.growth_radius()}
+            record["gains"] = "own" if own else gains.name
             record["at"] = reference.name
             records.append(record)
     return records
