@@ -79,7 +79,6 @@ def piafc_map(plant: LinearPlant, group: str, IN_P_ratios: np.ndarray, IN_I_valu
     )
 
 
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="out/maps")

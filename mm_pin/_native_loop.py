@@ -148,8 +148,8 @@ def plan(controller: Controller, sensors: Sensors, plant: MobileManipulator) -> 
             f"controller {controller.name!r} ({type(controller).__name__}) is written against Controller.compute, "
             "not the law protocol (mm_pin.Law)"
         )
-    if "compute" in vars(controller) or "step" in vars(controller):
-        return Plan(f"law {controller.name!r} has its own compute or step set on the instance")
+    if "step" in vars(controller):
+        return Plan(f"law {controller.name!r} has a step set on the instance (set it on its class)")
     if type(sensors) not in (IdealSensors, ActuatorSensors):
         return Plan(f"sensors {type(sensors).__name__} are not IdealSensors or ActuatorSensors")
     law: Law = controller  # type: ignore[assignment]

@@ -58,12 +58,19 @@ def _robot(args: argparse.Namespace, config: RunConfig | None = None) -> MobileM
 
 
 def _check_controllers(names: Sequence[str]) -> None:
-    from mm_pin.scenarios import CONTROLLERS
+    """Refuse, before any run, a name that is neither a package law nor a loadable ``file.py:Name``/``module:Name``."""
+    from mm_pin.scenarios import CONTROLLERS, load_object
 
-    unknown = [n for n in names if n not in CONTROLLERS]
+    unknown = [n for n in names if n not in CONTROLLERS and ":" not in n]
     if unknown:
         which = f"controller {unknown[0]!r}" if len(unknown) == 1 else f"controllers {unknown}"
-        raise InvalidInputError(f"unknown {which}; choose from {sorted(CONTROLLERS)}")
+        raise InvalidInputError(
+            f"unknown {which}; choose from {sorted(CONTROLLERS)}, or name your own law as "
+            "path/to/file.py:Name or package.module:Name"
+        )
+    for name in names:
+        if name not in CONTROLLERS:
+            load_object(name)  # raises, naming the file or module and what it defines
 
 
 def _output_file(name: str, suffixes: tuple[str, ...], force: bool, *, ignore_case: bool = False) -> Path:
@@ -300,9 +307,15 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from mm_pin import _native_loop
 
     if _native_loop.available():
-        print("simulation loop: compiled (mm_pin._closed_loop) for the package's controllers and sensors")
+        print("simulation loop: compiled (mm_pin._closed_loop), for every law of the law protocol")
     else:
         print(f"simulation loop: Python only ({_native_loop.unavailable_reason()})")
+    from mm_pin.controllers import _compile
+
+    if _compile.available():
+        print("laws: compiled by numba from their Python step (called without the GIL)")
+    else:
+        print(f"laws: plain Python steps ({_compile.unavailable_reason()})")
     return 0
 
 
@@ -364,9 +377,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _check_compare_targets(out: Path, controllers: Sequence[str], scenarios: Sequence[Scenario]) -> None:
     """Refuse, before any run, every file of ``compare --out`` that exists (without --force)."""
+    from mm_pin.scenarios import controller_label
     from mm_pin.viz.report import report_files
 
-    planned = [out / f"{c}_{s.name}.npz" for c in controllers for s in scenarios]
+    planned = [out / f"{controller_label(c)}_{s.name}.npz" for c in controllers for s in scenarios]
     planned += report_files(out, [s.name for s in scenarios])
     for path in planned:
         if path.exists():
@@ -441,28 +455,33 @@ def _run_names(paths: Sequence[str]) -> list[str]:
 def _cmd_margins(args: argparse.Namespace) -> int:
     import warnings
 
+    from mm_pin.config import SENSOR_PRESETS
     from mm_pin.scenarios import GAIN_SETS
-    from mm_pin.sensors import SensorSpec
-    from mm_pin.stability.linearise import LAWS
     from mm_pin.stability.margins import margins_markdown, margins_table
 
-    unknown = [c for c in args.controllers if c not in LAWS]
-    if unknown:
-        raise InvalidInputError(f"no linear model for controller {unknown[0]!r}; choose from {list(LAWS)}")
-    bad = [g for g in args.gains if g not in GAIN_SETS]
-    if bad:
-        raise InvalidInputError(f"unknown gain set {bad[0]!r}; choose from {sorted(GAIN_SETS)}")
-    sensors = SensorSpec.prototype() if args.prototype_sensors else None
+    config = _config(args)
+    _check_controllers(args.controllers)
+    if args.gains is not None:
+        gain_sets = [config.gain_set(g) for g in args.gains]
+    elif config.gains is not None:
+        gain_sets = [config.gains]
+    else:
+        gain_sets = [GAIN_SETS["paper"], GAIN_SETS["tuned"]]
+    Ts = args.Ts if args.Ts is not None else (config.Ts if config.Ts is not None else 1e-3)
+    if args.prototype_sensors:
+        sensors = SENSOR_PRESETS["prototype"]()
+    elif config.sensors is not None:
+        sensors = SENSOR_PRESETS[config.sensors]()
+    else:
+        sensors = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
-        records = margins_table(
-            _robot(args), args.controllers, [GAIN_SETS[g] for g in args.gains], Ts=args.Ts, sensors=sensors, at=args.at
-        )
+        records = margins_table(_robot(args, config), args.controllers, gain_sets, Ts=Ts, sensors=sensors, at=args.at)
     if args.json:
         print(json.dumps(records, indent=1))
     else:
         where = "on the paper's circle" if args.at == "circle" else "at the paper's start, held at rest"
-        print(f"linearised {where}, Ts = {args.Ts:g} s, sensors {'prototype' if sensors else 'ideal'}")
+        print(f"linearised {where}, Ts = {Ts:g} s, sensors {'ideal' if sensors is None else 'as configured'}")
         print(margins_markdown(records))
     return 0
 
@@ -553,7 +572,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate one controller on the paper's task",
         description="Simulate one controller on the paper's task (F and the tip on their circles).",
     )
-    sim.add_argument("--controller", default="rac-piafc", help=f"one of {controllers} (default rac-piafc)")
+    own = "or your own law as path/to/file.py:Name or package.module:Name"
+    sim.add_argument("--controller", default="rac-piafc", help=f"one of {controllers} (default rac-piafc), {own}")
     sim.add_argument("--disturbance", default=None, help=f"one of {disturbances} (default: the config's, or none)")
     sim.add_argument(
         "--gains", default=None, help=f"gain set, one of {gains}; replaces the config's [gains] (default tuned)"
@@ -591,7 +611,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--controllers",
         nargs="+",
         default=["rac", "rac-afc", "rac-piafc", "computed-torque"],
-        help=f"from {controllers}",
+        help=f"from {controllers}, {own}",
     )
     cmp_.add_argument(
         "--disturbances",
@@ -621,10 +641,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--controllers",
         nargs="+",
         default=["rac", "rac-afc", "rac-piafc", "computed-torque"],
-        help="from rac, rac-afc, rac-piafc, computed-torque",
+        help=f"from {controllers}, {own}",
     )
-    margins.add_argument("--gains", nargs="+", default=["paper", "tuned"], help=f"gain sets from {gains}")
-    margins.add_argument("--Ts", type=_positive_float, default=1e-3, help="control period in s (default 0.001)")
+    margins.add_argument(
+        "--gains", nargs="+", default=None, help=f"gain sets from {gains} (default: the config's, or paper tuned)"
+    )
+    margins.add_argument(
+        "--Ts", type=_positive_float, default=None, help="control period in s (default: the config's, or 0.001)"
+    )
+    margins.add_argument("--config", default=None, metavar="FILE.toml", help=config_help)
     margins.add_argument(
         "--prototype-sensors", action="store_true", help="model the 30 Hz filter of SensorSpec.prototype()"
     )

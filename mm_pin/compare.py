@@ -7,21 +7,21 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mm_pin.controllers import Controller
 from mm_pin.disturbances import with_payload
 from mm_pin.errors import InvalidInputError, ResultExistsError, SimulationDivergedError
 from mm_pin.metrics import RunMetrics, compute_metrics
 from mm_pin.references import TaskReference
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import (
-    CONTROLLERS,
     PAPER_SCENARIOS,
     TUNED_GAINS,
     GainSet,
+    LawChoice,
     Scenario,
-    make_controller,
+    controller_label,
     paper_initial_state,
     paper_reference,
+    resolve_law,
 )
 from mm_pin.sensors import ActuatorSensors
 from mm_pin.simulator import SimResult, Simulator, StepCallback
@@ -81,7 +81,7 @@ class ComparisonTable:
 
 def run_one(
     robot: MobileManipulator,
-    controller: str | Controller,
+    controller: LawChoice,
     scenario: Scenario,
     *,
     gains: GainSet = TUNED_GAINS,
@@ -92,16 +92,16 @@ def run_one(
 ) -> RunOutcome:
     """Simulate one controller on one scenario from the paper's initial state.
 
-    ``controller`` is a name of :data:`mm_pin.scenarios.CONTROLLERS` (built with ``gains``
-    on ``robot``) or a controller instance, used as it is. A diverging run is not an error
+    ``controller`` is a name of :data:`mm_pin.scenarios.CONTROLLERS`, ``"file.py:Name"`` or
+    ``"module:Name"``, or a factory ``(robot, reference, gains, Ts) -> Law`` (all built with
+    ``gains`` on ``robot``), or a Law or Controller instance, used as it is. A diverging run is not an error
     here: its metrics say ``diverged`` and carry NaN errors, and its partial result is
     kept. ``callback`` / ``callback_every`` (live viewers, progress bars) and ``backend``
     (the compiled or the Python loop) are passed to :meth:`Simulator.run`.
     """
     reference = paper_reference() if reference is None else reference
     plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
-    if isinstance(controller, str):
-        controller = make_controller(controller, robot, reference, gains, scenario.Ts)
+    controller = resolve_law(controller, robot, reference, gains, scenario.Ts)
     sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts)
     q0, nu0 = paper_initial_state(robot)
     try:
@@ -126,7 +126,7 @@ def run_one(
 
 
 def compare(
-    controllers: Sequence[str] = ("rac", "rac-afc", "rac-piafc", "computed-torque"),
+    controllers: Sequence[LawChoice] = ("rac", "rac-afc", "rac-piafc", "computed-torque"),
     scenarios: Sequence[Scenario | str] = ("none", "vibration", "impact"),
     *,
     robot: MobileManipulator | None = None,
@@ -140,8 +140,10 @@ def compare(
 
     Parameters
     ----------
-    controllers : sequence of str
-        Names from :data:`mm_pin.scenarios.CONTROLLERS`.
+    controllers : sequence of str, factory or Law
+        Names from :data:`mm_pin.scenarios.CONTROLLERS`, ``"file.py:Name"``, ``"module:Name"``,
+        factories ``(robot, reference, gains, Ts) -> Law`` or Law / Controller instances
+        (an instance's state is reset before each run).
     scenarios : sequence of Scenario or str
         Scenarios, or names of :data:`mm_pin.scenarios.PAPER_SCENARIOS`.
     robot : MobileManipulator, optional
@@ -158,9 +160,12 @@ def compare(
         then controller by controller, each from ``t = 0``.
     """
     robot = MobileManipulator.from_urdf() if robot is None else robot
-    unknown = [c for c in controllers if c not in CONTROLLERS]
-    if unknown:
-        raise InvalidInputError(f"unknown controller(s) {unknown}; choose from {sorted(CONTROLLERS)}")
+    reference = paper_reference()
+    # Build every law first: a bad name fails before any run, naming itself.
+    built = [resolve_law(c, robot, reference, gains, PAPER_SCENARIOS["none"].Ts) for c in controllers]
+    labels = [law.name for law in built]
+    if len(set(labels)) != len(labels):
+        raise InvalidInputError(f"controllers {labels} do not have distinct names; rename one (law.name = ...)")
     resolved: list[Scenario] = []
     for s in scenarios:
         if isinstance(s, Scenario):
@@ -175,17 +180,20 @@ def compare(
         folder.mkdir(parents=True, exist_ok=True)
         for c in controllers:
             for s in resolved:
-                path = folder / f"{c}_{s.name}.npz"
+                path = folder / f"{controller_label(c)}_{s.name}.npz"
                 if path.exists() and not overwrite:
                     raise ResultExistsError(f"{str(path)!r} exists; pass overwrite=True (or --force) to replace it")
-                targets[(c, s.name)] = path
+                targets[(controller_label(c), s.name)] = path
     rows = []
     results: dict[tuple[str, str], SimResult] = {}
     for s in resolved:
-        for c in controllers:
-            outcome = run_one(robot, c, s, gains=gains, callback=callback, callback_every=callback_every)
+        for c, name in zip(controllers, labels, strict=True):
+            # Names and factories are built per scenario (its Ts); instances are used as they are.
+            law = resolve_law(c, robot, reference, gains, s.Ts)
+            outcome = run_one(robot, law, s, gains=gains, callback=callback, callback_every=callback_every)
             rows.append(outcome.metrics)
-            results[(c, s.name)] = outcome.result
-            if (c, s.name) in targets:
-                outcome.result.save(targets[(c, s.name)], overwrite=True)
+            results[(name, s.name)] = outcome.result
+            key = (controller_label(c), s.name)
+            if key in targets:
+                outcome.result.save(targets[key], overwrite=True)
     return ComparisonTable(tuple(rows), gains.name, results)

@@ -417,10 +417,11 @@ class Simulator:
         if law is not None and spec is not None:
             law_model = law.model if law.model is not None else robot
             y0 = measurement_vector(Measurement(0.0, q, nu, nu_dot_before, tau))
-            if law_state0 is None:
-                x0 = law.initial_state(0.0, y0, model_quantities(law_model, y0, spec.needs), self._ref0(law))
-            else:
-                x0 = law_state0
+            x0: ArrayLike = (
+                law.initial_state(0.0, y0, model_quantities(law_model, y0, spec.needs), self._ref0(law))
+                if law_state0 is None
+                else law_state0
+            )
             x = as_vector(x0, spec.n_state, f"initial state of law {spec.name!r}", spec.state_names)
             p = np.array(law.params(), dtype=np.float64).ravel()
         state_log = np.zeros((n, 0 if spec is None else spec.n_state))

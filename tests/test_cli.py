@@ -391,9 +391,11 @@ def test_margins_json_and_bad_controller() -> None:
         ("rac-afc", "paper", False),
     ]
     assert {"disk_margin", "sensitivity_peak", "critical_loop", "loops"} <= set(records[0])
-    bad = run("margins", "--controllers", "pd")
-    assert bad.returncode == 2 and "no linear model for controller 'pd'" in bad.stderr
+    bad = run("margins", "--controllers", "sliding-mode")
+    assert bad.returncode == 2 and "unknown controller 'sliding-mode'" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+    missing = run("margins", "--controllers", "no/such/file.py:Law")
+    assert missing.returncode == 2 and "no such file" in missing.stderr
 
 
 def test_view_refuses_an_absurd_frame_count(tmp_path: Path) -> None:

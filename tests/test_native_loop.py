@@ -142,7 +142,7 @@ def test_native_run_with_saturation_and_anti_windup_equals_the_python_run(robot:
         res = Simulator(robot).run(
             controller, q0, nu0, 0.8, disturbance=Vibration.paper(), sensors=sensors, backend=backend
         )
-        sigmas[backend] = controller._sigma.copy()
+        sigmas[backend] = controller.state.copy()  # type: ignore[union-attr]
         return res
 
     python, native = _both(run)
@@ -231,7 +231,7 @@ def test_backend_choice_is_validated_and_auto_falls_back(robot: MobileManipulato
     own = FunctionController(lambda t, y: np.zeros(4), name="own")
     with pytest.raises(InvalidInputError, match="backend = 'fast'"):
         Simulator(robot).run(own, q0, nu0, 0.01, backend="fast")
-    with pytest.raises(InvalidInputError, match="FunctionController is not one of RAC"):
+    with pytest.raises(InvalidInputError, match=r"is written against Controller\.compute, not the law protocol"):
         Simulator(robot).run(own, q0, nu0, 0.01, backend="native")
     assert Simulator(robot).run(own, q0, nu0, 0.01).metadata["backend"] == "python"
 
@@ -283,7 +283,7 @@ def test_the_controller_is_left_as_the_python_loop_leaves_it(robot: MobileManipu
     for backend in ("python", "native"):
         controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
         Simulator(robot).run(controller, q0, nu0, 0.3, disturbance=Vibration.paper(), backend=backend)
-        left[backend] = (controller.signals(), controller._sigma)  # type: ignore[attr-defined]
+        left[backend] = (controller.signals(), controller.state)  # type: ignore[attr-defined]
     (sig_py, sigma_py), (sig_nat, sigma_nat) = left["python"], left["native"]
     assert sig_py.keys() == sig_nat.keys()
     for name in sig_py:
@@ -312,11 +312,12 @@ def test_a_gain_changed_after_construction_is_the_one_used(robot: MobileManipula
 def test_methods_set_on_an_instance_run_in_python(robot: MobileManipulator) -> None:
     q0, nu0 = paper_initial_state(robot)
     controller = make_controller("rac-afc", robot, paper_reference(), TUNED_GAINS, 1e-3)
-    controller.saturate = lambda tau: np.clip(tau, -5.0, 5.0)  # type: ignore[method-assign]
+    law_compute = controller.compute
+    controller.compute = lambda t, y: np.clip(law_compute(t, y), -5.0, 5.0)  # type: ignore[method-assign]
     res = Simulator(robot).run(controller, q0, nu0, 0.05)
     assert res.metadata["backend"] == "python"
     assert np.abs(res.tau).max() <= 5.0
-    with pytest.raises(InvalidInputError, match="has its own saturate"):
+    with pytest.raises(InvalidInputError, match=r"written against Controller\.compute"):
         Simulator(robot).run(controller, q0, nu0, 0.05, backend="native")
 
 
@@ -389,7 +390,18 @@ def test_a_model_the_extension_cannot_rebuild_runs_in_python(robot: MobileManipu
     assert "cannot be rebuilt" in reason and "JointModelP" in reason
 
 
-def test_computed_torque_with_a_model_other_than_its_laws_runs_in_python(robot: MobileManipulator) -> None:
-    controller = make_controller("computed-torque", robot, paper_reference(), TUNED_GAINS, 1e-3)
-    controller.model = with_payload(robot, 1.0)  # type: ignore[attr-defined]
-    assert "dynamics model other than" in _native_loop.unsupported(controller, IdealSensors(), robot)
+def test_computed_torque_on_a_mismatched_model_runs_compiled_on_its_own_model(robot: MobileManipulator) -> None:
+    """The law's model quantities come from its own model (1 kg heavier), not from the plant's."""
+    q0, nu0 = paper_initial_state(robot)
+    heavy = with_payload(robot, 1.0)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("computed-torque", heavy, paper_reference(), TUNED_GAINS, 1e-3)
+        return Simulator(robot).run(controller, q0, nu0, 0.5, disturbance=Vibration.paper(), backend=backend)
+
+    python, native = _both(run)
+    _assert_same_run(python, native)
+    exact = Simulator(robot).run(
+        make_controller("computed-torque", robot, paper_reference(), TUNED_GAINS, 1e-3), q0, nu0, 0.5
+    )
+    assert np.abs(native.tau - exact.tau).max() > 1e-2  # the heavier model is felt

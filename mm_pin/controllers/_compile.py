@@ -26,6 +26,7 @@ from typing import Any
 from mm_pin.controllers.law import StepFunction, jitable_helpers
 from mm_pin.errors import InvalidInputError
 
+numba: Any
 try:  # pragma: no cover - depends on the environment
     import numba
 
@@ -77,7 +78,7 @@ def _build(step: StepFunction) -> CompiledStep:
         warnings.simplefilter("ignore", numba.NumbaWarning)  # a step that cannot be cached still compiles
         jitted = njit(cache=True, nogil=True)(step)
 
-        def adapter(t, y, mq, ref, x, n_x, p, n_p, tau_out, x_next_out, sig_out, n_sig):  # type: ignore[no-untyped-def]
+        def adapter(t, y, mq, ref, x, n_x, p, n_p, tau_out, x_next_out, sig_out, n_sig):
             tau, x_next, sig = jitted(
                 t,
                 carray(y, (19,)),
@@ -96,8 +97,8 @@ def _build(step: StepFunction) -> CompiledStep:
                 sig_out[i] = sig[i]
             return 0
 
-        compiled = cfunc(signature, nopython=True)(adapter)
-    return CompiledStep(jitted, compiled, int(compiled.address))
+        compiled = cfunc(signature)(adapter)  # nopython: cfunc has no object mode
+    return CompiledStep(jitted, compiled, int(compiled.address))  # type: ignore[arg-type]
 
 
 def compiled_step(step: StepFunction, name: str, required: bool) -> CompiledStep | None:

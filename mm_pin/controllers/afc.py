@@ -169,9 +169,7 @@ class RACPIAFC(RACLaw):
         return self.Ts
 
     def params(self) -> FloatArray:
-        return np.concatenate(
-            [*self._rac_params(), self.IN_P, self.IN_I, limit_vector(self.torque_limit), [self.Ts]]
-        )
+        return np.concatenate([*self._rac_params(), self.IN_P, self.IN_I, limit_vector(self.torque_limit), [self.Ts]])
 
     def param_names(self) -> tuple[str, ...]:
         return (

@@ -174,9 +174,7 @@ class LawSpec:
     def __post_init__(self) -> None:
         unknown = sorted(set(self.needs) - set(MODEL_QUANTITIES))
         if unknown:
-            raise InvalidInputError(
-                f"law {self.name!r} needs {unknown}, expected a subset of {list(MODEL_QUANTITIES)}"
-            )
+            raise InvalidInputError(f"law {self.name!r} needs {unknown}, expected a subset of {list(MODEL_QUANTITIES)}")
         for key, size in self.signals.items():
             if not isinstance(size, int) or size < 1:
                 raise InvalidInputError(
@@ -297,8 +295,17 @@ class Law(Controller):
 
 
 def is_law(obj: object) -> bool:
-    """True for a :class:`Law` whose step is set."""
-    return isinstance(obj, Law) and callable(getattr(type(obj), "step", None))
+    """True for a :class:`Law` whose step is set and whose ``compute`` is the protocol's.
+
+    A Law whose ``compute`` is replaced (on the instance or in a subclass) is run as what
+    it then is, a controller written against ``Controller.compute``.
+    """
+    return (
+        isinstance(obj, Law)
+        and callable(getattr(type(obj), "step", None))
+        and "compute" not in vars(obj)
+        and type(obj).compute is Law.compute
+    )
 
 
 # ----------------------------------------------------------------------------- Python-side helpers

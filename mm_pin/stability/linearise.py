@@ -258,8 +258,15 @@ def _masked(mq: FloatArray, needs: frozenset[str]) -> FloatArray:
 
 
 def _law_call(
-    law: Law, t: float, q: FloatArray, nu: FloatArray, a_m: FloatArray, tau_m: FloatArray, mq: FloatArray,
-    x: FloatArray, p: FloatArray,
+    law: Law,
+    t: float,
+    q: FloatArray,
+    nu: FloatArray,
+    a_m: FloatArray,
+    tau_m: FloatArray,
+    mq: FloatArray,
+    x: FloatArray,
+    p: FloatArray,
 ) -> FloatArray:
     """(tau, x_next) of the law's step at one input, concatenated."""
     spec = law.spec
@@ -449,15 +456,14 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
     model = (law.model if law.model is not None else plant.robot) if spec.needs else None
     p = np.array(law.params(), dtype=np.float64)
     t0, rate, s0 = point.t0, point.rate, point.s
-    x0 = np.asarray(point.x, dtype=float)
-    if x0.shape != (n_x,):
-        raise InvalidInputError(
-            f"the operating point holds a law state of shape {x0.shape}, law {spec.name!r} has ({n_x},): "
-            "build the point with operating_point(robot, reference, law)"
-        )
     a0, tm0 = np.zeros(4), np.asarray(point.tau, dtype=float)
     q0, nu0 = world_state(s0, rate, t0)
     mq0 = plant.model_quantities_at(model, -1, 0, s0)
+    x0 = np.asarray(point.x, dtype=float)
+    if x0.shape != (n_x,):  # a point made for another law (maps over laws): the law's own initial state there
+        y0 = np.concatenate((q0, nu0, a0, tm0))
+        ref0 = reference_sample(law.reference, t0)
+        x0 = np.asarray(law.initial_state(t0, y0, _masked(mq0, spec.needs), ref0), dtype=float).reshape(n_x)
 
     def at(i: int, sign: int, s: FloatArray, a: FloatArray, tm: FloatArray, x: FloatArray) -> FloatArray:
         if i >= 0:
@@ -505,8 +511,14 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
     rows_t, rows_x = slice(0, 4), slice(4, 4 + n_x)
     c_s, c_a, c_t, c_x = slice(0, 9), slice(9, 13), slice(13, 17), slice(17, 17 + n_x)
     return LawJacobians(
-        D[rows_t, c_s], D[rows_t, c_a], D[rows_t, c_t], D[rows_t, c_x],
-        D[rows_x, c_s], D[rows_x, c_a], D[rows_x, c_t], D[rows_x, c_x],
+        D[rows_t, c_s],
+        D[rows_t, c_a],
+        D[rows_t, c_t],
+        D[rows_t, c_x],
+        D[rows_x, c_s],
+        D[rows_x, c_a],
+        D[rows_x, c_t],
+        D[rows_x, c_x],
     )
 
 

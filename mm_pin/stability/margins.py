@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mm_pin._validation import FloatArray
-from mm_pin.controllers.law import is_law
+from mm_pin.controllers.law import Law, is_law
 from mm_pin.errors import InvalidInputError
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
@@ -305,6 +305,12 @@ def margins_table(
         own = is_law(choice)
         for gains in gain_sets[:1] if own else gain_sets:
             law = resolve_law(choice, robot, reference, gains, Ts)
+            if not is_law(law):
+                raise InvalidInputError(
+                    f"controller {law.name!r} is written against Controller.compute: its state is hidden, so it "
+                    "cannot be linearised; write it as a Law (declare the state)"
+                )
+            assert isinstance(law, Law)
             point = operating_point(robot, reference, law)
             model = closed_loop(linear_plant(robot, point), law, Ts, sensors)
             if model.is_stable():
