@@ -1,1 +1,44 @@
-"""Linearised closed-loop stability analysis on python-control."""
+"""Linearised closed loops (any law of the law protocol) and their margins, on python-control."""
+
+from __future__ import annotations
+
+from mm_pin.controllers.law import Law
+from mm_pin.robot import MobileManipulator
+from mm_pin.sensors import SensorSpec
+from mm_pin.stability.linearise import (
+    ClosedLoopModel,
+    LinearPlant,
+    OperatingPoint,
+    closed_loop,
+    law_jacobians,
+    linear_plant,
+    operating_point,
+)
+from mm_pin.stability.margins import StabilityReport, analyse, margins_table
+
+
+def linearise(
+    robot: MobileManipulator, law: Law, *, Ts: float | None = None, sensors: SensorSpec | None = None
+) -> ClosedLoopModel:
+    """The sampled closed loop of ``law`` on ``robot``, linearised at its equilibrium on the law's reference.
+
+    ``operating_point`` + ``linear_plant`` + ``closed_loop`` in one call; ``analyse`` of the
+    result gives every margin.
+    """
+    point = operating_point(robot, None, law)
+    return closed_loop(linear_plant(robot, point), law, Ts=Ts, sensors=sensors)
+
+
+__all__ = [
+    "ClosedLoopModel",
+    "LinearPlant",
+    "OperatingPoint",
+    "StabilityReport",
+    "analyse",
+    "closed_loop",
+    "law_jacobians",
+    "linear_plant",
+    "linearise",
+    "margins_table",
+    "operating_point",
+]

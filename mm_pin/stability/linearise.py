@@ -367,10 +367,12 @@ def operating_point(
     if residual > 1e-8:
         raise MMPinError(f"equilibrium solve for {spec.name!r} left a residual of {residual:.3g}")
     if rate != 0.0:  # the rotating-frame model needs a law that is invariant under the circle's symmetry
-        probe = z + 1e-3 * np.random.default_rng(0).standard_normal(z.size) * np.maximum(1.0, np.abs(z))
+        # A small probe: the law's linearisation at the point must be invariant (a law with kinks or
+        # saturations, such as a componentwise tanh, need be so only near the point).
+        probe = z + 1e-6 * np.random.default_rng(0).standard_normal(z.size) * np.maximum(1.0, np.abs(z))
         here, _ = output(probe, t0)
         later, _ = output(probe, t0 + 0.37)
-        if np.abs(here - later).max() > 1e-7 * max(1.0, float(np.abs(here).max())):
+        if np.abs(here - later).max() > 1e-9 * max(1.0, float(np.abs(here).max())):
             raise InvalidInputError(
                 f"law {spec.name!r} is not invariant under the reference's rotation (e.g. unequal gains within the "
                 "x/y pairs): no time-invariant model in the rotating frame describes it; use margins_along on a run"

@@ -1,0 +1,173 @@
+"""A user's law (the README's sliding-mode example) through the public protocol only.
+
+* its compiled (numba) and plain Python forms give the same run to 1e-12;
+* its linear model equals a central-difference Jacobian of ``Simulator.run`` over one
+  control period (an independent computation: the nonlinear simulator, not the
+  linearisation's code) to 1e-7;
+* its margins predict the nonlinear simulation at 0.9x and 1.1x of the upper end of one
+  loop's gain interval;
+* compare, the CLI and the stability analysis accept it.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mm_pin as mp
+from mm_pin.errors import SimulationDivergedError
+from mm_pin.stability.linearise import world_state
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "examples"))
+from sliding_mode import SlidingMode  # noqa: E402
+
+REL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def law(robot: mp.MobileManipulator) -> SlidingMode:
+    return SlidingMode(robot, mp.paper_reference())
+
+
+class PlainSlidingMode(SlidingMode):
+    jit = False
+
+
+def test_compiled_and_plain_forms_give_the_same_run(robot: mp.MobileManipulator, law: SlidingMode) -> None:
+    q0, nu0 = mp.paper_initial_state(robot)
+    runs = {}
+    for which, instance in (("compiled", law), ("plain", PlainSlidingMode(robot, mp.paper_reference()))):
+        runs[which] = mp.Simulator(robot).run(instance, q0, nu0, 0.6, disturbance=mp.Vibration.paper())
+    assert runs["compiled"].metadata["law_mode"] == "compiled"
+    assert runs["plain"].metadata["law_mode"] == "python"
+    python_loop = mp.Simulator(robot).run(law, q0, nu0, 0.6, disturbance=mp.Vibration.paper(), backend="python")
+    for other in (runs["plain"], python_loop):
+        for name in ("q", "nu", "nu_dot", "tau"):
+            a, b = getattr(runs["compiled"], name), getattr(other, name)
+            assert np.abs(a - b).max() <= REL * max(1.0, float(np.abs(a).max())), name
+        for name, a in runs["compiled"].signals.items():
+            assert np.abs(a - other.signals[name]).max() <= REL * max(1.0, float(np.abs(a).max())), name
+
+
+def _one_period(robot: mp.MobileManipulator, law: SlidingMode, q: np.ndarray, nu: np.ndarray, t0: float) -> np.ndarray:
+    """The plant state after one control period of Simulator.run from (q, nu) at rest-free start, rotating frame."""
+    sim = mp.Simulator(robot, dt=1e-3)
+    # A run of two samples: the law acts at t = 0 on (q, nu); the state at t = Ts is the one-period map.
+    shifted = _ShiftedReference(law.reference, t0)
+    res = sim.run(SlidingMode(robot, shifted), q, nu, 1e-3, backend="python")
+    q1, nu1 = res.q[-1], res.nu[-1]
+    rate, t1 = law.reference.rate, t0 + 1e-3
+    c, s = np.cos(-rate * t1), np.sin(-rate * t1)
+    return np.array([c * q1[0] - s * q1[1], s * q1[0] + c * q1[1], q1[2] - rate * t1, q1[5], q1[6], *nu1])
+
+
+class _ShiftedReference(mp.TaskReference):
+    """The paper's circle seen from time t0 (so that a run started at t = 0 is at t0 on it)."""
+
+    def __init__(self, reference: mp.TaskReference, t0: float) -> None:
+        self._ref, self._t0, self.name = reference, t0, reference.name
+
+    def sample(self, t: float):  # type: ignore[no-untyped-def]
+        return self._ref.sample(t + self._t0)
+
+
+def test_linear_model_is_the_jacobian_of_one_simulated_period(robot: mp.MobileManipulator, law: SlidingMode) -> None:
+    """With ideal sensors the sliding-mode law has no state and reads no measured torque or acceleration:
+    the closed-loop map of the plant state over one period is s -> Phi s + Gam K s, which must equal the
+    central-difference Jacobian of Simulator.run's period (the nonlinear simulator, not the linearisation)."""
+    point = mp.operating_point(robot, None, law)
+    model = mp.closed_loop(mp.linear_plant(robot, point), law)
+    A_model = model.A_cl[:9, :9] + 0.0
+    # The command at t_k depends on s_k only, so the map s_k -> s_(k+1) is A_cl's block after folding u_prev.
+    n = model.A_cl.shape[0]
+    assert n == 13  # s (9) + u_prev (4); no filter, no law state
+    A_fd = np.zeros((9, 9))
+    for i in range(9):
+        h = 1e-6 * max(1.0, abs(point.s[i]))
+        out = []
+        for sign in (1.0, -1.0):
+            s = point.s.copy()
+            s[i] += sign * h
+            q, nu = world_state(s, point.rate, point.t0)
+            out.append(_one_period(robot, law, q, nu, point.t0))
+        A_fd[:, i] = (out[0] - out[1]) / (2 * h)
+    assert np.abs(A_model - A_fd).max() <= 1e-7 * max(1.0, float(np.abs(A_fd).max()))
+
+
+def test_margins_predict_the_simulation_on_either_side_of_the_gain_interval(
+    robot: mp.MobileManipulator, law: SlidingMode
+) -> None:
+    """Scale joint 2's torque by 0.9 and 1.1 times the upper end of its gain interval (from the linear model)."""
+    report = mp.analyse(mp.linearise(robot, law))
+    assert report.stable
+    loop = next(m for m in report.loops if m.actuator == "arm_joint_2")
+    k_hi = loop.gain_interval[1]
+    assert np.isfinite(k_hi) and k_hi > 1.0
+    point = mp.operating_point(robot, None, law)
+    kick = np.zeros(9)
+    kick[4] = 1e-4
+    q0, nu0 = world_state(point.s + kick, point.rate, 0.0)
+    outcome = {}
+    for factor in (0.9, 1.1):
+        scaled = _ScaledJoint2(robot, mp.paper_reference(), factor * k_hi)
+        try:
+            res = mp.Simulator(robot).run(scaled, q0, nu0, 2.0)
+        except SimulationDivergedError:
+            outcome[factor] = "diverged"
+            continue
+        # A small deviation from the relative equilibrium grows (unstable) or decays (stable).
+        s = np.array([_rotating(res, k, point.rate) for k in range(len(res))])
+        late = np.abs(s[res.t > 1.5] - point.s).max()
+        outcome[factor] = "stable" if late < 1e-4 else "diverged"
+    assert outcome == {0.9: "stable", 1.1: "diverged"}
+
+
+def _rotating(res: mp.SimResult, k: int, rate: float) -> np.ndarray:
+    q, t = res.q[k], res.t[k]
+    c, sn = np.cos(-rate * t), np.sin(-rate * t)
+    return np.array([c * q[0] - sn * q[1], sn * q[0] + c * q[1], q[2] - rate * t, q[5], q[6], *res.nu[k]])
+
+
+def _scaled_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    from sliding_mode import sliding_mode_step
+
+    tau, x_next, sig = sliding_mode_step(t, y, mq, ref, x, p[:16])
+    tau[3] = tau[3] * p[16]
+    return tau, x_next, sig
+
+
+class _ScaledJoint2(SlidingMode):
+    """The sliding-mode law with joint 2's command scaled (what the gain interval describes)."""
+
+    jit = False
+    step = staticmethod(_scaled_step)
+
+    def __init__(self, robot, reference, scale):  # type: ignore[no-untyped-def]
+        super().__init__(robot, reference)
+        self.scale = scale
+
+    def params(self):  # type: ignore[no-untyped-def]
+        return np.concatenate((super().params(), [self.scale]))
+
+
+def test_compare_and_the_cli_take_the_users_law(robot: mp.MobileManipulator, law: SlidingMode, tmp_path: Path) -> None:
+    table = mp.compare([law, "rac-afc"], ["none"], robot=robot)
+    assert [r.controller for r in table.rows] == ["sliding-mode", "rac-afc"]
+    assert not table.rows[0].diverged
+    import subprocess
+
+    exe = str(Path(sys.executable).with_name("mm-pin"))
+    spec = f"{ROOT / 'examples' / 'sliding_mode.py'}:SlidingMode"
+    out = subprocess.run(
+        [exe, "margins", "--json", "--controllers", spec, "--gains", "tuned"], capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    records = json.loads(out.stdout)
+    assert records[0]["law"] == "sliding-mode" and records[0]["stable"] is True
+    bad = subprocess.run([exe, "margins", "--controllers", f"{spec}x"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "has no 'SlidingModex'" in bad.stderr
