@@ -171,3 +171,40 @@ def test_compare_and_the_cli_take_the_users_law(robot: mp.MobileManipulator, law
     assert records[0]["law"] == "sliding-mode" and records[0]["stable"] is True
     bad = subprocess.run([exe, "margins", "--controllers", f"{spec}x"], capture_output=True, text=True)
     assert bad.returncode == 2 and "has no 'SlidingModex'" in bad.stderr
+
+
+def filtered_afc_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    """The README's RAC-AFC variant: Q_hat low-pass filtered (x = Q_f), from the built-in building blocks."""
+    nu_dot_ref, error = mp.resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
+    Q_f = x + p[23] * (mp.afc_estimate(y, p[15:19]) - x)
+    return mp.afc_torque(nu_dot_ref, Q_f, p[15:19], p[19:23]), Q_f, np.concatenate((nu_dot_ref, error, Q_f))
+
+
+class FilteredAFC(mp.RACAFC):
+    name = "rac-afc-filtered"
+    state_names = ("Qf_L", "Qf_R", "Qf_1", "Qf_2")
+    step = staticmethod(filtered_afc_step)
+
+    def __init__(self, *args, alpha: float = 1.0, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        self.alpha = alpha
+
+    def params(self) -> np.ndarray:
+        return np.concatenate((super().params(), [self.alpha]))
+
+
+def test_a_subclass_changing_one_step_of_rac_afc_keeps_the_compiled_loop(robot: mp.MobileManipulator) -> None:
+    """With alpha = 1 the filter passes Q_hat through: the run is RAC-AFC's; with 0.5 it differs, compiled."""
+    q0, nu0 = mp.paper_initial_state(robot)
+    g, ref = mp.TUNED_GAINS, mp.paper_reference()
+    base = mp.Simulator(robot).run(mp.RACAFC(robot, ref, g.rac, g.IN), q0, nu0, 0.3, disturbance=mp.Vibration.paper())
+    same = mp.Simulator(robot).run(FilteredAFC(robot, ref, g.rac, g.IN), q0, nu0, 0.3, disturbance=mp.Vibration.paper())
+    assert same.metadata["law_mode"] == "compiled" and same.metadata["backend"] == "native"
+    assert np.abs(same.tau - base.tau).max() <= REL * float(np.abs(base.tau).max())
+    half = FilteredAFC(robot, ref, g.rac, g.IN, alpha=0.5)
+    res = mp.Simulator(robot).run(half, q0, nu0, 0.3, disturbance=mp.Vibration.paper())
+    assert res.metadata["law_mode"] == "compiled"
+    assert res.signals["law_state"].shape == (len(res), 4)
+    assert np.abs(res.tau - base.tau).max() > 1e-3
+    model = mp.linearise(robot, FilteredAFC(robot, ref, g.rac, g.IN, alpha=0.5))
+    assert "Qf_L" in model.state_names and model.is_stable()
