@@ -64,7 +64,9 @@ using MatS = Eigen::Matrix<double, NV, M>;
 using MatST = Eigen::Matrix<double, M, NV>;
 using VecV = Eigen::Matrix<double, NV, 1>;
 using VecQ = Eigen::Matrix<double, NQ, 1>;
+using Mat7 = Eigen::Matrix<double, NV, NV>;
 using Mat6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+using Mat6V = Eigen::Matrix<double, 6, NV>;
 
 using RowArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
@@ -124,6 +126,8 @@ struct KinematicModel {
   pin::FrameIndex fid_F = 0, fid_E = 0;
   int iq_root = 0;
   std::array<int, 4> iq{};  // Pinocchio q index of wheel L, wheel R, joint 1, joint 2
+  Mat7 M_fixed;             // M at the last call of mass_matrix_fixed (both triangles)
+  Mat6V JF = Mat6V::Zero(), JE = Mat6V::Zero();  // frame Jacobians: the columns outside the frame's chain stay 0
 
   KinematicModel(const std::vector<py::tuple>& joints, const py::tuple& frame_F, const py::tuple& frame_E,
                  const RowArray& S_pin, int iq_root_, const std::vector<int>& iq_, const RowArray& heading,
@@ -193,20 +197,30 @@ struct KinematicModel {
     return data.M;
   }
 
+  // The same M as a fixed-size matrix, so that the products with S are unrolled (no dynamic-size kernels).
+  const Mat7& mass_matrix_fixed(const VecQ& q) {
+    pin::crba(model, data, q, pin::Convention::LOCAL);
+    M_fixed = data.M;
+    M_fixed.triangularView<Eigen::StrictlyLower>() = M_fixed.transpose().triangularView<Eigen::StrictlyLower>();
+    return M_fixed;
+  }
+
+  VecV nonlinear_effects(const VecQ& q, const VecV& v) {
+    return Eigen::Map<const VecV>(pin::nonLinearEffects(model, data, q, v).data());
+  }
+
   void accel_v(const VecQ& q, const VecV& v, const Vec4& tau_total, Vec4& nu_dot, Mat4& M_r) {
-    M_r.noalias() = ST * (mass_matrix(q) * S);
-    const auto& h = pin::nonLinearEffects(model, data, q, v);
-    Vec4 rhs = tau_total - ST * h;
+    M_r.noalias() = ST * (mass_matrix_fixed(q) * S);
+    Vec4 rhs = tau_total - ST * nonlinear_effects(q, v);
     nu_dot = M_r.partialPivLu().solve(rhs);
   }
 
-  // M_r (symmetrised) and h_r at (q, nu) (mm_pin.dynamics.reduced_dynamics): the computed torque's model.
+  // M_r (symmetrised) and h_r at (q, nu) (mm_pin.dynamics.reduced_dynamics): the law's model quantities.
   void reduced_dynamics(const VecQ& q, const Vec4& nu, Mat4& M_r, Vec4& h_r) {
-    Mat4 MS = ST * mass_matrix(q) * S;
+    Mat4 MS = ST * mass_matrix_fixed(q) * S;
     VecV v = S * nu;
-    const auto& h = pin::nonLinearEffects(model, data, q, v);
     M_r = 0.5 * (MS + MS.transpose());
-    h_r = ST * h;
+    h_r = ST * nonlinear_effects(q, v);
   }
 
   // Physical configuration (x, y, phi, theta_L, theta_R, theta_1, theta_2) to Pinocchio's.
@@ -230,7 +244,6 @@ struct KinematicModel {
     VecV v = S * nu;
     pin::forwardKinematics(model, data, q, v, VecV::Zero());
     pin::computeJointJacobians(model, data);
-    Mat6x JF = Mat6x::Zero(6, NV), JE = Mat6x::Zero(6, NV);
     pin::getFrameJacobian(model, data, fid_F, pin::LOCAL_WORLD_ALIGNED, JF);
     pin::getFrameJacobian(model, data, fid_E, pin::LOCAL_WORLD_ALIGNED, JE);
     J.topRows<2>().noalias() = JF.topRows<2>() * S;

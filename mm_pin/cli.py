@@ -456,11 +456,12 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     import warnings
 
     from mm_pin.config import SENSOR_PRESETS
-    from mm_pin.scenarios import GAIN_SETS
+    from mm_pin.scenarios import GAIN_SETS, MARGIN_LAWS
     from mm_pin.stability.margins import margins_markdown, margins_table
 
     config = _config(args)
-    _check_controllers(args.controllers)
+    controllers = list(MARGIN_LAWS) if args.controllers is None else args.controllers
+    _check_controllers(controllers)
     if args.gains is not None:
         gain_sets = [config.gain_set(g) for g in args.gains]
     elif config.gains is not None:
@@ -474,15 +475,54 @@ def _cmd_margins(args: argparse.Namespace) -> int:
         sensors = SENSOR_PRESETS[config.sensors]()
     else:
         sensors = None
+    if args.run is not None:
+        return _margins_along(args, config, sensors)
+    if args.along is not None or args.plot is not None:
+        raise InvalidInputError("--along and --plot need a saved run: mm-pin margins RUN.npz --along 0.1")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
-        records = margins_table(_robot(args, config), args.controllers, gain_sets, Ts=Ts, sensors=sensors, at=args.at)
+        records = margins_table(_robot(args, config), controllers, gain_sets, Ts=Ts, sensors=sensors, at=args.at)
     if args.json:
         print(json.dumps(records, indent=1))
     else:
         where = "on the paper's circle" if args.at == "circle" else "at the paper's start, held at rest"
         print(f"linearised {where}, Ts = {Ts:g} s, sensors {'ideal' if sensors is None else 'as configured'}")
         print(margins_markdown(records))
+    return 0
+
+
+def _margins_along(args: argparse.Namespace, config: RunConfig, sensors: Any) -> int:
+    """``mm-pin margins RUN.npz --along DT``: the frozen-time linearisation along a saved run."""
+    import warnings
+
+    from mm_pin.scenarios import GAIN_SETS, paper_reference, resolve_law
+    from mm_pin.simulator import SimResult
+    from mm_pin.stability.along import along_markdown, margins_along
+
+    plot = _output_file(args.plot, (".png",), args.force) if args.plot else None
+    run = SimResult.load(args.run)
+    robot = _robot(args, config)
+    choice = args.controllers[0] if args.controllers else str(run.metadata.get("controller", ""))
+    gains_name = run.metadata.get("gains")
+    gains = config.gain_set(args.gains[0] if args.gains else (gains_name if gains_name in GAIN_SETS else None))
+    Ts = float(run.metadata.get("Ts", 1e-3))
+    law = resolve_law(choice, robot, paper_reference(), gains, Ts)
+    every = 0.1 if args.along is None else args.along
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        rows = margins_along(run, law, robot, every=every, sensors=sensors)  # type: ignore[arg-type]
+    if args.json:
+        print(json.dumps([r.as_dict() for r in rows], indent=1))
+    else:
+        print(
+            f"{Path(args.run).name}: law {law.name!r}, gains {gains.name}, frozen-time linearisation every {every:g} s"
+        )
+        print(along_markdown(rows))
+    if plot is not None:
+        from mm_pin.viz.plots import margins_along_figure
+
+        margins_along_figure(rows, f"{law.name}: margins along {Path(args.run).name}").savefig(plot, dpi=100)
+        print(f"saved {plot}")
     return 0
 
 
@@ -638,11 +678,17 @@ def build_parser() -> argparse.ArgumentParser:
         "the paper's circle at each controller's relative equilibrium (mm_pin.stability).",
     )
     margins.add_argument(
+        "run", nargs="?", default=None, help="a saved run (.npz): linearise along it (frozen time) instead"
+    )
+    margins.add_argument(
         "--controllers",
         nargs="+",
-        default=["rac", "rac-afc", "rac-piafc", "computed-torque"],
-        help=f"from {controllers}, {own}",
+        default=None,
+        help=f"from {controllers}, {own} (default rac rac-afc rac-piafc computed-torque; with a run: its own)",
     )
+    margins.add_argument("--along", type=_positive_float, default=None, help="with a run: spacing in s (default 0.1)")
+    margins.add_argument("--plot", default=None, metavar="FILE.png", help="with a run: plot the margins against time")
+    margins.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
     margins.add_argument(
         "--gains", nargs="+", default=None, help=f"gain sets from {gains} (default: the config's, or paper tuned)"
     )

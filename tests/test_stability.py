@@ -328,3 +328,20 @@ def test_disk_gain_margin_is_a_factor_consistent_with_the_disk_size(
     alpha = report.disk_margin
     assert report.disk_gain_margin == pytest.approx((1 + alpha / 2) / (1 - alpha / 2), rel=1e-6)
     assert report.disk_gain_margin_dB == pytest.approx(20 * np.log10(report.disk_gain_margin), rel=1e-9)
+
+
+def test_a_straight_line_at_constant_speed_is_a_relative_equilibrium(robot: MobileManipulator) -> None:
+    """In the frame translating with the line the loop is time-invariant: the same model at t0 = 0 and 37 s."""
+    from mm_pin.references import LineReference
+
+    line = LineReference(start=[1.0, -2.0], direction=0.3, speed=0.2)
+    law = afc(robot, line, TUNED_GAINS.IN)
+    p0 = operating_point(robot, line, law)
+    p1 = operating_point(robot, line, law, t0=37.0)
+    assert p0.velocity == pytest.approx((0.2 * np.cos(0.3), 0.2 * np.sin(0.3)))
+    assert p0.s[2] == pytest.approx(0.3, abs=1e-9)  # the platform heads along the line
+    np.testing.assert_allclose(p1.s, p0.s, atol=1e-8)
+    m0 = closed_loop(linear_plant(robot, p0), law)
+    m1 = closed_loop(linear_plant(robot, p1), law)
+    assert m0.is_stable()
+    np.testing.assert_allclose(np.sort(np.abs(m0.poles())), np.sort(np.abs(m1.poles())), atol=1e-9)

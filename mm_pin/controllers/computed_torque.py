@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray, as_positive
-from mm_pin.controllers.law import reduced_bias, reduced_inertia
+from mm_pin.controllers.law import matvec, reduced_bias, reduced_inertia
 from mm_pin.controllers.rac import RACGains, RACLaw, limit_vector, resolved_acceleration, saturate
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
@@ -25,7 +25,7 @@ def computed_torque_step(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``tau = s (M_r nu_dot_ref + h_r)``; p = (Kp, Kd, w (5 each), limit (4), inertia scale s)."""
     nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
-    tau = saturate(p[19] * (reduced_inertia(mq).dot(nu_dot_ref) + reduced_bias(mq)), p[15:19])
+    tau = saturate(p[19] * (matvec(reduced_inertia(mq), nu_dot_ref) + reduced_bias(mq)), p[15:19])
     return tau, x, np.concatenate((nu_dot_ref, error))
 
 

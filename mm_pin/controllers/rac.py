@@ -37,9 +37,12 @@ from mm_pin._validation import FloatArray, as_vector
 from mm_pin.controllers.law import (
     Law,
     jitable,
+    matmul,
+    matvec,
     measurement_vector,
     model_quantities,
     reference_sample,
+    solve_linear,
     task_bias,
     task_jacobian,
     task_position,
@@ -111,7 +114,7 @@ class RACGains:
 def weighted_resolution(J: FloatArray, w: FloatArray, b: FloatArray) -> FloatArray:
     """``argmin || W^(1/2) (J x - b) ||^2`` (4,) by the normal equations ``J^T W J x = J^T W b``."""
     JW = J.T * w
-    return np.linalg.solve(JW.dot(J), JW.dot(b))
+    return solve_linear(matmul(JW, J), matvec(JW, b))
 
 
 @jitable
@@ -126,7 +129,7 @@ def resolved_acceleration(
     J = task_jacobian(mq)
     error = ref[0:5] - task_position(mq)
     error[2] = wrap_angle(error[2])
-    a = ref[10:15] + Kd * (ref[5:10] - J.dot(y[7:11])) + Kp * error
+    a = ref[10:15] + Kd * (ref[5:10] - matvec(J, y[7:11])) + Kp * error
     return weighted_resolution(J, w, a - task_bias(mq)), error
 
 

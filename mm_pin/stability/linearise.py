@@ -61,6 +61,7 @@ from mm_pin.controllers.law import (
 from mm_pin.errors import InvalidInputError, MMPinError
 from mm_pin.references.base import TaskReference
 from mm_pin.references.circle import CircleReference
+from mm_pin.references.line import LineReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import SensorSpec
 
@@ -133,6 +134,13 @@ class OperatingPoint:
         The law's state at the equilibrium.
     law : str
         Name of the law whose equilibrium this is.
+    velocity : tuple of float
+        Velocity in [m/s] of the translating frame (a straight line at constant speed).
+    a_m, tau_m : ndarray, shape (4,), optional
+        What the sensors read there (default: 0 and ``tau``, as at an equilibrium); a
+        frozen-time point along a run (:func:`mm_pin.stability.margins_along`) sets them.
+    wheels : tuple of float
+        Wheel angles in [rad] (the plant does not depend on them).
     """
 
     s: FloatArray
@@ -142,14 +150,40 @@ class OperatingPoint:
     residual: float
     x: FloatArray = field(default_factory=lambda: np.zeros(0))
     law: str = ""
+    velocity: tuple[float, float] = (0.0, 0.0)
+    a_m: FloatArray | None = None
+    tau_m: FloatArray | None = None
+    wheels: tuple[float, float] = (0.0, 0.0)
+
+    def world(self, s: FloatArray, t: float | None = None) -> tuple[FloatArray, FloatArray]:
+        """Physical q (7,) and nu (4,) of the moving-frame state ``s`` at ``t`` (default ``t0``)."""
+        return world_state(s, self.rate, self.t0 if t is None else t, self.velocity, self.wheels)
+
+    def measured(self) -> tuple[FloatArray, FloatArray]:
+        """The measured acceleration and torque at the point: (0, tau) at an equilibrium."""
+        a_m = np.zeros(4) if self.a_m is None else np.asarray(self.a_m, dtype=float)
+        tau_m = np.asarray(self.tau if self.tau_m is None else self.tau_m, dtype=float)
+        return a_m, tau_m
 
 
-def _rate(reference: TaskReference | None, t0: float) -> float:
-    """The reference's angular rate about the origin, or 0 at rest; other references are refused."""
+def frame_motion(reference: TaskReference | None, t0: float) -> tuple[float, tuple[float, float]]:
+    """The moving frame in which ``reference`` is at rest: (rate about the origin, translation velocity).
+
+    A circle about the origin rotates at its rate, a straight line at constant speed
+    translates at its velocity, a reference at rest gives (0, (0, 0)); any other is refused.
+    """
     if reference is None:
-        return 0.0
+        return 0.0, (0.0, 0.0)
     if isinstance(reference, CircleReference):
-        return float(reference.rate)
+        return float(reference.rate), (0.0, 0.0)
+    if isinstance(reference, LineReference):
+        c, sn = np.cos(reference.direction), np.sin(reference.direction)
+        return 0.0, (float(reference.speed * c), float(reference.speed * sn))
+    return _rate(reference, t0), (0.0, 0.0)
+
+
+def _rate(reference: TaskReference, t0: float) -> float:
+    """0 for a reference at rest; other references are refused."""
     first = reference.sample(t0)
     for t in (t0, t0 + 0.5, t0 + 1.0, t0 + 10.0, t0 + 100.0):
         probe = reference.sample(t)
@@ -159,18 +193,38 @@ def _rate(reference: TaskReference | None, t0: float) -> float:
             or np.any(probe.position != first.position)
         ):
             raise InvalidInputError(
-                f"reference {reference.name!r} moves at t = {t:g} s: it is neither a circle about the origin nor "
-                "at rest, so the closed loop has no time-invariant linearisation along it"
+                f"reference {reference.name!r} moves at t = {t:g} s: it is neither a circle about the origin, a "
+                "straight line at constant speed nor at rest, so the closed loop has no time-invariant linearisation "
+                "along it (use mm_pin.stability.margins_along on a run)"
             )
     return 0.0
 
 
-def world_state(s: FloatArray, rate: float, t: float) -> tuple[FloatArray, FloatArray]:
-    """Physical q (7,) and nu (4,) of the rotating-frame state ``s`` at time ``t``."""
+def world_state(
+    s: FloatArray,
+    rate: float,
+    t: float,
+    velocity: tuple[float, float] = (0.0, 0.0),
+    wheels: tuple[float, float] = (0.0, 0.0),
+) -> tuple[FloatArray, FloatArray]:
+    """Physical q (7,) and nu (4,) of the moving-frame state ``s`` at time ``t``.
+
+    The frame rotates about the origin at ``rate`` and translates at ``velocity``:
+    ``(x, y) = R(rate t) (x_r, y_r) + velocity t``, ``phi = phi_r + rate t``.
+    """
     c, sn = np.cos(rate * t), np.sin(rate * t)
-    x = c * s[0] - sn * s[1]
-    y = sn * s[0] + c * s[1]
-    return np.array([x, y, s[2] + rate * t, 0.0, 0.0, s[3], s[4]]), np.array(s[5:9])
+    x = c * s[0] - sn * s[1] + velocity[0] * t
+    y = sn * s[0] + c * s[1] + velocity[1] * t
+    return np.array([x, y, s[2] + rate * t, wheels[0], wheels[1], s[3], s[4]]), np.array(s[5:9])
+
+
+def moving_state(
+    q: FloatArray, nu: FloatArray, rate: float, t: float, velocity: tuple[float, float] = (0.0, 0.0)
+) -> FloatArray:
+    """The moving-frame state s (9,) of physical ``q``, ``nu`` at time ``t`` (inverse of :func:`world_state`)."""
+    c, sn = np.cos(-rate * t), np.sin(-rate * t)
+    x, y = q[0] - velocity[0] * t, q[1] - velocity[1] * t
+    return np.array([c * x - sn * y, sn * x + c * y, q[2] - rate * t, q[5], q[6], *nu])
 
 
 _ALL_QUANTITIES = frozenset(MODEL_QUANTITIES)
@@ -232,7 +286,7 @@ class LinearPlant:
         key = (id(model), i, sign)
         mq = self._mq.get(key)
         if mq is None:
-            q, nu = world_state(s, self.point.rate, self.point.t0)
+            q, nu = self.point.world(s)
             y = np.concatenate((q, nu, np.zeros(8)))
             mq = self._mq[key] = model_quantities(model, y, _ALL_QUANTITIES)
         return mq
@@ -242,10 +296,20 @@ def _step_size(value: float) -> float:
     return _FD_STEP * max(1.0, abs(value))
 
 
-def _kinematic_rates(robot: MobileManipulator, s: FloatArray, rate: float) -> FloatArray:
+def _kinematic_rates(
+    robot: MobileManipulator, s: FloatArray, rate: float, velocity: tuple[float, float] = (0.0, 0.0)
+) -> FloatArray:
     S = robot._S
     vx, omega = S[0] @ s[5:9], S[2] @ s[5:9]
-    return np.array([np.cos(s[2]) * vx + rate * s[1], np.sin(s[2]) * vx - rate * s[0], omega - rate, s[7], s[8]])
+    return np.array(
+        [
+            np.cos(s[2]) * vx + rate * s[1] - velocity[0],
+            np.sin(s[2]) * vx - rate * s[0] - velocity[1],
+            omega - rate,
+            s[7],
+            s[8],
+        ]
+    )
 
 
 def _masked(mq: FloatArray, needs: frozenset[str]) -> FloatArray:
@@ -313,7 +377,8 @@ def operating_point(
     """
     law = _as_law(law)
     reference = law.reference if reference is None else reference
-    rate = _rate(reference, t0)
+    rate, velocity = frame_motion(reference, t0)
+    moving = rate != 0.0 or velocity != (0.0, 0.0)
     spec = law.spec
     model = law.model if law.model is not None else robot
     p = np.array(law.params(), dtype=np.float64)
@@ -328,22 +393,12 @@ def operating_point(
         q_guess = robot.configuration_from_task(ref.position[:2], heading, ref.position[3:5], elbow=1)
         J, _ = robot.task_jacobian(q_guess, np.zeros(4))
         nu_guess = np.linalg.lstsq(J[[0, 1, 3, 4]], ref.velocity[[0, 1, 3, 4]], rcond=None)[0]
-        c, sn = np.cos(-rate * t0), np.sin(-rate * t0)
-        guess = np.array(
-            [
-                c * q_guess[0] - sn * q_guess[1],
-                sn * q_guess[0] + c * q_guess[1],
-                q_guess[2] - rate * t0,
-                q_guess[5],
-                q_guess[6],
-                *nu_guess,
-            ]
-        )
+        guess = moving_state(q_guess, np.asarray(nu_guess, dtype=np.float64), rate, t0, velocity)
     n_x = spec.n_state
     zeros = np.zeros(4)
 
     def output(z: FloatArray, t: float) -> tuple[FloatArray, FloatArray]:
-        q, nu = world_state(z[:9], rate, t)
+        q, nu = world_state(z[:9], rate, t, velocity)
         _, h_r = robot.reduced_dynamics(q, nu)
         y = np.concatenate((q, nu, zeros, h_r))
         mq = model_quantities(model, y, spec.needs)
@@ -351,10 +406,10 @@ def operating_point(
 
     def equations(z: FloatArray) -> FloatArray:
         out, h_r = output(z, t0)
-        return np.concatenate([_kinematic_rates(robot, z[:9], rate), out[:4] - h_r, out[4:] - z[9:]])
+        return np.concatenate([_kinematic_rates(robot, z[:9], rate, velocity), out[:4] - h_r, out[4:] - z[9:]])
 
     z0 = np.concatenate((np.asarray(guess, dtype=float), np.zeros(n_x)))
-    if rate == 0.0:
+    if not moving:  # at rest the heading is free (a continuum of equilibria): the nearest one
         solution = scipy.optimize.least_squares(equations, z0, xtol=1e-15, ftol=1e-15, gtol=1e-15)
         z = solution.x
     else:
@@ -366,7 +421,7 @@ def operating_point(
     residual = float(np.linalg.norm(equations(z)))
     if residual > 1e-8:
         raise MMPinError(f"equilibrium solve for {spec.name!r} left a residual of {residual:.3g}")
-    if rate != 0.0:  # the rotating-frame model needs a law that is invariant under the circle's symmetry
+    if moving:  # the moving-frame model needs a law that is invariant under the reference's symmetry
         # A small probe: the law's linearisation at the point must be invariant (a law with kinks or
         # saturations, such as a componentwise tanh, need be so only near the point).
         probe = z + 1e-6 * np.random.default_rng(0).standard_normal(z.size) * np.maximum(1.0, np.abs(z))
@@ -377,9 +432,11 @@ def operating_point(
                 f"law {spec.name!r} is not invariant under the reference's rotation (e.g. unequal gains within the "
                 "x/y pairs): no time-invariant model in the rotating frame describes it; use margins_along on a run"
             )
-    q, nu = world_state(z[:9], rate, t0)
+    q, nu = world_state(z[:9], rate, t0, velocity)
     _, h_r = robot.reduced_dynamics(q, nu)
-    return OperatingPoint(s=z[:9], tau=h_r, rate=rate, t0=float(t0), residual=residual, x=z[9:], law=spec.name)
+    return OperatingPoint(
+        s=z[:9], tau=h_r, rate=rate, t0=float(t0), residual=residual, x=z[9:], law=spec.name, velocity=velocity
+    )
 
 
 def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: object) -> LinearPlant:
@@ -388,8 +445,8 @@ def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: obje
         point = _legacy[-1]  # type: ignore[assignment]
     if not isinstance(point, OperatingPoint):
         raise InvalidInputError(f"point = {point!r}, expected an OperatingPoint (from operating_point)")
-    rate, t0, s0 = point.rate, point.t0, point.s
-    q, nu = world_state(s0, rate, t0)
+    rate, s0 = point.rate, point.s
+    q, nu = point.world(s0)
     jac = plant_jacobians(robot, q, nu, point.tau)
     S = robot._S
     vx = S[0] @ s0[5:9]
@@ -457,9 +514,9 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
     n_x = spec.n_state
     model = (law.model if law.model is not None else plant.robot) if spec.needs else None
     p = np.array(law.params(), dtype=np.float64)
-    t0, rate, s0 = point.t0, point.rate, point.s
-    a0, tm0 = np.zeros(4), np.asarray(point.tau, dtype=float)
-    q0, nu0 = world_state(s0, rate, t0)
+    t0, s0 = point.t0, point.s
+    a0, tm0 = point.measured()
+    q0, nu0 = point.world(s0)
     mq0 = plant.model_quantities_at(model, -1, 0, s0)
     x0 = np.asarray(point.x, dtype=float)
     if x0.shape != (n_x,):  # a point made for another law (maps over laws): the law's own initial state there
@@ -469,7 +526,7 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
 
     def at(i: int, sign: int, s: FloatArray, a: FloatArray, tm: FloatArray, x: FloatArray) -> FloatArray:
         if i >= 0:
-            q, nu = world_state(s, rate, t0)
+            q, nu = point.world(s)
             mq = plant.model_quantities_at(model, i, sign, s)
         else:
             q, nu, mq = q0, nu0, mq0

@@ -5,7 +5,7 @@ One function per figure; each returns the figure, scripts save it as PNG.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
 import matplotlib
@@ -23,7 +23,8 @@ from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.simulator import SimResult
 
-if TYPE_CHECKING:  # pragma: no cover
+if TYPE_CHECKING:
+    from mm_pin.stability.along import MarginsAt  # pragma: no cover
     from mm_pin.stability.maps import StabilityMap
 
 
@@ -148,6 +149,25 @@ def loop_figure(loop: control.StateSpace, omega: np.ndarray, title: str) -> Figu
     axes[2].set_ylabel("Im L")
     for ax in axes:
         ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def margins_along_figure(rows: Sequence[MarginsAt], title: str = "Margins along the run") -> Figure:
+    """Disk margin, max|z| and the critical loop against time (:func:`mm_pin.stability.along.margins_along`)."""
+    t = np.array([r.t for r in rows])
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    axes[0].plot(t, [r.disk_margin for r in rows], "o-")
+    axes[0].set_ylabel("disk margin")
+    axes[1].plot(t, [r.spectral_radius for r in rows], "o-")
+    axes[1].axhline(1.0, color="r", lw=0.8)
+    axes[1].set_ylabel("max |z|")
+    names = list(ACTUATOR_NAMES)
+    axes[2].plot(t, [names.index(r.critical_loop) if r.critical_loop in names else np.nan for r in rows], "s")
+    axes[2].set_yticks(range(len(names)), names)
+    axes[2].set_ylabel("critical loop")
+    axes[2].set_xlabel("t [s]")
     fig.suptitle(title)
     fig.tight_layout()
     return fig
