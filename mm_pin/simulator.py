@@ -186,6 +186,40 @@ class SimResult:
         except InvalidInputError as exc:
             raise ResultFileError(f"{str(source)!r} is inconsistent: {exc}") from exc
 
+    def columns(self) -> dict[str, FloatArray]:
+        """Every logged array as named 1-D columns (``q_x``, ``nu_wheel_left``, ``Q_hat_0``, ...)."""
+        out: dict[str, FloatArray] = {"t": self.t}
+        for name, labels in (
+            ("q", Q_NAMES),
+            ("nu", ACTUATOR_NAMES),
+            ("nu_dot", ACTUATOR_NAMES),
+            ("tau", ACTUATOR_NAMES),
+            ("tau_d", ACTUATOR_NAMES),
+        ):
+            array = getattr(self, name)
+            for j, label in enumerate(labels):
+                out[f"{name}_{label}"] = array[:, j]
+        for key, array in self.signals.items():
+            for j in range(array.shape[1]):
+                out[f"{key}_{j}"] = array[:, j]
+        return out
+
+    def to_pandas(self) -> Any:
+        """The run as a :class:`pandas.DataFrame` indexed by time in [s] (needs pandas, which mm_pin does not require).
+
+        Raises
+        ------
+        ImportError
+            pandas is not installed.
+        """
+        try:
+            import pandas as pd
+        except ImportError as exc:
+            raise ImportError("SimResult.to_pandas() needs pandas: pip install pandas") from exc
+        columns = self.columns()
+        t = columns.pop("t")
+        return pd.DataFrame(columns, index=pd.Index(t, name="t"))
+
     def summary(self) -> str:
         """A few human-readable lines about the run."""
         status = self.metadata.get("status", "?")

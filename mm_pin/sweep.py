@@ -574,7 +574,8 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
 
     Parameters (all optional; :data:`POINT_DEFAULTS`):
 
-    * ``controller``: a name of :data:`mm_pin.scenarios.CONTROLLERS` (``"rac-piafc"``);
+    * ``controller``: a name of :data:`mm_pin.scenarios.CONTROLLERS` (``"rac-piafc"``), or a
+      user's law as ``"path/to/file.py:Name"`` or ``"package.module:Name"``;
     * ``disturbance``: ``"none"``, ``"vibration"`` or ``"impact"`` (the paper's);
     * ``gains``: base gain set, ``"tuned"`` or ``"paper"``;
     * ``duration``, ``settle``, ``dt``, ``Ts`` in [s];

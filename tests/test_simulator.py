@@ -216,3 +216,22 @@ def test_callback_sees_every_nth_recorded_sample(robot: MobileManipulator) -> No
     np.testing.assert_array_equal(seen[2][1], res.q[20])
     with pytest.raises(InvalidInputError, match="callback_every = 0"):
         Simulator(robot).run(ZeroTorque(), Q0, NU0, 0.01, callback=print, callback_every=0)
+
+
+def test_a_result_as_named_columns_and_as_a_dataframe(robot: MobileManipulator) -> None:
+    from mm_pin.controllers import ZeroTorque
+
+    res = Simulator(robot).run(ZeroTorque(), np.zeros(7), np.array([1.0, 0.5, 0.0, 0.0]), 0.01)
+    cols = res.columns()
+    assert len(cols) == 1 + 7 + 4 * 4
+    np.testing.assert_array_equal(cols["q_phi"], res.q[:, 2])
+    np.testing.assert_array_equal(cols["tau_d_arm_joint_2"], res.tau_d[:, 3])
+    try:
+        import pandas  # noqa: F401
+    except ImportError:
+        with pytest.raises(ImportError, match="needs pandas"):
+            res.to_pandas()
+    else:
+        frame = res.to_pandas()
+        assert frame.shape == (len(res), len(cols) - 1)
+        np.testing.assert_array_equal(frame.index.to_numpy(), res.t)
