@@ -17,11 +17,11 @@ def sliding_mode_step(t, y, mq, ref, x, p):
     J, nu = mp.task_jacobian(mq), y[7:11]
     e = ref[0:5] - mp.task_position(mq)
     e[2] = mp.wrap_angle(e[2])
-    e_dot = ref[5:10] - J.dot(nu)
+    e_dot = ref[5:10] - mp.matvec(J, nu)
     s = e_dot + lam * e
     a = ref[10:15] + lam * e_dot + k * np.tanh(s / phi)
     nu_dot_ref = mp.weighted_resolution(J, w, a - mp.task_bias(mq))
-    tau = mp.reduced_inertia(mq).dot(nu_dot_ref) + mp.reduced_bias(mq)
+    tau = mp.matvec(mp.reduced_inertia(mq), nu_dot_ref) + mp.reduced_bias(mq)
     return tau, x, np.concatenate((nu_dot_ref, s))
 
 

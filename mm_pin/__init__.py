@@ -22,10 +22,13 @@ from mm_pin.controllers import (
     afc_estimate,
     afc_torque,
     jitable,
+    matmul,
+    matvec,
     reduced_bias,
     reduced_inertia,
     resolved_acceleration,
     saturate,
+    solve_linear,
     task_bias,
     task_jacobian,
     task_position,
@@ -48,7 +51,15 @@ from mm_pin.scenarios import (
 )
 from mm_pin.sensors import ActuatorSensors, IdealSensors, Measurement, SensorSpec
 from mm_pin.simulator import Bounds, SimResult, Simulator
-from mm_pin.stability import analyse, closed_loop, linear_plant, linearise, margins_table, operating_point
+from mm_pin.stability import (
+    analyse,
+    closed_loop,
+    linear_plant,
+    linearise,
+    margins_along,
+    margins_table,
+    operating_point,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -96,7 +107,10 @@ __all__ = [
     "jitable",
     "linear_plant",
     "linearise",
+    "margins_along",
     "margins_table",
+    "matmul",
+    "matvec",
     "operating_point",
     "paper_initial_state",
     "paper_reference",
@@ -105,6 +119,7 @@ __all__ = [
     "resolved_acceleration",
     "run_one",
     "saturate",
+    "solve_linear",
     "task_bias",
     "task_jacobian",
     "task_position",

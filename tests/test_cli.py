@@ -418,3 +418,19 @@ def test_compare_json_with_out_writes_the_report_too(tmp_path: Path) -> None:
     assert again.returncode == 2 and "exists" in again.stderr
     forced = run(*args, str(out_dir), "--force")
     assert forced.returncode == 0, forced.stderr
+
+
+def test_margins_along_a_saved_run_prints_plots_and_refuses_without_a_run(tmp_path: Path) -> None:
+    saved = tmp_path / "run.npz"
+    sim = run("simulate", "--controller", "rac-afc", "--duration", "0.3", "-o", str(saved), "-q")
+    assert sim.returncode == 0, sim.stderr
+    out = run("margins", str(saved), "--along", "0.1", "--json", "--plot", str(tmp_path / "along.png"))
+    assert out.returncode == 0, out.stderr
+    rows = json.loads(out.stdout[: out.stdout.rindex("]") + 1])
+    assert [round(r["t"], 3) for r in rows] == [0.0, 0.1, 0.2, 0.3]
+    assert all(r["stable"] for r in rows[1:]) and rows[1]["critical_loop"] == "arm_joint_2"
+    assert (tmp_path / "along.png").stat().st_size > 1000
+    again = run("margins", str(saved), "--plot", str(tmp_path / "along.png"))
+    assert again.returncode == 2 and "exists" in again.stderr
+    bad = run("margins", "--along", "0.1")
+    assert bad.returncode == 2 and "need a saved run" in bad.stderr

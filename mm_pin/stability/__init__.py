@@ -5,6 +5,7 @@ from __future__ import annotations
 from mm_pin.controllers.law import Law
 from mm_pin.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
+from mm_pin.stability.along import MarginsAt, margins_along
 from mm_pin.stability.linearise import (
     ClosedLoopModel,
     LinearPlant,
@@ -32,6 +33,7 @@ def linearise(
 __all__ = [
     "ClosedLoopModel",
     "LinearPlant",
+    "MarginsAt",
     "OperatingPoint",
     "StabilityReport",
     "analyse",
@@ -39,6 +41,7 @@ __all__ = [
     "law_jacobians",
     "linear_plant",
     "linearise",
+    "margins_along",
     "margins_table",
     "operating_point",
 ]
