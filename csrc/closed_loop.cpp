@@ -399,12 +399,16 @@ struct LawCall {
            double* tau, double* x_next, double* sig) {
     if (fn != nullptr) return fn(t, y, mq, ref, x, n_x, p, n_p, tau, x_next, sig, n_sig) == 0 ? COMPLETED : LAW_BAD_OUTPUT;
     py::gil_scoped_acquire acquire;
-    py::tuple out = step(t, y_arr, mq_arr, ref_arr, x_arr, p_arr);
+    const py::object result = step(t, y_arr, mq_arr, ref_arr, x_arr, p_arr);
+    if (!py::isinstance<py::tuple>(result)) return LAW_BAD_OUTPUT;  // as the Python loop: (tau, x_next, sig)
+    const py::tuple out = result.cast<py::tuple>();
     if (out.size() != 3) return LAW_BAD_OUTPUT;
     const auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[0]);
     const auto b = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[1]);
     const auto c = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[2]);
-    if (!a || !b || !c || a.size() != M || b.size() != n_x || c.size() != n_sig) return LAW_BAD_OUTPUT;
+    if (!a || !b || !c || a.ndim() != 1 || b.ndim() != 1 || c.ndim() != 1 || a.size() != M || b.size() != n_x ||
+        c.size() != n_sig)
+      return LAW_BAD_OUTPUT;
     std::copy(a.data(), a.data() + M, tau);
     std::copy(b.data(), b.data() + n_x, x_next);
     std::copy(c.data(), c.data() + n_sig, sig);

@@ -348,8 +348,8 @@ def run(
     states = np.zeros((n, n_x))
     buffers = [np.zeros(Y_SIZE), np.zeros(MQ_SIZE), np.zeros(REF_SIZE), np.array(x0, dtype=np.float64)]
     p = np.array(law.params(), dtype=np.float64).ravel()
-    for array in (*buffers, p):
-        array.setflags(write=False)  # the loop refills them; a Python step must not write into them
+    # The loop refills y, mq and ref before each call and copies x_next into x after it: a plain Python
+    # step may write into them (as it may into the fresh arrays of the Python loop) without effect.
     bad_tau = np.zeros(4)
     t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
     status, k = _ext.run_loop(
@@ -383,7 +383,8 @@ def run(
         checked(bad[1], times[bad[0]])  # raises, as the Python loop does after step bad - 1
     # Leave the law as the Python loop leaves it: its last state and signals.
     law._x = buffers[3].copy()
-    law._last_signals = split_signals(spec, sig[max(int(k) - (status != COMPLETED), 0)]) if n_sig else {}
+    ran_at_k = status in (COMPLETED, STATE_NOT_FINITE)  # the law was called at step k (or the run ended there)
+    law._last_signals = split_signals(spec, sig[max(int(k) - (not ran_at_k), 0)]) if n_sig else {}
     signals = {name: array for name, array in split_signals_2d(spec, sig).items()}
     return NativeRun(int(status), int(k), bad_tau, signals, states, mode)
 

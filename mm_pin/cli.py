@@ -375,12 +375,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 1 if m.diverged else 0
 
 
-def _check_compare_targets(out: Path, controllers: Sequence[str], scenarios: Sequence[Scenario]) -> None:
+def _check_compare_targets(out: Path, names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
     """Refuse, before any run, every file of ``compare --out`` that exists (without --force)."""
-    from mm_pin.scenarios import controller_label
     from mm_pin.viz.report import report_files
 
-    planned = [out / f"{controller_label(c)}_{s.name}.npz" for c in controllers for s in scenarios]
+    planned = [out / f"{c}_{s.name}.npz" for c in names for s in scenarios]
     planned += report_files(out, [s.name for s in scenarios])
     for path in planned:
         if path.exists():
@@ -397,9 +396,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     scenarios = [config.scenario(name, **quick) for name in names]
     gains = config.gain_set(args.gains)
     out = Path(args.out) if args.out else None
-    if out is not None and not args.force:
-        _check_compare_targets(out, args.controllers, scenarios)
     robot = _robot(args, config)
+    if out is not None and not args.force:
+        from mm_pin.scenarios import paper_reference, resolve_law
+
+        names = [resolve_law(c, robot, paper_reference(), gains, scenarios[0].Ts).name for c in args.controllers]
+        _check_compare_targets(out, names, scenarios)
     extra: dict[str, Any] = {}
     progress = None
     if progress_enabled(args.quiet):

@@ -18,7 +18,6 @@ from mm_pin.scenarios import (
     GainSet,
     LawChoice,
     Scenario,
-    controller_label,
     paper_initial_state,
     paper_reference,
     resolve_law,
@@ -178,12 +177,12 @@ def compare(
     if out_dir is not None:
         folder = Path(out_dir)
         folder.mkdir(parents=True, exist_ok=True)
-        for c in controllers:
+        for name in labels:
             for s in resolved:
-                path = folder / f"{controller_label(c)}_{s.name}.npz"
+                path = folder / f"{name}_{s.name}.npz"
                 if path.exists() and not overwrite:
                     raise ResultExistsError(f"{str(path)!r} exists; pass overwrite=True (or --force) to replace it")
-                targets[(controller_label(c), s.name)] = path
+                targets[(name, s.name)] = path
     rows = []
     results: dict[tuple[str, str], SimResult] = {}
     for s in resolved:
@@ -193,7 +192,6 @@ def compare(
             outcome = run_one(robot, law, s, gains=gains, callback=callback, callback_every=callback_every)
             rows.append(outcome.metrics)
             results[(name, s.name)] = outcome.result
-            key = (controller_label(c), s.name)
-            if key in targets:
-                outcome.result.save(targets[key], overwrite=True)
+            if (name, s.name) in targets:
+                outcome.result.save(targets[(name, s.name)], overwrite=True)
     return ComparisonTable(tuple(rows), gains.name, results)

@@ -196,14 +196,16 @@ def load_object(spec: str) -> Any:
             sys.modules[key] = module  # numba's cache and pickling find the module by this name
             try:
                 loader_spec.loader.exec_module(module)
-            except Exception as exc:
+            except BaseException as exc:
                 del sys.modules[key]
+                if not isinstance(exc, Exception):
+                    raise
                 raise InvalidInputError(f"controller {spec!r}: importing {str(path)!r} failed: {exc!r}") from exc
     else:
         try:
             module = importlib.import_module(where)
-        except ImportError as exc:
-            raise InvalidInputError(f"controller {spec!r}: cannot import module {where!r} ({exc})") from exc
+        except Exception as exc:  # the user's module may raise anything while importing
+            raise InvalidInputError(f"controller {spec!r}: cannot import module {where!r} ({exc!r})") from exc
     if not hasattr(module, name):
         found = sorted(k for k in vars(module) if not k.startswith("_"))
         raise InvalidInputError(f"controller {spec!r}: {where!r} has no {name!r}; it defines {found}")
@@ -250,16 +252,6 @@ def resolve_law(
     if not isinstance(built, Controller):
         raise InvalidInputError(f"controller {label!r} returned {type(built).__name__}, expected a Law or Controller")
     return built
-
-
-def controller_label(choice: LawChoice) -> str:
-    """A short name for ``choice`` before it is built (for file names and tables)."""
-    if isinstance(choice, str):
-        return choice.rpartition(":")[2] if ":" in choice and choice not in CONTROLLERS else choice
-    if isinstance(choice, Controller):
-        return choice.name
-    name = getattr(choice, "name", None)
-    return name if isinstance(name, str) else str(getattr(choice, "__name__", "law"))
 
 
 def make_controller(

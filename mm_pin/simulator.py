@@ -536,7 +536,7 @@ class Simulator:
                         y = measurement_vector(sensors.measure(truth))
                         mq = model_quantities(law_model, y, needs)
                         out = step_fn(t, y, mq, reference_sample(reference, t), x, p)
-                        if not isinstance(out, tuple) or len(out) != 3:
+                        if not isinstance(out, tuple) or len(out) != 3:  # as the compiled loop
                             raise InvalidInputError(
                                 f"law {spec.name!r} returned {type(out).__name__}, expected (tau, x_next, sig)"
                             )

@@ -57,3 +57,13 @@ def test_margins_along_refuses_a_controller_and_times_outside_the_run(robot: mp.
         margins_along(run, law, robot, times=[50.0])
     with pytest.raises(mp.MMPinError, match="law of the law protocol"):
         margins_along(run, mp.FunctionController(lambda t, y: np.zeros(4)), robot)  # type: ignore[arg-type]
+
+
+def test_margins_along_a_point_to_point_run_freeze_the_world_frame(robot: mp.MobileManipulator) -> None:
+    q0, nu0 = mp.paper_initial_state(robot)
+    task = robot.task_position(q0)
+    move = mp.PointToPointReference(task, task + np.array([0.3, 0.0, 0.0, 0.3, 0.0]), 2.0)
+    law = mp.RACAFC(robot, move, mp.TUNED_GAINS.rac, mp.TUNED_GAINS.IN)
+    run = mp.Simulator(robot).run(law, q0, nu0, 1.0)
+    rows = margins_along(run, law, robot, times=[0.5, 1.0])
+    assert all(r.stable for r in rows) and rows[0].drift_nu_dot > 0

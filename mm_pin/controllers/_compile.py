@@ -26,8 +26,11 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
+import marshal
 import os
 import sys
+import tempfile
+import threading
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +49,7 @@ except ImportError as exc:  # pragma: no cover
     _NUMBA_ERROR = f"numba is not installed ({exc})"
 
 _REGISTERED: set[int] = set()
+_LOCK = threading.RLock()  # one build at a time: registration, the generated module and the memo
 _COMPILED: dict[StepFunction, CompiledStep | str] = {}
 
 
@@ -151,38 +155,65 @@ def cache_dir() -> Path | None:
     return path if os.access(path, os.W_OK) else None
 
 
+def _code_bytes(fn: Any) -> bytes:
+    """The function's compiled code as bytes (what runs, whatever its file now says)."""
+    code = getattr(fn, "__code__", None)
+    return b"" if code is None else marshal.dumps(code)
+
+
 def _digest(step: StepFunction) -> str | None:
-    """A digest of everything the compiled step depends on, or None when its source file is unknown."""
+    """A digest of everything the compiled step depends on, or None when its source file is unknown.
+
+    It covers the code objects of the step and of every registered helper (what this process
+    imported, even if a file has changed since), the files they come from (module-level
+    constants and other functions), and numba's and Python's versions.
+    """
+    fns = (step, *jitable_helpers(), *(f for pair in compiled_forms() for f in pair))
+    h = hashlib.sha256()
+    h.update(f"{_ADAPTER_VERSION} {numba.__version__} {sys.version} {step.__module__}.{step.__qualname__}".encode())
     files = set()
-    for fn in (step, *jitable_helpers(), *(f for pair in compiled_forms() for f in pair)):
+    for fn in fns:
+        h.update(_code_bytes(fn))
         try:
             files.add(inspect.getsourcefile(fn))
         except TypeError:
             return None
     if None in files:
         return None
-    h = hashlib.sha256()
-    h.update(f"{_ADAPTER_VERSION} {numba.__version__} {sys.version} {step.__module__}.{step.__qualname__}".encode())
     for name in sorted(str(f) for f in files):
         h.update(name.encode())
-        h.update(Path(name).read_bytes())
+        try:
+            h.update(Path(name).read_bytes())
+        except OSError:  # a source known only to linecache (an IPython cell): no disk cache
+            return None
     return h.hexdigest()[:20]
 
 
-def _build_cached(step: StepFunction) -> CompiledStep | None:
-    """The adapter from a generated module on disk, so that numba caches step and adapter as one."""
+def _build(step: StepFunction) -> CompiledStep:
+    """The adapter from a generated module, so that numba compiles (and caches) step and adapter as one.
+
+    Where no cache folder is writable, or the step has no source file, the module goes to a
+    temporary folder of this process (compiled once per process).
+    """
+    _register_helpers()
     folder = cache_dir()
     digest = _digest(step)
     if folder is None or digest is None:
-        return None
+        folder = Path(tempfile.mkdtemp(prefix="mm_pin_laws_"))
+        digest = digest or hashlib.sha256(f"{id(step)} {os.getpid()}".encode()).hexdigest()[:20]
     path = folder / f"law_{digest}.py"
     if not path.is_file():
+        try:
+            origin = inspect.getsourcefile(step)
+        except TypeError:
+            origin = None
         text = _ADAPTER_SOURCE.format(
-            version=_ADAPTER_VERSION, qualname=step.__qualname__, origin=inspect.getsourcefile(step), digest=digest
+            version=_ADAPTER_VERSION, qualname=step.__qualname__, origin=origin, digest=digest
         )
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)  # atomic: concurrent processes write the same text
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=folder)
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+        os.replace(tmp, path)  # atomic: concurrent processes and threads write the same text
     name = f"mm_pin_law_{digest}"
     module = sys.modules.get(name)
     if module is None:
@@ -192,46 +223,15 @@ def _build_cached(step: StepFunction) -> CompiledStep | None:
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module
         try:
-            spec.loader.exec_module(module)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", numba.NumbaWarning)
+                spec.loader.exec_module(module)
+                adapter = module.adapter
         except BaseException:
             del sys.modules[name]
             raise
     adapter = module.adapter
     return CompiledStep(module._step, adapter, int(adapter.address))
-
-
-def _build(step: StepFunction) -> CompiledStep:
-    from numba import carray, cfunc, njit
-
-    _register_helpers()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", numba.NumbaWarning)
-        cached = _build_cached(step)
-        if cached is not None:
-            return cached
-        jitted = njit(nogil=True)(step)
-
-        def adapter(t, y, mq, ref, x, n_x, p, n_p, tau_out, x_next_out, sig_out, n_sig):
-            tau, x_next, sig = jitted(
-                t,
-                carray(y, (19,)),
-                carray(mq, (50,)),
-                carray(ref, (15,)),
-                carray(x, (n_x,)),
-                carray(p, (n_p,)),
-            )
-            if tau.shape[0] != 4 or x_next.shape[0] != n_x or sig.shape[0] != n_sig:
-                return 1
-            for i in range(4):
-                tau_out[i] = tau[i]
-            for i in range(n_x):
-                x_next_out[i] = x_next[i]
-            for i in range(n_sig):
-                sig_out[i] = sig[i]
-            return 0
-
-        compiled = cfunc(SIGNATURE)(adapter)  # nopython: cfunc has no object mode
-    return CompiledStep(jitted, compiled, int(compiled.address))  # type: ignore[arg-type]
 
 
 def compiled_step(step: StepFunction, name: str, required: bool) -> CompiledStep | None:
@@ -249,6 +249,11 @@ def compiled_step(step: StepFunction, name: str, required: bool) -> CompiledStep
         if required:
             raise InvalidInputError(f"law {name!r} asks to be compiled (jit = True) but {_NUMBA_ERROR}")
         return None
+    with _LOCK:
+        return _compiled_step_locked(step, name, required)
+
+
+def _compiled_step_locked(step: StepFunction, name: str, required: bool) -> CompiledStep | None:
     known = _COMPILED.get(step)
     if known is None:
         try:
@@ -272,12 +277,18 @@ def compiled_step(step: StepFunction, name: str, required: bool) -> CompiledStep
 
 
 def clear_cache(step: StepFunction) -> None:
-    """Forget the compiled form of ``step`` in this process and delete its generated adapter on disk.
+    """Forget the compiled form of ``step``: in this process, its generated adapter and numba's cache of it.
 
     Needed only when a helper the step calls lives in a file the digest does not cover
-    (not the step's own file, not one of mm_pin's).
+    (not the step's own file, not one of mm_pin's registered helpers).
     """
-    _COMPILED.pop(step, None)
-    folder, digest = cache_dir(), _digest(step) if numba is not None else None
-    if folder is not None and digest is not None:
+    with _LOCK:
+        _COMPILED.pop(step, None)
+        folder = cache_dir()
+        digest = _digest(step) if numba is not None else None
+        if folder is None or digest is None:
+            return
+        sys.modules.pop(f"mm_pin_law_{digest}", None)
         (folder / f"law_{digest}.py").unlink(missing_ok=True)
+        for cached in (folder / "__pycache__").glob(f"law_{digest}*"):
+            cached.unlink(missing_ok=True)

@@ -46,6 +46,7 @@ from numpy.typing import ArrayLike
 from mm_pin._validation import FloatArray
 from mm_pin.controllers.law import jitable
 from mm_pin.controllers.rac import (
+    RAC,
     RACGains,
     RACLaw,
     check_gain_vector,
@@ -96,33 +97,16 @@ def rac_piafc_step(
     return tau, sigma, np.concatenate((nu_dot_ref, error, tau_m - IN_P * a_m, sigma))
 
 
-class RACAFC(RACLaw):
+class RACAFC(RAC):
     """RAC with active force control, ``tau = IN nu_dot_ref + tau_m - IN a_m``.
 
-    Parameters are those of :class:`~mm_pin.controllers.rac.RAC`; ``IN`` (4,) is the
-    fixed inertia estimate in [kg m^2], actuator order.
+    Parameters are those of :class:`~mm_pin.controllers.rac.RAC` (and so are its parameter
+    vector and names); ``IN`` (4,) is the fixed inertia estimate in [kg m^2], actuator order.
     """
 
     name = "rac-afc"
     signal_sizes = {"nu_dot_ref": 4, "task_error": 5, "Q_hat": 4}
     step = staticmethod(rac_afc_step)
-
-    def __init__(
-        self,
-        robot: MobileManipulator,
-        reference: TaskReference,
-        gains: RACGains,
-        IN: ArrayLike,
-        torque_limit: ArrayLike | None = None,
-    ) -> None:
-        super().__init__(robot, reference, gains, torque_limit)
-        self.IN = check_gain_vector(IN, 4, "IN", ACTUATOR_NAMES, positive=True)
-
-    def params(self) -> FloatArray:
-        return np.concatenate([*self._rac_params(), self.IN, limit_vector(self.torque_limit)])
-
-    def param_names(self) -> tuple[str, ...]:
-        return (*self._rac_param_names(), *(f"IN_{a}" for a in ACTUATOR_NAMES), *(f"limit_{a}" for a in ACTUATOR_NAMES))
 
 
 class RACPIAFC(RACLaw):

@@ -22,8 +22,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mm_pin._validation import as_positive
-from mm_pin.controllers.law import Law, is_law
+from mm_pin.controllers.law import Law, is_law, model_quantities, reference_sample
 from mm_pin.errors import InvalidInputError
+from mm_pin.references.circle import CircleReference
+from mm_pin.references.line import LineReference
 from mm_pin.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
 from mm_pin.simulator import SimResult
@@ -73,18 +75,27 @@ class MarginsAt:
 
 def point_of_run(run: SimResult, k: int, law: Law, robot: MobileManipulator, ratio: int = 1) -> OperatingPoint:
     """The frozen-time point at step ``k`` (a control sample) of ``run`` for ``law``; ``ratio`` = Ts / dt."""
-    rate, velocity = frame_motion(law.reference, float(run.t[k]))
     t = float(run.t[k])
+    ref = law.reference
+    # The moving frame of a circle or a line; any other reference is frozen in the world's frame.
+    rate, velocity = frame_motion(ref, t) if isinstance(ref, (CircleReference, LineReference)) else (0.0, (0.0, 0.0))
     q, nu = run.q[k], run.nu[k]
     tau = run.tau[k]
     tau_before = run.tau[k - 1] if k > 0 else np.zeros(4)
     a_m = robot.forward_dynamics(q, nu, tau_before + run.tau_d[k])
     n_x = law.spec.n_state
-    # The state the law reads at sample k is the one it left at the previous sample.
-    x = run.signals["law_state"][k - ratio] if n_x and k >= ratio else np.zeros(n_x)
+    # The state the law reads at sample k is the one it left at the previous sample (its initial state at 0).
+    if n_x and k >= ratio and "law_state" in run.signals:
+        x = run.signals["law_state"][k - ratio]
+    elif n_x:
+        y0 = np.concatenate((q, nu, a_m, tau_before))
+        mq0 = model_quantities(law.model if law.model is not None else robot, y0, law.spec.needs)
+        x = law.initial_state(t, y0, mq0, reference_sample(ref, t))
+    else:
+        x = np.zeros(0)
     return OperatingPoint(
         s=moving_state(q, nu, rate, t, velocity),
-        tau=np.asarray(tau, dtype=float),
+        tau=np.asarray(tau + run.tau_d[k], dtype=float),  # the plant's total torque over the period
         rate=rate,
         t0=t,
         residual=float("nan"),
@@ -143,7 +154,7 @@ def margins_along(
         model = closed_loop(linear_plant(robot, point), law, Ts=Ts, sensors=sensors)
         _, tau_m = point.measured()
         drift_nu_dot = float(np.linalg.norm(robot.forward_dynamics(run.q[k], run.nu[k], run.tau[k] + run.tau_d[k])))
-        drift_tau = float(np.linalg.norm(run.tau[k] - tau_m))
+        drift_tau = float(np.linalg.norm(run.tau[k] - tau_m))  # the law's step away from the measured torque
         if model.is_stable():
             report = analyse(model)
             crit = report.critical_loop

@@ -263,6 +263,7 @@ class LinearPlant:
         self.point = point
         self.robot = robot
         self._mq: dict[tuple[int, int, int], FloatArray] = {}
+        self._models: dict[int, MobileManipulator] = {}  # keeps the models whose ids key _mq alive
 
     def continuous(self) -> control.StateSpace:
         """The continuous plant as a named ``control.StateSpace``: inputs tau_*, outputs s and nu_dot."""
@@ -283,6 +284,7 @@ class LinearPlant:
         """All model quantities of ``model`` at the perturbed state ``s`` (keyed by (i, sign)), kept."""
         if model is None:  # a law that needs no model quantities
             return np.full(50, np.nan)
+        self._models.setdefault(id(model), model)
         key = (id(model), i, sign)
         mq = self._mq.get(key)
         if mq is None:
@@ -313,11 +315,13 @@ def _kinematic_rates(
 
 
 def _masked(mq: FloatArray, needs: frozenset[str]) -> FloatArray:
-    """``mq`` with what the law does not declare set to NaN, as the loops hand it."""
+    """``mq`` as the loops hand it: the kinematic group (position, J, J_dot nu) and the dynamic group
+    (M_r, h_r) are computed when any of their members is declared, the rest is NaN."""
     out = mq.copy()
-    for name, block in zip(MODEL_QUANTITIES, (MQ_P, MQ_J, MQ_JDOT_NU, MQ_M_R, MQ_H_R), strict=True):
-        if name not in needs:
-            out[block] = np.nan
+    if not needs & {"task_position", "J", "Jdot_nu"}:
+        out[MQ_P] = out[MQ_J] = out[MQ_JDOT_NU] = np.nan
+    if not needs & {"M_r", "h_r"}:
+        out[MQ_M_R] = out[MQ_H_R] = np.nan
     return out
 
 
@@ -519,7 +523,8 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
     q0, nu0 = point.world(s0)
     mq0 = plant.model_quantities_at(model, -1, 0, s0)
     x0 = np.asarray(point.x, dtype=float)
-    if x0.shape != (n_x,):  # a point made for another law (maps over laws): the law's own initial state there
+    if x0.shape != (n_x,) or (point.law and point.law != spec.name):
+        # a point made for another law (maps over laws): this law's own initial state there
         y0 = np.concatenate((q0, nu0, a0, tm0))
         ref0 = reference_sample(law.reference, t0)
         x0 = np.asarray(law.initial_state(t0, y0, _masked(mq0, spec.needs), ref0), dtype=float).reshape(n_x)

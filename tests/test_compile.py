@@ -1,0 +1,114 @@
+"""Compiling a law's step with numba: the cache key, and what a user sees when a step is wrong."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mm_pin as mp
+from mm_pin.controllers import _compile
+
+pytestmark = pytest.mark.skipif(not _compile.available(), reason="numba is not installed")
+
+
+def _module(path: Path, body: str):  # type: ignore[no-untyped-def]
+    path.write_text("import numpy as np\n\n" + body)
+    spec = importlib.util.spec_from_file_location(f"user_{path.stem}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_cache_key_changes_with_the_steps_file(tmp_path: Path) -> None:
+    body = "def step(t, y, mq, ref, x, p):\n    return np.zeros(4), x, np.zeros(0)\n"
+    first = _compile._digest(_module(tmp_path / "law_a.py", body).step)
+    again = _compile._digest(_module(tmp_path / "law_a.py", body).step)
+    changed = _compile._digest(_module(tmp_path / "law_a.py", body + "# a change\n").step)
+    assert first == again and first != changed
+
+
+def _law(step, jit=None, name="user-law"):  # type: ignore[no-untyped-def]
+    class UserLaw(mp.Law):
+        def params(self) -> np.ndarray:
+            return np.zeros(0)
+
+    UserLaw.step = staticmethod(step)  # type: ignore[assignment]
+    UserLaw.jit = jit
+    UserLaw.name = name
+    return UserLaw()
+
+
+def uses_python_objects(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    """Plain Python is fine; numba has no type for ``object()``."""
+    return np.zeros(4) + float(object() is None), x, np.zeros(0)
+
+
+def wrong_size(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    return np.zeros(3), x, np.zeros(0)
+
+
+def raises(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    raise ValueError("my law is broken")
+
+
+def test_a_step_numba_cannot_compile_warns_and_runs_plain_or_is_refused(robot: mp.MobileManipulator) -> None:
+    q0, nu0 = mp.paper_initial_state(robot)
+    with pytest.warns(RuntimeWarning, match="numba cannot compile its step"):
+        res = mp.Simulator(robot).run(_law(uses_python_objects), q0, nu0, 0.005)
+    assert res.metadata["law_mode"] == "python"
+    with pytest.raises(mp.MMPinError, match="law 'strict-law': numba cannot compile its step"):
+        mp.Simulator(robot).run(_law(uses_python_objects, jit=True, name="strict-law"), q0, nu0, 0.005)
+
+
+@pytest.mark.parametrize("jit", [None, False])
+def test_outputs_of_the_wrong_size_are_named(robot: mp.MobileManipulator, jit: bool | None) -> None:
+    q0, nu0 = mp.paper_initial_state(robot)
+    with pytest.raises(mp.MMPinError, match=r"law 'user-law' returned|outputs of other sizes"):
+        mp.Simulator(robot).run(_law(wrong_size, jit=jit), q0, nu0, 0.005)
+
+
+@pytest.mark.parametrize("backend", ["auto", "python"])
+def test_an_exception_in_a_plain_step_reaches_the_caller(robot: mp.MobileManipulator, backend: str) -> None:
+    q0, nu0 = mp.paper_initial_state(robot)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        with pytest.raises(ValueError, match="my law is broken"):
+            mp.Simulator(robot).run(_law(raises, jit=False), q0, nu0, 0.005, backend=backend)
+
+
+def gravity_free_hold_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    """Declares M_r only, reads h_r too: the dynamic group comes whole, in every consumer."""
+    return mp.reduced_bias(mq) - p[0] * y[7:11] + 0.0 * mp.reduced_inertia(mq)[0], x, np.zeros(0)
+
+
+class HoldLaw(mp.Law):
+    name = "hold"
+    needs = frozenset({"M_r"})
+    step = staticmethod(gravity_free_hold_step)
+
+    def __init__(self, robot: mp.MobileManipulator, reference: mp.TaskReference) -> None:
+        self.model, self.reference = robot, reference
+
+    def params(self) -> np.ndarray:
+        return np.array([2.0])
+
+
+def test_model_quantities_come_by_group_in_both_loops_and_the_linearisation(robot: mp.MobileManipulator) -> None:
+    q0, _ = mp.paper_initial_state(robot)
+    task = robot.task_position(q0)
+    hold = mp.PointToPointReference(task, task, 1.0)
+    law = HoldLaw(robot, hold)
+    nu0 = np.array([0.5, 0.4, 0.1, -0.1])
+    runs = [mp.Simulator(robot).run(law, q0, nu0, 0.2, backend=b) for b in ("auto", "python")]
+    assert runs[0].metadata["law_mode"] == "compiled"
+    assert np.isfinite(runs[0].tau).all()
+    assert np.abs(runs[0].tau - runs[1].tau).max() <= 1e-12 * max(1.0, float(np.abs(runs[1].tau).max()))
+    model = mp.linearise(robot, law)
+    assert np.isfinite(model.A_cl).all()
