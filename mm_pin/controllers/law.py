@@ -15,8 +15,10 @@ argument     shape       content
 ``mq``       (50,)       model quantities at ``(y.q, y.nu)`` on the law's model: the task
                          position (5) ``[MQ_P]``, the task Jacobian J (5 x 4, row-major)
                          ``[MQ_J]``, ``J_dot nu`` (5) ``[MQ_JDOT_NU]``, ``M_r`` (4 x 4,
-                         row-major) ``[MQ_M_R]`` and ``h_r`` (4) ``[MQ_H_R]``. Only what
-                         :attr:`Law.needs` declares is computed; the rest is NaN.
+                         row-major) ``[MQ_M_R]`` and ``h_r`` (4) ``[MQ_H_R]``. They come by
+                         group: the kinematic one (position, J, J_dot nu) and the dynamic one
+                         (M_r, h_r) are computed when :attr:`Law.needs` declares any of their
+                         members; the rest is NaN.
 ``ref``      (15,)       the task reference at ``t``: position (5), velocity (5),
                          acceleration (5), task order (x_F, y_F, phi, x_E, y_E)
 ``x``        (n_x,)      the law's own state (:attr:`Law.state_names`)
@@ -424,7 +426,7 @@ def measurement_vector(y: Measurement) -> FloatArray:
 
 
 def model_quantities(robot: MobileManipulator | None, y: FloatArray, needs: frozenset[str]) -> FloatArray:
-    """``mq`` (50,) at ``(y.q, y.nu)`` on ``robot``, with what ``needs`` declares (the rest NaN)."""
+    """``mq`` (50,) at ``(y.q, y.nu)`` on ``robot``: the groups ``needs`` touches (the rest NaN)."""
     mq = np.full(MQ_SIZE, np.nan)
     if not needs:
         return mq
