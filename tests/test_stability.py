@@ -8,6 +8,7 @@ import control
 import numpy as np
 import pytest
 
+from mm_pin._validation import as_positive
 from mm_pin.controllers import RACAFC, ComputedTorque, FunctionController, Law, afc_estimate, afc_torque
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.references import PointToPointReference
@@ -19,8 +20,6 @@ from mm_pin.stability.linearise import (
     LinearPlant,
     OperatingPoint,
     closed_loop,
-    continuous_afc_loop,
-    filter_delay_limit,
     law_jacobians,
     linear_plant,
     operating_point,
@@ -33,6 +32,52 @@ from mm_pin.stability.margins import analyse, continuous_rates
 from .conftest import random_states
 
 Ts = 1e-3
+
+
+# The analytic AFC estimator loop on one inertia: an independent reference for the sampled models' margins.
+def continuous_afc_loop(M, IN, bandwidth: float, delay: float = 0.0, pade_order: int = 8):  # type: ignore[no-untyped-def]
+    """Continuous AFC estimator loop with a first-order filter and a delay, broken at the torque.
+
+    On the inertia ``M`` (n x n), with ``tau = IN r + Q_hat`` and
+    ``Q_hat = g/(s+g) e^(-sT) (tau_m - IN a)``, ``M a = tau``, the loop gain in the
+    negative-feedback convention is
+
+        L(s) = g/(s+g) e^(-sT) (IN M^-1 - I),
+
+    which for one inertia is ``(rho - 1) g/(s+g) e^(-sT)``, rho = IN/J. The delay is a
+    Pade approximation of ``pade_order``; ``delay = 0`` omits it.
+
+    Returns
+    -------
+    control.StateSpace
+        L(s), n inputs and n outputs.
+    """
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    n = M.shape[0]
+    IN = np.diag(np.atleast_1d(np.asarray(IN, dtype=float)))
+    g = as_positive(bandwidth, "bandwidth")
+    T = as_positive(delay, "delay", allow_zero=True)
+    gain = IN @ np.linalg.inv(M) - np.eye(n)
+    filt = control.ss(-g * np.eye(n), g * np.eye(n), np.eye(n), np.zeros((n, n)))
+    if T > 0:
+        num, den = control.pade(T, pade_order)
+        pade = control.ss(control.tf(num, den))
+        filt = filt * control.append(*([pade] * n)) if n > 1 else filt * pade
+    return control.ss(filt * control.ss([], [], [], gain))
+
+
+def filter_delay_limit(rho: float, bandwidth: float) -> float:
+    """Largest delay T in [s] keeping ``(rho - 1) g/(s+g) e^(-sT)`` stable in negative feedback.
+
+    ``inf`` for 0 < rho <= 2 (stable for every delay); for rho > 2,
+    ``arccos(-1/(rho - 1)) / (g sqrt(rho (rho - 2)))``; 0 for rho <= 0 (never stable).
+    """
+    g = as_positive(bandwidth, "bandwidth")
+    if rho <= 0:
+        return 0.0
+    if rho <= 2:
+        return float("inf")
+    return float(np.arccos(-1.0 / (rho - 1.0)) / (g * np.sqrt(rho * (rho - 2.0))))
 
 
 # ------------------------------------------------------------------ plant Jacobians

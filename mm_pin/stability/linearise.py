@@ -7,9 +7,9 @@ State of the plant, in a frame that rotates with the reference at its angular ra
 
 where ``(x_r, y_r) = R(-rate t) (x, y)`` is G in the rotating frame and
 ``phi_r = phi - rate t``. On the paper's circle the reference is a relative equilibrium:
-rotating the world about the origin and shifting time maps the task, the RAC law (its
-gains are equal within the F pair and within the tip pair, and the weighted least
-squares is invariant under that rotation) and the dynamics onto themselves, so in these
+rotating the world about the origin and shifting time maps the task, a law that is
+invariant under that rotation (checked by :func:`operating_point`; the package's RAC family
+is, with equal gains within the F pair and within the tip pair) and the dynamics onto themselves, so in these
 coordinates the closed loop is time-invariant and one LTI model describes the whole run
 (:func:`linear_plant` at two times gives the same matrices; tested). The wheel angles
 are left out: the plant does not depend on them, and a law that does is refused.
@@ -785,48 +785,3 @@ def stability_boundary(
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)
     return 0.5 * (lo + hi)
-
-
-def continuous_afc_loop(M: FloatArray, IN: FloatArray, bandwidth: float, delay: float = 0.0, pade_order: int = 8):
-    """Continuous AFC estimator loop with a first-order filter and a delay, broken at the torque.
-
-    On the inertia ``M`` (n x n), with ``tau = IN r + Q_hat`` and
-    ``Q_hat = g/(s+g) e^(-sT) (tau_m - IN a)``, ``M a = tau``, the loop gain in the
-    negative-feedback convention is
-
-        L(s) = g/(s+g) e^(-sT) (IN M^-1 - I),
-
-    which for one inertia is ``(rho - 1) g/(s+g) e^(-sT)``, rho = IN/J. The delay is a
-    Pade approximation of ``pade_order``; ``delay = 0`` omits it.
-
-    Returns
-    -------
-    control.StateSpace
-        L(s), n inputs and n outputs.
-    """
-    M = np.atleast_2d(np.asarray(M, dtype=float))
-    n = M.shape[0]
-    IN = np.diag(np.atleast_1d(np.asarray(IN, dtype=float)))
-    g = as_positive(bandwidth, "bandwidth")
-    T = as_positive(delay, "delay", allow_zero=True)
-    gain = IN @ np.linalg.inv(M) - np.eye(n)
-    filt = control.ss(-g * np.eye(n), g * np.eye(n), np.eye(n), np.zeros((n, n)))
-    if T > 0:
-        num, den = control.pade(T, pade_order)
-        pade = control.ss(control.tf(num, den))
-        filt = filt * control.append(*([pade] * n)) if n > 1 else filt * pade
-    return control.ss(filt * control.ss([], [], [], gain))
-
-
-def filter_delay_limit(rho: float, bandwidth: float) -> float:
-    """Largest delay T in [s] keeping ``(rho - 1) g/(s+g) e^(-sT)`` stable in negative feedback.
-
-    ``inf`` for 0 < rho <= 2 (stable for every delay); for rho > 2,
-    ``arccos(-1/(rho - 1)) / (g sqrt(rho (rho - 2)))``; 0 for rho <= 0 (never stable).
-    """
-    g = as_positive(bandwidth, "bandwidth")
-    if rho <= 0:
-        return 0.0
-    if rho <= 2:
-        return float("inf")
-    return float(np.arccos(-1.0 / (rho - 1.0)) / (g * np.sqrt(rho * (rho - 2.0))))
