@@ -385,15 +385,5 @@ def run(
     law._x = buffers[3].copy()
     ran_at_k = status in (COMPLETED, STATE_NOT_FINITE)  # the law was called at step k (or the run ended there)
     law._last_signals = split_signals(spec, sig[max(int(k) - (not ran_at_k), 0)]) if n_sig else {}
-    signals = {name: array for name, array in split_signals_2d(spec, sig).items()}
-    return NativeRun(int(status), int(k), bad_tau, signals, states, mode)
+    return NativeRun(int(status), int(k), bad_tau, split_signals(spec, sig), states, mode)
 
-
-def split_signals_2d(spec: Any, sig: FloatArray) -> dict[str, FloatArray]:
-    """The (n, n_sig) signal log as ``{name: (n, size)}`` views."""
-    out: dict[str, FloatArray] = {}
-    start = 0
-    for name, size in spec.signals.items():
-        out[name] = sig[:, start : start + size]
-        start += size
-    return out

@@ -34,15 +34,7 @@ from mm_pin import _native_loop
 from mm_pin._fastpath import PhysicalState, PlantKernel, solve
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.controllers.base import Controller
-from mm_pin.controllers.law import (
-    Law,
-    check_outputs,
-    is_law,
-    measurement_vector,
-    model_quantities,
-    reference_sample,
-    split_signals,
-)
+from mm_pin.controllers.law import Law, call_step, first_state, is_law, measurement_vector, split_signals
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError, SimulationDivergedError
 from mm_pin.robot import ACTUATOR_NAMES, Q_NAMES, MobileManipulator
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
@@ -450,13 +442,11 @@ class Simulator:
         x = np.zeros(0)
         if law is not None and spec is not None:
             law_model = law.model if law.model is not None else robot
-            y0 = measurement_vector(Measurement(0.0, q, nu, nu_dot_before, tau))
-            x0: ArrayLike = (
-                law.initial_state(0.0, y0, model_quantities(law_model, y0, spec.needs), self._ref0(law))
-                if law_state0 is None
-                else law_state0
-            )
-            x = as_vector(x0, spec.n_state, f"initial state of law {spec.name!r}", spec.state_names)
+            if law_state0 is None:
+                y0 = measurement_vector(Measurement(0.0, q, nu, nu_dot_before, tau))
+                x = first_state(law, spec, 0.0, y0, model=law_model)
+            else:
+                x = as_vector(law_state0, spec.n_state, f"initial state of law {spec.name!r}", spec.state_names)
             p = np.array(law.params(), dtype=np.float64).ravel()
         state_log = np.zeros((n, 0 if spec is None else spec.n_state))
         mode = "python"
@@ -501,9 +491,7 @@ class Simulator:
             mode = outcome.mode
         else:
             signals: Mapping[str, FloatArray] = {}
-            if law is not None and spec is not None:
-                law_model = law.model if law.model is not None else robot
-                step_fn, reference, needs = type(law).step, law.reference, spec.needs
+            if spec is not None:
                 sig_log = {key: np.zeros((n, size)) for key, size in spec.signals.items()}
             nu_list = nu.tolist()
             for k in range(n):
@@ -534,13 +522,7 @@ class Simulator:
                     truth = Measurement(t, q_log[k].copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
                     if law is not None and spec is not None:
                         y = measurement_vector(sensors.measure(truth))
-                        mq = model_quantities(law_model, y, needs)
-                        out = step_fn(t, y, mq, reference_sample(reference, t), x, p)
-                        if not isinstance(out, tuple) or len(out) != 3:  # as the compiled loop
-                            raise InvalidInputError(
-                                f"law {spec.name!r} returned {type(out).__name__}, expected (tau, x_next, sig)"
-                            )
-                        new_tau, x_next, sig = check_outputs(spec, *out)
+                        new_tau, x_next, sig = call_step(law, spec, t, y, x, p, model=law_model)
                     else:
                         new_tau = controller.compute(t, sensors.measure(truth))
                     if type(new_tau) is not np.ndarray or new_tau.dtype != np.float64:
@@ -636,10 +618,6 @@ class Simulator:
                 result=result,
             )
         return result
-
-    @staticmethod
-    def _ref0(law: Law) -> FloatArray:
-        return reference_sample(law.reference, 0.0)
 
     @staticmethod
     def _disturbance_at(disturbance: DisturbanceFn, t: float) -> FloatArray:

@@ -57,7 +57,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 import numpy as np
 
 from mm_pin._fastpath import solve as _fast_solve
-from mm_pin._validation import FloatArray
+from mm_pin._validation import FloatArray, as_vector
 from mm_pin.controllers.base import Controller
 from mm_pin.errors import InvalidInputError
 from mm_pin.sensors import Measurement
@@ -380,16 +380,15 @@ class Law(Controller):
 
     def compute(self, t: float, y: Measurement) -> FloatArray:
         """One step on Python-side model quantities; the state is kept on the instance."""
+        spec = self.spec
         yy = measurement_vector(y)
-        mq = model_quantities(self.model, yy, self.spec.needs)
-        ref = reference_sample(self.reference, t)
         x = getattr(self, "_x", None)
         if x is None:
-            x = np.asarray(self.initial_state(t, yy, mq, ref), dtype=np.float64)
-        tau, x_next, sig = type(self).step(float(t), yy, mq, ref, x, self.params())
-        self._x = np.array(x_next, dtype=np.float64)
-        self._last_signals = split_signals(self.spec, np.asarray(sig, dtype=np.float64))
-        return np.array(tau, dtype=np.float64)
+            x = first_state(self, spec, t, yy)
+        tau, x_next, sig = call_step(self, spec, t, yy, x, self.params())
+        self._x = x_next
+        self._last_signals = split_signals(spec, sig)
+        return tau
 
     def signals(self) -> Mapping[str, FloatArray]:
         return getattr(self, "_last_signals", {})
@@ -454,13 +453,59 @@ def reference_sample(reference: TaskReference | None, t: float) -> FloatArray:
 
 
 def split_signals(spec: LawSpec, sig: FloatArray) -> dict[str, FloatArray]:
-    """The flat signal vector as ``{name: array}`` in the spec's order."""
+    """The signal vector (n_sig,), or a log (n, n_sig), as ``{name: view}`` in the spec's order."""
     out: dict[str, FloatArray] = {}
     start = 0
     for name, size in spec.signals.items():
-        out[name] = sig[start : start + size].copy()
+        out[name] = sig[..., start : start + size]
         start += size
     return out
+
+
+def call_step(
+    law: Law,
+    spec: LawSpec,
+    t: float,
+    y: FloatArray,
+    x: FloatArray,
+    p: FloatArray,
+    *,
+    model: MobileManipulator | None = None,
+    mq: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The law's step at one sample, called from Python, with its outputs checked.
+
+    The model quantities are computed on ``model`` (default: the law's own) unless ``mq``
+    is given; the reference is sampled at ``t``. This is how the Python loop, the
+    linearisation and :meth:`Law.compute` call a law.
+
+    Raises
+    ------
+    InvalidInputError
+        The step does not return ``(tau, x_next, sig)`` of the declared sizes.
+    """
+    if mq is None:
+        mq = model_quantities(law.model if model is None else model, y, spec.needs)
+    out = type(law).step(float(t), y, mq, reference_sample(law.reference, t), x, p)
+    if not isinstance(out, tuple) or len(out) != 3:  # as the compiled loop
+        raise InvalidInputError(f"law {spec.name!r} returned {type(out).__name__}, expected (tau, x_next, sig)")
+    return check_outputs(spec, *out)
+
+
+def first_state(
+    law: Law,
+    spec: LawSpec,
+    t: float,
+    y: FloatArray,
+    *,
+    model: MobileManipulator | None = None,
+    mq: FloatArray | None = None,
+) -> FloatArray:
+    """The law's :meth:`~Law.initial_state` at the sample ``y``, checked to be its declared size."""
+    if mq is None:
+        mq = model_quantities(law.model if model is None else model, y, spec.needs)
+    x = law.initial_state(t, y, mq, reference_sample(law.reference, t))
+    return as_vector(x, spec.n_state, f"initial state of law {spec.name!r}", spec.state_names)
 
 
 def check_outputs(spec: LawSpec, tau: Any, x_next: Any, sig: Any) -> tuple[FloatArray, FloatArray, FloatArray]:

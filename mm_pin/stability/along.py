@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mm_pin._validation import as_positive
-from mm_pin.controllers.law import Law, is_law, model_quantities, reference_sample
+from mm_pin.controllers.law import Law, first_state, is_law
 from mm_pin.errors import InvalidInputError
 from mm_pin.references.circle import CircleReference
 from mm_pin.references.line import LineReference
@@ -89,8 +89,7 @@ def point_of_run(run: SimResult, k: int, law: Law, robot: MobileManipulator, rat
         x = run.signals["law_state"][k - ratio]
     elif n_x:
         y0 = np.concatenate((q, nu, a_m, tau_before))
-        mq0 = model_quantities(law.model if law.model is not None else robot, y0, law.spec.needs)
-        x = law.initial_state(t, y0, mq0, reference_sample(ref, t))
+        x = first_state(law, law.spec, t, y0, model=law.model if law.model is not None else robot)
     else:
         x = np.zeros(0)
     return OperatingPoint(

@@ -53,10 +53,10 @@ from mm_pin.controllers.law import (
     MQ_M_R,
     MQ_P,
     Law,
-    check_outputs,
+    call_step,
+    first_state,
     is_law,
     model_quantities,
-    reference_sample,
 )
 from mm_pin.errors import InvalidInputError, MMPinError
 from mm_pin.references.base import TaskReference
@@ -339,8 +339,7 @@ def _law_call(
     """(tau, x_next) of the law's step at one input, concatenated."""
     spec = law.spec
     y = np.concatenate((q, nu, a_m, tau_m))
-    ref = reference_sample(law.reference, t)
-    tau, x_next, _ = check_outputs(spec, *type(law).step(t, y, _masked(mq, spec.needs), ref, np.array(x), p))
+    tau, x_next, _ = call_step(law, spec, t, y, np.array(x), p, mq=_masked(mq, spec.needs))
     return np.concatenate((tau, x_next))
 
 
@@ -526,8 +525,7 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
     if x0.shape != (n_x,) or (point.law and point.law != spec.name):
         # a point made for another law (maps over laws): this law's own initial state there
         y0 = np.concatenate((q0, nu0, a0, tm0))
-        ref0 = reference_sample(law.reference, t0)
-        x0 = np.asarray(law.initial_state(t0, y0, _masked(mq0, spec.needs), ref0), dtype=float).reshape(n_x)
+        x0 = first_state(law, spec, t0, y0, mq=_masked(mq0, spec.needs))
 
     def at(i: int, sign: int, s: FloatArray, a: FloatArray, tm: FloatArray, x: FloatArray) -> FloatArray:
         if i >= 0:
