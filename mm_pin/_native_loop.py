@@ -386,4 +386,3 @@ def run(
     ran_at_k = status in (COMPLETED, STATE_NOT_FINITE)  # the law was called at step k (or the run ended there)
     law._last_signals = split_signals(spec, sig[max(int(k) - (not ran_at_k), 0)]) if n_sig else {}
     return NativeRun(int(status), int(k), bad_tau, split_signals(spec, sig), states, mode)
-

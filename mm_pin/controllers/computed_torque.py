@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray, as_positive
-from mm_pin.controllers.law import matvec, reduced_bias, reduced_inertia
+from mm_pin.controllers.law import DYNAMIC_QUANTITIES, KINEMATIC_QUANTITIES, matvec, reduced_bias, reduced_inertia
 from mm_pin.controllers.rac import RACGains, RACLaw, limit_vector, resolved_acceleration, saturate
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
@@ -47,7 +47,7 @@ class ComputedTorque(RACLaw):
     """
 
     name = "computed-torque"
-    needs = frozenset({"task_position", "J", "Jdot_nu", "M_r", "h_r"})
+    needs = KINEMATIC_QUANTITIES | DYNAMIC_QUANTITIES
     step = staticmethod(computed_torque_step)
 
     def __init__(

@@ -77,6 +77,9 @@ REF_POSITION, REF_VELOCITY, REF_ACCELERATION = slice(0, 5), slice(5, 10), slice(
 REF_SIZE = 15
 #: What a law may declare in :attr:`Law.needs`.
 MODEL_QUANTITIES: tuple[str, ...] = ("task_position", "J", "Jdot_nu", "M_r", "h_r")
+#: The two groups in which the loops compute them (one call to Pinocchio's kinematics, one to its dynamics).
+KINEMATIC_QUANTITIES: frozenset[str] = frozenset({"task_position", "J", "Jdot_nu"})
+DYNAMIC_QUANTITIES: frozenset[str] = frozenset({"M_r", "h_r"})
 
 #: ``step(t, y, mq, ref, x, p) -> (tau, x_next, sig)``.
 StepFunction = Callable[..., tuple[FloatArray, FloatArray, FloatArray]]
@@ -299,11 +302,11 @@ class LawSpec:
 
     @property
     def needs_kinematics(self) -> bool:
-        return bool(self.needs & {"task_position", "J", "Jdot_nu"})
+        return bool(self.needs & KINEMATIC_QUANTITIES)
 
     @property
     def needs_dynamics(self) -> bool:
-        return bool(self.needs & {"M_r", "h_r"})
+        return bool(self.needs & DYNAMIC_QUANTITIES)
 
 
 # ----------------------------------------------------------------------------- the law object
@@ -432,12 +435,12 @@ def model_quantities(robot: MobileManipulator | None, y: FloatArray, needs: froz
     if robot is None:
         raise InvalidInputError(f"the law needs {sorted(needs)} but has no model (set its .model to a robot)")
     q, nu = y[Y_Q], y[Y_NU]
-    if needs & {"task_position", "J", "Jdot_nu"}:
+    if needs & KINEMATIC_QUANTITIES:
         p, J, J_dot_nu = robot.task_kinematics(q, nu)
         mq[MQ_P] = p
         mq[MQ_J] = J.ravel()
         mq[MQ_JDOT_NU] = J_dot_nu
-    if needs & {"M_r", "h_r"}:
+    if needs & DYNAMIC_QUANTITIES:
         M_r, h_r = robot.reduced_dynamics(q, nu)
         mq[MQ_M_R] = M_r.ravel()
         mq[MQ_H_R] = h_r

@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike
 
 from mm_pin._validation import FloatArray, as_vector
 from mm_pin.controllers.law import (
+    KINEMATIC_QUANTITIES,
     Law,
     jitable,
     matmul,
@@ -66,13 +67,6 @@ def check_gain_vector(
         raise InvalidGainsError(f"{name}[{i}] ({labels[i]}) = {array[i]:g}, expected {expected}")
     array.setflags(write=False)
     return array
-
-
-def task_error(reference_position: FloatArray, position: FloatArray) -> FloatArray:
-    """``p_ref - p`` (5,) with the heading difference wrapped to (-pi, pi]."""
-    error = reference_position - position
-    error[2] = (error[2] + np.pi) % (2.0 * np.pi) - np.pi
-    return error
 
 
 @dataclass(frozen=True)
@@ -177,7 +171,7 @@ class ResolvedAcceleration:
     def __call__(self, t: float, y: Measurement) -> tuple[FloatArray, FloatArray]:
         """``nu_dot_ref`` (4,) in [rad/s^2] and the task error ``p_ref - p`` (5,)."""
         yy = measurement_vector(y)
-        mq = model_quantities(self.robot, yy, frozenset({"task_position", "J", "Jdot_nu"}))
+        mq = model_quantities(self.robot, yy, KINEMATIC_QUANTITIES)
         g = self.gains
         return resolved_acceleration(yy, mq, reference_sample(self.reference, t), g.Kp, g.Kd, g.weights())
 
@@ -197,7 +191,7 @@ class RACLaw(Law):
         Saturation |tau_i| <= limit_i in [N m].
     """
 
-    needs = frozenset({"task_position", "J", "Jdot_nu"})
+    needs = KINEMATIC_QUANTITIES
     signal_sizes = {"nu_dot_ref": 4, "task_error": 5}
 
     def __init__(
@@ -232,10 +226,6 @@ class RACLaw(Law):
 
     def is_smooth(self) -> bool:
         return self.torque_limit is None
-
-    def saturate(self, tau: FloatArray) -> FloatArray:
-        """Clip to the torque limits, if any."""
-        return saturate(tau, limit_vector(self.torque_limit))
 
 
 class RAC(RACLaw):

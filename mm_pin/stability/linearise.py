@@ -46,6 +46,8 @@ from numpy.typing import NDArray
 
 from mm_pin._validation import FloatArray, as_positive
 from mm_pin.controllers.law import (
+    DYNAMIC_QUANTITIES,
+    KINEMATIC_QUANTITIES,
     MODEL_QUANTITIES,
     MQ_H_R,
     MQ_J,
@@ -318,9 +320,9 @@ def _masked(mq: FloatArray, needs: frozenset[str]) -> FloatArray:
     """``mq`` as the loops hand it: the kinematic group (position, J, J_dot nu) and the dynamic group
     (M_r, h_r) are computed when any of their members is declared, the rest is NaN."""
     out = mq.copy()
-    if not needs & {"task_position", "J", "Jdot_nu"}:
+    if not needs & KINEMATIC_QUANTITIES:
         out[MQ_P] = out[MQ_J] = out[MQ_JDOT_NU] = np.nan
-    if not needs & {"M_r", "h_r"}:
+    if not needs & DYNAMIC_QUANTITIES:
         out[MQ_M_R] = out[MQ_H_R] = np.nan
     return out
 
