@@ -126,7 +126,7 @@ struct KinematicModel {
   pin::FrameIndex fid_F = 0, fid_E = 0;
   int iq_root = 0;
   std::array<int, 4> iq{};  // Pinocchio q index of wheel L, wheel R, joint 1, joint 2
-  Mat7 M_fixed;             // M at the last call of mass_matrix_fixed (both triangles)
+  Mat7 M_fixed;             // M at the last call of mass_matrix (both triangles)
   Mat6V JF = Mat6V::Zero(), JE = Mat6V::Zero();  // frame Jacobians: the columns outside the frame's chain stay 0
 
   KinematicModel(const std::vector<py::tuple>& joints, const py::tuple& frame_F, const py::tuple& frame_E,
@@ -190,15 +190,9 @@ struct KinematicModel {
     accel_v(q, v, tau_total, nu_dot, M_r);
   }
 
-  // M (nv, nv) at q, both triangles (crba fills the upper one; the Python binding mirrors it too).
-  const Eigen::MatrixXd& mass_matrix(const VecQ& q) {
-    pin::crba(model, data, q, pin::Convention::LOCAL);
-    data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
-    return data.M;
-  }
-
-  // The same M as a fixed-size matrix, so that the products with S are unrolled (no dynamic-size kernels).
-  const Mat7& mass_matrix_fixed(const VecQ& q) {
+  // M (nv, nv) at q, both triangles (crba fills the upper one; the Python binding mirrors it too), as a
+  // fixed-size matrix so that the products with S are unrolled (no dynamic-size kernels).
+  const Mat7& mass_matrix(const VecQ& q) {
     pin::crba(model, data, q, pin::Convention::LOCAL);
     M_fixed = data.M;
     M_fixed.triangularView<Eigen::StrictlyLower>() = M_fixed.transpose().triangularView<Eigen::StrictlyLower>();
@@ -210,14 +204,14 @@ struct KinematicModel {
   }
 
   void accel_v(const VecQ& q, const VecV& v, const Vec4& tau_total, Vec4& nu_dot, Mat4& M_r) {
-    M_r.noalias() = ST * (mass_matrix_fixed(q) * S);
+    M_r.noalias() = ST * (mass_matrix(q) * S);
     Vec4 rhs = tau_total - ST * nonlinear_effects(q, v);
     nu_dot = M_r.partialPivLu().solve(rhs);
   }
 
   // M_r (symmetrised) and h_r at (q, nu) (mm_pin.dynamics.reduced_dynamics): the law's model quantities.
   void reduced_dynamics(const VecQ& q, const Vec4& nu, Mat4& M_r, Vec4& h_r) {
-    Mat4 MS = ST * mass_matrix_fixed(q) * S;
+    Mat4 MS = ST * mass_matrix(q) * S;
     VecV v = S * nu;
     M_r = 0.5 * (MS + MS.transpose());
     h_r = ST * nonlinear_effects(q, v);
@@ -653,7 +647,7 @@ py::tuple crba_nle(KinematicModel& km, const RowArray& q, const RowArray& v) {
   VecV vv;
   for (int i = 0; i < NQ; ++i) qq(i) = q.data()[i];
   for (int i = 0; i < NV; ++i) vv(i) = v.data()[i];
-  const Eigen::MatrixXd& Mq = km.mass_matrix(qq);
+  const Mat7& Mq = km.mass_matrix(qq);
   OutArray Mo({NV, NV});
   for (int i = 0; i < NV; ++i)
     for (int j = 0; j < NV; ++j) Mo.mutable_at(i, j) = Mq(i, j);
