@@ -64,3 +64,33 @@ def as_positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
         expected = ">= 0" if allow_zero else "> 0"
         raise InvalidInputError(f"{name} = {value!r}, expected a finite number {expected}")
     return number
+
+
+def check_overflow(function: str, result: Any, inputs: Sequence[tuple[str, Any, int]]) -> None:
+    """Raise :class:`InvalidInputError` when ``result`` is not finite although every input is.
+
+    Parameters
+    ----------
+    function : str
+        The computation's name, for the message (``"forward_dynamics"``).
+    result : array_like or tuple of array_like
+        What it returned.
+    inputs : sequence of (name, value, degree)
+        The inputs that can overflow it and the power they enter with (velocities enter
+        the bias forces squared): the message names the one whose ``max|value|**degree``
+        is largest, i.e. the one that overflowed.
+    """
+    parts = result if isinstance(result, tuple) else (result,)
+    if all(np.all(np.isfinite(part)) for part in parts):
+        return
+    worst, size = "", -np.inf
+    for name, value, degree in inputs:
+        largest = float(np.max(np.abs(value), initial=0.0))
+        score = degree * np.log10(largest) if largest > 0 else -np.inf
+        if score > size:
+            worst, size, peak = name, score, largest
+    raise InvalidInputError(
+        f"{function} overflowed (its result is not finite) for finite inputs: {worst} reaches "
+        f"{peak:.3g}, far beyond any physical value; expected magnitudes that keep the result "
+        f"below {np.finfo(np.float64).max:.3g}"
+    )

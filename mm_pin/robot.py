@@ -34,8 +34,8 @@ import pinocchio as pin
 import yourdfpy
 from numpy.typing import ArrayLike
 
-from mm_pin import constraints, dynamics
-from mm_pin._validation import FloatArray, as_vector
+from mm_pin import _urdf_checks, constraints, dynamics
+from mm_pin._validation import FloatArray, as_vector, check_overflow
 from mm_pin.errors import InvalidInputError, URDFError, URDFNotFoundError
 
 #: Names of the physical configuration coordinates, in order.
@@ -172,7 +172,8 @@ class MobileManipulator:
         URDFNotFoundError
             The file does not exist.
         URDFError
-            The file is not valid URDF or lacks a joint or frame the package needs.
+            The file is not valid URDF or describes a robot the package cannot use (see
+            :meth:`from_urdf_string`).
         """
         file = packaged_urdf_path() if path is None else Path(path)
         if not file.is_file():
@@ -187,15 +188,20 @@ class MobileManipulator:
     def from_urdf_string(cls, xml: str, source: str = "<string>") -> MobileManipulator:
         """Build a robot from URDF text (for example a variant edited with yourdfpy).
 
+        Before Pinocchio builds the model, every link's ``<inertial>`` is checked in the
+        text (finite numbers, mass >= 0, a positive semi-definite inertia whose principal
+        moments satisfy the triangle inequality, no inertia on a zero mass); urdfdom's own
+        stderr lines are captured and their message put into the error.
+
         Raises
         ------
         URDFError
-            The text is not valid URDF or lacks a joint or frame the package needs.
+            The text is not valid URDF (with urdfdom's reason), a link's inertial is
+            physically impossible, an arm joint's origin is rotated, or it lacks a joint
+            or frame the package needs.
         """
-        try:
-            model = pin.buildModelFromXML(xml, pin.JointModelPlanar())
-        except (ValueError, RuntimeError) as exc:
-            raise URDFError(f"{source}: not a valid URDF model ({exc})") from exc
+        _urdf_checks.check_inertials(_urdf_checks.parse_xml(xml, source), source)
+        model = _urdf_checks.build_model(xml, source)
         geometry = _read_geometry(xml, model, source)
         return cls(model, geometry, xml, source)
 
@@ -357,7 +363,10 @@ class MobileManipulator:
             ``S^T h(q, S nu)`` in [N m].
         """
         qp = self._q_to_pin(self.check_q(q))
-        return dynamics.reduced_dynamics(self._model, self._data, self._S_pin, qp, self.check_nu(nu))
+        nu = self.check_nu(nu)
+        out = dynamics.reduced_dynamics(self._model, self._data, self._S_pin, qp, nu)
+        check_overflow("reduced_dynamics", out, [("nu", nu, 2)])
+        return out
 
     def forward_dynamics(
         self, q: ArrayLike, nu: ArrayLike, tau: ArrayLike, tau_d: ArrayLike | None = None
@@ -379,7 +388,10 @@ class MobileManipulator:
         total = self.check_nu(tau, "tau")
         if tau_d is not None:
             total = total + self.check_nu(tau_d, "tau_d")
-        return dynamics.forward_dynamics(self._model, self._data, self._S_pin, qp, self.check_nu(nu), total)
+        nu = self.check_nu(nu)
+        nu_dot = dynamics.forward_dynamics(self._model, self._data, self._S_pin, qp, nu, total)
+        check_overflow("forward_dynamics", nu_dot, [("nu", nu, 2), ("tau + tau_d", total, 1)])
+        return nu_dot
 
     def constraint_forces(
         self, q: ArrayLike, nu: ArrayLike, tau: ArrayLike, tau_d: ArrayLike | None = None
@@ -400,15 +412,18 @@ class MobileManipulator:
         total = self.check_nu(tau, "tau")
         if tau_d is not None:
             total = total + self.check_nu(tau_d, "tau_d")
-        return dynamics.constraint_forces(
-            self._model, self._data, self._S_pin, self._A_pin, self._B_pin, qp, self.check_nu(nu), total
-        )
+        nu = self.check_nu(nu)
+        lam = dynamics.constraint_forces(self._model, self._data, self._S_pin, self._A_pin, self._B_pin, qp, nu, total)
+        check_overflow("constraint_forces", lam, [("nu", nu, 2), ("tau + tau_d", total, 1)])
+        return lam
 
     def kinetic_energy(self, q: ArrayLike, nu: ArrayLike) -> float:
         """Kinetic energy ``0.5 nu^T M_r nu`` in [J]."""
         M_r, _ = self.reduced_dynamics(q, nu)
         n = self.check_nu(nu)
-        return float(0.5 * n @ M_r @ n)
+        energy = float(0.5 * n @ M_r @ n)
+        check_overflow("kinetic_energy", energy, [("nu", n, 2)])
+        return energy
 
     # ------------------------------------------------------------------ kinematics
     def configuration_from_task(
@@ -534,7 +549,19 @@ class MobileManipulator:
 
 
 def _read_geometry(xml: str, model: pin.Model, source: str) -> RobotGeometry:
-    """Read r, b, d, l1, l2 and the wheel axis signs from the URDF (yourdfpy) and model."""
+    """Read r, b, d, l1, l2 and the wheel axis signs from the URDF (yourdfpy) and model.
+
+    d, l1 and l2 are the planar offsets base_link -> arm_joint_1 -> arm_joint_2 ->
+    tip_joint; the closed-form kinematics (:meth:`MobileManipulator.configuration_from_task`)
+    hold only if none of these joint origins, nor any fixed joint between them, is
+    rotated (see :func:`_arm_mount_offset`).
+
+    Raises
+    ------
+    URDFError
+        yourdfpy cannot parse the text, a joint the package needs is missing, or a
+        wheel or arm joint is placed, oriented or chained otherwise than assumed.
+    """
     try:
         urdf = yourdfpy.URDF.load(io.BytesIO(xml.encode("utf-8")), build_scene_graph=False, load_meshes=False)
     except Exception as exc:  # yourdfpy raises a variety of parser errors
@@ -573,12 +600,10 @@ def _read_geometry(xml: str, model: pin.Model, source: str) -> RobotGeometry:
             f"got left {offsets[0].tolist()}, right {offsets[1].tolist()}"
         )
 
-    def planar_offset(joint_name: str) -> float:
-        joint = joints[joint_name]
-        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin)
-        x, y = origin[0, 3], origin[1, 3]
+    def planar_offset(joint_name: str, ancestor: str) -> float:
+        x, y, _ = _arm_mount_offset(joints, joint_name, ancestor, source)
         if abs(y) > 1e-12 or x <= 0:
-            raise URDFError(f"{source}: {joint_name} origin must lie on its parent's +x axis, got ({x}, {y})")
+            raise URDFError(f"{source}: {joint_name} origin must lie on the +x axis of {ancestor}, got ({x}, {y})")
         return float(x)
 
     for name in ACTUATED_JOINTS[2:]:
@@ -588,8 +613,63 @@ def _read_geometry(xml: str, model: pin.Model, source: str) -> RobotGeometry:
     return RobotGeometry(
         r=radii[0],
         b=float(yl),
-        d=planar_offset("arm_joint_1"),
-        l1=planar_offset("arm_joint_2"),
-        l2=planar_offset("tip_joint"),
+        d=planar_offset("arm_joint_1", _BASE_FRAME),
+        l1=planar_offset("arm_joint_2", joints["arm_joint_1"].child),
+        l2=planar_offset("tip_joint", joints["arm_joint_2"].child),
         wheel_sign=(signs[0], signs[1]),
     )
+
+
+#: Largest |R - I| entry accepted as "unrotated" for an arm joint origin.
+_MOUNT_ROTATION_ATOL = 1e-9
+
+
+def _arm_mount_offset(joints: dict[str, yourdfpy.Joint], joint_name: str, ancestor: str, source: str) -> FloatArray:
+    """Translation (3,) in [m] from link ``ancestor``'s frame to joint ``joint_name``'s frame.
+
+    Walks from the joint up through fixed joints to ``ancestor`` (base_link for
+    arm_joint_1, the previous arm joint's child link otherwise). Every origin on the way,
+    the joint's own included, must be unrotated, ``rpy = 0`` to within
+    ``_MOUNT_ROTATION_ATOL`` (``|R - I| <= 1e-9``): the closed-form inverse kinematics
+    read d, l1 and l2 as translations and assume the arm joints' frames are parallel to
+    base_link's; a yawed mount would rotate the whole arm and a rolled one mirror it.
+    The translations then simply add.
+
+    Raises
+    ------
+    URDFError
+        The joint does not descend from ``ancestor`` through fixed joints only, or an
+        origin on the way is rotated (naming that joint and its rpy).
+    """
+    by_child = {joint.child: joint for joint in joints.values()}
+    path = [joints[joint_name]]
+    link = path[0].parent
+    while link != ancestor:
+        parent = by_child.get(link)
+        if parent is None or len(path) > len(joints):
+            names = " <- ".join(j.name for j in path)
+            raise URDFError(
+                f"{source}: {joint_name} must descend from link {ancestor!r}, but its chain ({names}) "
+                f"starts at link {link!r}"
+            )
+        if parent.type != "fixed":
+            raise URDFError(
+                f"{source}: only fixed joints may sit between link {ancestor!r} and {joint_name}, "
+                f"got {parent.type} joint {parent.name!r}"
+            )
+        path.append(parent)
+        link = parent.parent
+    offset = np.zeros(3)
+    for joint in path:
+        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
+        rotation = origin[:3, :3]
+        if np.abs(rotation - np.eye(3)).max() > _MOUNT_ROTATION_ATOL:
+            rpy = ", ".join(f"{a + 0.0:.6g}" for a in pin.rpy.matrixToRpy(rotation))  # + 0.0: no "-0"
+            raise URDFError(
+                f"{source}: joint {joint.name!r} origin is rotated, rpy = ({rpy}) rad; the planar arm's "
+                "closed-form kinematics assume every origin from base_link to the tip (arm_joint_1, "
+                f"arm_joint_2, tip_joint and any fixed joint between them) is unrotated, expected rpy = 0 0 0 "
+                f"(|R - I| <= {_MOUNT_ROTATION_ATOL:g})"
+            )
+        offset += origin[:3, 3]
+    return offset
