@@ -41,6 +41,10 @@ class ResultExistsError(MMPinError, FileExistsError):
     """Saving would overwrite an existing file and overwriting was not allowed."""
 
 
+class ViewerServerError(MMPinError, RuntimeError):
+    """The meshcat server subprocess did not start (it exited early or never printed its URLs)."""
+
+
 class SimulationDivergedError(MMPinError, RuntimeError):
     """The simulated state became non-finite or left its admissible bounds.
 

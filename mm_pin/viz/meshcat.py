@@ -22,9 +22,11 @@ A viewer is a :class:`meshcat.Visualizer`. :func:`create_viewer` makes one of tw
 * ``offline=True``: an in-process viewer with no server and no socket
   (:class:`OfflineWindow`). It keeps meshcat's own scene tree and writes meshcat's own
   static HTML; it is what :func:`export_html` uses by default, and what tests use.
-* otherwise a viewer on meshcat's zmq server, started as a subprocess on the loopback
-  interface (``zmq_url=None``) or already running at ``zmq_url``; open its
-  :meth:`~meshcat.Visualizer.url` in a browser yourself.
+* otherwise a viewer on meshcat's zmq server, already running at ``zmq_url`` or started
+  as a subprocess (``zmq_url=None``: meshcat's own server run by
+  :mod:`mm_pin.viz._server`, its web page on 127.0.0.1 unless ``host`` says otherwise,
+  its command socket on 127.0.0.1 always); open its :meth:`~meshcat.Visualizer.url` in a
+  browser yourself.
 
 Nothing in this module opens a browser.
 
@@ -34,23 +36,33 @@ ground at ``z = -r`` (the wheel radius); lengths in [m], times in [s].
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import dataclasses
+import os
 import re
+import subprocess
+import sys
+import tempfile
+import threading
 import time
 import warnings
+import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from mm_pin._files import output_path, refuse_existing, write_bytes
 from mm_pin._validation import FloatArray
-from mm_pin.errors import InvalidInputError, MMPinError, ResultExistsError
+from mm_pin.errors import InvalidInputError, MMPinError, URDFError, ViewerServerError
 from mm_pin.robot import MobileManipulator
 from mm_pin.simulator import SimResult
+from mm_pin.viz._server import check_host
 
 with warnings.catch_warnings():
     # meshcat's visualizer module imports its server, which imports the deprecated
@@ -73,6 +85,7 @@ __all__ = [
     "Replay",
     "ReplayOptions",
     "RobotVisual",
+    "ViewerServerError",
     "create_viewer",
     "export_html",
     "is_offline",
@@ -202,26 +215,132 @@ class OfflineWindow:
 MAX_FRAMES = 20000
 
 
-def create_viewer(zmq_url: str | None = None, *, offline: bool = False) -> meshcat.Visualizer:
+#: Longest wait in [s] for a new meshcat server to print its URLs (it imports mm_pin first).
+SERVER_START_TIMEOUT = 60.0
+#: Servers started by :func:`create_viewer` and not yet stopped; killed at interpreter exit.
+_SERVERS: set[subprocess.Popen[bytes]] = set()
+
+
+def _stop_server(proc: subprocess.Popen[bytes]) -> None:
+    """Kill a server process started by :func:`_start_server` and release its pipes."""
+    _SERVERS.discard(proc)
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(timeout=10)
+    for stream in (proc.stdout, proc.stderr):
+        if stream is not None:
+            stream.close()
+
+
+@atexit.register
+def _stop_servers_at_exit() -> None:
+    for proc in list(_SERVERS):
+        with contextlib.suppress(OSError, subprocess.TimeoutExpired):
+            _stop_server(proc)
+
+
+def _start_server(host: str) -> tuple[subprocess.Popen[bytes], str, str]:
+    """Start ``python -m mm_pin.viz._server --web-host host``; return (process, zmq_url, web_url).
+
+    The same handshake as meshcat's ``start_zmq_server_as_subprocess``: the server prints
+    ``zmq_url=...`` and ``web_url=...``. It runs in its own session (a Ctrl-C in the
+    terminal reaches this process only, which stops it) and exits by itself if this
+    process dies without stopping it.
+
+    Raises
+    ------
+    ViewerServerError
+        The server exited, or printed no URLs within ``SERVER_START_TIMEOUT``.
+    """
+    package_root = Path(__file__).resolve().parents[2]  # the folder holding mm_pin/
+    args = [sys.executable, "-u", "-m", "mm_pin.viz._server", "--web-host", host, "--parent-pid", str(os.getpid())]
+    with tempfile.TemporaryFile() as stderr:  # a file, not a pipe: nothing to drain while serving
+        # cwd: ``-m`` puts the working folder first on sys.path; this one imports the same mm_pin.
+        proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=stderr, cwd=package_root, start_new_session=True)
+        _SERVERS.add(proc)
+        stdout = cast(IO[bytes], proc.stdout)  # a pipe: Popen(stdout=PIPE)
+        lines: dict[str, str] = {}
+
+        def read_handshake() -> None:
+            for raw in iter(stdout.readline, b""):
+                key, _, value = raw.decode("utf-8", "replace").strip().partition("=")
+                if key in ("zmq_url", "web_url"):
+                    lines[key] = value
+                if len(lines) == 2:
+                    return
+
+        reader = threading.Thread(target=read_handshake, name="meshcat-server-handshake", daemon=True)
+        reader.start()
+        reader.join(SERVER_START_TIMEOUT)
+        if len(lines) == 2:
+            stdout.close()  # the server sends later output to its stderr
+            return proc, lines["zmq_url"], lines["web_url"]
+        timed_out = reader.is_alive()  # else the server closed its stdout: it exited
+        if timed_out:
+            proc.kill()
+        proc.wait(timeout=10)
+        reader.join(5.0)  # at end of file now
+        _stop_server(proc)
+        stderr.seek(0)
+        # The server's last error line: its own one-line message, or a traceback's last line.
+        errors = [line.strip() for line in stderr.read().decode("utf-8", "replace").splitlines() if line.strip()]
+    what = (
+        f"printed no URLs within {SERVER_START_TIMEOUT:g} s"
+        if timed_out
+        else f"exited with code {proc.returncode} before printing its URLs"
+    )
+    reason = errors[-1] if errors else "no error output"
+    raise ViewerServerError(f"the meshcat server (python -m mm_pin.viz._server --web-host {host}) {what}: {reason}")
+
+
+def create_viewer(zmq_url: str | None = None, *, offline: bool = False, host: str = "127.0.0.1") -> meshcat.Visualizer:
     """Make a meshcat viewer; never opens a browser.
 
     Parameters
     ----------
     zmq_url : str, optional
         Address of a running ``meshcat-server`` (``"tcp://127.0.0.1:6000"``). Without it
-        (and without ``offline``) meshcat's server is started as a subprocess, listening
-        on 127.0.0.1 only; stop it with :func:`shutdown_viewer`.
+        (and without ``offline``) a meshcat server is started as a subprocess
+        (``python -m mm_pin.viz._server``, meshcat's own server bound to one address):
+        its web page listens on ``host`` only and its zmq command socket on 127.0.0.1
+        only. Stop it with :func:`shutdown_viewer`; it is also stopped when this
+        interpreter exits.
     offline : bool, optional
         Make an in-process viewer with no server (:class:`OfflineWindow`): for exports
         and tests. Cannot be combined with ``zmq_url``.
+    host : str, optional
+        Address the started server's web page listens on: an IP address or
+        ``"localhost"``. The default 127.0.0.1 serves this machine only; any other
+        address (``"0.0.0.0"`` for every interface) is an explicit opt-in to serve the
+        page to other machines, and the viewer's :meth:`~meshcat.Visualizer.url` names
+        it. Ignored for ``zmq_url`` and ``offline`` viewers.
+
+    Raises
+    ------
+    InvalidInputError
+        ``zmq_url`` with ``offline``, ``zmq_url`` not a string, or ``host`` neither an IP
+        address nor ``"localhost"``.
+    ViewerServerError
+        The server subprocess could not start (its error output is in the message).
     """
+    host = check_host(host)
     if offline:
         if zmq_url is not None:
             raise InvalidInputError(f"zmq_url = {zmq_url!r} given with offline=True; an offline viewer has no server")
         return meshcat.Visualizer(window=OfflineWindow())
-    if zmq_url is not None and not isinstance(zmq_url, str):
-        raise InvalidInputError(f"zmq_url must be a string such as 'tcp://127.0.0.1:6000', got {zmq_url!r}")
-    return meshcat.Visualizer(zmq_url=zmq_url)
+    if zmq_url is not None:
+        if not isinstance(zmq_url, str):
+            raise InvalidInputError(f"zmq_url must be a string such as 'tcp://127.0.0.1:6000', got {zmq_url!r}")
+        return meshcat.Visualizer(zmq_url=zmq_url)
+    proc, server_zmq_url, _ = _start_server(host)
+    try:
+        # meshcat's ViewerWindow connecting to a running server (it asks it for web_url).
+        viewer = meshcat.Visualizer(zmq_url=server_zmq_url)
+    except BaseException:
+        _stop_server(proc)
+        raise
+    viewer.window.server_proc = proc  # meshcat's own attribute: what shutdown_viewer() stops
+    return viewer
 
 
 def is_offline(viewer: meshcat.Visualizer) -> bool:
@@ -242,12 +361,8 @@ def shutdown_viewer(viewer: meshcat.Visualizer) -> None:
     if socket is not None:
         socket.close(linger=0)
     proc = getattr(window, "server_proc", None)
-    if proc is not None and proc.poll() is None:
-        proc.kill()
-        proc.wait(timeout=10)
-        for stream in (proc.stdout, proc.stderr):
-            if stream is not None:
-                stream.close()
+    if proc is not None:
+        _stop_server(proc)
 
 
 def _check_viewer(viewer: Any) -> meshcat.Visualizer:
@@ -267,11 +382,22 @@ class RobotVisual:
     """One robot's visual geometry in a meshcat viewer, through Pinocchio's MeshcatVisualizer.
 
     The visual geometry is read from the robot's URDF text
-    (``pin.buildGeomFromUrdfString(robot.model, robot.urdf_xml, VISUAL)``, i.e. against the
+    (``pin.buildGeomFromUrdfString(robot.model, urdf_xml, VISUAL)``, i.e. against the
     model built with the planar root joint) and loaded by
     :meth:`MeshcatVisualizer.loadViewerModel` under ``prefix``: geometry object ``name``
-    is the meshcat node ``<prefix>/visuals/<name>``. The URDF holds primitives only, so
-    no package directory is needed.
+    is the meshcat node ``<prefix>/visuals/<name>``.
+
+    Mesh visuals are resolved against the folder of the robot's URDF file
+    (``Path(robot.source).parent``, for a robot made by
+    :meth:`MobileManipulator.from_urdf`), and checked to exist, before Pinocchio reads
+    them (see :func:`_resolve_mesh`):
+
+    * a relative ``filename="meshes/arm.stl"`` (or ``file://meshes/arm.stl``) is
+      ``<URDF folder>/meshes/arm.stl``; an absolute one is used as written;
+    * ``package://NAME/REST`` is ``<URDF folder>/NAME/REST``, else ``<P>/NAME/REST`` for
+      the nearest folder ``<P>/NAME`` holding the URDF (the ROS layout
+      ``NAME/urdf/robot.urdf`` next to ``NAME/meshes/``), else ``<D>/NAME/REST`` for each
+      folder D of ``ROS_PACKAGE_PATH`` (Pinocchio's own rule).
 
     Parameters
     ----------
@@ -285,6 +411,14 @@ class RobotVisual:
         In (0, 1]; below 1 every geometry object is drawn semi-transparent (a "ghost").
     color : sequence of float, optional
         RGB (or RGBA) in [0, 1] replacing every URDF material colour.
+
+    Raises
+    ------
+    URDFError
+        A visual mesh does not exist where it was looked for, is relative while the robot
+        has no URDF file (built from text, e.g. replayed from a run file), or Pinocchio,
+        coal or meshcat cannot load a visual; one sentence naming the link, the filename
+        as written and the remedy.
 
     Attributes
     ----------
@@ -316,7 +450,12 @@ class RobotVisual:
             rgb = np.asarray(color, dtype=float)
             if rgb.shape not in ((3,), (4,)) or not np.all((rgb >= 0) & (rgb <= 1)):
                 raise InvalidInputError(f"color = {color!r}, expected 3 or 4 numbers in [0, 1]")
-        visual_model = pin.buildGeomFromUrdfString(robot.model, robot.urdf_xml, pin.GeometryType.VISUAL)
+        urdf_xml = _visual_urdf(robot)  # mesh filenames resolved and checked
+        try:
+            visual_model = pin.buildGeomFromUrdfString(robot.model, urdf_xml, pin.GeometryType.VISUAL)
+        except (ValueError, RuntimeError) as exc:  # Pinocchio's and coal's (hpp-fcl's) errors
+            reason = _one_line(exc).split(" message: ", 1)[-1]  # coal's: "From file: ... message: <reason>"
+            raise URDFError(f"{robot.source}: Pinocchio cannot load the visual geometry: {reason}") from exc
         for obj in visual_model.geometryObjects:
             rgba = np.array(obj.meshColor, dtype=float)
             if rgb is not None:
@@ -326,7 +465,7 @@ class RobotVisual:
         self.visual_model = visual_model
         self.visualizer = MeshcatVisualizer(robot.model, None, visual_model)
         self.visualizer.initViewer(viewer=self.viewer, open=False, loadModel=False)
-        self.visualizer.loadViewerModel(rootNodeName=self.prefix)
+        _load_viewer_model(self.visualizer, self.prefix, robot.source)
         self.geometry_names: tuple[str, ...] = tuple(o.name for o in visual_model.geometryObjects)
         model = robot.model
         self._fid_F = model.getFrameId(_FRAME_F)
@@ -399,6 +538,135 @@ class RobotVisual:
     def set_visible(self, visible: bool) -> None:
         """Show or hide this robot."""
         self.visualizer.displayVisuals(bool(visible))
+
+
+#: What to do when a relative mesh has no URDF folder to be resolved against.
+_NO_FOLDER_REMEDY = "pass --urdf PATH of the URDF next to its meshes (MobileManipulator.from_urdf(path) in Python)"
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message with its line breaks and runs of spaces collapsed."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _urdf_folder(robot: MobileManipulator) -> Path | None:
+    """The folder of the robot's URDF file, or None for a robot built from text."""
+    source = Path(robot.source)
+    return source.resolve().parent if source.is_file() else None
+
+
+def _resolve_mesh(filename: str, folder: Path | None) -> tuple[Path | None, list[Path]]:
+    """Where a URDF mesh ``filename`` is: (the existing file or None, the places looked at).
+
+    Relative names (and ``file://`` ones) are taken in ``folder``; ``package://NAME/REST``
+    in ``folder``, then in the parent of the nearest folder named NAME holding ``folder``,
+    then in each folder of ``ROS_PACKAGE_PATH`` (see :class:`RobotVisual`).
+
+    Raises
+    ------
+    URDFError
+        ``filename`` has a scheme other than ``package://``, ``model://`` or ``file://``.
+    """
+    scheme, sep, rest = filename.partition("://")
+    candidates: list[Path] = []
+    if not sep:
+        rest = filename
+    elif scheme == "file":
+        pass
+    elif scheme in ("package", "model"):
+        package = rest.split("/", 1)[0]
+        if folder is not None:
+            candidates.append(folder / rest)
+            candidates += [p.parent / rest for p in (folder, *folder.parents) if p.name == package]
+        ros_paths = os.environ.get("ROS_PACKAGE_PATH", "")
+        candidates += [Path(d) / rest for d in ros_paths.split(os.pathsep) if d]
+        rest = ""
+    else:
+        raise URDFError(
+            f"mesh filename {filename!r} has the scheme {scheme!r}, expected a path, package://, model:// or file://"
+        )
+    if rest:
+        path = Path(rest)
+        if path.is_absolute():
+            candidates.append(path)
+        elif folder is not None:
+            candidates.append(folder / path)
+    looked = list(dict.fromkeys(c.resolve() for c in candidates))
+    return next((c for c in looked if c.is_file()), None), looked
+
+
+def _visual_urdf(robot: MobileManipulator) -> str:
+    """The robot's URDF text with every visual mesh filename replaced by its absolute path.
+
+    Pinocchio is given absolute paths only, so that what it loads is the file checked
+    here; the text is returned unchanged when it has no mesh to resolve.
+
+    Raises
+    ------
+    URDFError
+        A visual mesh is missing (naming the link, the filename as written, the places
+        looked at and the remedy).
+    """
+    source = robot.source
+    try:
+        root = ET.fromstring(robot.urdf_xml)
+    except ET.ParseError as exc:
+        raise URDFError(f"{source}: the URDF text does not parse as XML ({exc})") from exc
+    folder = _urdf_folder(robot)
+    changed = False
+    for link in root.iter("link"):
+        name = link.get("name", "?")
+        for mesh in link.findall("visual/geometry/mesh"):
+            written = mesh.get("filename", "")
+            if not written.strip():
+                raise URDFError(
+                    f"{source}: link {name!r} has a visual <mesh> without a filename; give the mesh file's path"
+                )
+            try:
+                found, looked = _resolve_mesh(written, folder)
+            except URDFError as exc:
+                raise URDFError(f"{source}: link {name!r}: {exc}") from exc
+            if found is not None:
+                mesh.set("filename", str(found))
+                changed = changed or str(found) != written
+                continue
+            where = f"looked for {', '.join(map(str, looked))}" if looked else "nowhere to look for it"
+            if folder is None:
+                raise URDFError(
+                    f"{source}: link {name!r}: visual mesh {written!r} not found ({where}): the robot was built from "
+                    f"URDF text with no file folder to resolve it against; {_NO_FOLDER_REMEDY}"
+                )
+            raise URDFError(
+                f"{source}: link {name!r}: visual mesh {written!r} not found ({where}); put the mesh file there or "
+                "correct its filename in the URDF"
+            )
+    return ET.tostring(root, encoding="unicode") if changed else robot.urdf_xml
+
+
+def _load_viewer_model(visualizer: MeshcatVisualizer, prefix: str, source: str) -> None:
+    """``visualizer.loadViewerModel(rootNodeName=prefix)``, its load failures raised as URDFError.
+
+    Pinocchio's MeshcatVisualizer reports a geometry object it fails to load (an
+    unreadable mesh file) as a UserWarning and draws nothing for it; that warning is
+    turned into an error here, every other warning is passed on.
+
+    Raises
+    ------
+    URDFError
+        A visual geometry object could not be loaded into the viewer.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            visualizer.loadViewerModel(rootNodeName=prefix)
+        except (ValueError, RuntimeError, OSError) as exc:
+            raise URDFError(f"{source}: the visual geometry cannot be loaded into meshcat: {_one_line(exc)}") from exc
+    for warning in caught:
+        message = str(warning.message)
+        if message.startswith("Error while loading geometry object"):
+            raise URDFError(f"{source}: the visual geometry cannot be loaded into meshcat: {' '.join(message.split())}")
+    for warning in caught:
+        warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
 
 
 def _check_prefix(prefix: Any) -> str:
@@ -843,13 +1111,8 @@ def export_html(
     InvalidInputError
         Bad results or options, or the destination's folder does not exist.
     """
-    target = Path(path)
-    if target.suffix.lower() not in (".html", ".htm"):
-        target = target.with_name(target.name + ".html")
-    if target.exists() and not overwrite:
-        raise ResultExistsError(f"{str(target)!r} exists; pass overwrite=True (or --force) to replace it")
-    if not target.parent.is_dir():
-        raise InvalidInputError(f"cannot write {str(target)!r}: folder {str(target.parent)!r} does not exist")
+    target = output_path(path, (".html", ".htm"), ignore_case=True)
+    refuse_existing(target, overwrite)
     vis = create_viewer(offline=True) if viewer is None else _check_viewer(viewer)
     rep = replay(
         results,
@@ -861,11 +1124,7 @@ def export_html(
         reference_tip=reference_tip,
         **overrides,
     )
-    html = rep.html()
-    tmp = target.with_name(target.name + ".partial")
-    tmp.write_text(html, encoding="utf-8")
-    tmp.replace(target)
-    return target
+    return write_bytes(target, rep.html().encode("utf-8"), overwrite=overwrite)
 
 
 # ---------------------------------------------------------------------------- live view
