@@ -22,7 +22,8 @@ from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 import numpy as np
 
-from mm_pin.errors import InvalidInputError, MMPinError, ResultExistsError
+from mm_pin._files import output_path, refuse_existing
+from mm_pin.errors import InvalidInputError, MMPinError
 from mm_pin.robot import MobileManipulator
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -77,16 +78,21 @@ def _output_file(name: str, suffixes: tuple[str, ...], force: bool, *, ignore_ca
     """The file a result will be written to, refused now (before any work) if it exists.
 
     ``suffixes[0]`` is appended when the name has none of ``suffixes`` (as the writers do).
+    An empty name, a folder and a missing folder are refused (:func:`mm_pin._files.output_path`).
     """
-    target = Path(name)
-    suffix = target.suffix.lower() if ignore_case else target.suffix
-    if suffix not in suffixes:
-        target = target.with_name(target.name + suffixes[0])
-    if target.exists() and not force:
-        raise ResultExistsError(f"{str(target)!r} exists; pass --force to replace it")
-    if not target.parent.is_dir():
-        raise InvalidInputError(f"cannot write {str(target)!r}: folder {str(target.parent)!r} does not exist")
+    target = output_path(name, suffixes, ignore_case=ignore_case)
+    refuse_existing(target, force, "pass --force")
     return target
+
+
+def _output_dir(name: str) -> Path:
+    """The folder of ``compare --out``: a non-empty name that is not an existing file."""
+    if not name.strip():
+        raise InvalidInputError(f"--out is {name!r}, expected a folder name such as 'out/compare'")
+    folder = Path(name)
+    if folder.exists() and not folder.is_dir():
+        raise InvalidInputError(f"--out {name!r} is a file, expected a folder")
+    return folder
 
 
 # ---------------------------------------------------------------------------- progress
@@ -210,6 +216,8 @@ class LiveSession:
         On a terminal, wait for Enter (the user opens the page first) before returning.
     viewer : meshcat.Visualizer, optional
         Stream to this viewer (default: a new server on loopback, stopped by :meth:`close`).
+    host : str, optional
+        Address the new server's page listens on (``--host``; see :func:`mm_pin.viz.meshcat.create_viewer`).
     """
 
     def __init__(
@@ -220,10 +228,11 @@ class LiveSession:
         *,
         wait: bool,
         viewer: meshcat.Visualizer | None = None,
+        host: str = "127.0.0.1",
     ) -> None:
         from mm_pin.viz.meshcat import LiveOptions, LiveViewer, create_viewer
 
-        self.viewer = create_viewer() if viewer is None else viewer
+        self.viewer = create_viewer(host=host) if viewer is None else viewer
         self.stopped = False
         try:
             self.live = LiveViewer(robot, self.viewer, options=LiveOptions(realtime=True))
@@ -332,7 +341,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         )
     scenario = config.scenario(names[0], duration=args.duration)
     gains = config.gain_set(args.gains)
-    output = _output_file(args.output, (".npz",), args.force) if args.output else None
+    output = _output_file(args.output, (".npz",), args.force) if args.output is not None else None
     robot = _robot(args, config)
 
     with contextlib.ExitStack() as stack:
@@ -340,7 +349,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if args.live:
             from mm_pin.scenarios import paper_initial_state
 
-            live = LiveSession(robot, scenario, paper_initial_state(robot)[0], wait=not args.no_wait)
+            live = LiveSession(robot, scenario, paper_initial_state(robot)[0], wait=not args.no_wait, host=args.host)
             stack.callback(live.close)
         progress = None
         if progress_enabled(args.quiet):
@@ -369,6 +378,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if output is not None:
             path = outcome.result.save(output, overwrite=args.force)
             print(f"saved {path}")
+        if m.diverged:
+            print(f"mm-pin: the run diverged: {outcome.result.metadata.get('reason')}", file=sys.stderr)
         if live is not None and not args.no_wait and not live.stopped:
             print(f"run finished; the viewer stays at {live.url} until Ctrl-C", flush=True)
             _serve_until_interrupted(live.viewer)
@@ -382,8 +393,7 @@ def _check_compare_targets(out: Path, names: Sequence[str], scenarios: Sequence[
     planned = [out / f"{c}_{s.name}.npz" for c in names for s in scenarios]
     planned += report_files(out, [s.name for s in scenarios])
     for path in planned:
-        if path.exists():
-            raise ResultExistsError(f"{str(path)!r} exists; pass --force to replace it")
+        refuse_existing(path, False, "pass --force")
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -395,7 +405,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     quick = {"duration": 3.0, "settle": 1.0} if args.quick else {}
     scenarios = [config.scenario(name, **quick) for name in names]
     gains = config.gain_set(args.gains)
-    out = Path(args.out) if args.out else None
+    out = _output_dir(args.out) if args.out is not None else None
     robot = _robot(args, config)
     if out is not None and not args.force:
         from mm_pin.scenarios import paper_reference, resolve_law
@@ -433,18 +443,24 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _replay_robots(args: argparse.Namespace, runs: Sequence[SimResult]) -> list[MobileManipulator]:
-    """``--urdf`` for every run, else each run's own robot file when it is here, else the packaged robot."""
+    """``--urdf`` for every run, else the robot stored in each run (never a path the file names)."""
     if args.urdf is not None:
         return [MobileManipulator.from_urdf(args.urdf)] * len(runs)
-    cache: dict[str | None, MobileManipulator] = {}
+    cache: dict[str, MobileManipulator] = {}
     robots = []
     for run in runs:
-        source = run.metadata.get("robot_source")
-        key = source if isinstance(source, str) and Path(source).is_file() else None
-        if key not in cache:
-            cache[key] = MobileManipulator.from_urdf(key)
-        robots.append(cache[key])
+        if run.robot_urdf not in cache:
+            cache[run.robot_urdf] = run.robot()
+        robots.append(cache[run.robot_urdf])
     return robots
+
+
+def _replayable(run: SimResult, path: str) -> SimResult:
+    """``run``, refused in a sentence when it has no sample to show (a run that diverged at t = 0)."""
+    if len(run) == 0:
+        why = f": {run.metadata.get('reason')}" if run.diverged else ""
+        raise InvalidInputError(f"run {path!r} has no samples (it stopped before its first sample{why})")
+    return run
 
 
 def _run_names(paths: Sequence[str]) -> list[str]:
@@ -501,9 +517,9 @@ def _margins_along(args: argparse.Namespace, config: RunConfig, sensors: Any) ->
     from mm_pin.simulator import SimResult
     from mm_pin.stability.along import along_markdown, margins_along
 
-    plot = _output_file(args.plot, (".png",), args.force) if args.plot else None
-    run = SimResult.load(args.run)
-    robot = _robot(args, config)
+    plot = _output_file(args.plot, (".png",), args.force) if args.plot is not None else None
+    run = _replayable(SimResult.load(args.run), args.run)
+    robot = _replay_robots(args, [run])[0]
     choice = args.controllers[0] if args.controllers else str(run.metadata.get("controller", ""))
     gains_name = run.metadata.get("gains")
     gains = config.gain_set(args.gains[0] if args.gains else (gains_name if gains_name in GAIN_SETS else None))
@@ -522,8 +538,10 @@ def _margins_along(args: argparse.Namespace, config: RunConfig, sensors: Any) ->
         print(along_markdown(rows))
     if plot is not None:
         from mm_pin.viz.plots import margins_along_figure
+        from mm_pin.viz.report import save_figure
 
-        margins_along_figure(rows, f"{law.name}: margins along {Path(args.run).name}").savefig(plot, dpi=100)
+        figure = margins_along_figure(rows, f"{law.name}: margins along {Path(args.run).name}")
+        save_figure(figure, plot, overwrite=args.force, dpi=100)
         print(f"saved {plot}")
     return 0
 
@@ -531,8 +549,8 @@ def _margins_along(args: argparse.Namespace, config: RunConfig, sensors: Any) ->
 def _cmd_view(args: argparse.Namespace) -> int:
     from mm_pin.simulator import SimResult
 
-    html = _output_file(args.html, (".html", ".htm"), args.force, ignore_case=True) if args.html else None
-    runs = [SimResult.load(p) for p in args.runs]
+    html = _output_file(args.html, (".html", ".htm"), args.force, ignore_case=True) if args.html is not None else None
+    runs = [_replayable(SimResult.load(p), p) for p in args.runs]
     robots = _replay_robots(args, runs)
     reference_F, reference_tip = _paper_paths(runs)
     common = {
@@ -551,7 +569,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
         path = export_html(runs, html, robots, overwrite=args.force, **common)
         print(f"saved {path}: {what}; open it in a browser (plays offline)")
         return 0
-    viewer = create_viewer()
+    viewer = create_viewer(host=args.host)
     try:
         replay(runs, robots, viewer=viewer, **common)
         print(f"meshcat viewer at {viewer.url()}: {what}; press Ctrl-C to stop", flush=True)
@@ -608,6 +626,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     controllers, disturbances, gains = sorted(CONTROLLERS), sorted(PAPER_SCENARIOS), sorted(GAIN_SETS)
     config_help = "TOML file with [gains], [robot] and [scenario] (see mm_pin.config); flags override it"
+    host_help = (
+        "address the meshcat page listens on (default 127.0.0.1, this machine only); another address, such as "
+        "0.0.0.0, is an explicit opt-in to serve the page to other machines (the command socket stays on 127.0.0.1)"
+    )
 
     sim = sub.add_parser(
         "simulate",
@@ -634,6 +656,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(on a terminal) so that you can open it first, keeps serving after the run until Ctrl-C",
     )
     sim.add_argument("--no-wait", action="store_true", help="with --live: start at once and exit when the run ends")
+    sim.add_argument("--host", default="127.0.0.1", metavar="ADDRESS", help=f"with --live: {host_help}")
     sim.add_argument(
         "--backend",
         choices=("auto", "native", "python"),
@@ -723,9 +746,15 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--speed", type=_positive_float, default=1.0, help="playback speed factor (default 1)")
     view.add_argument("--fps", type=_positive_float, default=30.0, help="playback frame rate (default 30)")
     view.add_argument("--force", action="store_true", help="overwrite an existing --html file")
+    view.add_argument("--host", default="127.0.0.1", metavar="ADDRESS", help=f"without --html: {host_help}")
     view.set_defaults(func=_cmd_view)
     _add_urdf(view)
     return parser
+
+
+def _one_line(exc: BaseException) -> str:
+    """An error's message on one line (a message from a parser may hold several)."""
+    return " ".join(str(exc).split())
 
 
 def _interrupt(signum: int, frame: Any) -> None:
@@ -747,14 +776,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()  # so that a closed pipe is reported here, not at exit
         return code
     except MMPinError as exc:
-        print(f"mm-pin: error: {exc}", file=sys.stderr)
+        print(f"mm-pin: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader went away (`mm-pin compare --json | head`): stop quietly
         with contextlib.suppress(OSError, ValueError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
     except OSError as exc:  # a file system problem: still one line
-        print(f"mm-pin: error: {exc}", file=sys.stderr)
+        print(f"mm-pin: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("mm-pin: interrupted", file=sys.stderr)

@@ -7,8 +7,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mm_pin._files import refuse_existing
 from mm_pin.disturbances import with_payload
-from mm_pin.errors import InvalidInputError, ResultExistsError, SimulationDivergedError
+from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.metrics import RunMetrics, compute_metrics
 from mm_pin.references import TaskReference
 from mm_pin.robot import MobileManipulator
@@ -180,8 +181,7 @@ def compare(
         for name in labels:
             for s in resolved:
                 path = folder / f"{name}_{s.name}.npz"
-                if path.exists() and not overwrite:
-                    raise ResultExistsError(f"{str(path)!r} exists; pass overwrite=True (or --force) to replace it")
+                refuse_existing(path, overwrite)
                 targets[(name, s.name)] = path
     rows = []
     results: dict[tuple[str, str], SimResult] = {}
@@ -193,5 +193,5 @@ def compare(
             rows.append(outcome.metrics)
             results[(name, s.name)] = outcome.result
             if (name, s.name) in targets:
-                outcome.result.save(targets[(name, s.name)], overwrite=True)
+                outcome.result.save(targets[(name, s.name)], overwrite=overwrite)
     return ComparisonTable(tuple(rows), gains.name, results)

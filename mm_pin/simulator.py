@@ -19,6 +19,7 @@ between samples; the disturbance ``tau_d(t)`` is evaluated at every stage time.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import zipfile
@@ -30,12 +31,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin import _native_loop
+from mm_pin import _files, _native_loop
 from mm_pin._fastpath import PhysicalState, PlantKernel, solve
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.controllers.base import Controller
 from mm_pin.controllers.law import Law, call_step, first_state, is_law, measurement_vector, split_signals
-from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError, SimulationDivergedError
+from mm_pin.errors import InvalidInputError, ResultFileError, SimulationDivergedError
 from mm_pin.robot import ACTUATOR_NAMES, Q_NAMES, MobileManipulator
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
 
@@ -48,6 +49,21 @@ _isfinite = math.isfinite
 
 _FORMAT = "mm_pin.SimResult/1"
 _ARRAYS = ("t", "q", "nu", "nu_dot", "tau", "tau_d")
+
+
+def urdf_sha256(xml: str) -> str:
+    """SHA-256 (hex) of a URDF text, as stored in ``SimResult.metadata["robot_sha256"]``."""
+    return hashlib.sha256(xml.encode("utf-8")).hexdigest()
+
+
+def _text_member(npz: Any, name: str, members: Mapping[str, tuple[tuple[int, ...], np.dtype[Any]]]) -> str:
+    """A 0-d string array of a result file (its header or its URDF), checked before reading."""
+    if name not in members:
+        raise KeyError(f"no {name!r} entry")
+    shape, dtype = members[name]
+    if shape != () or dtype.kind != "U":
+        raise ResultFileError(f"entry {name!r} has shape {shape} and dtype {dtype}, expected one text string")
+    return str(npz[name])
 
 
 def _readonly(array: FloatArray) -> FloatArray:
@@ -78,6 +94,10 @@ class SimResult:
         The controller's logged signals, each of shape (N, k), held between samples.
     metadata : dict
         JSON-serialisable facts about the run (dt, Ts, controller, status, ...).
+    robot_urdf : str
+        The URDF text of the robot that ran (``""`` when unknown); its SHA-256 is
+        ``metadata["robot_sha256"]``. A replay rebuilds the robot from this text
+        (:meth:`robot`), never from a path.
     """
 
     t: FloatArray
@@ -88,6 +108,7 @@ class SimResult:
     tau_d: FloatArray
     signals: Mapping[str, FloatArray] = field(default_factory=dict)
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    robot_urdf: str = ""
 
     def __post_init__(self) -> None:
         n = np.shape(self.t)[0] if np.ndim(self.t) == 1 else -1
@@ -111,6 +132,14 @@ class SimResult:
         except (TypeError, ValueError) as exc:
             raise InvalidInputError(f"SimResult.metadata must be JSON-serialisable: {exc}") from exc
         object.__setattr__(self, "metadata", metadata)
+        if not isinstance(self.robot_urdf, str):
+            raise InvalidInputError(f"SimResult.robot_urdf must be a string, got {type(self.robot_urdf).__name__}")
+        recorded = metadata.get("robot_sha256")
+        if self.robot_urdf and recorded is not None and recorded != urdf_sha256(self.robot_urdf):
+            raise InvalidInputError(
+                f"SimResult.robot_urdf has SHA-256 {urdf_sha256(self.robot_urdf)[:12]}..., "
+                f"but metadata records {str(recorded)[:12]}..."
+            )
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -130,22 +159,31 @@ class SimResult:
         overwrite : bool, optional
             Replace an existing file. Without it an existing file is never touched.
 
+        The file appears complete or not at all: it is written under a random temporary
+        name in the same folder and then linked into place (:mod:`mm_pin._files`), so a
+        symlink at the destination is never followed and two processes saving the same
+        name cannot both succeed.
+
         Raises
         ------
         ResultExistsError
-            The file exists and ``overwrite`` is False.
+            The file exists (or appeared while writing) and ``overwrite`` is False.
+        InvalidInputError
+            The name is empty, is a folder, or its folder does not exist.
         """
-        target = Path(path)
-        if target.suffix != ".npz":
-            target = target.with_name(target.name + ".npz")
-        if target.exists() and not overwrite:
-            raise ResultExistsError(f"{str(target)!r} exists; pass overwrite=True (or --force) to replace it")
+        target = _files.output_path(path, (".npz",))
+        _files.refuse_existing(target, overwrite)
         arrays = {name: getattr(self, name) for name in _ARRAYS}
         arrays.update({f"signal:{k}": v for k, v in self.signals.items()})
         header = {"format": _FORMAT, "metadata": self.metadata}
-        tmp = target.with_name(target.name + ".partial.npz")
-        np.savez_compressed(tmp, __header__=np.array(json.dumps(header)), **arrays)
-        tmp.replace(target)
+        entries: dict[str, Any] = {"__header__": np.array(json.dumps(header)), **arrays}
+        if self.robot_urdf:
+            entries["__robot_urdf__"] = np.array(self.robot_urdf)
+
+        def write(handle: Any) -> None:
+            np.savez_compressed(handle, **entries)
+
+        _files.write_file(target, write, overwrite=overwrite)
         return target
 
     @classmethod
@@ -161,12 +199,28 @@ class SimResult:
         if not source.is_file():
             raise ResultFileError(f"result file {str(source)!r} does not exist")
         try:
+            members = _files.npz_members(source)
             with np.load(source, allow_pickle=False) as npz:
-                header = json.loads(str(npz["__header__"]))
+                header = json.loads(str(_text_member(npz, "__header__", members)))
+                if not isinstance(header, dict):
+                    raise ResultFileError(
+                        f"{str(source)!r} has a header of type {type(header).__name__}, expected a JSON object"
+                    )
                 if header.get("format") != _FORMAT:
                     raise ResultFileError(f"{str(source)!r} has format {header.get('format')!r}, expected {_FORMAT!r}")
+                metadata = header.get("metadata", {})
+                if not isinstance(metadata, dict):
+                    raise ResultFileError(
+                        f"{str(source)!r} has metadata of type {type(metadata).__name__}, expected a JSON object"
+                    )
+                for name in (*_ARRAYS, *(k for k in members if k.startswith("signal:"))):
+                    if name in members and members[name][1].kind != "f":
+                        raise ResultFileError(
+                            f"{str(source)!r}: array {name!r} has dtype {members[name][1]}, expected float64"
+                        )
                 arrays = {name: npz[name] for name in _ARRAYS}
                 signals = {k.split(":", 1)[1]: npz[k] for k in npz.files if k.startswith("signal:")}
+                urdf = str(_text_member(npz, "__robot_urdf__", members)) if "__robot_urdf__" in members else ""
         except ResultFileError:
             raise
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
@@ -174,9 +228,30 @@ class SimResult:
                 f"{str(source)!r} is not a readable mm_pin result ({type(exc).__name__}: {exc})"
             ) from exc
         try:
-            return cls(**arrays, signals=signals, metadata=header.get("metadata", {}))
+            return cls(**arrays, signals=signals, metadata=metadata, robot_urdf=urdf)
         except InvalidInputError as exc:
             raise ResultFileError(f"{str(source)!r} is inconsistent: {exc}") from exc
+
+    def robot(self) -> MobileManipulator:
+        """The robot that ran, rebuilt from the URDF text stored in the run.
+
+        Raises
+        ------
+        ResultFileError
+            The run stores no robot (written by mm_pin before it stored one): replay it
+            with an explicit robot (``--urdf``).
+        URDFError
+            The stored text no longer builds a robot (a file edited by hand).
+        """
+        if not self.robot_urdf:
+            raise ResultFileError(
+                "this run stores no robot description (it was saved by an older mm_pin); "
+                "pass the robot explicitly (--urdf PATH, or the robot argument)"
+            )
+        digest = urdf_sha256(self.robot_urdf)
+        return MobileManipulator.from_urdf_string(
+            self.robot_urdf, source=f"<robot stored in the run, sha256 {digest[:12]}>"
+        )
 
     def columns(self) -> dict[str, FloatArray]:
         """Every logged array as named 1-D columns (``q_x``, ``nu_wheel_left``, ``Q_hat_0``, ...)."""
@@ -215,6 +290,11 @@ class SimResult:
     def summary(self) -> str:
         """A few human-readable lines about the run."""
         status = self.metadata.get("status", "?")
+        if len(self) == 0:
+            lines = [f"controller {self.metadata.get('controller', '?')}: no samples, status {status}"]
+            if self.diverged:
+                lines.append(f"  diverged before the first sample: {self.metadata.get('reason')}")
+            return "\n".join(lines)
         lines = [
             f"controller {self.metadata.get('controller', '?')}: {len(self)} samples, "
             f"t = {self.t[0]:.3f} .. {self.t[-1]:.3f} s, status {status}",
@@ -402,9 +482,11 @@ class Simulator:
             )
         if law is None and law_state0 is not None:
             raise InvalidInputError(f"law_state0 is given but controller {controller.name!r} is not a Law")
+        n = n_steps + 1
+        n_sig = 0 if spec is None else spec.n_signals + spec.n_state
+        check_memory(run_bytes(n, n_sig, self._ratio, native), f"a run of {duration:g} s at dt = {self.dt:g} s")
         controller.reset()
         sensors.reset()
-        n = n_steps + 1
         t_log = np.arange(n, dtype=np.float64) * self.dt
         q_log = np.zeros((n, 7))
         nu_log = np.zeros((n, 4))
@@ -589,6 +671,7 @@ class Simulator:
             "status": status,
             "reason": reason,
             "robot_source": robot.source,
+            "robot_sha256": urdf_sha256(robot.urdf_xml),
             "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
             "sensors": type(sensors).__name__,
             "backend": "native" if native else "python",
@@ -607,6 +690,7 @@ class Simulator:
             tau_d=tau_d_log[keep],
             signals={key: array[keep] for key, array in sig_log.items()},
             metadata=meta,
+            robot_urdf=robot.urdf_xml,
         )
         if status == "diverged" and raise_on_divergence:
             t_last = float(t_log[max(last, 0)])
@@ -622,6 +706,68 @@ class Simulator:
     @staticmethod
     def _disturbance_at(disturbance: DisturbanceFn, t: float) -> FloatArray:
         return as_vector(disturbance(t), 4, f"disturbance({t:g})", ACTUATOR_NAMES)
+
+
+def run_bytes(n: int, n_signals: int, ratio: int, native: bool) -> int:
+    """Peak memory in [bytes] of a run of ``n`` samples: logs, their copy into the result, inputs.
+
+    Per sample: the 24 logged numbers and the signals, twice (the loop's logs and the
+    result's read-only copies); the compiled loop also holds the disturbance at three
+    times per step (96 bytes) and the reference and sensor noise at each control sample
+    (23 numbers). For RAC-PIAFC on the paper's run (21 signal columns) this gives 839
+    bytes per sample where ``tracemalloc`` measured a peak of 754.
+    """
+    per_sample = 2 * 8 * (24 + n_signals)
+    if native:
+        per_sample += 96 + (8 * 23) // ratio
+    return n * per_sample
+
+
+def available_memory() -> int | None:
+    """Memory in [bytes] this process may still allocate: the least of MemAvailable, cgroup and rlimit."""
+    limits = []
+    try:
+        with open("/proc/meminfo", encoding="ascii") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    limits.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError):
+        pass
+    try:
+        with (
+            open("/sys/fs/cgroup/memory.max", encoding="ascii") as cap,
+            open("/sys/fs/cgroup/memory.current", encoding="ascii") as used,
+        ):
+            text = cap.read().strip()
+            if text != "max":
+                limits.append(int(text) - int(used.read().strip()))
+    except (OSError, ValueError):
+        pass
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft != resource.RLIM_INFINITY:
+            limits.append(soft)
+    except (ImportError, OSError, ValueError):
+        pass
+    return min(limits) if limits else None
+
+
+def check_memory(needed: int, what: str) -> None:
+    """Refuse, before allocating, a run whose logs need more memory than is available.
+
+    Raises
+    ------
+    InvalidInputError
+        ``needed`` exceeds :func:`available_memory`, with both figures and the remedy.
+    """
+    available = available_memory()
+    if available is not None and needed > available:
+        raise InvalidInputError(
+            f"{what} needs about {needed / 1e9:.3g} GB of memory for its logs but {available / 1e9:.3g} GB "
+            "are available; shorten the duration or raise the plant step dt (every step is logged)"
+        )
 
 
 def _checked(value: Any, t: float) -> FloatArray:

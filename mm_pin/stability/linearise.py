@@ -35,8 +35,9 @@ delay; the plant is held at ``u_k`` over ``[t_k, t_k + Ts)``.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import control
 import numpy as np
@@ -438,6 +439,7 @@ def operating_point(
                 "x/y pairs): no time-invariant model in the rotating frame describes it; use margins_along on a run"
             )
     q, nu = world_state(z[:9], rate, t0, velocity)
+    check_joint_limits(robot, q, f"the operating point of {spec.name!r}")
     _, h_r = robot.reduced_dynamics(q, nu)
     return OperatingPoint(
         s=z[:9], tau=h_r, rate=rate, t0=float(t0), residual=residual, x=z[9:], law=spec.name, velocity=velocity
@@ -465,8 +467,26 @@ def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: obje
     A[5:9, 3:5] = jac.dq[:, 5:7]
     A[5:9, 5:9] = jac.dnu
     B[5:9] = jac.dtau
+    if not (np.isfinite(A).all() and np.isfinite(B).all()):
+        raise InvalidInputError(
+            f"the plant linearised at the operating point (q = {np.array2string(q, precision=4)}, "
+            f"nu = {np.array2string(nu, precision=4)}) is not finite; expected a state of physical size"
+        )
     M_r, _ = robot.reduced_dynamics(q, nu)
     return LinearPlant(A, B, M_r, point, robot)
+
+
+def check_joint_limits(robot: MobileManipulator, q: FloatArray, what: str) -> None:
+    """Raise :class:`InvalidInputError` when the arm angles of ``q`` lie outside the URDF's limits.
+
+    A linearisation there describes a configuration the robot cannot take.
+    """
+    for j, (angle, (lo, hi)) in enumerate(zip(q[5:7], robot.arm_joint_limits, strict=True)):
+        if not lo <= angle <= hi:
+            raise InvalidInputError(
+                f"{what} has theta_{j + 1} = {angle:.4f} rad, outside arm_joint_{j + 1}'s limits "
+                f"[{lo:.4f}, {hi:.4f}] rad in the URDF; a linear model there is not one of the robot"
+            )
 
 
 @dataclass(frozen=True)
@@ -691,8 +711,23 @@ def closed_loop(
     cutoff = sensors.filter_cutoff_hz
     alpha = 1.0 if cutoff is None else 1.0 - float(np.exp(-2.0 * np.pi * cutoff * Ts))
     D = sensors.extra_delay_samples
-    discrete = control.sample_system(control.ss(plant.A, plant.B, np.eye(9), np.zeros((9, 4))), Ts, method="zoh")
+    with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an overflow is reported below, in a sentence
+        discrete = control.sample_system(control.ss(plant.A, plant.B, np.eye(9), np.zeros((9, 4))), Ts, method="zoh")
     Phi, Gam = np.asarray(discrete.A), np.asarray(discrete.B)
+    if not (np.isfinite(Phi).all() and np.isfinite(Gam).all()):
+        fastest = float(np.max(np.abs(np.linalg.eigvals(plant.A)), initial=0.0))
+        raise InvalidInputError(
+            f"Ts = {Ts:g} s: the plant sampled over one period overflows (exp(A Ts) is not finite; "
+            f"the plant's fastest rate is {fastest:.3g} 1/s); expected a sampling period well below "
+            f"the plant's time scales, such as 1e-3 s"
+        )
+    bad = [f.name for f in fields(J) if not np.isfinite(getattr(J, f.name)).all()]
+    if bad:
+        raise InvalidInputError(
+            f"law {spec.name!r} has non-finite Jacobians {bad} at this operating point; "
+            "expected finite gains and a finite law state (a law that overflows here cannot be linearised)"
+        )
     F_s, M_inv = plant.F_s, plant.M_r_inv
     n_x = spec.n_state
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib.pyplot as plt
 
+from mm_pin._files import write_bytes, write_file
 from mm_pin.compare import ComparisonTable
 from mm_pin.errors import ResultExistsError
 from mm_pin.metrics import track_errors
@@ -54,11 +56,12 @@ def write_report(
         path.unlink()
     written = []
     md = folder / "metrics.md"
-    md.write_text(
+    text = (
         f"Metrics after a settling window of {table.rows[0].settle_s:g} s (gains: {table.gains}).\n\n"
         + table.to_markdown()
         + "\n"
     )
+    write_bytes(md, text.encode("utf-8"), overwrite=overwrite)
     written.append(md)
     for scenario in scenarios:
         if scenario not in FIGURES:
@@ -69,22 +72,27 @@ def write_report(
         errors = {c: track_errors(robot, r, reference, stride=5) for c, r in runs.items()}
         name, title = FIGURES[scenario]
         fig = track_error_figure(errors, title)
-        fig.savefig(folder / name, dpi=110)
+        save_figure(fig, folder / name, overwrite=overwrite)
         plt.close(fig)
         written.append(folder / name)
     path_runs = {c: r for (c, s), r in table.results.items() if s == "none" and not r.diverged}
     if path_runs:
         fig = path_figure(robot, path_runs, reference)
-        fig.savefig(folder / "fig10_path.png", dpi=110)
+        save_figure(fig, folder / "fig10_path.png", overwrite=overwrite)
         plt.close(fig)
         written.append(folder / "fig10_path.png")
     afc = table.results.get(("rac-afc", "vibration"))
     if afc is not None and not afc.diverged:
         fig = afc_estimate_figure(afc)
-        fig.savefig(folder / "afc_estimate_vibration.png", dpi=110)
+        save_figure(fig, folder / "afc_estimate_vibration.png", overwrite=overwrite)
         plt.close(fig)
         written.append(folder / "afc_estimate_vibration.png")
     return written
+
+
+def save_figure(fig: Any, target: Path, *, overwrite: bool = False, dpi: int = 110) -> Path:
+    """Write a matplotlib figure as PNG through :func:`mm_pin._files.write_file` (never half a file)."""
+    return write_file(target, lambda handle: fig.savefig(handle, format="png", dpi=dpi), overwrite=overwrite)
 
 
 def claim_output_dir(path: str | Path, force: bool) -> Path:
