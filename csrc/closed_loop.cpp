@@ -13,7 +13,11 @@
 //
 // The Python side (mm_pin/_native_loop.py) decides when this loop applies, samples the
 // reference and the disturbance (functions of time) into arrays, allocates the logs, and
-// words any divergence; tests/test_native_loop.py checks it against the Python loop to
+// words any divergence. The inputs come in chunks of `chunk` steps (a multiple of the
+// control ratio): at the start of each later chunk the loop calls `refill(k0)`, which
+// writes the inputs of steps k0 .. k0 + chunk - 1 into the same arrays, so a long run holds
+// one chunk of inputs, not the whole run's. The logs keep every `log_every`-th step and
+// the last one; tests/test_native_loop.py checks it against the Python loop to
 // 1e-12. The round-off differs from the Python loop only where the operations differ:
 // Eigen's LU and products instead of LAPACK's and NumPy's, glibc's atan2 instead of
 // NumPy's.
@@ -309,7 +313,7 @@ struct ActuatorSensorModel {
 
   void measure(std::int64_t sample, const std::array<double, 7>& q, const Vec4& tau_true, const Vec4& accel_true,
                Vec4& tau_out, Vec4& accel_out) {
-    const double* zs = z == nullptr ? nullptr : z + sample * z_per_sample;
+    const double* zs = z == nullptr ? nullptr : z + sample * z_per_sample;  // sample: index within the chunk
     int used = 0;
     Vec4 current = tau_true / k;
     if (current_noise > 0.0) {
@@ -361,12 +365,6 @@ double* data_of(py::array& a, std::int64_t rows, std::int64_t cols, const char* 
   if (!ok) throw std::invalid_argument(std::string(name) + " must be a writeable C-ordered float64 array of " +
                                        std::to_string(rows) + " x " + std::to_string(cols));
   return static_cast<double*>(a.mutable_data());
-}
-
-const double* cdata_of(const RowArray& a, std::int64_t rows, std::int64_t cols, const char* name) {
-  if (a.ndim() != 2 || a.shape(0) < rows || a.shape(1) != cols)
-    throw std::invalid_argument(std::string(name) + " has the wrong shape");
-  return a.data();
 }
 
 using OutArray = py::array_t<double, py::array::c_style>;
@@ -426,11 +424,15 @@ double* buffer_of(const py::array& a, std::int64_t size, const char* name) {
 py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& cfg, const py::object& callback,
                    std::uintptr_t law_address, const py::object& law_step, const py::array& y_buf,
                    const py::array& mq_buf, const py::array& ref_buf, const py::array& x_buf, const py::array& p_buf,
-                   const RowArray& t_log, const RowArray& q_pin0, const RowArray& q0, const RowArray& nu0,
-                   const RowArray& ref, const RowArray& d_mid, const RowArray& d_end, const RowArray& d_log,
-                   const RowArray& noise, LogArray q_log, LogArray nu_log, LogArray nu_dot_log, LogArray tau_log,
-                   LogArray tau_d_log, LogArray sig_log, LogArray x_log, LogArray tau_out) {
-  const auto n = cfg["n"].cast<std::int64_t>();
+                   LogArray t_log, const RowArray& q_pin0, const RowArray& q0, const RowArray& nu0, LogArray ref,
+                   LogArray d_mid, LogArray d_end, LogArray d_log, LogArray noise, const py::object& refill,
+                   LogArray q_log, LogArray nu_log, LogArray nu_dot_log, LogArray tau_log, LogArray tau_d_log,
+                   LogArray sig_log, LogArray x_log, LogArray tau_out, LogArray last_state, LogArray last_sig) {
+  auto n = cfg["n"].cast<std::int64_t>();  // the last step is n - 1; refill may end the run earlier
+  const auto n_total = cfg["n_total"].cast<std::int64_t>();
+  const auto chunk = cfg["chunk"].cast<std::int64_t>();
+  const auto log_every = cfg["log_every"].cast<std::int64_t>();
+  const auto n_log = cfg["n_log"].cast<std::int64_t>();
   const auto ratio = cfg["ratio"].cast<std::int64_t>();
   const auto h = cfg["dt"].cast<double>();
   const auto nu_max = cfg["nu_max"].cast<double>();
@@ -442,9 +444,9 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   const auto callback_every = cfg["callback_every"].cast<std::int64_t>();
   const bool has_callback = !callback.is_none();
   if (callback_every < 1) throw std::invalid_argument("callback_every must be >= 1");
-  if (t_log.ndim() != 1 || t_log.shape(0) < n) throw std::invalid_argument("t_log must have n entries");
-  const double* times = t_log.data();
-  const std::int64_t n_samples = (n - 1) / ratio + 1;
+  if (chunk < 1 || chunk % ratio != 0 || log_every < 1) throw std::invalid_argument("bad chunk or log_every");
+  if (n_total < n || (chunk < n_total && refill.is_none())) throw std::invalid_argument("inputs need a refill");
+  const std::int64_t chunk_samples = chunk / ratio;
 
   LawCall law;
   law.n_x = x_buf.ndim() == 1 ? x_buf.shape(0) : -1;
@@ -481,23 +483,28 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
     sensors.encoder_step = cfg["encoder_step"].cast<double>();
     sensors.extra_delay = cfg["extra_delay"].cast<int>();
     sensors.z_per_sample = cfg["z_per_sample"].cast<int>();
-    if (sensors.z_per_sample > 0) sensors.z = cdata_of(noise, n_samples, sensors.z_per_sample, "noise");
+    if (sensors.z_per_sample > 0) sensors.z = data_of(noise, chunk_samples, sensors.z_per_sample, "noise");
   } else if (sensor_kind != IDEAL) {
     throw std::invalid_argument("unknown sensor kind");
   }
 
-  const double* R = cdata_of(ref, n_samples, REF_SIZE, "ref");
-  const double* Dm = cdata_of(d_mid, n - 1, 4, "d_mid");
-  const double* De = cdata_of(d_end, n - 1, 4, "d_end");
-  const double* Dl = cdata_of(d_log, n, 4, "d_log");
-  double* Q = data_of(q_log, n, 7, "q_log");
-  double* NU = data_of(nu_log, n, 4, "nu_log");
-  double* NUD = data_of(nu_dot_log, n, 4, "nu_dot_log");
-  double* TAU = data_of(tau_log, n, 4, "tau_log");
-  double* TAUD = data_of(tau_d_log, n, 4, "tau_d_log");
-  double* SIG = law.n_sig > 0 ? data_of(sig_log, n, law.n_sig, "sig_log") : nullptr;
-  double* XLOG = law.n_x > 0 ? data_of(x_log, n, law.n_x, "x_log") : nullptr;
+  // Inputs of one chunk, indexed from its first step k0 (refill rewrites them in place).
+  const double* R = data_of(ref, chunk_samples, REF_SIZE, "ref");
+  const double* Dm = data_of(d_mid, chunk, 4, "d_mid");
+  const double* De = data_of(d_end, chunk, 4, "d_end");
+  const double* Dl = data_of(d_log, chunk + 1, 4, "d_log");
+  // Logs: row k / log_every for every log_every-th step, and row n_log - 1 for the last step.
+  double* TL = data_of(t_log, n_log, 0, "t_log");
+  double* Q = data_of(q_log, n_log, 7, "q_log");
+  double* NU = data_of(nu_log, n_log, 4, "nu_log");
+  double* NUD = data_of(nu_dot_log, n_log, 4, "nu_dot_log");
+  double* TAU = data_of(tau_log, n_log, 4, "tau_log");
+  double* TAUD = data_of(tau_d_log, n_log, 4, "tau_d_log");
+  double* SIG = law.n_sig > 0 ? data_of(sig_log, n_log, law.n_sig, "sig_log") : nullptr;
+  double* XLOG = law.n_x > 0 ? data_of(x_log, n_log, law.n_x, "x_log") : nullptr;
   double* TAU_OUT = data_of(tau_out, 4, 0, "tau_out");
+  double* LAST_STATE = data_of(last_state, 11, 0, "last_state");  // (q, nu) of the step reached
+  double* LAST_SIG = law.n_sig > 0 ? data_of(last_sig, law.n_sig, 0, "last_sig") : nullptr;  // signals held last
   if (q_pin0.size() != NQ || q0.size() != 7 || nu0.size() != M) throw std::invalid_argument("bad initial state");
 
   VecQ q_pin;
@@ -506,6 +513,7 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   for (int i = 0; i < 7; ++i) phys[i] = q0.data()[i];
   Vec4 nu;
   for (int i = 0; i < M; ++i) nu(i) = nu0.data()[i];
+  std::fill(LAST_STATE, LAST_STATE + 11, 0.0);
   std::fill(MQ, MQ + MQ_SIZE, std::numeric_limits<double>::quiet_NaN());
 
   int status = COMPLETED;
@@ -526,9 +534,22 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
     Vec4 hc;
     VecQ q_next;
     Vec4 nu_next;
+    std::int64_t k0 = 0;  // first step of the current input chunk
     for (std::int64_t k = 0; k < n; ++k) {
-      for (int i = 0; i < 7; ++i) Q[k * 7 + i] = phys[i];
-      for (int i = 0; i < M; ++i) NU[k * 4 + i] = nu(i);
+      if (k > 0 && k % chunk == 0) {
+        py::gil_scoped_acquire acquire;
+        n = std::min(n, refill(k).cast<std::int64_t>());
+        k0 = k;
+      }
+      const double t_k = static_cast<double>(k) * h;  // = numpy.arange(n) * dt, the Python loop's times
+      const std::int64_t row = k % log_every == 0 ? k / log_every : (k == n_total - 1 ? n_log - 1 : -1);
+      for (int i = 0; i < 7; ++i) LAST_STATE[i] = phys[i];
+      for (int i = 0; i < M; ++i) LAST_STATE[7 + i] = nu(i);
+      if (row >= 0) {
+        TL[row] = t_k;
+        for (int i = 0; i < 7; ++i) Q[row * 7 + i] = phys[i];
+        for (int i = 0; i < M; ++i) NU[row * 4 + i] = nu(i);
+      }
       bool out = (nu.array().abs() > nu_max).any();
       if (check_limits && !(limits[0] <= phys[5] && phys[5] <= limits[1] && limits[2] <= phys[6] && phys[6] <= limits[3]))
         out = true;
@@ -540,16 +561,16 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
       if (has_callback && k % callback_every == 0) {
         py::gil_scoped_acquire acquire;
         OutArray q_copy(7), nu_copy(4);
-        std::copy(Q + k * 7, Q + k * 7 + 7, q_copy.mutable_data());
-        std::copy(NU + k * 4, NU + k * 4 + 4, nu_copy.mutable_data());
-        callback(times[k], q_copy, nu_copy);
+        std::copy(LAST_STATE, LAST_STATE + 7, q_copy.mutable_data());
+        std::copy(LAST_STATE + 7, LAST_STATE + 11, nu_copy.mutable_data());
+        callback(t_k, q_copy, nu_copy);
       }
       if ((k & 4095) == 4095) {
         py::gil_scoped_acquire acquire;
         if (PyErr_CheckSignals() != 0) throw py::error_already_set();
       }
       if (k % ratio == 0) {
-        const std::int64_t s = k / ratio;
+        const std::int64_t s = (k - k0) / ratio;  // the sample's row in this chunk's inputs
         // What the law reads: the measurement, its model quantities and the reference sample.
         if (sensor_kind == ACTUATOR) {
           sensors.measure(s, phys, tau, nu_dot_before, tau_meas, a_meas);
@@ -584,7 +605,7 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
         std::copy(R + s * REF_SIZE, R + (s + 1) * REF_SIZE, REFB);
         // The law (its outputs start as NaN: a compiled step that raised leaves them so).
         new_tau.setConstant(std::numeric_limits<double>::quiet_NaN());
-        const int law_status = law.call(times[k], Y, MQ, REFB, X, P, new_tau.data(), x_next.data(), signals.data());
+        const int law_status = law.call(t_k, Y, MQ, REFB, X, P, new_tau.data(), x_next.data(), signals.data());
         if (law_status != COMPLETED) {
           status = law_status;
           stop = k;
@@ -602,18 +623,21 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
       } else {
         a1 = nu_dot_before;
       }
-      for (int i = 0; i < M; ++i) {
-        TAU[k * 4 + i] = tau(i);
-        TAUD[k * 4 + i] = tau_d(i);
-        NUD[k * 4 + i] = a1(i);
+      if (row >= 0) {
+        for (int i = 0; i < M; ++i) {
+          TAU[row * 4 + i] = tau(i);
+          TAUD[row * 4 + i] = tau_d(i);
+          NUD[row * 4 + i] = a1(i);
+        }
+        for (std::int64_t i = 0; i < law.n_sig; ++i) SIG[row * law.n_sig + i] = signals[i];
+        for (std::int64_t i = 0; i < law.n_x; ++i) XLOG[row * law.n_x + i] = X[i];
       }
-      for (std::int64_t i = 0; i < law.n_sig; ++i) SIG[k * law.n_sig + i] = signals[i];
-      for (std::int64_t i = 0; i < law.n_x; ++i) XLOG[k * law.n_x + i] = X[i];
+      for (std::int64_t i = 0; i < law.n_sig; ++i) LAST_SIG[i] = signals[i];
       if (k == n - 1) break;
-      const Vec4 tau_mid = tau + Eigen::Map<const Vec4>(Dm + k * 4);
-      const Vec4 tau_end = tau + Eigen::Map<const Vec4>(De + k * 4);
+      const Vec4 tau_mid = tau + Eigen::Map<const Vec4>(Dm + (k - k0) * 4);
+      const Vec4 tau_end = tau + Eigen::Map<const Vec4>(De + (k - k0) * 4);
       rk4_step(plant, h, q_pin, nu, a1, tau_mid, tau_end, q_next, nu_next);
-      tau_d = Eigen::Map<const Vec4>(Dl + (k + 1) * 4);
+      tau_d = Eigen::Map<const Vec4>(Dl + (k + 1 - k0) * 4);
       if (!all_finite(nu_next) || !all_finite(q_next)) {
         status = STATE_NOT_FINITE;
         stop = k;

@@ -15,7 +15,8 @@ about a hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``
   encoder, filter, delay; the noise is the same generator's draws);
 * any task reference and any disturbance, which are functions of time: they are sampled
   here, at the very times the Python loop evaluates them, into arrays the loop reads
-  (:meth:`Disturbance.samples`, :meth:`TaskReference.samples`);
+  (:meth:`Disturbance.samples`, :meth:`TaskReference.samples`), :data:`INPUT_CHUNK` steps at a
+  time, so that a long run's inputs never fill the memory;
 * any robot whose model the extension can rebuild (planar root, revolute joints).
 
 Anything else (a controller written against ``Controller.compute``, other sensors) runs
@@ -61,6 +62,9 @@ _ACCEL_KINDS = {"true": 0, "accelerometer": 1, "encoder": 2}
 
 #: Codes of the loop's return status.
 COMPLETED, BOUND, TAU_NOT_FINITE, STATE_NOT_FINITE, LAW_BAD_OUTPUT = 0, 1, 2, 3, 4
+#: Steps of reference, disturbance and noise samples the compiled loop holds at once (a longer
+#: run is fed chunk by chunk, so its inputs take about 30 MB however long it is).
+INPUT_CHUNK = 1 << 17
 
 
 def available() -> bool:
@@ -181,11 +185,13 @@ class NativeRun:
     bad_tau : ndarray, shape (4,)
         The non-finite law output (``TAU_NOT_FINITE``).
     signals : dict of str to ndarray
-        The law's logged signals, each (n, k).
-    states : ndarray, shape (n, n_x)
-        The law's state held after each sample.
+        The law's logged signals, each (n_log, k).
+    states : ndarray, shape (n_log, n_x)
+        The law's state held after each logged step.
     mode : str
         ``"compiled"`` (numba, no GIL) or ``"python"`` (plain step, GIL per sample).
+    last_state : ndarray, shape (11,)
+        (q, nu) at step ``k``, logged or not: the state that left its bounds (``BOUND``).
     """
 
     status: int
@@ -194,11 +200,13 @@ class NativeRun:
     signals: Mapping[str, FloatArray]
     states: FloatArray
     mode: str
+    last_state: FloatArray
 
 
-def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], FloatArray]:
+def _sensor_config(sensors: Sensors) -> tuple[dict[str, Any], Callable[[int], FloatArray]]:
+    """The loop's sensor settings, and ``draw(rows)``: the next rows of the sensors' noise draws."""
     if type(sensors) is IdealSensors:
-        return {"sensors": 0}, np.zeros((0, 0))
+        return {"sensors": 0}, lambda rows: np.zeros((rows, 0))
     assert isinstance(sensors, ActuatorSensors)
     spec = sensors.spec
     noisy_current = spec.current_noise_A > 0
@@ -206,9 +214,12 @@ def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], Fl
     per_sample = 4 * int(noisy_current) + 4 * int(noisy_accel)
     # The draws ActuatorSensors makes, in its order (current, then acceleration, per sample):
     # Generator.normal(0, s, 4) is 0 + s z with z the generator's next standard normals.
-    noise = np.zeros((0, 0))
-    if per_sample:
-        noise = np.random.default_rng(spec.seed).standard_normal((n_samples, per_sample))
+    # Drawn chunk by chunk from one generator: the same numbers as drawn at once.
+    rng = np.random.default_rng(spec.seed)
+
+    def draw(rows: int) -> FloatArray:
+        return rng.standard_normal((rows, per_sample)) if per_sample else np.zeros((rows, 0))
+
     config = {
         "sensors": 1,
         "k": spec.Ktn * spec.gear_ratio,
@@ -223,7 +234,7 @@ def _sensor_config(sensors: Sensors, n_samples: int) -> tuple[dict[str, Any], Fl
         "extra_delay": int(spec.extra_delay_samples),
         "z_per_sample": per_sample,
     }
-    return config, noise
+    return config, draw
 
 
 def _reference_samples(reference: TaskReference | None, times: list[float], ratio: int) -> FloatArray:
@@ -294,6 +305,24 @@ def law_mode(law: Law) -> tuple[str, Any]:
     return ("python", None) if compiled is None else ("compiled", compiled)
 
 
+def log_rows(n: int, log_every: int) -> int:
+    """Rows of a run's logs: every ``log_every``-th of its ``n`` steps, and the last one."""
+    return (n - 1) // log_every + 1 + int((n - 1) % log_every != 0)
+
+
+def rows_through(last: int, n: int, log_every: int) -> int:
+    """How many log rows hold steps ``0 .. last`` (``last = -1``: none)."""
+    if last < 0:
+        return 0
+    return last // log_every + 1 + int(last == n - 1 and (n - 1) % log_every != 0)
+
+
+def input_chunk(n: int, ratio: int) -> int:
+    """Steps of inputs the compiled loop holds at once: the whole run, or :data:`INPUT_CHUNK` for a long one."""
+    steps = min(n, INPUT_CHUNK)
+    return -(-steps // ratio) * ratio
+
+
 def run(
     models: tuple[Any, Any],
     law: Law,
@@ -304,7 +333,7 @@ def run(
     q0: FloatArray,
     nu0: FloatArray,
     x0: FloatArray,
-    times: list[float],
+    n: int,
     dt: float,
     ratio: int,
     nu_max: float,
@@ -312,27 +341,54 @@ def run(
     tau_d0: FloatArray,
     checked: Callable[[Any, float], FloatArray],
     logs: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    log_every: int = 1,
     callback: Callable[[float, FloatArray, FloatArray], None] | None = None,
     callback_every: int = 1,
 ) -> NativeRun:
     """Run :meth:`Simulator.run`'s loop in the extension on ``models`` (:attr:`Plan.models`), writing into ``logs``.
 
-    ``logs`` are the simulator's (t, q, nu, nu_dot, tau, tau_d) arrays of n rows; ``x0``
-    the law's initial state; ``checked`` validates a logged disturbance sample as the
-    Python loop does (a sample it refuses stops the run with its error at the same step as
-    there); ``callback(t, q, nu)`` is called every ``callback_every`` steps, as by the
-    Python loop.
+    ``logs`` are the simulator's (t, q, nu, nu_dot, tau, tau_d) arrays of
+    :func:`log_rows` ``(n, log_every)`` rows; ``x0`` the law's initial state; ``checked``
+    validates a logged disturbance sample as the Python loop does (a sample it refuses
+    stops the run with its error at the same step as there); ``callback(t, q, nu)`` is
+    called every ``callback_every`` steps, as by the Python loop. The reference, the
+    disturbance and the sensor noise are sampled :func:`input_chunk` steps at a time.
     """
     assert _ext is not None
     spec = law.spec
     mode, compiled = law_mode(law)
-    n = len(times)
-    n_samples = (n - 1) // ratio + 1
-    sensor_config, noise = _sensor_config(sensors, n_samples)
-    ref = _reference_samples(law.reference, times, ratio)
-    d_mid, d_end, d_log, bad = _disturbance_samples(disturbance, times, dt, tau_d0)
+    chunk = input_chunk(n, ratio)
+    sensor_config, draw = _sensor_config(sensors)
+    per_sample = int(sensor_config.get("z_per_sample", 0))
+    ref = np.zeros((chunk // ratio, REF_SIZE))
+    noise = np.zeros((chunk // ratio, per_sample))
+    d_mid, d_end, d_log = np.zeros((chunk, 4)), np.zeros((chunk, 4)), np.zeros((chunk + 1, 4))
+    bad: list[tuple[int, Any]] = []  # the first logged disturbance sample the Python loop refuses
+
+    def fill(k0: int, tau_d_k0: FloatArray) -> int:
+        """Write the inputs of steps k0 .. k0 + chunk - 1; return where the run must end (n, or a bad sample)."""
+        k1 = min(k0 + chunk, n)  # steps of this chunk: k0 .. k1 - 1
+        times = [k * dt for k in range(k0, min(k1 + 1, n))]  # = numpy.arange(n) * dt, as the Python loop
+        rows = (k1 - 1 - k0) // ratio + 1
+        ref[:rows] = _reference_samples(law.reference, times[: k1 - k0], ratio)
+        noise[:rows] = draw(rows)
+        mid, end, logged, first_bad = _disturbance_samples(disturbance, times, dt, tau_d_k0)
+        d_mid[: len(mid)], d_end[: len(end)], d_log[: len(logged)] = mid, end, logged
+        if first_bad is None:
+            return n
+        bad.append((k0 + first_bad[0], first_bad[1]))
+        return k0 + first_bad[0]  # the Python loop raises when it reaches that sample
+
+    def refill(k0: int) -> int:
+        return fill(k0, d_log[chunk].copy())
+
+    n_run = fill(0, tau_d0)
     config: dict[str, Any] = {
-        "n": n if bad is None else bad[0],  # the Python loop raises when it reaches that sample
+        "n": n_run,
+        "n_total": n,
+        "chunk": chunk,
+        "log_every": log_every,
+        "n_log": log_rows(n, log_every),
         "ratio": ratio,
         "dt": dt,
         "nu_max": nu_max,
@@ -344,13 +400,16 @@ def run(
         **sensor_config,
     }
     n_sig, n_x = spec.n_signals, spec.n_state
-    sig = np.zeros((n, n_sig))
-    states = np.zeros((n, n_x))
+    n_log = config["n_log"]
+    sig = np.zeros((n_log, n_sig))
+    states = np.zeros((n_log, n_x))
     buffers = [np.zeros(Y_SIZE), np.zeros(MQ_SIZE), np.zeros(REF_SIZE), np.array(x0, dtype=np.float64)]
     p = np.array(law.params(), dtype=np.float64).ravel()
     # The loop refills y, mq and ref before each call and copies x_next into x after it: a plain Python
     # step may write into them (as it may into the fresh arrays of the Python loop) without effect.
     bad_tau = np.zeros(4)
+    last_state = np.zeros(11)
+    last_sig = np.zeros(n_sig)
     t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
     status, k = _ext.run_loop(
         models[0],
@@ -370,6 +429,7 @@ def run(
         d_end,
         d_log,
         noise,
+        refill if chunk < n else None,
         q_log,
         nu_log,
         nu_dot_log,
@@ -378,11 +438,12 @@ def run(
         sig,
         states,
         bad_tau,
+        last_state,
+        last_sig,
     )
-    if bad is not None and status == COMPLETED:
-        checked(bad[1], times[bad[0]])  # raises, as the Python loop does after step bad - 1
+    if bad and status == COMPLETED:
+        checked(bad[0][1], bad[0][0] * dt)  # raises, as the Python loop does after step bad - 1
     # Leave the law as the Python loop leaves it: its last state and signals.
     law._x = buffers[3].copy()
-    ran_at_k = status in (COMPLETED, STATE_NOT_FINITE)  # the law was called at step k (or the run ended there)
-    law._last_signals = split_signals(spec, sig[max(int(k) - (not ran_at_k), 0)]) if n_sig else {}
-    return NativeRun(int(status), int(k), bad_tau, split_signals(spec, sig), states, mode)
+    law._last_signals = split_signals(spec, last_sig) if n_sig else {}
+    return NativeRun(int(status), int(k), bad_tau, split_signals(spec, sig), states, mode, last_state)

@@ -363,6 +363,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             callback=_callbacks(live, progress),
             callback_every=LIVE_EVERY if live is not None else PROGRESS_EVERY,
             backend=args.backend,
+            log_every=args.log_every,
         )
         if progress is not None:
             progress.close()
@@ -590,6 +591,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (``mm-pin simulate: error: ...; see --help``)."""
 
@@ -663,6 +674,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         help="simulation loop: the compiled one (native), the Python one, or the compiled one where it applies "
         "(auto, default); both give the same run to round-off",
+    )
+    sim.add_argument(
+        "--log-every",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="log every N-th plant step and the last (default 1: every step): for runs too long to log in full",
     )
     sim.set_defaults(func=_cmd_simulate)
     _add_urdf(sim)

@@ -89,6 +89,7 @@ def run_one(
     callback: StepCallback | None = None,
     callback_every: int = 1,
     backend: str = "auto",
+    log_every: int = 1,
 ) -> RunOutcome:
     """Simulate one controller on one scenario from the paper's initial state.
 
@@ -96,8 +97,9 @@ def run_one(
     ``"module:Name"``, or a factory ``(robot, reference, gains, Ts) -> Law`` (all built with
     ``gains`` on ``robot``), or a Law or Controller instance, used as it is. A diverging run is not an error
     here: its metrics say ``diverged`` and carry NaN errors, and its partial result is
-    kept. ``callback`` / ``callback_every`` (live viewers, progress bars) and ``backend``
-    (the compiled or the Python loop) are passed to :meth:`Simulator.run`.
+    kept. ``callback`` / ``callback_every`` (live viewers, progress bars), ``backend``
+    (the compiled or the Python loop) and ``log_every`` (thinned logs for long runs; the
+    metrics are then computed on the logged steps) are passed to :meth:`Simulator.run`.
     """
     reference = paper_reference() if reference is None else reference
     plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
@@ -116,6 +118,7 @@ def run_one(
             callback=callback,
             callback_every=callback_every,
             backend=backend,
+            log_every=log_every,
         )
     except SimulationDivergedError as exc:
         result = exc.result

@@ -405,6 +405,7 @@ class Simulator:
         callback_every: int = 1,
         backend: str = "auto",
         law_state0: ArrayLike | None = None,
+        log_every: int = 1,
     ) -> SimResult:
         """Simulate ``duration`` seconds from ``(q0, nu0)``.
 
@@ -448,6 +449,11 @@ class Simulator:
         law_state0 : array_like, shape (n_x,), optional
             The law's initial state (default: its :meth:`~Law.initial_state`): to resume a
             saved run from its ``signals["law_state"]``.
+        log_every : int, optional
+            Log every ``log_every``-th plant step and the last one (default 1: every step),
+            for runs too long to log in full. The run itself is the same; only the logs
+            are thinned (``metadata["log_every"]``). A diverged run keeps the logged steps
+            up to its last admissible state.
 
         Raises
         ------
@@ -483,16 +489,22 @@ class Simulator:
         if law is None and law_state0 is not None:
             raise InvalidInputError(f"law_state0 is given but controller {controller.name!r} is not a Law")
         n = n_steps + 1
+        if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
+            raise InvalidInputError(f"log_every = {log_every!r}, expected an integer >= 1 (1 logs every step)")
+        n_log = _native_loop.log_rows(n, log_every)
         n_sig = 0 if spec is None else spec.n_signals + spec.n_state
-        check_memory(run_bytes(n, n_sig, self._ratio, native), f"a run of {duration:g} s at dt = {self.dt:g} s")
+        check_memory(
+            run_bytes(n_log, n_sig, native=native, chunk=_native_loop.input_chunk(n, self._ratio), ratio=self._ratio),
+            f"a run of {duration:g} s at dt = {self.dt:g} s logging every {log_every} step(s)",
+        )
         controller.reset()
         sensors.reset()
-        t_log = np.arange(n, dtype=np.float64) * self.dt
-        q_log = np.zeros((n, 7))
-        nu_log = np.zeros((n, 4))
-        nu_dot_log = np.zeros((n, 4))
-        tau_log = np.zeros((n, 4))
-        tau_d_log = np.zeros((n, 4))
+        t_log = np.zeros(n_log)
+        q_log = np.zeros((n_log, 7))
+        nu_log = np.zeros((n_log, 4))
+        nu_dot_log = np.zeros((n_log, 4))
+        tau_log = np.zeros((n_log, 4))
+        tau_d_log = np.zeros((n_log, 4))
         sig_log: dict[str, FloatArray] = {}
         limits = robot.arm_joint_limits
         nu_max = self.bounds.nu_max
@@ -509,7 +521,7 @@ class Simulator:
         accel, step = kernel.accel, kernel.step
         h = self.dt
         ratio = self._ratio
-        times = t_log.tolist()
+        last_step = n - 1
         (lo1, hi1), (lo2, hi2) = limits
         q_pin = robot._q_to_pin(q)
         state = PhysicalState(robot, q.tolist())
@@ -530,7 +542,7 @@ class Simulator:
             else:
                 x = as_vector(law_state0, spec.n_state, f"initial state of law {spec.name!r}", spec.state_names)
             p = np.array(law.params(), dtype=np.float64).ravel()
-        state_log = np.zeros((n, 0 if spec is None else spec.n_state))
+        state_log = np.zeros((n_log, 0 if spec is None else spec.n_state))
         mode = "python"
         if plan.models is not None:
             assert law is not None
@@ -543,7 +555,7 @@ class Simulator:
                 q0=q,
                 nu0=nu,
                 x0=x,
-                times=times,
+                n=n,
                 dt=h,
                 ratio=ratio,
                 nu_max=nu_max,
@@ -551,22 +563,24 @@ class Simulator:
                 tau_d0=tau_d,
                 checked=_checked,
                 logs=(t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log),
+                log_every=log_every,
                 callback=callback,
                 callback_every=callback_every,
             )
             k = outcome.k
             if outcome.status == _native_loop.BOUND:
-                status, reason, last = "diverged", _check_state(q_log[k], nu_log[k], nu_max, check_limits), k - 1
+                stopped = outcome.last_state
+                status, reason, last = "diverged", _check_state(stopped[:7], stopped[7:], nu_max, check_limits), k - 1
             elif outcome.status == _native_loop.TAU_NOT_FINITE:
                 reason = f"controller output tau = {outcome.bad_tau} is not finite"
                 status, last = "diverged", k - 1
             elif outcome.status == _native_loop.STATE_NOT_FINITE:
-                status, reason, last = "diverged", f"state became non-finite after t = {times[k]:.6g} s", k
+                status, reason, last = "diverged", f"state became non-finite after t = {k * h:.6g} s", k
             elif outcome.status == _native_loop.LAW_BAD_OUTPUT:
                 raise InvalidInputError(
                     f"law {controller.name!r} returned outputs of other sizes than it declares: tau (4,), "
                     f"x_next ({spec.n_state if spec else 0},), sig ({spec.n_signals if spec else 0},) "
-                    f"at t = {times[k]:.6g} s"
+                    f"at t = {k * h:.6g} s"
                 )
             sig_log = dict(outcome.signals) if last >= 0 else {}
             state_log = outcome.states
@@ -574,14 +588,17 @@ class Simulator:
         else:
             signals: Mapping[str, FloatArray] = {}
             if spec is not None:
-                sig_log = {key: np.zeros((n, size)) for key, size in spec.signals.items()}
+                sig_log = {key: np.zeros((n_log, size)) for key, size in spec.signals.items()}
             nu_list = nu.tolist()
             for k in range(n):
-                t = times[k]
-                # Record the state; check bounds.
+                t = k * h  # = numpy.arange(n) * dt
+                # Record the state (every log_every-th step and the last); check bounds.
+                row = k // log_every if k % log_every == 0 else (n_log - 1 if k == last_step else -1)
                 values = state.values
-                q_log[k] = values
-                nu_log[k] = nu
+                if row >= 0:
+                    t_log[row] = t
+                    q_log[row] = values
+                    nu_log[row] = nu
                 v0, v1, v2, v3 = nu_list
                 if (
                     v0 > nu_max
@@ -594,14 +611,14 @@ class Simulator:
                     or v3 < -nu_max
                     or (check_limits is not None and not (lo1 <= values[5] <= hi1 and lo2 <= values[6] <= hi2))
                 ):
-                    problem = _check_state(q_log[k], nu, nu_max, check_limits)
+                    problem = _check_state(np.array(values), nu, nu_max, check_limits)
                     if problem:
                         status, reason, last = "diverged", problem, k - 1
                         break
                 if callback is not None and k % callback_every == 0:
-                    callback(t, q_log[k].copy(), nu_log[k].copy())
+                    callback(t, np.array(values), nu.copy())
                 if k % ratio == 0:
-                    truth = Measurement(t, q_log[k].copy(), nu.copy(), nu_dot_before.copy(), tau.copy())
+                    truth = Measurement(t, np.array(values), nu.copy(), nu_dot_before.copy(), tau.copy())
                     if law is not None and spec is not None:
                         y = measurement_vector(sensors.measure(truth))
                         new_tau, x_next, sig = call_step(law, spec, t, y, x, p, model=law_model)
@@ -622,25 +639,26 @@ class Simulator:
                     else:
                         signals = controller.signals()
                         if k == 0:
-                            sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
+                            sig_log = {key: np.zeros((n_log, np.size(val))) for key, val in signals.items()}
                     a1 = nu_dot_before + solve(M_r_before, new_tau - tau)
                     tau = new_tau
                 else:
                     a1 = nu_dot_before
-                tau_log[k] = tau
-                tau_d_log[k] = tau_d
-                nu_dot_log[k] = a1
-                if state_log.shape[1]:
-                    state_log[k] = x
-                for key, array in sig_log.items():
-                    value = signals.get(key, np.nan)
-                    try:
-                        array[k] = value
-                    except (ValueError, TypeError):
-                        array[k] = np.ravel(value)
-                if k == n - 1:
+                if row >= 0:
+                    tau_log[row] = tau
+                    tau_d_log[row] = tau_d
+                    nu_dot_log[row] = a1
+                    if state_log.shape[1]:
+                        state_log[row] = x
+                    for key, array in sig_log.items():
+                        value = signals.get(key, np.nan)
+                        try:
+                            array[row] = value
+                        except (ValueError, TypeError):
+                            array[row] = np.ravel(value)
+                if k == last_step:
                     break
-                t_next = times[k + 1]
+                t_next = (k + 1) * h
                 if disturbance is None:
                     q_pin, nu = step(q_pin, nu, a1, tau, tau)
                 else:
@@ -660,7 +678,7 @@ class Simulator:
                 law._x = np.array(x)
                 law._last_signals = {key: np.array(value) for key, value in signals.items()}
 
-        keep = slice(0, last + 1)
+        keep = slice(0, _native_loop.rows_through(last, n, log_every))
         if state_log.shape[1] and last >= 0:
             sig_log["law_state"] = state_log
         meta = {
@@ -668,6 +686,7 @@ class Simulator:
             "dt": self.dt,
             "Ts": self.Ts,
             "duration": duration,
+            "log_every": log_every,
             "status": status,
             "reason": reason,
             "robot_source": robot.source,
@@ -693,7 +712,7 @@ class Simulator:
             robot_urdf=robot.urdf_xml,
         )
         if status == "diverged" and raise_on_divergence:
-            t_last = float(t_log[max(last, 0)])
+            t_last = max(last, 0) * h
             raise SimulationDivergedError(
                 f"simulation with controller {controller.name!r} diverged: {reason} "
                 f"(last admissible state at t = {t_last:.4f} s; partial result on .result)",
@@ -708,19 +727,19 @@ class Simulator:
         return as_vector(disturbance(t), 4, f"disturbance({t:g})", ACTUATOR_NAMES)
 
 
-def run_bytes(n: int, n_signals: int, ratio: int, native: bool) -> int:
-    """Peak memory in [bytes] of a run of ``n`` samples: logs, their copy into the result, inputs.
+def run_bytes(n_rows: int, n_signals: int, *, native: bool, chunk: int = 0, ratio: int = 1) -> int:
+    """Peak memory in [bytes] of a run that logs ``n_rows`` rows: logs, their copy into the result, inputs.
 
-    Per sample: the 24 logged numbers and the signals, twice (the loop's logs and the
-    result's read-only copies); the compiled loop also holds the disturbance at three
-    times per step (96 bytes) and the reference and sensor noise at each control sample
-    (23 numbers). For RAC-PIAFC on the paper's run (21 signal columns) this gives 839
-    bytes per sample where ``tracemalloc`` measured a peak of 754.
+    Per row: the 24 logged numbers and the signals, twice (the loop's logs and the
+    result's read-only copies). The compiled loop also holds one chunk of ``chunk`` steps
+    of inputs (:data:`mm_pin._native_loop.INPUT_CHUNK`): the disturbance at three times per
+    step and the reference and sensor noise at each control sample. For a 300 s RAC-PIAFC
+    run (21 signal columns, every step logged) this gives 842 bytes per row where
+    ``tracemalloc`` measured a peak of 720 (``tests/test_bad_input.py`` bounds the ratio).
     """
-    per_sample = 2 * 8 * (24 + n_signals)
-    if native:
-        per_sample += 96 + (8 * 23) // ratio
-    return n * per_sample
+    per_row = 2 * 8 * (24 + n_signals)
+    inputs = 8 * (12 * chunk + 23 * (chunk // max(ratio, 1))) if native else 0
+    return n_rows * per_row + inputs
 
 
 def available_memory() -> int | None:
@@ -766,7 +785,7 @@ def check_memory(needed: int, what: str) -> None:
     if available is not None and needed > available:
         raise InvalidInputError(
             f"{what} needs about {needed / 1e9:.3g} GB of memory for its logs but {available / 1e9:.3g} GB "
-            "are available; shorten the duration or raise the plant step dt (every step is logged)"
+            "are available; log fewer steps (log_every, --log-every N), shorten the duration or raise dt"
         )
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import mm_pin as mp
-from mm_pin import _files
+from mm_pin import _files, _native_loop
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError
 from mm_pin.robot import packaged_urdf_path
 from mm_pin.simulator import SimResult, Simulator, check_memory, run_bytes
@@ -193,6 +193,8 @@ CASES = [
     # Resources.
     Case("duration 1e7", ("simulate", "--duration", "1e7"), 2, "GB of memory"),
     Case("duration 1e300", ("simulate", "--duration", "1e300"), 2, "GB of memory"),
+    Case("--log-every 0", ("simulate", "--duration", "0.01", "--log-every", "0"), 2, "--log-every"),
+    Case("--log-every 1.5", ("simulate", "--duration", "0.01", "--log-every", "1.5"), 2, "--log-every"),
     # Result files.
     Case(
         "header a list",
@@ -490,7 +492,8 @@ def test_memory_estimate_bounds_a_measured_run() -> None:
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     columns = sum(v.shape[1] for v in result.signals.values())
-    estimate = run_bytes(len(result), columns, 1, result.metadata["backend"] == "native")
+    native = result.metadata["backend"] == "native"
+    estimate = run_bytes(len(result), columns, native=native, chunk=_native_loop.input_chunk(len(result), 1))
     assert peak <= estimate <= 2 * peak, (peak, estimate)
 
 
@@ -505,3 +508,18 @@ def test_npz_header_claiming_more_than_it_holds_is_refused(good_run: Path, tmp_p
     huge_header_npz(tmp_path / "huge.npz", good_run)
     with pytest.raises(ResultFileError, match=r"claims shape \(1000000000000, 7\)"):
         SimResult.load(tmp_path / "huge.npz")
+
+
+def test_a_long_run_fits_with_log_every(tmp_path: Path) -> None:
+    """The remedy the memory refusal names: the same run, logging every 100th step."""
+    out = subprocess.run(
+        [*MM_PIN, "simulate", "--duration", "30", "--log-every", "100", "-q", "-o", "long.npz"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    run = SimResult.load(tmp_path / "long.npz")
+    assert len(run) == 301 and run.metadata["log_every"] == 100
+    np.testing.assert_allclose(run.t[-1], 30.0)

@@ -405,3 +405,90 @@ def test_computed_torque_on_a_mismatched_model_runs_compiled_on_its_own_model(ro
         make_controller("computed-torque", robot, paper_reference(), TUNED_GAINS, 1e-3), q0, nu0, 0.5
     )
     assert np.abs(native.tau - exact.tau).max() > 1e-2  # the heavier model is felt
+
+
+# ---------------------------------------------------------------------------- long runs
+def _exactly_equal(a: SimResult, b: SimResult) -> None:
+    for name in ("t", "q", "nu", "nu_dot", "tau", "tau_d"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.signals.keys() == b.signals.keys()
+    for name, value in a.signals.items():
+        assert np.array_equal(value, b.signals[name]), name
+
+
+@pytest.mark.parametrize("case", ["rac-afc-prototype-impact", "rac-piafc-filter-delay-Ts2ms", "rac-afc-encoder"])
+def test_inputs_fed_in_chunks_give_the_same_run_bit_for_bit(
+    robot: MobileManipulator, case: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Reference, disturbance and sensor noise sampled 64 steps at a time: the same numbers as all at once."""
+    name, spec, disturbance, Ts = CASES[case]
+    q0, nu0 = paper_initial_state(robot)
+
+    def run() -> SimResult:
+        controller = make_controller(name, robot, paper_reference(), TUNED_GAINS, Ts)
+        sensors = IdealSensors() if spec is None else ActuatorSensors(spec, Ts)
+        sim = Simulator(robot, dt=1e-3, Ts=Ts)
+        return sim.run(controller, q0, nu0, 0.5, disturbance=disturbance, sensors=sensors, backend="native")
+
+    whole = run()
+    monkeypatch.setattr(_native_loop, "INPUT_CHUNK", 64)
+    assert _native_loop.input_chunk(len(whole), round(Ts / 1e-3)) == 64
+    _exactly_equal(whole, run())
+
+
+def test_a_disturbance_turning_bad_in_a_later_chunk_is_refused_at_its_time(
+    robot: MobileManipulator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(_native_loop, "INPUT_CHUNK", 32)
+    q0, nu0 = paper_initial_state(robot)
+    controller = make_controller("rac-afc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    with pytest.raises(InvalidInputError, match=r"disturbance\(0\.1\)\[0\] \(wheel_left\) is nan"):
+        Simulator(robot).run(
+            controller, q0, nu0, 0.5, disturbance=lambda t: np.full(4, np.nan if t >= 0.1 else 0.0), backend="native"
+        )
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+@pytest.mark.parametrize("log_every", [1, 7, 50])
+def test_log_every_keeps_every_nth_step_and_the_last(robot: MobileManipulator, backend: str, log_every: int) -> None:
+    """The thinned logs are rows of the full logs, bit for bit: the run itself is unchanged."""
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(every: int) -> SimResult:
+        controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+        sim = Simulator(robot)
+        return sim.run(controller, q0, nu0, 0.3, disturbance=Vibration.paper(), backend=backend, log_every=every)
+
+    full, thin = run(1), run(log_every)
+    rows = sorted({*range(0, len(full), log_every), len(full) - 1})
+    assert len(thin) == _native_loop.log_rows(len(full), log_every) == len(rows)
+    assert thin.metadata["log_every"] == log_every
+    for name in ("t", "q", "nu", "nu_dot", "tau", "tau_d"):
+        assert np.array_equal(getattr(thin, name), getattr(full, name)[rows]), name
+    for name, value in full.signals.items():
+        assert np.array_equal(thin.signals[name], value[rows]), name
+
+
+def test_log_every_on_a_diverging_run_keeps_the_logged_steps_before_it(robot: MobileManipulator) -> None:
+    q0, nu0 = paper_initial_state(robot)
+
+    def run(backend: str, every: int) -> SimResult:
+        controller = make_controller("rac-piafc", robot, paper_reference(), PAPER_GAINS, 1e-3)
+        return Simulator(robot).run(
+            controller, q0, nu0, 1.0, raise_on_divergence=False, backend=backend, log_every=every
+        )
+
+    full = run("native", 1)
+    for backend in ("python", "native"):
+        thin = run(backend, 3)
+        assert thin.diverged and thin.metadata["reason"] == full.metadata["reason"]
+        rows = list(range(0, len(full), 3))
+        assert np.abs(thin.q - full.q[rows]).max() <= REL * max(1.0, float(np.abs(full.q).max()))
+
+
+def test_log_every_is_validated(robot: MobileManipulator) -> None:
+    q0, nu0 = paper_initial_state(robot)
+    controller = make_controller("rac", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(InvalidInputError, match="log_every"):
+            Simulator(robot).run(controller, q0, nu0, 0.01, log_every=bad)  # type: ignore[arg-type]
