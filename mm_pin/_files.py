@@ -64,7 +64,27 @@ def output_path(name: str | os.PathLike[str], suffixes: tuple[str, ...], *, igno
             raise InvalidInputError(f"output {str(target)!r} is a folder, expected a file name")
     if not target.parent.is_dir():
         raise InvalidInputError(f"cannot write {str(target)!r}: folder {str(target.parent)!r} does not exist")
+    try:
+        longest = os.pathconf(target.parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        longest = 255
+    if len(os.fsencode(target.name)) > longest:
+        raise InvalidInputError(
+            f"output name {target.name[:40]!r}... is {len(os.fsencode(target.name))} bytes long; "
+            f"the folder allows names of at most {longest} bytes"
+        )
     return target
+
+
+def not_a_file(path: Path) -> str:
+    """Why ``path``, which is not a regular file, cannot be read: for messages."""
+    if path.is_dir():
+        return "is a folder, expected a file"
+    if path.exists():
+        return "is not a regular file"
+    if path.is_symlink():
+        return "is a dangling symlink"
+    return "does not exist"
 
 
 def refuse_existing(target: Path, overwrite: bool, remedy: str = "pass overwrite=True (or --force)") -> None:
@@ -102,7 +122,10 @@ def write_file(target: Path, write: Callable[[BinaryIO], None], *, overwrite: bo
     refuse_existing(target, overwrite)
     if not target.parent.is_dir():
         raise InvalidInputError(f"cannot write {str(target)!r}: folder {str(target.parent)!r} does not exist")
-    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=PARTIAL_SUFFIX)
+    try:  # a short prefix: the temporary's name must fit wherever the target's does
+        fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name[:32]}.", suffix=PARTIAL_SUFFIX)
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write {str(target)!r}: {exc.strerror}") from None
     tmp = Path(tmp_name)
     try:
         with os.fdopen(fd, "wb") as handle:
@@ -116,6 +139,10 @@ def write_file(target: Path, write: Callable[[BinaryIO], None], *, overwrite: bo
             os.replace(tmp, target)
         else:
             _link_new(tmp, target)
+    except OSError as exc:
+        if isinstance(exc, ResultExistsError) or exc.filename is None:
+            raise
+        raise OSError(exc.errno, f"cannot write {str(target)!r}: {exc.strerror}") from None
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
@@ -163,19 +190,46 @@ def _umask() -> int:
 def npz_members(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype[Any]]]:
     """Shape and dtype of every array of an ``.npz``, read from the ``.npy`` headers only.
 
-    Each member's header is checked against the member's own size in the archive before
-    anything is allocated: a header that claims more data than the member holds (a
-    crafted or truncated file) is refused here rather than ending in a ``MemoryError``.
+    Each member's header is checked against the member's size in the archive's directory,
+    and that size against what its compressed bytes can hold (NumPy writes members stored
+    or deflated; deflate expands at most 1032 times) and against the memory available,
+    before anything is allocated: a crafted or truncated file is refused here rather than
+    ending in a ``MemoryError``.
 
     Raises
     ------
     ResultFileError
-        A member is not a ``.npy`` array, holds Python objects, or claims a shape its data
-        does not fill.
+        A member is not a ``.npy`` array, holds Python objects, claims a shape its data
+        does not fill, or more bytes than its compressed data or the machine can hold.
     """
+    from mm_pin.simulator import available_memory
+
     members: dict[str, tuple[tuple[int, ...], np.dtype[Any]]] = {}
     with zipfile.ZipFile(path) as archive:
-        for info in archive.infolist():
+        infos = archive.infolist()
+        for info in infos:
+            if info.compress_type == zipfile.ZIP_STORED:
+                most = info.compress_size
+            elif info.compress_type == zipfile.ZIP_DEFLATED:
+                most = 1032 * info.compress_size + 1024
+            else:
+                raise ResultFileError(
+                    f"{str(path)!r}: entry {info.filename!r} uses zip compression method {info.compress_type}, "
+                    "expected stored or deflated (what NumPy writes)"
+                )
+            if info.file_size > most:
+                raise ResultFileError(
+                    f"{str(path)!r}: entry {info.filename!r} claims {info.file_size:,} bytes from "
+                    f"{info.compress_size:,} compressed ones, more than its compression can give"
+                )
+        total = sum(info.file_size for info in infos)
+        available = available_memory()
+        if available is not None and total > available:
+            raise ResultFileError(
+                f"{str(path)!r} holds {total / 1e9:.3g} GB of arrays but "
+                f"{available / 1e9:.3g} GB of memory are available"
+            )
+        for info in infos:
             name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
             with archive.open(info) as handle:
                 try:

@@ -92,6 +92,8 @@ def _output_dir(name: str) -> Path:
     folder = Path(name)
     if folder.exists() and not folder.is_dir():
         raise InvalidInputError(f"--out {name!r} is a file, expected a folder")
+    if folder.is_symlink() and not folder.exists():
+        raise InvalidInputError(f"--out {name!r} is a dangling symlink, expected a folder")
     return folder
 
 
@@ -387,14 +389,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 1 if m.diverged else 0
 
 
-def _check_compare_targets(out: Path, names: Sequence[str], scenarios: Sequence[Scenario]) -> None:
-    """Refuse, before any run, every file of ``compare --out`` that exists (without --force)."""
+def _check_compare_targets(out: Path, names: Sequence[str], scenarios: Sequence[Scenario], force: bool) -> None:
+    """Refuse, before any run, every file of ``compare --out`` that exists (without --force) or is a folder."""
     from mm_pin.viz.report import report_files
 
     planned = [out / f"{c}_{s.name}.npz" for c in names for s in scenarios]
     planned += report_files(out, [s.name for s in scenarios])
     for path in planned:
-        refuse_existing(path, False, "pass --force")
+        if path.is_dir():
+            raise InvalidInputError(f"{str(path)!r} is a folder; compare --out writes a file of that name there")
+        refuse_existing(path, force, "pass --force")
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -408,11 +412,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     gains = config.gain_set(args.gains)
     out = _output_dir(args.out) if args.out is not None else None
     robot = _robot(args, config)
-    if out is not None and not args.force:
+    if out is not None:
         from mm_pin.scenarios import paper_reference, resolve_law
 
         names = [resolve_law(c, robot, paper_reference(), gains, scenarios[0].Ts).name for c in args.controllers]
-        _check_compare_targets(out, names, scenarios)
+        _check_compare_targets(out, names, scenarios, args.force)
     extra: dict[str, Any] = {}
     progress = None
     if progress_enabled(args.quiet):
@@ -444,9 +448,23 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _replay_robots(args: argparse.Namespace, runs: Sequence[SimResult]) -> list[MobileManipulator]:
-    """``--urdf`` for every run, else the robot stored in each run (never a path the file names)."""
+    """``--urdf`` for every run, else the robot stored in each run (never a path the file names).
+
+    ``--urdf`` must be the robot a run stores (its meshes' folder, say): another robot is refused.
+    """
     if args.urdf is not None:
-        return [MobileManipulator.from_urdf(args.urdf)] * len(runs)
+        from mm_pin.simulator import urdf_sha256
+
+        robot = MobileManipulator.from_urdf(args.urdf)
+        digest = urdf_sha256(robot.urdf_xml)
+        for run in runs:
+            recorded = run.metadata.get("robot_sha256")
+            if recorded is not None and recorded != digest:
+                raise InvalidInputError(
+                    f"--urdf {args.urdf!r} (sha256 {digest[:12]}) is not the robot the run was made with "
+                    f"(sha256 {str(recorded)[:12]}); omit --urdf to replay the robot stored in the run"
+                )
+        return [robot] * len(runs)
     cache: dict[str, MobileManipulator] = {}
     robots = []
     for run in runs:
@@ -775,8 +793,12 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C (every cleanup runs) but exiting with 128 + 15."""
+
+
 def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
+    raise _Terminated
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -803,9 +825,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # a file system problem: still one line
         print(f"mm-pin: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("mm-pin: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        terminated = isinstance(exc, _Terminated)
+        print(f"mm-pin: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        return 143 if terminated else 130
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -35,6 +35,7 @@ import yourdfpy
 from numpy.typing import ArrayLike
 
 from mm_pin import _urdf_checks, constraints, dynamics
+from mm_pin._files import not_a_file
 from mm_pin._validation import FloatArray, as_vector, check_overflow
 from mm_pin.errors import InvalidInputError, URDFError, URDFNotFoundError
 
@@ -50,6 +51,8 @@ TASK_NAMES: tuple[str, ...] = ("x_F", "y_F", "phi", "x_E", "y_E")
 #: URDF joint names the package relies on, in actuator order.
 ACTUATED_JOINTS: tuple[str, ...] = ("wheel_left_joint", "wheel_right_joint", "arm_joint_1", "arm_joint_2")
 _ROOT_JOINT = "root_joint"
+#: Longest dimension (r, b, d, l1, l2) accepted from a URDF, in [m].
+MAX_LENGTH = 1000.0
 _TIP_FRAME = "tip"
 _BASE_FRAME = "base_link"
 _WHEEL_LINKS = ("wheel_left", "wheel_right")
@@ -156,6 +159,16 @@ class MobileManipulator:
         lower = model.lowerPositionLimit
         upper = model.upperPositionLimit
         self._arm_limits = tuple((float(lower[i]), float(upper[i])) for i in self._iq[2:])
+        for name, (lo, hi) in zip(ACTUATED_JOINTS[2:], self._arm_limits, strict=True):
+            if not lo < hi:
+                raise URDFError(f"{source}: joint {name!r} has limits lower = {lo:g} >= upper = {hi:g} rad")
+        for field_name in ("r", "b", "d", "l1", "l2"):
+            length = getattr(geometry, field_name)
+            if not 0 < length < MAX_LENGTH:
+                raise URDFError(
+                    f"{source}: {field_name} = {length:g} m read from the URDF, "
+                    f"expected a length in (0, {MAX_LENGTH:g}) m"
+                )
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -177,7 +190,7 @@ class MobileManipulator:
         """
         file = packaged_urdf_path() if path is None else Path(path)
         if not file.is_file():
-            raise URDFNotFoundError(f"URDF file {str(file)!r} does not exist")
+            raise URDFNotFoundError(f"URDF file {str(file)!r} {not_a_file(file)}")
         try:
             xml = file.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:

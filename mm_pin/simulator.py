@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import zipfile
+import operator
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +48,8 @@ StepCallback = Callable[[float, FloatArray, FloatArray], None]
 _isfinite = math.isfinite
 
 _FORMAT = "mm_pin.SimResult/1"
+#: Most plant steps of one run (far beyond any run that fits in memory, even thinned).
+MAX_STEPS = 2.0**53
 _ARRAYS = ("t", "q", "nu", "nu_dot", "tau", "tau_d")
 
 
@@ -56,13 +58,18 @@ def urdf_sha256(xml: str) -> str:
     return hashlib.sha256(xml.encode("utf-8")).hexdigest()
 
 
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 300 else text[:300] + "..."
+
+
 def _text_member(npz: Any, name: str, members: Mapping[str, tuple[tuple[int, ...], np.dtype[Any]]]) -> str:
     """A 0-d string array of a result file (its header or its URDF), checked before reading."""
     if name not in members:
         raise KeyError(f"no {name!r} entry")
     shape, dtype = members[name]
     if shape != () or dtype.kind != "U":
-        raise ResultFileError(f"entry {name!r} has shape {shape} and dtype {dtype}, expected one text string")
+        raise ValueError(f"entry {name!r} has shape {shape} and dtype {dtype}, expected one text string")
     return str(npz[name])
 
 
@@ -118,6 +125,17 @@ class SimResult:
             if n < 0 or np.shape(value) != shape:
                 raise InvalidInputError(f"SimResult.{name} has shape {np.shape(value)}, expected {shape}")
             object.__setattr__(self, name, _readonly(value))
+        for name in ("t", "q", "nu"):
+            bad = ~np.isfinite(getattr(self, name))
+            if bad.any():
+                row = int(np.flatnonzero(bad.reshape(n, -1).any(axis=1))[0])
+                raise InvalidInputError(f"SimResult.{name}[{row}] is not finite, expected a finite logged state")
+        if n > 1 and not (np.diff(self.t) > 0).all():
+            row = int(np.flatnonzero(np.diff(self.t) <= 0)[0]) + 1
+            raise InvalidInputError(
+                f"SimResult.t[{row}] = {self.t[row]:g} s does not follow t[{row - 1}] = {self.t[row - 1]:g} s; "
+                "expected strictly increasing times"
+            )
         signals = {}
         for key, value in self.signals.items():
             array = np.asarray(value, dtype=np.float64)
@@ -132,6 +150,17 @@ class SimResult:
         except (TypeError, ValueError) as exc:
             raise InvalidInputError(f"SimResult.metadata must be JSON-serialisable: {exc}") from exc
         object.__setattr__(self, "metadata", metadata)
+        for key in ("dt", "Ts"):
+            if key in metadata:
+                value = metadata[key]
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1e3:
+                    raise InvalidInputError(
+                        f"SimResult.metadata[{key!r}] = {value!r}, expected a period in (0, 1000) s"
+                    )
+        if "log_every" in metadata:
+            value = metadata["log_every"]
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InvalidInputError(f"SimResult.metadata['log_every'] = {value!r}, expected an integer >= 1")
         if not isinstance(self.robot_urdf, str):
             raise InvalidInputError(f"SimResult.robot_urdf must be a string, got {type(self.robot_urdf).__name__}")
         recorded = metadata.get("robot_sha256")
@@ -197,7 +226,7 @@ class SimResult:
         """
         source = Path(path)
         if not source.is_file():
-            raise ResultFileError(f"result file {str(source)!r} does not exist")
+            raise ResultFileError(f"result file {str(source)!r} {_files.not_a_file(source)}")
         try:
             members = _files.npz_members(source)
             with np.load(source, allow_pickle=False) as npz:
@@ -223,9 +252,9 @@ class SimResult:
                 urdf = str(_text_member(npz, "__robot_urdf__", members)) if "__robot_urdf__" in members else ""
         except ResultFileError:
             raise
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        except Exception as exc:  # zipfile, zlib, the .npy reader, json (RecursionError, MemoryError): the file's fault
             raise ResultFileError(
-                f"{str(source)!r} is not a readable mm_pin result ({type(exc).__name__}: {exc})"
+                f"{str(source)!r} is not a readable mm_pin result ({type(exc).__name__}: {_one_line(exc)})"
             ) from exc
         try:
             return cls(**arrays, signals=signals, metadata=metadata, robot_urdf=urdf)
@@ -466,7 +495,13 @@ class Simulator:
         q = robot.check_q(q0)
         nu = robot.check_nu(nu0, "nu0")
         duration = as_positive(duration, "duration")
-        n_steps = round(duration / self.dt)
+        steps = duration / self.dt
+        if not steps < MAX_STEPS:
+            raise InvalidInputError(
+                f"duration = {duration:g} s is {steps:.3g} plant steps of dt = {self.dt:g} s; "
+                f"expected at most {MAX_STEPS:.3g} steps"
+            )
+        n_steps = round(steps)
         if n_steps < 1:
             raise InvalidInputError(f"duration = {duration} s is shorter than one plant step dt = {self.dt} s")
         sensors = IdealSensors() if sensors is None else sensors
@@ -489,8 +524,13 @@ class Simulator:
         if law is None and law_state0 is not None:
             raise InvalidInputError(f"law_state0 is given but controller {controller.name!r} is not a Law")
         n = n_steps + 1
-        if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
+        try:
+            every = operator.index(log_every) if not isinstance(log_every, bool) else 0
+        except TypeError:
+            every = 0
+        if every < 1:
             raise InvalidInputError(f"log_every = {log_every!r}, expected an integer >= 1 (1 logs every step)")
+        log_every = min(every, n)  # any larger value logs the first and the last step, as n does
         n_log = _native_loop.log_rows(n, log_every)
         n_sig = 0 if spec is None else spec.n_signals + spec.n_state
         check_memory(
@@ -767,10 +807,22 @@ def available_memory() -> int | None:
 
         soft, _ = resource.getrlimit(resource.RLIMIT_AS)
         if soft != resource.RLIM_INFINITY:
-            limits.append(soft)
+            limits.append(soft - _address_space_used())
     except (ImportError, OSError, ValueError):
         pass
     return min(limits) if limits else None
+
+
+def _address_space_used() -> int:
+    """This process's virtual memory size in [bytes] (``VmSize``), 0 where unknown."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("VmSize:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError):
+        pass
+    return 0
 
 
 def check_memory(needed: int, what: str) -> None:

@@ -24,7 +24,7 @@ import mm_pin as mp
 from mm_pin import _files, _native_loop
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError
 from mm_pin.robot import packaged_urdf_path
-from mm_pin.simulator import SimResult, Simulator, check_memory, run_bytes
+from mm_pin.simulator import SimResult, Simulator, check_memory, run_bytes, urdf_sha256
 
 MM_PIN = [sys.executable, "-m", "mm_pin.cli"]
 
@@ -168,6 +168,74 @@ def _empty_run(work: Path, good: Path) -> None:
     empty.save(work / "empty.npz")
 
 
+def _rewritten(path: Path, good: Path, change: Callable[[dict[str, np.ndarray], dict], None]) -> None:
+    """A copy of the good run with its entries (and its parsed header) changed by ``change``."""
+    with np.load(good) as npz:
+        entries = {k: npz[k] for k in npz.files}
+    header = json.loads(str(entries["__header__"]))
+    change(entries, header)
+    entries["__header__"] = np.array(json.dumps(header))
+    crafted_npz(path, entries)
+
+
+def _stored_mesh(path: Path, good: Path) -> None:
+    """A run whose stored robot (with a correct SHA-256) names a local file as a mesh."""
+    secret = path.parent / "secret.obj"
+    secret.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+
+    def change(entries: dict[str, np.ndarray], header: dict) -> None:
+        urdf = str(entries["__robot_urdf__"]).replace('<sphere radius="0.03"/>', f'<mesh filename="{secret}"/>', 1)
+        entries["__robot_urdf__"] = np.array(urdf)
+        header["metadata"]["robot_sha256"] = urdf_sha256(urdf)
+
+    _rewritten(path, good, change)
+
+
+def _decreasing_t(path: Path, good: Path) -> None:
+    def change(entries: dict[str, np.ndarray], header: dict) -> None:
+        entries["t"] = entries["t"][::-1].copy()
+
+    _rewritten(path, good, change)
+
+
+def _bad_Ts(path: Path, good: Path) -> None:
+    def change(entries: dict[str, np.ndarray], header: dict) -> None:
+        header["metadata"]["Ts"] = "abc"
+
+    _rewritten(path, good, change)
+
+
+def _corrupt_deflate(path: Path, good: Path) -> None:
+    data = bytearray(good.read_bytes())
+    with zipfile.ZipFile(good) as archive:
+        info = archive.getinfo("q.npy")
+    start = info.header_offset + 30 + len(info.filename) + len(info.extra) + info.compress_size // 2
+    data[start : start + 8] = b"\xff" * 8
+    path.write_bytes(bytes(data))
+
+
+def _deep_header(path: Path, good: Path) -> None:
+    with np.load(good) as npz:
+        entries = {k: npz[k] for k in npz.files}
+    entries["__header__"] = np.array("[" * 100_000 + "]" * 100_000)
+    crafted_npz(path, entries)
+
+
+def _thinned_run(work: Path, good: Path) -> None:
+    robot = mp.MobileManipulator.from_urdf()
+    q0, nu0 = mp.scenarios.paper_initial_state(robot)
+    law = mp.scenarios.resolve_law("rac-afc", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    Simulator(robot).run(law, q0, nu0, 0.05, log_every=10).save(work / "thin.npz")
+
+
+def _report_folder(work: Path, good: Path) -> None:
+    (work / "o" / "metrics.md").mkdir(parents=True)
+
+
+def _dangling_out(work: Path, good: Path) -> None:
+    (work / "o").symlink_to(work / "nowhere")
+
+
 def _extreme_gains(work: Path, good: Path) -> None:
     (work / "extreme.toml").write_text('[gains]\nbase = "tuned"\nKp = [1e300, 1e300, 1e300, 1e300, 1e300]\n')
 
@@ -192,7 +260,7 @@ CASES = [
     Case("compare --out a file", ("compare", "--quick", "--out", "taken.npz"), 2, "is a file", _existing),
     # Resources.
     Case("duration 1e7", ("simulate", "--duration", "1e7"), 2, "GB of memory"),
-    Case("duration 1e300", ("simulate", "--duration", "1e300"), 2, "GB of memory"),
+    Case("duration 1e300", ("simulate", "--duration", "1e300"), 2, "plant steps"),
     Case("--log-every 0", ("simulate", "--duration", "0.01", "--log-every", "0"), 2, "--log-every"),
     Case("--log-every 1.5", ("simulate", "--duration", "0.01", "--log-every", "1.5"), 2, "--log-every"),
     # Result files.
@@ -236,6 +304,67 @@ CASES = [
         _prepared(tampered_robot, "tampered.npz"),
     ),
     Case("not a zip", ("view", "taken.npz"), 2, "not a readable mm_pin result", _existing),
+    Case("a folder as the run", ("view", "sub"), 2, "is a folder"),
+    Case(
+        "stored robot naming a local file as mesh",
+        ("view", "mesh.npz", "--html", "m.html"),
+        2,
+        "is not read for a robot built from URDF text",
+        _prepared(_stored_mesh, "mesh.npz"),
+    ),
+    Case(
+        "--urdf of another robot",
+        ("view", "GOOD", "--urdf", "robot.urdf", "--html", "o.html"),
+        2,
+        "is not the robot the run was made with",
+        _urdf(urdf_variant(ARM_MOUNT, ARM_MOUNT.replace('xyz="0.3 0 0.17"', 'xyz="0.25 0 0.17"'))),
+    ),
+    Case(
+        "t decreasing",
+        ("view", "dec.npz", "--html", "d.html"),
+        2,
+        "strictly increasing",
+        _prepared(_decreasing_t, "dec.npz"),
+    ),
+    Case(
+        "metadata Ts a string",
+        ("margins", "ts.npz", "--along", "0.01"),
+        2,
+        "expected a period",
+        _prepared(_bad_Ts, "ts.npz"),
+    ),
+    Case(
+        "corrupt deflate data",
+        ("view", "z.npz", "--html", "z.html"),
+        2,
+        "not a readable mm_pin result",
+        _prepared(_corrupt_deflate, "z.npz"),
+    ),
+    Case(
+        "header nested 10^5 deep",
+        ("view", "deep.npz", "--html", "d.html"),
+        2,
+        "not a readable mm_pin result",
+        _prepared(_deep_header, "deep.npz"),
+    ),
+    Case(
+        "margins along a thinned run",
+        ("margins", "thin.npz", "--along", "0.01"),
+        2,
+        "logged every 10 steps",
+        _thinned_run,
+    ),
+    Case("margins along with 10^300 points", ("margins", "GOOD", "--along", "1e-300"), 2, "expected at most"),
+    Case("margins --Ts 1e-300", ("margins", "--Ts", "1e-300", "--controllers", "rac"), 2, "at least 1e-07 s"),
+    Case("duration 1e308", ("simulate", "--duration", "1e308"), 2, "plant steps"),
+    Case(
+        "compare: a report file is a folder",
+        ("compare", "--quick", "--controllers", "rac", "--out", "o", "--force"),
+        2,
+        "is a folder",
+        _report_folder,
+    ),
+    Case("compare --out dangling symlink", ("compare", "--quick", "--out", "o"), 2, "dangling symlink", _dangling_out),
     # Runs with no sample, extreme gains, linearisation.
     Case(
         "law NaN at t = 0", ("simulate", "--controller", "nan_law.py:NanLaw", "--duration", "0.01"), 1, "diverged", _law
@@ -287,6 +416,20 @@ CASES = [
         2,
         "triangle",
         _urdf(urdf_variant(BASE_INERTIA, BASE_INERTIA.replace('izz="11.462654683544304"', 'izz="13"'))),
+    ),
+    Case(
+        "joint limits reversed",
+        ("simulate", "--urdf", "robot.urdf", "--duration", "0.01"),
+        2,
+        "lower = 2.9 >= upper = -2.9",
+        _urdf(urdf_variant('lower="-2.9" upper="2.9"', 'lower="2.9" upper="-2.9"')),
+    ),
+    Case(
+        "arm 1e308 m ahead",
+        ("simulate", "--urdf", "robot.urdf", "--duration", "0.01"),
+        2,
+        "expected a length",
+        _urdf(urdf_variant(ARM_MOUNT, ARM_MOUNT.replace('xyz="0.3 0 0.17"', 'xyz="1e308 0 0.17"'))),
     ),
     Case(
         "arm mount yawed",
@@ -510,6 +653,17 @@ def test_npz_header_claiming_more_than_it_holds_is_refused(good_run: Path, tmp_p
         SimResult.load(tmp_path / "huge.npz")
 
 
+def test_log_every_is_the_remedy_of_a_refused_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With 15 MB available, 30 s logged at every step is refused (about 30 MB) and every 100th fits."""
+    robot = mp.MobileManipulator.from_urdf()
+    q0, nu0 = mp.scenarios.paper_initial_state(robot)
+    law = mp.scenarios.resolve_law("rac", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    monkeypatch.setattr("mm_pin.simulator.available_memory", lambda: 15 * 10**6)
+    with pytest.raises(InvalidInputError, match=r"GB of memory.*--log-every N"):
+        Simulator(robot).run(law, q0, nu0, 30.0)
+    assert len(Simulator(robot).run(law, q0, nu0, 30.0, log_every=100)) == 301
+
+
 def test_a_long_run_fits_with_log_every(tmp_path: Path) -> None:
     """The remedy the memory refusal names: the same run, logging every 100th step."""
     out = subprocess.run(
@@ -523,3 +677,62 @@ def test_a_long_run_fits_with_log_every(tmp_path: Path) -> None:
     run = SimResult.load(tmp_path / "long.npz")
     assert len(run) == 301 and run.metadata["log_every"] == 100
     np.testing.assert_allclose(run.t[-1], 30.0)
+
+
+def test_sigterm_during_a_run_saves_nothing_and_says_so(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [*MM_PIN, "simulate", "--duration", "600", "-q", "-o", "t.npz"],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines() == ["mm-pin: terminated"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_log_every_takes_any_integer_type_and_size() -> None:
+    robot = mp.MobileManipulator.from_urdf()
+    q0, nu0 = mp.scenarios.paper_initial_state(robot)
+    law = mp.scenarios.resolve_law("rac", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    assert len(Simulator(robot).run(law, q0, nu0, 0.02, log_every=np.int64(5))) == 5
+    assert len(Simulator(robot).run(law, q0, nu0, 0.02, log_every=2**63)) == 2  # the first and the last step
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"t": [0.0, np.nan]}, r"t\[1\] is not finite"),
+        ({"t": [1.0, 0.5]}, "strictly increasing"),
+        ({"metadata": {"dt": 0.0}}, "expected a period"),
+        ({"metadata": {"log_every": 0}}, "expected an integer >= 1"),
+    ],
+)
+def test_a_result_that_no_run_could_give_is_refused(change: dict, message: str) -> None:
+    fields = {"t": [0.0, 0.001], "q": np.zeros((2, 7)), "nu": np.zeros((2, 4)), "nu_dot": np.zeros((2, 4))}
+    fields |= {"tau": np.zeros((2, 4)), "tau_d": np.zeros((2, 4))}
+    fields.update(change)
+    with pytest.raises(InvalidInputError, match=message):
+        SimResult(**fields)
+
+
+def test_a_zip_directory_claiming_more_than_deflate_can_give_is_refused(good_run: Path, tmp_path: Path) -> None:
+    """The zip directory's sizes are checked against the compressed bytes before NumPy allocates."""
+    data = bytearray(good_run.read_bytes())
+    with zipfile.ZipFile(good_run) as archive:
+        info = archive.getinfo("q.npy")
+    # q.npy's record in the central directory: its uncompressed size is at offset 24.
+    offset = data.find(b"q.npy", data.find(b"PK\x01\x02")) - 46
+    assert data[offset : offset + 4] == b"PK\x01\x02"
+    data[offset + 24 : offset + 28] = (info.compress_size * 5000).to_bytes(4, "little")
+    path = tmp_path / "forged.npz"
+    path.write_bytes(bytes(data))
+    with pytest.raises(ResultFileError, match="more than its compression can give"):
+        SimResult.load(path)

@@ -137,15 +137,23 @@ def test_relative_mesh_without_urdf_folder_gives_the_remedy(tmp_path: Path, else
     assert robot.source == "<string>"
     with pytest.raises(
         URDFError,
-        match=r"^<string>: link 'arm_link_1': visual mesh 'meshes/box.stl' not found .*"
+        match=r"^<string>: link 'arm_link_1': visual mesh 'meshes/box.stl' is not read .*"
         r"pass --urdf PATH of the URDF next to its meshes",
     ):
         vz.RobotVisual(robot, vz.create_viewer(offline=True))
 
 
-def test_absolute_mesh_needs_no_urdf_folder(tmp_path: Path, elsewhere: Path) -> None:
-    stl = write_stl(tmp_path / "box.stl")
+def test_a_robot_from_text_reads_no_mesh_file_even_absolute(tmp_path: Path, elsewhere: Path) -> None:
+    """A stored robot may be crafted: from text, no mesh path at all is read (not even an absolute one)."""
+    write_stl(tmp_path / "box.stl")
     robot = MobileManipulator.from_urdf_string(mesh_urdf(str(tmp_path / "box.stl")))
+    with pytest.raises(URDFError, match=r"is not read for a robot built from URDF text.*--urdf PATH"):
+        vz.RobotVisual(robot, vz.create_viewer(offline=True))
+
+
+def test_absolute_mesh_of_a_urdf_file_is_read(tmp_path: Path, elsewhere: Path) -> None:
+    stl = write_stl(tmp_path / "box.stl")
+    robot = MobileManipulator.from_urdf(write_urdf(tmp_path / "robot.urdf", str(tmp_path / "box.stl")))
     viewer = vz.create_viewer(offline=True)
     vz.RobotVisual(robot, viewer)
     assert drawn_mesh(viewer) == ("stl", stl)

@@ -107,6 +107,10 @@ def point_of_run(run: SimResult, k: int, law: Law, robot: MobileManipulator, rat
     )
 
 
+#: Most linearisations one call of :func:`margins_along` makes (each takes tens of milliseconds).
+MAX_POINTS = 100_000
+
+
 def margins_along(
     run: SimResult,
     law: Law,
@@ -138,11 +142,24 @@ def margins_along(
     robot = law.model if robot is None else robot
     if robot is None:
         raise InvalidInputError("margins_along needs the plant: pass robot=")
+    if int(run.metadata.get("log_every", 1)) != 1:
+        raise InvalidInputError(
+            f"the run was logged every {run.metadata['log_every']} steps; the linearisation along a run needs every "
+            "step (the torque held before each sample and the law state): simulate it again without --log-every"
+        )
     Ts = float(run.metadata.get("Ts", 1e-3))
     dt = float(run.metadata.get("dt", Ts))
     ratio = max(1, round(Ts / dt))
+    if len(run) == 0:
+        raise InvalidInputError("the run has no samples: there is nothing to linearise along")
     if times is None:
         every = as_positive(every, "every")
+        count = float(run.t[-1]) / every + 1
+        if count > MAX_POINTS:
+            raise InvalidInputError(
+                f"every = {every:g} s gives {count:.3g} points along a run of {float(run.t[-1]):g} s; "
+                f"expected at most {MAX_POINTS} (a larger spacing)"
+            )
         times = list(np.arange(0.0, float(run.t[-1]) + 1e-12, every))
     out = []
     for t in times:

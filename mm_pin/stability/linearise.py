@@ -439,7 +439,6 @@ def operating_point(
                 "x/y pairs): no time-invariant model in the rotating frame describes it; use margins_along on a run"
             )
     q, nu = world_state(z[:9], rate, t0, velocity)
-    check_joint_limits(robot, q, f"the operating point of {spec.name!r}")
     _, h_r = robot.reduced_dynamics(q, nu)
     return OperatingPoint(
         s=z[:9], tau=h_r, rate=rate, t0=float(t0), residual=residual, x=z[9:], law=spec.name, velocity=velocity
@@ -454,6 +453,7 @@ def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: obje
         raise InvalidInputError(f"point = {point!r}, expected an OperatingPoint (from operating_point)")
     rate, s0 = point.rate, point.s
     q, nu = point.world(s0)
+    check_joint_limits(robot, q, f"the operating point of {point.law!r}")
     jac = plant_jacobians(robot, q, nu, point.tau)
     S = robot._S
     vx = S[0] @ s0[5:9]
@@ -474,6 +474,10 @@ def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: obje
         )
     M_r, _ = robot.reduced_dynamics(q, nu)
     return LinearPlant(A, B, M_r, point, robot)
+
+
+#: Shortest sampling period the linearisation accepts, in [s].
+MIN_TS = 1e-7
 
 
 def check_joint_limits(robot: MobileManipulator, q: FloatArray, what: str) -> None:
@@ -699,6 +703,11 @@ def closed_loop(
     if Ts is None:
         Ts = spec.Ts if spec.Ts is not None else 1e-3
     Ts = as_positive(Ts, "Ts")
+    if Ts < MIN_TS:
+        raise InvalidInputError(
+            f"Ts = {Ts:g} s, expected a sampling period of at least {MIN_TS:g} s: below it every pole of the "
+            "sampled loop is 1 to within round-off and its margins mean nothing"
+        )
     if spec.Ts is not None and abs(spec.Ts - Ts) > 1e-12 * Ts:
         raise InvalidInputError(f"law {spec.name!r} is built for Ts = {spec.Ts:g} s, not Ts = {Ts:g} s")
     sensors = SensorSpec.ideal() if sensors is None else sensors

@@ -39,6 +39,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import dataclasses
+import math
 import os
 import re
 import subprocess
@@ -622,6 +623,14 @@ def _visual_urdf(robot: MobileManipulator) -> str:
                 raise URDFError(
                     f"{source}: link {name!r} has a visual <mesh> without a filename; give the mesh file's path"
                 )
+            if folder is None:
+                # Text with no file behind it (a replayed run's stored robot, a string): it names no file
+                # to read, or a crafted result file could have the viewer read any local path into its page.
+                raise URDFError(
+                    f"{source}: link {name!r}: visual mesh {written!r} is not read for a robot built from URDF "
+                    f"text, which has no file folder (a run's stored robot may come from anyone); "
+                    f"{_NO_FOLDER_REMEDY}"
+                )
             try:
                 found, looked = _resolve_mesh(written, folder)
             except URDFError as exc:
@@ -631,11 +640,6 @@ def _visual_urdf(robot: MobileManipulator) -> str:
                 changed = changed or str(found) != written
                 continue
             where = f"looked for {', '.join(map(str, looked))}" if looked else "nowhere to look for it"
-            if folder is None:
-                raise URDFError(
-                    f"{source}: link {name!r}: visual mesh {written!r} not found ({where}): the robot was built from "
-                    f"URDF text with no file folder to resolve it against; {_NO_FOLDER_REMEDY}"
-                )
             raise URDFError(
                 f"{source}: link {name!r}: visual mesh {written!r} not found ({where}); put the mesh file there or "
                 "correct its filename in the URDF"
@@ -1028,6 +1032,10 @@ def replay(
     )
 
 
+#: Most ground-grid lines along each axis of a replay.
+MAX_GRID_LINES = 400
+
+
 def _frame_scene(vis: meshcat.Visualizer, root: str, xy: FloatArray, ground_z: float, opts: ReplayOptions) -> None:
     """Background, ground grid and camera framing the points ``xy`` (n, 2) in [m]."""
     lo, hi = xy.min(axis=0), xy.max(axis=0)
@@ -1042,7 +1050,10 @@ def _frame_scene(vis: meshcat.Visualizer, root: str, xy: FloatArray, ground_z: f
         # in place of meshcat's 20 m grid at z = 0 (software WebGL drops the lines of that
         # one which pass behind the camera).
         vis["/Grid"].set_property("visible", False)
-        step = 0.5
+        # 0.5 m cells, or coarser (a power of 2 of it) so that a run over any distance
+        # draws at most about MAX_GRID_LINES lines per axis.
+        extent = float(np.max(hi - lo)) + 2.0
+        step = 0.5 * 2.0 ** max(0, math.ceil(math.log2(max(extent / (0.5 * MAX_GRID_LINES), 1.0))))
         g_lo = np.floor((lo - 1.0) / step) * step
         g_hi = np.ceil((hi + 1.0) / step) * step
         xs = np.arange(g_lo[0], g_hi[0] + 0.5 * step, step)

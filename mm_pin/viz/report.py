@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -10,7 +11,7 @@ import matplotlib.pyplot as plt
 
 from mm_pin._files import write_bytes, write_file
 from mm_pin.compare import ComparisonTable
-from mm_pin.errors import ResultExistsError
+from mm_pin.errors import InvalidInputError, ResultExistsError
 from mm_pin.metrics import track_errors
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import MobileManipulator
@@ -49,7 +50,10 @@ def write_report(
     folder.mkdir(parents=True, exist_ok=True)
     scenarios = list(dict.fromkeys(s for _, s in table.results))
     planned = report_files(folder, scenarios)
-    existing = [p for p in planned if p.exists()]
+    folders = [p for p in planned if p.is_dir()]
+    if folders:
+        raise InvalidInputError(f"{str(folders[0])!r} is a folder; the report writes a file of that name there")
+    existing = [p for p in planned if os.path.lexists(p)]
     if existing and not overwrite:
         raise ResultExistsError(f"{str(existing[0])!r} exists; pass overwrite=True (or --force) to replace it")
     for path in existing:  # overwrite=True: a figure this table cannot redraw must not survive from a former run
