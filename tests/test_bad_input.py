@@ -736,3 +736,19 @@ def test_a_zip_directory_claiming_more_than_deflate_can_give_is_refused(good_run
     path.write_bytes(bytes(data))
     with pytest.raises(ResultFileError, match="more than its compression can give"):
         SimResult.load(path)
+
+
+def test_the_ground_grid_of_a_replay_far_from_the_origin_stays_small(good_run: Path) -> None:
+    """A run that travels 1e9 m asked the viewer for 24 GB of grid lines; the grid now coarsens."""
+    from mm_pin.viz import meshcat as vz
+
+    run = SimResult.load(good_run)
+    q = run.q.copy()
+    q[-1, 0] = 1e9
+    far = SimResult(run.t, q, run.nu, run.nu_dot, run.tau, run.tau_d, run.signals, run.metadata, run.robot_urdf)
+    viewer = vz.create_viewer(offline=True)
+    vz.replay(far, far.robot(), viewer=viewer)
+    ground = next(v["object"] for k, v in viewer.window.scene().items() if k.endswith("/ground"))
+    points = ground["object"]["geometries"][0]["data"]["attributes"]["position"]["array"]
+    lines = len(points.data) // (4 * 6)  # float32, two 3-D points per line
+    assert 4 <= lines <= 4 * vz.MAX_GRID_LINES
