@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 import numpy as np
 
 from mm_pin._files import output_path, refuse_existing
-from mm_pin.errors import InvalidInputError, MMPinError
+from mm_pin.errors import InvalidInputError, MMPinError, one_line
 from mm_pin.robot import MobileManipulator
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -788,11 +788,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line(exc: BaseException) -> str:
-    """An error's message on one line (a message from a parser may hold several)."""
-    return " ".join(str(exc).split())
-
-
 class _Terminated(KeyboardInterrupt):
     """SIGTERM, handled like Ctrl-C (every cleanup runs) but exiting with 128 + 15."""
 
@@ -816,14 +811,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()  # so that a closed pipe is reported here, not at exit
         return code
     except MMPinError as exc:
-        print(f"mm-pin: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"mm-pin: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader went away (`mm-pin compare --json | head`): stop quietly
         with contextlib.suppress(OSError, ValueError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
     except OSError as exc:  # a file system problem: still one line
-        print(f"mm-pin: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"mm-pin: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
         terminated = isinstance(exc, _Terminated)

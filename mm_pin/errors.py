@@ -13,6 +13,15 @@ if TYPE_CHECKING:  # pragma: no cover
     from mm_pin.simulator import SimResult
 
 
+def one_line(exc: BaseException, limit: int = 2000) -> str:
+    """An exception's message on one line: line breaks and runs of spaces collapsed, at most ``limit`` characters.
+
+    Messages from parsers (urdfdom, zipfile, json) may hold several lines; a command prints one.
+    """
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 class MMPinError(Exception):
     """Base class of every error raised by mm_pin."""
 

@@ -36,7 +36,7 @@ from mm_pin._fastpath import PhysicalState, PlantKernel, solve
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.controllers.base import Controller
 from mm_pin.controllers.law import Law, call_step, first_state, is_law, measurement_vector, split_signals
-from mm_pin.errors import InvalidInputError, ResultFileError, SimulationDivergedError
+from mm_pin.errors import InvalidInputError, ResultFileError, SimulationDivergedError, one_line
 from mm_pin.robot import ACTUATOR_NAMES, Q_NAMES, MobileManipulator
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
 
@@ -56,11 +56,6 @@ _ARRAYS = ("t", "q", "nu", "nu_dot", "tau", "tau_d")
 def urdf_sha256(xml: str) -> str:
     """SHA-256 (hex) of a URDF text, as stored in ``SimResult.metadata["robot_sha256"]``."""
     return hashlib.sha256(xml.encode("utf-8")).hexdigest()
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return text if len(text) <= 300 else text[:300] + "..."
 
 
 def _text_member(npz: Any, name: str, members: Mapping[str, tuple[tuple[int, ...], np.dtype[Any]]]) -> str:
@@ -254,7 +249,7 @@ class SimResult:
             raise
         except Exception as exc:  # zipfile, zlib, the .npy reader, json (RecursionError, MemoryError): the file's fault
             raise ResultFileError(
-                f"{str(source)!r} is not a readable mm_pin result ({type(exc).__name__}: {_one_line(exc)})"
+                f"{str(source)!r} is not a readable mm_pin result ({type(exc).__name__}: {one_line(exc)})"
             ) from exc
         try:
             return cls(**arrays, signals=signals, metadata=metadata, robot_urdf=urdf)

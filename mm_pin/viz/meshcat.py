@@ -60,7 +60,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mm_pin._files import output_path, refuse_existing, write_bytes
 from mm_pin._validation import FloatArray
-from mm_pin.errors import InvalidInputError, MMPinError, URDFError, ViewerServerError
+from mm_pin.errors import InvalidInputError, MMPinError, URDFError, ViewerServerError, one_line
 from mm_pin.robot import MobileManipulator
 from mm_pin.simulator import SimResult
 from mm_pin.viz._server import check_host
@@ -455,7 +455,7 @@ class RobotVisual:
         try:
             visual_model = pin.buildGeomFromUrdfString(robot.model, urdf_xml, pin.GeometryType.VISUAL)
         except (ValueError, RuntimeError) as exc:  # Pinocchio's and coal's (hpp-fcl's) errors
-            reason = _one_line(exc).split(" message: ", 1)[-1]  # coal's: "From file: ... message: <reason>"
+            reason = one_line(exc).split(" message: ", 1)[-1]  # coal's: "From file: ... message: <reason>"
             raise URDFError(f"{robot.source}: Pinocchio cannot load the visual geometry: {reason}") from exc
         for obj in visual_model.geometryObjects:
             rgba = np.array(obj.meshColor, dtype=float)
@@ -543,11 +543,6 @@ class RobotVisual:
 
 #: What to do when a relative mesh has no URDF folder to be resolved against.
 _NO_FOLDER_REMEDY = "pass --urdf PATH of the URDF next to its meshes (MobileManipulator.from_urdf(path) in Python)"
-
-
-def _one_line(exc: BaseException) -> str:
-    """An exception's message with its line breaks and runs of spaces collapsed."""
-    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _urdf_folder(robot: MobileManipulator) -> Path | None:
@@ -664,7 +659,7 @@ def _load_viewer_model(visualizer: MeshcatVisualizer, prefix: str, source: str) 
         try:
             visualizer.loadViewerModel(rootNodeName=prefix)
         except (ValueError, RuntimeError, OSError) as exc:
-            raise URDFError(f"{source}: the visual geometry cannot be loaded into meshcat: {_one_line(exc)}") from exc
+            raise URDFError(f"{source}: the visual geometry cannot be loaded into meshcat: {one_line(exc)}") from exc
     for warning in caught:
         message = str(warning.message)
         if message.startswith("Error while loading geometry object"):
