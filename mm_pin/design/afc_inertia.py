@@ -1,0 +1,368 @@
+"""The AFC's estimated inertia IN, designed with a certificate over the arm's whole joint box.
+
+The AFC estimates the disturbance as ``tau_m - IN a_m`` from the measured acceleration of
+the sample before; on the reduced dynamics ``M_r(q) nu_dot + h_r = tau + tau_d`` that
+estimator's error obeys ``e_(k+1) = (I - IN M_r^-1) e_k`` (one sample of delay), so the
+estimator is stable exactly when every eigenvalue of ``M_r^-1 IN`` lies in (0, 2), and its
+error contracts at least by the factor ``gamma`` per sample when
+
+    rho(I - M_r^-1 IN) <= gamma   <=>   (1 - gamma) M_r  <=  IN  <=  (1 + gamma) M_r
+
+(the eigenvalues of ``M_r^-1 IN`` are those of the symmetric ``M_r^-1/2 IN M_r^-1/2``).
+That pair is linear in the diagonal IN and in gamma together: minimising gamma is a
+semidefinite program (cvxpy, solved by Clarabel).
+
+What the program is asked to hold for, and why finitely many constraints suffice:
+
+* **Every arm configuration in the URDF's joint box.** M_r depends on the arm angles
+  (theta_1, theta_2) only. Its entries are trigonometric polynomials of degree one in each
+  angle: :func:`mass_matrix_model` fits them exactly on a 3 x 3 grid of the angles and
+  checks the fit at random configurations (the check is part of the certificate: a robot
+  whose M_r is not of that form is refused). From the coefficients, every entry's second
+  derivatives are bounded, ``|d2 M_r,ab / dtheta_i^2| <= K_i,ab``, so on a grid cell of
+  widths ``h`` M_r differs from the bilinear interpolation of its values at the cell's four
+  corners by at most ``E_ab = sum_i K_i,ab h_i^2 / 8`` entrywise (the 1-D interpolation
+  error ``h^2 f'' / 8``, applied along each angle), hence by at most a diagonal D in the
+  positive semi-definite order (:meth:`MassMatrixModel.interpolation_bound`). The pair is
+  linear in M: imposed at every grid corner on ``M_lo - D`` and ``M_hi + D``, it holds on
+  the convex combinations of the corners and so everywhere in the box.
+* **Every payload in [0, m_max] at the tip and every link inertia within +/-e of the
+  model.** M_r is a sum of positive semi-definite contributions, one per body and one for
+  the payload, each linear in that body's inertial parameters. So every admissible M_r
+  lies between ``M_lo = (1 - e) M_r`` and ``M_hi = (1 + e) M_r + M_payload(m_max)`` in
+  the positive semi-definite order, and the pair holds for all of them when it holds as
+  ``IN <= (1 + gamma) M_lo`` and ``(1 - gamma) M_hi <= IN``. This is exact, not a bound.
+
+What is certified is the **estimator only** (the AFC's one-sample-delay loop on the
+plant's inertia), over that set. The full closed loop with the RAC's velocity gain is
+not: its boundary lies below the estimator's (see issue 11); that analysis is not here.
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike
+
+from mm_pin._validation import FloatArray, as_positive
+from mm_pin.disturbances.payload import with_payload
+from mm_pin.errors import InvalidInputError, MMPinError
+from mm_pin.robot import MobileManipulator
+
+__all__ = [
+    "InertiaDesign",
+    "InfeasibleDesignError",
+    "MassMatrixModel",
+    "afc_inertia",
+    "certified_gamma",
+    "design_inertia",
+    "estimator_radius",
+    "mass_matrix_model",
+]
+
+#: Frequencies (k1, k2) of the trigonometric polynomial M_r(theta_1, theta_2), one sign of each pair.
+FREQUENCIES: tuple[tuple[int, int], ...] = ((0, 0), (1, 0), (0, 1), (1, 1), (1, -1))
+
+
+class InfeasibleDesignError(MMPinError, ValueError):
+    """No diagonal IN meets the requested contraction ``gamma`` over the requested set."""
+
+
+@dataclass(frozen=True)
+class MassMatrixModel:
+    """M_r(theta_1, theta_2) as a trigonometric polynomial, fitted and checked.
+
+    Attributes
+    ----------
+    coefficients : ndarray, shape (9, 4, 4)
+        Of the basis ``1, cos(k.theta), sin(k.theta)`` for k in ``FREQUENCIES[1:]``, in [kg m^2].
+    curvature_bounds : ndarray, shape (2, 4, 4)
+        ``K_i,ab``: the largest ``|d2 M_r,ab / dtheta_i^2|`` can be anywhere, in [kg m^2/rad^2].
+    fit_residual : float
+        Largest difference between the model and M_r at the check configurations, [kg m^2].
+    """
+
+    coefficients: FloatArray
+    curvature_bounds: FloatArray
+    fit_residual: float
+
+    def __call__(self, theta: ArrayLike) -> FloatArray:
+        """M_r at arm angles ``theta`` (2,), from the fitted coefficients, shape (4, 4)."""
+        return np.einsum("k,kab->ab", _basis(np.asarray(theta, dtype=float)), self.coefficients)
+
+    def interpolation_bound(self, widths: ArrayLike, scale: ArrayLike) -> FloatArray:
+        """A diagonal ``D`` (4,) bounding M_r minus its bilinear interpolation on a cell: ``-D <= R <= D``.
+
+        On a cell of widths ``widths`` (2,) [rad], each entry's interpolation error is at most
+        ``E_ab = sum_i K_i,ab h_i^2 / 8``. With ``s = scale > 0`` (a lower bound of M_r's
+        diagonal), ``|x^T R x| <= sum_ab E_ab |x_a| |x_b| = sum_ab (E_ab / sqrt(s_a s_b)) |y_a| |y_b|
+        <= ||E~||_2 y^T y`` with ``y_a = sqrt(s_a) x_a``: ``D = ||E~||_2 s``, in [kg m^2].
+        """
+        h = np.asarray(widths, dtype=float)
+        s = np.asarray(scale, dtype=float)
+        E = np.tensordot(h**2 / 8.0, self.curvature_bounds, axes=1) / np.sqrt(np.outer(s, s))
+        return float(np.linalg.norm(E, 2)) * s
+
+
+def _basis(theta: FloatArray) -> FloatArray:
+    out = [1.0]
+    for k in FREQUENCIES[1:]:
+        angle = k[0] * theta[0] + k[1] * theta[1]
+        out += [np.cos(angle), np.sin(angle)]
+    return np.array(out)
+
+
+def _reduced_inertia(robot: MobileManipulator, theta: Sequence[float]) -> FloatArray:
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, float(theta[0]), float(theta[1])])
+    return robot.reduced_dynamics(q, np.zeros(4))[0]
+
+
+def mass_matrix_model(robot: MobileManipulator, *, checks: int = 64, seed: int = 0) -> MassMatrixModel:
+    """Fit M_r(theta) of ``robot`` as a trigonometric polynomial of degree one per angle, and check it.
+
+    Raises
+    ------
+    InvalidInputError
+        M_r is not of that form (the fit misses it by more than 1e-10 relative at one of
+        ``checks`` random configurations): no certificate can be built on it.
+    """
+    grid = [(a, b) for a in (0.0, 2 * np.pi / 3, 4 * np.pi / 3) for b in (0.0, 2 * np.pi / 3, 4 * np.pi / 3)]
+    A = np.array([_basis(np.array(g)) for g in grid])
+    values = np.array([_reduced_inertia(robot, g) for g in grid]).reshape(len(grid), 16)
+    coefficients = np.linalg.solve(A, values).reshape(9, 4, 4)
+    rng = np.random.default_rng(seed)
+    model = MassMatrixModel(coefficients, np.zeros((2, 4, 4)), 0.0)
+    residual = 0.0
+    scale = float(np.abs(values).max())
+    for theta in rng.uniform(-np.pi, np.pi, size=(checks, 2)):
+        residual = max(residual, float(np.abs(model(theta) - _reduced_inertia(robot, theta)).max()))
+    if residual > 1e-10 * scale:
+        raise InvalidInputError(
+            f"{robot.source}: M_r is not a trigonometric polynomial of degree one in each arm angle "
+            f"(the fit misses it by {residual:.3g} kg m^2); the inertia certificate assumes it is"
+        )
+    return _model(coefficients, residual)
+
+
+def _model(coefficients: FloatArray, residual: float) -> MassMatrixModel:
+    """The model of these coefficients, with its curvature bounds ``sum_k k_i^2 |(a_k, b_k)|``."""
+    curvature = np.zeros((2, 4, 4))
+    for j, k in enumerate(FREQUENCIES[1:]):
+        amplitude = np.hypot(coefficients[1 + 2 * j], coefficients[2 + 2 * j])
+        curvature[0] += k[0] ** 2 * amplitude
+        curvature[1] += k[1] ** 2 * amplitude
+    return MassMatrixModel(coefficients, curvature, residual)
+
+
+@dataclass(frozen=True)
+class InertiaDesign:
+    """A diagonal IN and its certificate.
+
+    Attributes
+    ----------
+    IN : ndarray, shape (4,)
+        The designed inertia estimate in [kg m^2], actuator order.
+    gamma : float
+        Certified bound on the estimator's spectral radius ``rho(I - M_r^-1 IN)`` over
+        the whole set (stable when < 1).
+    gamma_grid : float
+        The largest spectral radius at the grid points themselves, at the set's extremes.
+    joint_box : tuple of (float, float)
+        The arm angles' ranges in [rad] the certificate covers.
+    payload_kg : float
+        The largest payload at the tip covered (from 0).
+    inertia_error : float
+        The relative error of every body's inertial parameters covered (+/-).
+    grid : tuple of int
+        Grid corners along theta_1 and theta_2 (the box's edges included).
+    cell_margin : float
+        The relative interpolation margin ``max_a D_a / s_a`` used (the same at every corner).
+    fit_residual : float
+        How well M_r's trigonometric model was checked, in [kg m^2].
+    """
+
+    IN: FloatArray
+    gamma: float
+    gamma_grid: float
+    joint_box: tuple[tuple[float, float], tuple[float, float]]
+    payload_kg: float
+    inertia_error: float
+    grid: tuple[int, int]
+    cell_margin: float
+    fit_residual: float
+
+    def toml(self) -> str:
+        """The design as the ``[gains]`` lines a ``--config`` file accepts."""
+        values = ", ".join(f"{v:.6g}" for v in self.IN)
+        return (
+            f"# certified: rho(I - M_r^-1 IN) <= {self.gamma:.4f} over theta_1 in {self.joint_box[0]}, "
+            f"theta_2 in {self.joint_box[1]}, payload 0-{self.payload_kg:g} kg, "
+            f"inertia +/-{100 * self.inertia_error:g} %\n"
+            f"[gains]\nIN = [{values}]\n"
+        )
+
+
+def design_inertia(
+    M_lo: Sequence[FloatArray],
+    M_hi: Sequence[FloatArray],
+    margins: Sequence[ArrayLike] | None = None,
+    *,
+    gamma: float | None = None,
+) -> tuple[FloatArray, float]:
+    """The diagonal IN minimising gamma with ``IN <= (1+gamma)(M_lo_g - D_g)``, ``(1-gamma)(M_hi_g + D_g) <= IN``.
+
+    Parameters
+    ----------
+    M_lo, M_hi : sequence of ndarray, shape (n, n)
+        The least and the largest inertia at each point (``M_lo_g <= M_hi_g``), symmetric
+        positive definite.
+    margins : sequence of array_like, optional
+        The diagonal ``D_g >= 0`` per point, each a scalar or (n,) (default 0).
+    gamma : float, optional
+        Ask for this gamma instead of the least: IN is then any feasible one (the
+        analytic centre is not sought).
+
+    Returns
+    -------
+    IN : ndarray, shape (n,)
+    gamma : float
+
+    Raises
+    ------
+    InfeasibleDesignError
+        ``gamma`` is below the least achievable, or a margin exceeds M_lo's smallest
+        eigenvalue (the grid is too coarse for a certificate).
+    """
+    import cvxpy as cp
+
+    if len(M_lo) != len(M_hi) or not M_lo:
+        raise InvalidInputError(f"M_lo and M_hi must be equally long and not empty, got {len(M_lo)} and {len(M_hi)}")
+    n = np.asarray(M_lo[0]).shape[0]
+    eps = [np.zeros(n)] * len(M_lo) if margins is None else [np.broadcast_to(m, (n,)) for m in margins]
+    lo = [np.asarray(m, dtype=float) - np.diag(e) for m, e in zip(M_lo, eps, strict=True)]
+    hi = [np.asarray(m, dtype=float) + np.diag(e) for m, e in zip(M_hi, eps, strict=True)]
+    worst = min(float(np.linalg.eigvalsh(m)[0]) for m in lo)
+    if worst <= 0:
+        raise InfeasibleDesignError(
+            f"a grid cell's margin exceeds the least inertia there (M_lo - D has eigenvalue {worst:.3g}); "
+            "use a finer grid"
+        )
+    d = cp.Variable(n)
+    g = cp.Variable() if gamma is None else cp.Constant(float(gamma))
+    constraints = [d >= 1e-9]
+    for a, b in zip(lo, hi, strict=True):
+        upper = (1 + g) * a - cp.diag(d)
+        lower = cp.diag(d) - (1 - g) * b
+        constraints += [0.5 * (upper + upper.T) >> 0, 0.5 * (lower + lower.T) >> 0]
+    problem = cp.Problem(cp.Minimize(g if gamma is None else 0), constraints)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "may be inaccurate": the result is verified below
+        problem.solve(solver=cp.CLARABEL)
+    if problem.status not in ("optimal", "optimal_inaccurate"):
+        if gamma is not None:
+            _, best = design_inertia(M_lo, M_hi, margins)
+            raise InfeasibleDesignError(
+                f"gamma = {gamma:g} is not achievable by a diagonal IN over this set: the least is {best:.6g} "
+                f"(solver status {problem.status})"
+            )
+        raise InfeasibleDesignError(f"the inertia design program has no solution (solver status {problem.status})")
+    IN = np.asarray(d.value, dtype=float)
+    return IN, certified_gamma(IN, lo, hi)
+
+
+def certified_gamma(IN: ArrayLike, lower: Sequence[FloatArray], upper: Sequence[FloatArray]) -> float:
+    """The least gamma with ``IN <= (1+gamma) L`` and ``(1-gamma) U <= IN`` for every pair, computed exactly.
+
+    The generalised eigenvalues of ``(diag(IN), L)`` must stay below ``1 + gamma`` and those
+    of ``(diag(IN), U)`` above ``1 - gamma``: this verifies a solver's answer independently
+    of its tolerances (the value reported is this one).
+    """
+    D = np.diag(np.asarray(IN, dtype=float))
+    above = max(float(scipy.linalg.eigh(D, L, eigvals_only=True)[-1]) for L in lower) - 1.0
+    below = 1.0 - min(float(scipy.linalg.eigh(D, U, eigvals_only=True)[0]) for U in upper)
+    return max(above, below)
+
+
+def estimator_radius(M_r: FloatArray, IN: ArrayLike) -> float:
+    """``rho(I - M_r^-1 IN)``: the estimator's error factor per sample at one configuration."""
+    eig = np.linalg.eigvals(np.linalg.solve(np.asarray(M_r, dtype=float), np.diag(np.asarray(IN, dtype=float))))
+    return float(np.max(np.abs(1.0 - eig)))
+
+
+def afc_inertia(
+    robot: MobileManipulator,
+    *,
+    payload_kg: float = 2.0,
+    inertia_error: float = 0.2,
+    grid: int | tuple[int, int] = 25,
+    gamma: float | None = None,
+) -> InertiaDesign:
+    """Design the AFC's diagonal IN for ``robot``, certified over the joint box, payloads and inertia errors.
+
+    Parameters
+    ----------
+    robot : MobileManipulator
+        The nominal robot (its URDF's arm joint limits give the box).
+    payload_kg : float, optional
+        Largest payload at the tip, from 0 (default 2 kg).
+    inertia_error : float, optional
+        Relative error of every body's inertial parameters, in [0, 1) (default 0.2).
+    grid : int or (int, int), optional
+        Grid corners along each arm angle, the box's edges included, >= 2.
+    gamma : float, optional
+        Ask for this contraction factor instead of the least.
+
+    Returns
+    -------
+    InertiaDesign
+        IN and its certificate: ``rho(I - M_r^-1 IN) <= gamma`` for every arm angle in the
+        box, every payload in [0, payload_kg] and every body's inertia within
+        ``+/-inertia_error`` (the estimator only; see the module's docstring).
+
+    Raises
+    ------
+    InfeasibleDesignError
+        The requested gamma is not achievable, or the grid is too coarse.
+    """
+    payload_kg = as_positive(payload_kg, "payload_kg", allow_zero=True)
+    inertia_error = as_positive(inertia_error, "inertia_error", allow_zero=True)
+    if inertia_error >= 1:
+        raise InvalidInputError(f"inertia_error = {inertia_error!r}, expected a fraction in [0, 1)")
+    counts = (grid, grid) if isinstance(grid, int) else tuple(grid)
+    if len(counts) != 2 or any(not isinstance(c, int) or c < 2 for c in counts):
+        raise InvalidInputError(f"grid = {grid!r}, expected an integer >= 2 or two of them")
+    nominal = mass_matrix_model(robot)
+    loaded = mass_matrix_model(with_payload(robot, payload_kg)) if payload_kg > 0 else nominal
+    scale_lo, scale_hi = 1.0 - inertia_error, 1.0 + inertia_error
+    # The extremes of the set in the PSD order, as trigonometric models of their own.
+    low = _model(scale_lo * nominal.coefficients, nominal.fit_residual)
+    high = _model(scale_hi * nominal.coefficients + (loaded.coefficients - nominal.coefficients), loaded.fit_residual)
+    box = robot.arm_joint_limits
+    # The corners of an even partition of the box, and the cells' widths.
+    axes = [np.linspace(lo, hi, c) for (lo, hi), c in zip(box, counts, strict=True)]
+    widths = [(hi - lo) / (c - 1) for (lo, hi), c in zip(box, counts, strict=True)]
+    points = list(itertools.product(*axes))
+    M_lo = [low(theta) for theta in points]
+    M_hi = [high(theta) for theta in points]
+    # One diagonal margin for every corner: scaled by the least diagonal of M_lo over the corners.
+    scale = np.min([np.diag(a) for a in M_lo], axis=0)
+    margin = np.maximum(low.interpolation_bound(widths, scale), high.interpolation_bound(widths, scale))
+    margins = [margin] * len(M_lo)
+    IN, best = design_inertia(M_lo, M_hi, margins, gamma=gamma)
+    at_grid = max(max(estimator_radius(a, IN), estimator_radius(b, IN)) for a, b in zip(M_lo, M_hi, strict=True))
+    return InertiaDesign(
+        IN=IN,
+        gamma=best,
+        gamma_grid=at_grid,
+        joint_box=(box[0], box[1]),
+        payload_kg=payload_kg,
+        inertia_error=inertia_error,
+        grid=(counts[0], counts[1]),
+        cell_margin=float(np.max(margin / scale)),
+        fit_residual=max(nominal.fit_residual, loaded.fit_residual),
+    )

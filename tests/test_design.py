@@ -1,0 +1,107 @@
+"""The AFC inertia design (mm_pin.design): analytic optima, the certificate against Pinocchio, the issue's numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mm_pin as mp
+from mm_pin.design import InfeasibleDesignError, afc_inertia, design_inertia, estimator_radius, mass_matrix_model
+from mm_pin.disturbances import with_payload
+
+TUNED_IN = [0.3, 0.3, 0.08, 0.01]
+
+
+@pytest.fixture(scope="module")
+def robot() -> mp.MobileManipulator:
+    return mp.MobileManipulator.from_urdf()
+
+
+@pytest.fixture(scope="module")
+def design(robot: mp.MobileManipulator):  # type: ignore[no-untyped-def]
+    return afc_inertia(robot, grid=33)
+
+
+def test_one_inertia_plant_gives_in_equal_to_j_and_gamma_zero() -> None:
+    J = np.diag([0.4, 0.4, 0.2, 0.03])
+    IN, gamma = design_inertia([J], [J])
+    np.testing.assert_allclose(IN, np.diag(J), rtol=1e-6)
+    assert abs(gamma) < 1e-6
+
+
+def test_two_diagonal_configurations_give_the_closed_form_optimum() -> None:
+    """Per coordinate, IN_a in [(1-g) M_a, (1+g) m_a]: g_a = (M_a - m_a)/(M_a + m_a), the largest binds."""
+    A = np.diag([0.40, 0.42, 0.15, 0.027])
+    B = np.diag([0.45, 0.41, 0.21, 0.026])
+    lo, hi = np.minimum(np.diag(A), np.diag(B)), np.maximum(np.diag(A), np.diag(B))
+    expected = float(np.max((hi - lo) / (hi + lo)))
+    IN, gamma = design_inertia([A, B], [A, B])
+    assert gamma == pytest.approx(expected, abs=1e-7)
+    worst = int(np.argmax((hi - lo) / (hi + lo)))
+    assert IN[worst] == pytest.approx(2 * lo[worst] * hi[worst] / (lo[worst] + hi[worst]), rel=1e-5)
+    assert max(estimator_radius(A, IN), estimator_radius(B, IN)) == pytest.approx(expected, abs=1e-6)
+
+
+def test_a_gamma_below_the_optimum_is_infeasible_with_the_reason() -> None:
+    A, B = np.diag([0.40, 0.42, 0.15, 0.027]), np.diag([0.45, 0.41, 0.21, 0.026])
+    with pytest.raises(InfeasibleDesignError, match=r"gamma = 0.05 is not achievable .* the least is 0\.16"):
+        design_inertia([A, B], [A, B], gamma=0.05)
+
+
+def test_reduced_inertia_depends_on_the_arm_angles_only(robot: mp.MobileManipulator) -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        q = rng.uniform(-3, 3, size=7)
+        moved = q.copy()
+        moved[:5] = rng.uniform(-10, 10, size=5)
+        np.testing.assert_array_equal(
+            robot.reduced_dynamics(q, np.zeros(4))[0], robot.reduced_dynamics(moved, np.zeros(4))[0]
+        )
+
+
+def test_the_trigonometric_model_is_exact(robot: mp.MobileManipulator) -> None:
+    model = mass_matrix_model(robot)
+    rng = np.random.default_rng(7)
+    for theta in rng.uniform(-2.9, 2.9, size=(20, 2)):
+        q = np.array([0, 0, 0, 0, 0, *theta])
+        np.testing.assert_allclose(model(theta), robot.reduced_dynamics(q, np.zeros(4))[0], atol=1e-14)
+
+
+def test_the_tuned_in_matches_the_issues_independent_numbers(robot: mp.MobileManipulator) -> None:
+    """Issue 11 (an independent model): eigenvalue 3.45 at (-1.3, 0), beyond 2 on 28 % of the joint box."""
+    model = mass_matrix_model(robot)
+    th1, th2 = np.linspace(-2.9, 2.9, 59), np.linspace(-2.6, 2.6, 53)
+    rho = np.array([[estimator_radius(model((a, b)), TUNED_IN) for b in th2] for a in th1])
+    assert rho.max() + 1 == pytest.approx(3.45, abs=0.01)
+    i, j = np.unravel_index(rho.argmax(), rho.shape)
+    assert (th1[i], th2[j]) == (pytest.approx(-1.3), pytest.approx(0.0))
+    assert (rho > 1).mean() == pytest.approx(0.28, abs=0.01)
+
+
+def test_the_certificate_holds_at_random_plants_from_pinocchio(robot: mp.MobileManipulator, design) -> None:  # type: ignore[no-untyped-def]
+    """rho(I - M_r^-1 IN) <= gamma at random arm angles, payloads and inertia scales, M_r from Pinocchio."""
+    rng = np.random.default_rng(11)
+    (lo1, hi1), (lo2, hi2) = robot.arm_joint_limits
+    worst = 0.0
+    for _ in range(40):
+        theta = (rng.uniform(lo1, hi1), rng.uniform(lo2, hi2))
+        payload = rng.uniform(0.0, 2.0)
+        scale = rng.uniform(0.8, 1.2)
+        q = np.array([0, 0, 0, 0, 0, *theta])
+        nominal = robot.reduced_dynamics(q, np.zeros(4))[0]
+        loaded = with_payload(robot, payload).reduced_dynamics(q, np.zeros(4))[0]
+        worst = max(worst, estimator_radius(scale * nominal + (loaded - nominal), design.IN))
+    assert worst <= design.gamma + 1e-6
+    assert design.gamma < 1.0  # stable everywhere in the set
+
+
+def test_the_design_is_certified_on_the_packaged_robot(design) -> None:  # type: ignore[no-untyped-def]
+    assert design.gamma_grid <= design.gamma + 1e-6
+    assert design.fit_residual < 1e-12
+    assert np.all(design.IN > 0)
+    assert "[gains]\nIN = [" in design.toml()
+
+
+def test_a_coarse_grid_is_refused_with_the_remedy(robot: mp.MobileManipulator) -> None:
+    with pytest.raises(InfeasibleDesignError, match="use a finer grid"):
+        afc_inertia(robot, grid=5)
