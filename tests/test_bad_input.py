@@ -752,3 +752,17 @@ def test_the_ground_grid_of_a_replay_far_from_the_origin_stays_small(good_run: P
     points = ground["object"]["geometries"][0]["data"]["attributes"]["position"]["array"]
     lines = len(points.data) // (4 * 6)  # float32, two 3-D points per line
     assert 4 <= lines <= 4 * vz.MAX_GRID_LINES
+
+
+def test_linearising_at_a_singular_configuration_says_so() -> None:
+    """The RAC's task is singular on the stretched arm: a sentence, not numpy's LinAlgError."""
+    from mm_pin.references import PointToPointReference
+
+    robot = mp.MobileManipulator.from_urdf()
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.3, 0.0])
+    task = robot.task_position(q)
+    law = mp.scenarios.resolve_law(
+        "rac-afc", robot, PointToPointReference(task, task, 1.0), mp.scenarios.TUNED_GAINS, 1e-3
+    )
+    with pytest.raises(InvalidInputError, match="singular configuration"):
+        mp.linearise(robot, law)

@@ -10,6 +10,7 @@ from mm_pin.design import InfeasibleDesignError, afc_inertia, design_inertia, es
 from mm_pin.disturbances import with_payload
 
 TUNED_IN = [0.3, 0.3, 0.08, 0.01]
+TUNED_GAINS = mp.scenarios.TUNED_GAINS
 
 
 @pytest.fixture(scope="module")
@@ -105,3 +106,43 @@ def test_the_design_is_certified_on_the_packaged_robot(design) -> None:  # type:
 def test_a_coarse_grid_is_refused_with_the_remedy(robot: mp.MobileManipulator) -> None:
     with pytest.raises(InfeasibleDesignError, match="use a finer grid"):
         afc_inertia(robot, grid=5)
+
+
+def _scaled(robot: mp.MobileManipulator, s: float) -> mp.MobileManipulator:
+    """Every body's mass and inertia times ``s`` (the set's inertia error)."""
+    import re
+
+    xml = re.sub(r'<mass value="([^"]+)"', lambda m: f'<mass value="{float(m.group(1)) * s!r}"', robot.urdf_xml)
+    xml = re.sub(r'(i[xyz]{2})="([^"]+)"', lambda m: f'{m.group(1)}="{float(m.group(2)) * s!r}"', xml)
+    return mp.MobileManipulator.from_urdf_string(xml, source=f"inertia x {s:.3f}")
+
+
+def _held_at_rest(robot: mp.MobileManipulator, plant: mp.MobileManipulator, theta, IN) -> mp.SimResult:  # type: ignore[no-untyped-def]
+    """RAC-AFC holding the arm at ``theta`` with a 1 mrad kick of joint 1, on ``plant``."""
+    import dataclasses
+
+    from mm_pin.references import PointToPointReference
+    from mm_pin.scenarios import make_controller
+
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, *theta])
+    task = robot.task_position(q)
+    gains = dataclasses.replace(TUNED_GAINS, IN=np.asarray(IN, dtype=float))
+    law = make_controller("rac-afc", robot, PointToPointReference(task, task, 1.0), gains, 1e-3)
+    kicked = q.copy()
+    kicked[5] += 1e-3
+    return mp.Simulator(plant).run(law, kicked, np.zeros(4), 0.3, raise_on_divergence=False)
+
+
+def test_runs_inside_the_certified_set_stay_put_and_the_tuned_in_does_not(robot: mp.MobileManipulator, design) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(5)
+    (lo1, hi1), (_, hi2) = robot.arm_joint_limits
+    drift = 0.0
+    for _ in range(50):
+        theta = (rng.uniform(lo1, hi1), rng.choice([-1, 1]) * rng.uniform(0.1, hi2))  # off the stretched arm
+        plant = with_payload(_scaled(robot, rng.uniform(0.8, 1.2)), rng.uniform(0.0, 2.0))
+        run = _held_at_rest(robot, plant, theta, design.IN)
+        assert not run.diverged, (theta, run.metadata["reason"])
+        drift = max(drift, float(np.abs(run.q[:, 5:7] - np.asarray(theta)).max()))
+    assert drift < 0.05
+    tuned = _held_at_rest(robot, robot, (-1.3, 0.6), TUNED_IN)  # the issue: diverges within 24 ms
+    assert tuned.diverged and tuned.t[-1] < 0.05

@@ -342,7 +342,14 @@ def _law_call(
     """(tau, x_next) of the law's step at one input, concatenated."""
     spec = law.spec
     y = np.concatenate((q, nu, a_m, tau_m))
-    tau, x_next, _ = call_step(law, spec, t, y, np.array(x), p, mq=_masked(mq, spec.needs))
+    try:
+        tau, x_next, _ = call_step(law, spec, t, y, np.array(x), p, mq=_masked(mq, spec.needs))
+    except np.linalg.LinAlgError as exc:
+        raise InvalidInputError(
+            f"law {spec.name!r} cannot be evaluated at q = {np.array2string(q, precision=4)} ({exc}): "
+            "a singular configuration of its task (the stretched arm, theta_2 = 0, for the RAC); "
+            "linearise elsewhere"
+        ) from exc
     return np.concatenate((tau, x_next))
 
 
