@@ -304,6 +304,48 @@ def _serve_until_interrupted(viewer: meshcat.Visualizer) -> None:
 
 
 # ---------------------------------------------------------------------------- commands
+def _cmd_tune(args: argparse.Namespace) -> int:
+    """``mm-pin tune``: the AFC's diagonal IN, certified over the robot's joint box (mm_pin.design)."""
+    from mm_pin._files import write_bytes
+    from mm_pin.design import afc_inertia
+
+    config = _config(args)
+    output = _output_file(args.output, (".toml",), args.force) if args.output is not None else None
+    robot = _robot(args, config)
+    design = afc_inertia(
+        robot, payload_kg=args.payload, inertia_error=args.inertia_error, grid=args.grid, gamma=args.gamma
+    )
+    if args.json:
+        record = {
+            "IN": design.IN.tolist(),
+            "gamma": design.gamma,
+            "gamma_grid": design.gamma_grid,
+            "joint_box": [list(b) for b in design.joint_box],
+            "payload_kg": design.payload_kg,
+            "inertia_error": design.inertia_error,
+            "grid": list(design.grid),
+            "cell_margin": design.cell_margin,
+        }
+        print(json.dumps(record, indent=1))
+    else:
+        (a1, b1), (a2, b2) = design.joint_box
+        print(f"robot: {robot.source}")
+        print(
+            f"IN = {np.round(design.IN, 6).tolist()} kg m^2 (wheel L, wheel R, joint 1, joint 2): "
+            f"estimator rho(I - M_r^-1 IN) <= {design.gamma:.4f} (stable below 1)"
+        )
+        print(
+            f"  certified for theta_1 in [{a1:g}, {b1:g}], theta_2 in [{a2:g}, {b2:g}] rad (between the "
+            f"{design.grid[0]} x {design.grid[1]} grid corners too), payload 0-{design.payload_kg:g} kg, "
+            f"inertia +/-{100 * design.inertia_error:g} %; the estimator only, not the full loop"
+        )
+        print(design.toml(), end="")
+    if output is not None:
+        write_bytes(output, design.toml().encode("utf-8"), overwrite=args.force)
+        print(f"saved {output} (pass it as --config)")
+    return 0
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     robot = _robot(args)
     g = robot.geometry
@@ -609,6 +651,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not np.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -641,7 +693,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--urdf", default=None, help="robot URDF (default: the config's [robot].urdf, or the packaged robot)"
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{info,simulate,compare,margins,view}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{info,simulate,compare,margins,view,tune}")
 
     info = sub.add_parser(
         "info",
@@ -731,6 +783,27 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("-q", "--quiet", action="store_true", help="no progress bar (there is none off a terminal)")
     cmp_.set_defaults(func=_cmd_compare)
     _add_urdf(cmp_)
+
+    tune = sub.add_parser(
+        "tune",
+        help="the AFC's inertia IN, certified over the joint box, payloads and inertia errors",
+        description="Designs the diagonal IN that minimises the AFC estimator's worst contraction "
+        "rho(I - M_r^-1 IN) over every arm angle within the URDF's limits, every payload and every inertia error "
+        "in the given ranges (a semidefinite program; mm_pin.design.afc_inertia). Prints a [gains] snippet that "
+        "--config accepts.",
+    )
+    tune.add_argument("--payload", type=_non_negative_float, default=2.0, help="largest payload in kg (default 2)")
+    tune.add_argument(
+        "--inertia-error", type=_non_negative_float, default=0.2, help="relative inertia error, +/- (default 0.2)"
+    )
+    tune.add_argument("--grid", type=_positive_int, default=33, help="grid corners per arm angle (default 33)")
+    tune.add_argument("--gamma", type=_non_negative_float, default=None, help="ask for this contraction instead")
+    tune.add_argument("--config", default=None, metavar="FILE.toml", help="take the robot from its [robot].urdf")
+    tune.add_argument("-o", "--output", default=None, metavar="FILE.toml", help="write the [gains] snippet here")
+    tune.add_argument("--force", action="store_true", help="overwrite an existing --output file")
+    tune.add_argument("--json", action="store_true", help="print the design as JSON")
+    tune.set_defaults(func=_cmd_tune)
+    _add_urdf(tune)
 
     margins = sub.add_parser(
         "margins",

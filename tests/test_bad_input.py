@@ -357,6 +357,14 @@ CASES = [
     Case("margins along with 10^300 points", ("margins", "GOOD", "--along", "1e-300"), 2, "expected at most"),
     Case("margins --Ts 1e-300", ("margins", "--Ts", "1e-300", "--controllers", "rac"), 2, "at least 1e-07 s"),
     Case("duration 1e308", ("simulate", "--duration", "1e308"), 2, "plant steps"),
+    Case("tune on a grid too coarse", ("tune", "--grid", "5"), 2, "use a finer grid"),
+    Case(
+        "tune below the least gamma",
+        ("tune", "--grid", "17", "--payload", "0", "--inertia-error", "0", "--gamma", "0.5"),
+        2,
+        "not achievable",
+    ),
+    Case("tune --inertia-error 1", ("tune", "--inertia-error", "1"), 2, "expected a fraction in [0, 1)"),
     Case(
         "compare: a report file is a folder",
         ("compare", "--quick", "--controllers", "rac", "--out", "o", "--force"),

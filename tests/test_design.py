@@ -146,3 +146,60 @@ def test_runs_inside_the_certified_set_stay_put_and_the_tuned_in_does_not(robot:
     assert drift < 0.05
     tuned = _held_at_rest(robot, robot, (-1.3, 0.6), TUNED_IN)  # the issue: diverges within 24 ms
     assert tuned.diverged and tuned.t[-1] < 0.05
+
+
+def test_tune_designs_a_second_robot_whose_runs_are_stable(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Another URDF (longer link 1, shorter link 2, heavier links): its own certified IN, used through --config."""
+    import subprocess
+    import sys
+
+    from mm_pin.robot import packaged_urdf_path
+
+    text = packaged_urdf_path().read_text()
+    text = text.replace('<origin xyz="0.4 0 0.035" rpy="0 0 0"/>', '<origin xyz="0.5 0 0.035" rpy="0 0 0"/>')
+    link_1 = '<mass value="0.5"/>\n      <inertia ixx="0.00010416666666666667"'
+    assert link_1 in text
+    text = text.replace(link_1, link_1.replace("0.5", "0.9"))  # link 1 heavier
+    (tmp_path / "other.urdf").write_text(text)
+    cli = [sys.executable, "-m", "mm_pin.cli"]
+    tune = subprocess.run(
+        [*cli, "tune", "--urdf", "other.urdf", "--grid", "25", "-o", "in.toml"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert tune.returncode == 0, tune.stderr
+    assert "IN = [" in (tmp_path / "in.toml").read_text()
+    packaged = afc_inertia(mp.MobileManipulator.from_urdf(), grid=25).IN
+    other = afc_inertia(mp.MobileManipulator.from_urdf(tmp_path / "other.urdf"), grid=25).IN
+    assert not np.allclose(packaged, other, rtol=1e-3)  # its own design, not the packaged one
+    run = subprocess.run(
+        [
+            *cli,
+            "simulate",
+            "--urdf",
+            "other.urdf",
+            "--config",
+            "in.toml",
+            "--controller",
+            "rac-afc",
+            "--duration",
+            "1",
+            "-q",
+            "-o",
+            "run.npz",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    result = mp.SimResult.load(tmp_path / "run.npz")
+    assert not result.diverged
+    np.testing.assert_allclose(
+        [float(v) for v in (tmp_path / "in.toml").read_text().split("IN = [")[1].split("]")[0].split(",")],
+        other,
+        rtol=1e-5,
+    )
