@@ -11,13 +11,17 @@ and at the two extremes of the set (0.8 M_r; 1.2 M_r plus a 2 kg payload), which
 from __future__ import annotations
 
 import itertools
+import re
+from dataclasses import replace
 
 import numpy as np
 
 from mm_pin.design import afc_inertia, estimator_radius, mass_matrix_model
 from mm_pin.disturbances import with_payload
+from mm_pin.references import PointToPointReference
 from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS
+from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller
+from mm_pin.stability import linearise
 
 
 def main() -> None:
@@ -39,6 +43,28 @@ def main() -> None:
         )
         print(f"| {name} {np.round(np.asarray(IN), 4).tolist()} | {at_nominal:.4f} | {at_extremes:.4f} |")
     print(design.toml())
+    # The full linear loop (RAC-AFC held at rest) where the certificate is tightest, on the 0.8-scaled plant.
+    low = mass_matrix_model(robot)
+    corners = list(itertools.product(*(np.linspace(lo, hi, 33) for lo, hi in robot.arm_joint_limits)))
+    lam = [float(np.max(np.linalg.eigvals(np.linalg.solve(0.8 * low(t), np.diag(design.IN))).real)) for t in corners]
+    theta = corners[int(np.argmax(lam))]
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, theta[0], theta[1] + 0.05])  # theta_2 = 0 is the RAC's singularity
+    task = robot.task_position(q)
+    law = make_controller(
+        "rac-afc", robot, PointToPointReference(task, task, 1.0), replace(TUNED_GAINS, IN=design.IN), 1e-3
+    )
+    loop = linearise(_scaled(robot, 0.8), law)
+    print(
+        f"full loop at the tightest corner theta = ({theta[0]:.3f}, {theta[1] + 0.05:.3f}) on the 0.8-scaled plant: "
+        f"growth radius {loop.growth_radius():.5f}, stable {loop.is_stable()}"
+    )
+
+
+def _scaled(robot: MobileManipulator, s: float) -> MobileManipulator:
+    """Every body's mass and inertia times ``s``."""
+    xml = re.sub(r'<mass value="([^"]+)"', lambda m: f'<mass value="{float(m.group(1)) * s!r}"', robot.urdf_xml)
+    xml = re.sub(r'(i[xyz]{2})="([^"]+)"', lambda m: f'{m.group(1)}="{float(m.group(2)) * s!r}"', xml)
+    return MobileManipulator.from_urdf_string(xml, source=f"inertia x {s:g}")
 
 
 if __name__ == "__main__":

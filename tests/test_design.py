@@ -149,7 +149,7 @@ def test_runs_inside_the_certified_set_stay_put_and_the_tuned_in_does_not(robot:
 
 
 def test_tune_designs_a_second_robot_whose_runs_are_stable(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    """Another URDF (longer link 1, shorter link 2, heavier links): its own certified IN, used through --config."""
+    """Another URDF (link 1 0.5 m and 0.9 kg instead of 0.4 m and 0.5 kg): its own certified IN, through --config."""
     import subprocess
     import sys
 
