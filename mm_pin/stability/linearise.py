@@ -483,6 +483,8 @@ def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: obje
     return LinearPlant(A, B, M_r, point, robot)
 
 
+#: Slack in [rad] of the joint-limit check of operating points (an equilibrium on a limit is solved to round-off).
+JOINT_LIMIT_TOL = 1e-8
 #: Shortest sampling period the linearisation accepts, in [s].
 MIN_TS = 1e-7
 
@@ -493,7 +495,7 @@ def check_joint_limits(robot: MobileManipulator, q: FloatArray, what: str) -> No
     A linearisation there describes a configuration the robot cannot take.
     """
     for j, (angle, (lo, hi)) in enumerate(zip(q[5:7], robot.arm_joint_limits, strict=True)):
-        if not lo <= angle <= hi:
+        if not lo - JOINT_LIMIT_TOL <= angle <= hi + JOINT_LIMIT_TOL:  # the equilibrium solve's round-off
             raise InvalidInputError(
                 f"{what} has theta_{j + 1} = {angle:.4f} rad, outside arm_joint_{j + 1}'s limits "
                 f"[{lo:.4f}, {hi:.4f}] rad in the URDF; a linear model there is not one of the robot"
