@@ -298,12 +298,14 @@ def test_slowest_pole_predicts_the_decay_of_a_small_error(robot: MobileManipulat
     kick = np.zeros(9)
     kick[2] = 1e-3  # heading: excites the platform's zero dynamics
     q0, nu0 = world_state(point.s + kick, point.rate, 0.0)
-    res = Simulator(robot).run(RACAFC(robot, paper_reference(), TUNED_GAINS.rac, TUNED_GAINS.IN), q0, nu0, 8.0)
+    res = Simulator(robot).run(RACAFC(robot, paper_reference(), TUNED_GAINS.rac, TUNED_GAINS.IN), q0, nu0, 14.0)
     phi_r = res.q[:, 2] - point.rate * res.t
     dev = np.abs(phi_r - point.s[2])
-    late = (res.t > 3.0) & (res.t < 8.0)
+    # Fitted over 8-14 s: before 8 s the faster 1.26-1.56 rad/s modes are still present (a 3-8 s
+    # window gives 0.628 rad/s, 3.9 % off; issue 11).
+    late = (res.t > 8.0) & (res.t < 14.0)
     measured = -np.polyfit(res.t[late], np.log(dev[late]), 1)[0]
-    assert measured == pytest.approx(slowest, rel=0.10)
+    assert measured == pytest.approx(slowest, rel=0.01)
 
 
 def test_report_of_tuned_and_paper_gains(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
