@@ -313,7 +313,13 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     output = _output_file(args.output, (".toml",), args.force) if args.output is not None else None
     robot = _robot(args, config)
     design = afc_inertia(
-        robot, payload_kg=args.payload, inertia_error=args.inertia_error, grid=args.grid, gamma=args.gamma
+        robot,
+        payload_kg=args.payload,
+        inertia_error=args.inertia_error,
+        grid=args.grid,
+        gamma=args.gamma,
+        Kd=args.Kd,
+        Ts=args.Ts,
     )
     if args.json:
         record = {
@@ -798,6 +804,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tune.add_argument("--grid", type=_positive_int, default=33, help="grid corners per arm angle (default 33)")
     tune.add_argument("--gamma", type=_non_negative_float, default=None, help="ask for this contraction instead")
+    tune.add_argument(
+        "--Kd",
+        type=_non_negative_float,
+        default=260.0,
+        help="the RAC's fastest velocity gain in 1/s (default 260, the tuned gains' arm Kd): keep eig(M_r^-1 IN) "
+        "below the full loop's 2/(1 + Kd Ts/2) too; 0 for the estimator's bound alone",
+    )
+    tune.add_argument(
+        "--Ts", type=_positive_float, default=1e-3, help="sampling period in s, with --Kd (default 0.001)"
+    )
     tune.add_argument("--config", default=None, metavar="FILE.toml", help="take the robot from its [robot].urdf")
     tune.add_argument("-o", "--output", default=None, metavar="FILE.toml", help="write the [gains] snippet here")
     tune.add_argument("--force", action="store_true", help="overwrite an existing --output file")

@@ -172,7 +172,7 @@ def test_tune_designs_a_second_robot_whose_runs_are_stable(tmp_path) -> None:  #
     assert tune.returncode == 0, tune.stderr
     assert "IN = [" in (tmp_path / "in.toml").read_text()
     packaged = afc_inertia(mp.MobileManipulator.from_urdf(), grid=25).IN
-    other = afc_inertia(mp.MobileManipulator.from_urdf(tmp_path / "other.urdf"), grid=25).IN
+    other = afc_inertia(mp.MobileManipulator.from_urdf(tmp_path / "other.urdf"), grid=25, Kd=260.0).IN
     assert not np.allclose(packaged, other, rtol=1e-3)  # its own design, not the packaged one
     run = subprocess.run(
         [
@@ -203,3 +203,61 @@ def test_tune_designs_a_second_robot_whose_runs_are_stable(tmp_path) -> None:  #
         other,
         rtol=1e-5,
     )
+
+
+@pytest.mark.parametrize("kd_scale", [0.5, 1.0, 2.0, 4.0])
+def test_the_full_loop_ceiling_matches_the_full_linear_model(robot: mp.MobileManipulator, kd_scale: float) -> None:
+    """2 / (1 + Kd Ts / 2) of the estimator's bound: the full loop's boundary, to 1 %, along two IN directions."""
+    import dataclasses
+
+    from mm_pin.controllers import RACAFC
+    from mm_pin.design import full_loop_ceiling
+    from mm_pin.references import PointToPointReference
+    from mm_pin.stability.linearise import linear_plant, operating_point, stability_boundary
+
+    q0, _ = mp.scenarios.paper_initial_state(robot)
+    task = robot.task_position(q0)
+    hold = PointToPointReference(task, task, 1.0)
+    rac = dataclasses.replace(TUNED_GAINS.rac, Kd=np.asarray(TUNED_GAINS.rac.Kd) * kd_scale)
+    plant = linear_plant(robot, operating_point(robot, hold, RACAFC(robot, hold, rac, TUNED_GAINS.IN)))
+    expected = full_loop_ceiling(260.0 * kd_scale, 1e-3) / 2.0  # the arm's Kd, the fastest mode
+    for direction in (np.diag(plant.M_r), np.asarray(TUNED_GAINS.IN)):
+        c_estimator = 2.0 / np.linalg.eigvals(np.linalg.solve(plant.M_r, np.diag(direction))).real.max()
+        c_full = stability_boundary(
+            plant, lambda c, d=direction: RACAFC(robot, hold, rac, c * d), 0.05 * c_estimator, 1.5 * c_estimator
+        )
+        assert c_full / c_estimator == pytest.approx(expected, rel=0.01)
+
+
+def test_a_design_with_the_full_loop_ceiling_keeps_below_it(robot: mp.MobileManipulator) -> None:
+    from mm_pin.design import full_loop_ceiling
+
+    ceiling = full_loop_ceiling(2600.0, 1e-3)  # a stiff loop: 2 / 2.3, tighter than this design's 1.22
+    design = afc_inertia(robot, grid=33, Kd=2600.0)
+    model = mass_matrix_model(robot)
+    (lo1, hi1), (lo2, hi2) = robot.arm_joint_limits
+    rng = np.random.default_rng(3)
+    for theta in zip(rng.uniform(lo1, hi1, 30), rng.uniform(lo2, hi2, 30), strict=True):
+        eig = np.linalg.eigvals(np.linalg.solve(0.8 * model(theta), np.diag(design.IN))).real
+        assert eig.max() <= ceiling + 1e-6
+    assert design.gamma < 1.0
+
+
+def test_tune_applies_the_full_loop_ceiling_by_default(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import json
+    import subprocess
+    import sys
+
+    from mm_pin.design import full_loop_ceiling
+
+    out = subprocess.run(
+        [sys.executable, "-m", "mm_pin.cli", "tune", "--grid", "33", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    record = json.loads(out.stdout)
+    expected = afc_inertia(mp.MobileManipulator.from_urdf(), grid=33, Kd=260.0)
+    np.testing.assert_allclose(record["IN"], expected.IN, rtol=1e-6)
+    assert full_loop_ceiling(260.0, 1e-3) == pytest.approx(1.7699, abs=1e-4)

@@ -7,6 +7,7 @@ from mm_pin.design.afc_inertia import (
     afc_inertia,
     design_inertia,
     estimator_radius,
+    full_loop_ceiling,
     mass_matrix_model,
 )
 
@@ -17,5 +18,6 @@ __all__ = [
     "afc_inertia",
     "design_inertia",
     "estimator_radius",
+    "full_loop_ceiling",
     "mass_matrix_model",
 ]

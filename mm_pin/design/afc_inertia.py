@@ -33,9 +33,10 @@ What the program is asked to hold for, and why finitely many constraints suffice
   the positive semi-definite order, and the pair holds for all of them when it holds as
   ``IN <= (1 + gamma) M_lo`` and ``(1 - gamma) M_hi <= IN``. This is exact, not a bound.
 
-What is certified is the **estimator only** (the AFC's one-sample-delay loop on the
-plant's inertia), over that set. The full closed loop with the RAC's velocity gain is
-not: its boundary lies below the estimator's (see issue 11); that analysis is not here.
+What is certified is the **estimator** (the AFC's one-sample-delay loop on the plant's
+inertia), over that set. The full closed loop's fast boundary lies lower, and
+:func:`full_loop_ceiling` gives it: with ``Kd`` given, the design also keeps every
+eigenvalue of ``M_r^-1 IN`` below that ceiling (``IN <= c (M_lo - D)``).
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ __all__ = [
     "certified_gamma",
     "design_inertia",
     "estimator_radius",
+    "full_loop_ceiling",
     "mass_matrix_model",
 ]
 
@@ -213,6 +215,7 @@ def design_inertia(
     margins: Sequence[ArrayLike] | None = None,
     *,
     gamma: float | None = None,
+    ceiling: float | None = None,
 ) -> tuple[FloatArray, float]:
     """The diagonal IN minimising gamma with ``IN <= (1+gamma)(M_lo_g - D_g)``, ``(1-gamma)(M_hi_g + D_g) <= IN``.
 
@@ -226,6 +229,8 @@ def design_inertia(
     gamma : float, optional
         Ask for this gamma instead of the least: IN is then any feasible one (the
         analytic centre is not sought).
+    ceiling : float, optional
+        Also ``IN <= ceiling (M_lo_g - D_g)``: every eigenvalue of ``M^-1 IN`` below it.
 
     Returns
     -------
@@ -256,6 +261,9 @@ def design_inertia(
     g = cp.Variable() if gamma is None else cp.Constant(float(gamma))
     constraints = [d >= 1e-9]
     for a, b in zip(lo, hi, strict=True):
+        if ceiling is not None:
+            top = ceiling * a - cp.diag(d)
+            constraints.append(0.5 * (top + top.T) >> 0)
         upper = (1 + g) * a - cp.diag(d)
         lower = cp.diag(d) - (1 - g) * b
         constraints += [0.5 * (upper + upper.T) >> 0, 0.5 * (lower + lower.T) >> 0]
@@ -265,7 +273,7 @@ def design_inertia(
         problem.solve(solver=cp.CLARABEL)
     if problem.status not in ("optimal", "optimal_inaccurate"):
         if gamma is not None:
-            _, best = design_inertia(M_lo, M_hi, margins)
+            _, best = design_inertia(M_lo, M_hi, margins, ceiling=ceiling)
             raise InfeasibleDesignError(
                 f"gamma = {gamma:g} is not achievable by a diagonal IN over this set: the least is {best:.6g} "
                 f"(solver status {problem.status})"
@@ -288,6 +296,33 @@ def certified_gamma(IN: ArrayLike, lower: Sequence[FloatArray], upper: Sequence[
     return max(above, below)
 
 
+def full_loop_ceiling(Kd: float, Ts: float) -> float:
+    """The largest eigenvalue of ``M_r^-1 IN`` the RAC-AFC loop tolerates: ``2 / (1 + Kd Ts / 2)``.
+
+    Derivation (one mode, ``p`` an eigenvalue of ``M_r^-1 IN``, ``u = tau / M``): the AFC
+    holds ``u_k = -p Kd v_k + (1 - p) u_(k-1)`` (its estimate uses the previous sample's
+    torque and acceleration; the position gain is neglected, ``Kp Ts^2 << Kd Ts``) and
+    the zero-order hold gives ``v_(k+1) = v_k + Ts u_k``. The characteristic polynomial
+    is ``z^2 - (2 - p - p Kd Ts) z + (1 - p)``; Jury's conditions are ``0 < p < 2``,
+    ``P(1) = p Kd Ts > 0`` and ``P(-1) = 4 - 2p - p Kd Ts > 0``, i.e.
+    ``p < 2 / (1 + Kd Ts / 2)``. With ``Kd = 0`` it is the estimator's bound 2.
+
+    Checked against the full linear model (``tests/test_design.py``): at the paper's start
+    held at rest, with the arm's task-space Kd, the full-loop boundary of ``c diag(M_r)``
+    and of ``c IN_tuned`` over the estimator's agrees with this ratio to 1 % for Kd x 0.5-4.
+
+    Parameters
+    ----------
+    Kd : float
+        The velocity gain of the fastest task in [1/s] (the arm's, 260 for the tuned gains), >= 0.
+    Ts : float
+        Sampling period in [s].
+    """
+    Kd = as_positive(Kd, "Kd", allow_zero=True)
+    Ts = as_positive(Ts, "Ts")
+    return 2.0 / (1.0 + 0.5 * Kd * Ts)
+
+
 def estimator_radius(M_r: FloatArray, IN: ArrayLike) -> float:
     """``rho(I - M_r^-1 IN)``: the estimator's error factor per sample at one configuration."""
     eig = np.linalg.eigvals(np.linalg.solve(np.asarray(M_r, dtype=float), np.diag(np.asarray(IN, dtype=float))))
@@ -301,6 +336,8 @@ def afc_inertia(
     inertia_error: float = 0.2,
     grid: int | tuple[int, int] = 25,
     gamma: float | None = None,
+    Kd: float | None = None,
+    Ts: float = 1e-3,
 ) -> InertiaDesign:
     """Design the AFC's diagonal IN for ``robot``, certified over the joint box, payloads and inertia errors.
 
@@ -316,6 +353,9 @@ def afc_inertia(
         Grid corners along each arm angle, the box's edges included, >= 2.
     gamma : float, optional
         Ask for this contraction factor instead of the least.
+    Kd, Ts : float, optional
+        The RAC's fastest velocity gain [1/s] and the sampling period [s]: keep every
+        eigenvalue of ``M_r^-1 IN`` below :func:`full_loop_ceiling` ``(Kd, Ts)`` too.
 
     Returns
     -------
@@ -353,7 +393,8 @@ def afc_inertia(
     scale = np.min([np.diag(a) for a in M_lo], axis=0)
     margin = np.maximum(low.interpolation_bound(widths, scale), high.interpolation_bound(widths, scale))
     margins = [margin] * len(M_lo)
-    IN, best = design_inertia(M_lo, M_hi, margins, gamma=gamma)
+    ceiling = None if Kd is None else full_loop_ceiling(Kd, Ts)
+    IN, best = design_inertia(M_lo, M_hi, margins, gamma=gamma, ceiling=ceiling)
     at_grid = max(max(estimator_radius(a, IN), estimator_radius(b, IN)) for a, b in zip(M_lo, M_hi, strict=True))
     return InertiaDesign(
         IN=IN,
