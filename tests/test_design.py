@@ -261,3 +261,25 @@ def test_tune_applies_the_full_loop_ceiling_by_default(tmp_path) -> None:  # typ
     expected = afc_inertia(mp.MobileManipulator.from_urdf(), grid=33, Kd=260.0)
     np.testing.assert_allclose(record["IN"], expected.IN, rtol=1e-6)
     assert full_loop_ceiling(260.0, 1e-3) == pytest.approx(1.7699, abs=1e-4)
+
+
+def test_beyond_the_full_loop_ceiling_the_designed_in_diverges_where_it_is_tightest(
+    robot: mp.MobileManipulator, design
+) -> None:  # type: ignore[no-untyped-def]
+    """The designed IN scaled so that its largest eigenvalue sits at 0.9 and 1.1 x the ceiling, at its worst corner."""
+    import itertools
+
+    from mm_pin.design import full_loop_ceiling
+
+    model = mass_matrix_model(robot)
+    corners = list(itertools.product(*(np.linspace(lo, hi, 33) for lo, hi in robot.arm_joint_limits)))
+    corners = [c for c in corners if abs(c[1]) > 0.05]  # off the RAC's singular stretched arm
+    lam = [float(np.linalg.eigvals(np.linalg.solve(0.8 * model(c), np.diag(design.IN))).real.max()) for c in corners]
+    worst = int(np.argmax(lam))
+    theta, top = corners[worst], lam[worst]
+    light = _scaled(robot, 0.8)
+    ceiling = full_loop_ceiling(260.0, 1e-3)
+    below = _held_at_rest(robot, light, theta, design.IN * 0.9 * ceiling / top)
+    above = _held_at_rest(robot, light, theta, design.IN * 1.1 * ceiling / top)
+    assert not below.diverged, below.metadata["reason"]
+    assert above.diverged
