@@ -808,7 +808,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--Kd",
         type=_non_negative_float,
         default=260.0,
-        help="the RAC's fastest velocity gain in 1/s (default 260, the tuned gains' arm Kd): keep eig(M_r^-1 IN) "
+        help="the RAC's arm velocity gain in 1/s (default 260, the tuned gains'): keep eig(M_r^-1 IN) "
         "below the full loop's 2/(1 + Kd Ts/2) too; 0 for the estimator's bound alone",
     )
     tune.add_argument(

@@ -314,7 +314,8 @@ def full_loop_ceiling(Kd: float, Ts: float) -> float:
     Parameters
     ----------
     Kd : float
-        The velocity gain of the fastest task in [1/s] (the arm's, 260 for the tuned gains), >= 0.
+        The task velocity gain of the mode that crosses first, in [1/s], >= 0: the arm's (260 for the
+        tuned gains), whose joints have the least inertia.
     Ts : float
         Sampling period in [s].
     """
@@ -354,7 +355,7 @@ def afc_inertia(
     gamma : float, optional
         Ask for this contraction factor instead of the least.
     Kd, Ts : float, optional
-        The RAC's fastest velocity gain [1/s] and the sampling period [s]: keep every
+        The RAC's arm velocity gain [1/s] and the sampling period [s]: keep every
         eigenvalue of ``M_r^-1 IN`` below :func:`full_loop_ceiling` ``(Kd, Ts)`` too.
 
     Returns
