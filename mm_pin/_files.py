@@ -31,6 +31,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from mm_pin._system import available_memory, umask
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError
 
 #: The suffix of temporaries (``.<name>.<random>.partial``), removed on every failure.
@@ -132,7 +133,7 @@ def write_file(target: Path, write: Callable[[BinaryIO], None], *, overwrite: bo
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, 0o666 & ~umask())
         if overwrite:
             if target.is_dir() and not target.is_symlink():
                 raise InvalidInputError(f"cannot write {str(target)!r}: it is a folder")
@@ -175,18 +176,6 @@ def _link_new(tmp: Path, target: Path) -> None:
         os.rename(tmp, target)
 
 
-def _umask() -> int:
-    """The process's file-creation mask, read without changing it where the OS allows."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as status:
-            for line in status:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
-    return 0o022
-
-
 def npz_members(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype[Any]]]:
     """Shape and dtype of every array of an ``.npz``, read from the ``.npy`` headers only.
 
@@ -202,8 +191,6 @@ def npz_members(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype[Any]]]:
         A member is not a ``.npy`` array, holds Python objects, claims a shape its data
         does not fill, or more bytes than its compressed data or the machine can hold.
     """
-    from mm_pin.simulator import available_memory
-
     members: dict[str, tuple[tuple[int, ...], np.dtype[Any]]] = {}
     with zipfile.ZipFile(path) as archive:
         infos = archive.infolist()

@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 
 from mm_pin import _files, _native_loop
 from mm_pin._fastpath import PhysicalState, PlantKernel, solve
+from mm_pin._system import available_memory
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.controllers.base import Controller
 from mm_pin.controllers.law import Law, call_step, first_state, is_law, measurement_vector, split_signals
@@ -775,49 +776,6 @@ def run_bytes(n_rows: int, n_signals: int, *, native: bool, chunk: int = 0, rati
     per_row = 2 * 8 * (24 + n_signals)
     inputs = 8 * (12 * chunk + 23 * (chunk // max(ratio, 1))) if native else 0
     return n_rows * per_row + inputs
-
-
-def available_memory() -> int | None:
-    """Memory in [bytes] this process may still allocate: the least of MemAvailable, cgroup and rlimit."""
-    limits = []
-    try:
-        with open("/proc/meminfo", encoding="ascii") as meminfo:
-            for line in meminfo:
-                if line.startswith("MemAvailable:"):
-                    limits.append(int(line.split()[1]) * 1024)
-    except (OSError, ValueError):
-        pass
-    try:
-        with (
-            open("/sys/fs/cgroup/memory.max", encoding="ascii") as cap,
-            open("/sys/fs/cgroup/memory.current", encoding="ascii") as used,
-        ):
-            text = cap.read().strip()
-            if text != "max":
-                limits.append(int(text) - int(used.read().strip()))
-    except (OSError, ValueError):
-        pass
-    try:
-        import resource
-
-        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
-        if soft != resource.RLIM_INFINITY:
-            limits.append(soft - _address_space_used())
-    except (ImportError, OSError, ValueError):
-        pass
-    return min(limits) if limits else None
-
-
-def _address_space_used() -> int:
-    """This process's virtual memory size in [bytes] (``VmSize``), 0 where unknown."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as status:
-            for line in status:
-                if line.startswith("VmSize:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError):
-        pass
-    return 0
 
 
 def check_memory(needed: int, what: str) -> None:

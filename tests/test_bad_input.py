@@ -569,9 +569,15 @@ def test_a_failed_write_leaves_nothing(tmp_path: Path, fault: BaseException) -> 
     assert list(tmp_path.iterdir()) == []
 
 
-def test_saved_file_permissions_follow_the_umask(good_run: Path, tmp_path: Path) -> None:
-    path = SimResult.load(good_run).save(tmp_path / "perm.npz")
-    assert path.stat().st_mode & 0o777 == 0o666 & ~_files._umask()
+@pytest.mark.parametrize("mask", [0o022, 0o077])
+def test_saved_file_permissions_follow_the_umask(good_run: Path, tmp_path: Path, mask: int) -> None:
+    """A saved file gets 0o666 & ~umask, as open() would give it (mkstemp alone makes 0o600)."""
+    previous = os.umask(mask)
+    try:
+        path = SimResult.load(good_run).save(tmp_path / f"perm{mask:o}.npz")
+    finally:
+        os.umask(previous)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
 
 
 # ---------------------------------------------------------------------------- the robot of a run
