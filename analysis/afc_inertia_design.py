@@ -11,13 +11,12 @@ and at the two extremes of the set (0.8 M_r; 1.2 M_r plus a 2 kg payload), which
 from __future__ import annotations
 
 import itertools
-import re
 from dataclasses import replace
 
 import numpy as np
 
 from mm_pin.design import afc_inertia, estimator_radius, mass_matrix_model
-from mm_pin.disturbances import with_payload
+from mm_pin.disturbances import with_inertia_scale, with_payload
 from mm_pin.references import PointToPointReference
 from mm_pin.robot import MobileManipulator
 from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller
@@ -53,18 +52,11 @@ def main() -> None:
     law = make_controller(
         "rac-afc", robot, PointToPointReference(task, task, 1.0), replace(TUNED_GAINS, IN=design.IN), 1e-3
     )
-    loop = linearise(_scaled(robot, 0.8), law)
+    loop = linearise(with_inertia_scale(robot, 0.8), law)
     print(
         f"full loop at the tightest corner theta = ({theta[0]:.3f}, {theta[1] + 0.05:.3f}) on the 0.8-scaled plant: "
         f"growth radius {loop.growth_radius():.5f}, stable {loop.is_stable()}"
     )
-
-
-def _scaled(robot: MobileManipulator, s: float) -> MobileManipulator:
-    """Every body's mass and inertia times ``s``."""
-    xml = re.sub(r'<mass value="([^"]+)"', lambda m: f'<mass value="{float(m.group(1)) * s!r}"', robot.urdf_xml)
-    xml = re.sub(r'(i[xyz]{2})="([^"]+)"', lambda m: f'{m.group(1)}="{float(m.group(2)) * s!r}"', xml)
-    return MobileManipulator.from_urdf_string(xml, source=f"inertia x {s:g}")
 
 
 if __name__ == "__main__":

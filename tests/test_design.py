@@ -7,7 +7,7 @@ import pytest
 
 import mm_pin as mp
 from mm_pin.design import InfeasibleDesignError, afc_inertia, design_inertia, estimator_radius, mass_matrix_model
-from mm_pin.disturbances import with_payload
+from mm_pin.disturbances import with_inertia_scale, with_payload
 
 TUNED_IN = [0.3, 0.3, 0.08, 0.01]
 TUNED_GAINS = mp.scenarios.TUNED_GAINS
@@ -108,15 +108,6 @@ def test_a_coarse_grid_is_refused_with_the_remedy(robot: mp.MobileManipulator) -
         afc_inertia(robot, grid=5)
 
 
-def _scaled(robot: mp.MobileManipulator, s: float) -> mp.MobileManipulator:
-    """Every body's mass and inertia times ``s`` (the set's inertia error)."""
-    import re
-
-    xml = re.sub(r'<mass value="([^"]+)"', lambda m: f'<mass value="{float(m.group(1)) * s!r}"', robot.urdf_xml)
-    xml = re.sub(r'(i[xyz]{2})="([^"]+)"', lambda m: f'{m.group(1)}="{float(m.group(2)) * s!r}"', xml)
-    return mp.MobileManipulator.from_urdf_string(xml, source=f"inertia x {s:.3f}")
-
-
 def _held_at_rest(robot: mp.MobileManipulator, plant: mp.MobileManipulator, theta, IN) -> mp.SimResult:  # type: ignore[no-untyped-def]
     """RAC-AFC holding the arm at ``theta`` with a 1 mrad kick of joint 1, on ``plant``."""
     import dataclasses
@@ -139,7 +130,7 @@ def test_runs_inside_the_certified_set_stay_put_and_the_tuned_in_does_not(robot:
     drift = 0.0
     for _ in range(50):
         theta = (rng.uniform(lo1, hi1), rng.choice([-1, 1]) * rng.uniform(0.1, hi2))  # off the stretched arm
-        plant = with_payload(_scaled(robot, rng.uniform(0.8, 1.2)), rng.uniform(0.0, 2.0))
+        plant = with_payload(with_inertia_scale(robot, rng.uniform(0.8, 1.2)), rng.uniform(0.0, 2.0))
         run = _held_at_rest(robot, plant, theta, design.IN)
         assert not run.diverged, (theta, run.metadata["reason"])
         drift = max(drift, float(np.abs(run.q[:, 5:7] - np.asarray(theta)).max()))
@@ -277,7 +268,7 @@ def test_beyond_the_full_loop_ceiling_the_designed_in_diverges_where_it_is_tight
     lam = [float(np.linalg.eigvals(np.linalg.solve(0.8 * model(c), np.diag(design.IN))).real.max()) for c in corners]
     worst = int(np.argmax(lam))
     theta, top = corners[worst], lam[worst]
-    light = _scaled(robot, 0.8)
+    light = with_inertia_scale(robot, 0.8)
     ceiling = full_loop_ceiling(260.0, 1e-3)
     below = _held_at_rest(robot, light, theta, design.IN * 0.9 * ceiling / top)
     above = _held_at_rest(robot, light, theta, design.IN * 1.1 * ceiling / top)

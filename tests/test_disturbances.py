@@ -108,3 +108,20 @@ def test_samples_are_the_disturbance_at_each_time(disturbance: Disturbance) -> N
     assert np.abs(table - rows).max() <= 1e-15 * max(1.0, float(np.abs(rows).max()))
     # The impact's halves switch at the same instants (no rounding at the edges).
     assert np.array_equal(table != 0, rows != 0)
+
+
+def test_inertia_scale_scales_the_reduced_inertia_and_keeps_the_centres_of_mass() -> None:
+    import pinocchio as pin
+
+    from mm_pin.disturbances import with_inertia_scale
+    from mm_pin.robot import MobileManipulator
+
+    robot = MobileManipulator.from_urdf()
+    heavy = with_inertia_scale(robot, 1.2)
+    q = np.array([0.3, -0.2, 0.5, 0.1, 0.2, -1.0, 0.7])
+    np.testing.assert_allclose(
+        heavy.reduced_dynamics(q, np.zeros(4))[0], 1.2 * robot.reduced_dynamics(q, np.zeros(4))[0], rtol=1e-12
+    )
+    assert pin.computeTotalMass(heavy.model) == pytest.approx(1.2 * pin.computeTotalMass(robot.model), rel=1e-12)
+    for a, b in zip(robot.model.inertias, heavy.model.inertias, strict=True):
+        np.testing.assert_allclose(a.lever, b.lever, atol=1e-15)

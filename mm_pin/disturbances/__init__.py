@@ -3,7 +3,7 @@
 from mm_pin.disturbances.base import PAPER_ORDER, Disturbance, NoDisturbance, SumOfDisturbances, from_paper_order
 from mm_pin.disturbances.constant import ConstantLoad
 from mm_pin.disturbances.impact import Impact
-from mm_pin.disturbances.payload import with_payload
+from mm_pin.disturbances.payload import with_inertia_scale, with_payload
 from mm_pin.disturbances.vibration import Vibration
 
 __all__ = [
@@ -15,5 +15,6 @@ __all__ = [
     "SumOfDisturbances",
     "Vibration",
     "from_paper_order",
+    "with_inertia_scale",
     "with_payload",
 ]

@@ -57,3 +57,23 @@ def with_payload(robot: MobileManipulator, mass: float, radius: float = 0.03) ->
     if isinstance(xml, bytes):
         xml = xml.decode("utf-8")
     return MobileManipulator.from_urdf_string(xml, source=f"{robot.source} + {mass:g} kg payload at the tip")
+
+
+def with_inertia_scale(robot: MobileManipulator, scale: float) -> MobileManipulator:
+    """The robot with every body's mass and inertia multiplied by ``scale`` (> 0), centres of mass kept.
+
+    M_r is linear in the inertial parameters, so the plant's M_r is ``scale`` times the
+    robot's: the model mismatch of an inertia error of ``scale - 1``.
+    """
+    scale = as_positive(scale, "inertia scale")
+    urdf = yourdfpy.URDF.load(io.BytesIO(robot.urdf_xml.encode()), build_scene_graph=False, load_meshes=False)
+    for link in urdf.link_map.values():
+        inertial = link.inertial
+        if inertial is not None:
+            link.inertial = yourdfpy.Inertial(
+                mass=scale * float(inertial.mass), inertia=scale * np.asarray(inertial.inertia), origin=inertial.origin
+            )
+    xml = urdf.write_xml_string()
+    if isinstance(xml, bytes):
+        xml = xml.decode("utf-8")
+    return MobileManipulator.from_urdf_string(xml, source=f"{robot.source} x {scale:g} inertia")
