@@ -9,10 +9,11 @@ the (theta_1, theta_2) box of the URDF's limits on the nominal robot:
 * bottom row: the full linear loop's growth radius max|z| (RAC-AFC held at rest there,
   mm_pin.stability.linearise; stable below 1).
 
-theta_2 = 0 (the stretched arm) is the RAC's singularity: the grid avoids it. On a diagonal
-band of 25 grid points (white), where theta_1 + theta_2 is near -pi, the equilibrium the
-linearisation solves for lies outside the joint limits, and there is no model there (the
-cause is not yet investigated).
+theta_2 = 0 (the stretched arm) is the RAC's singularity: the grid avoids it. Each point's
+equilibrium is sought on its own elbow branch (``elbow`` = the sign of theta_2): a tip
+position is reached by two arm configurations, and from the other branch's start the solve
+lands on the mirrored one, which near theta_1 + theta_2 = -pi lies outside joint 1's limits
+(the white band of 25 points of an earlier version of this figure).
 """
 
 from __future__ import annotations
@@ -42,8 +43,8 @@ def full_loop_radius(robot: MobileManipulator, theta: tuple[float, float], IN: n
     task = robot.task_position(q)
     law = make_controller("rac-afc", robot, PointToPointReference(task, task, 1.0), replace(TUNED_GAINS, IN=IN), 1e-3)
     try:
-        return float(linearise(robot, law).growth_radius())
-    except InvalidInputError:  # the law's equilibrium there lies outside the joint limits (near the edges)
+        return float(linearise(robot, law, elbow=1 if theta[1] > 0 else -1).growth_radius())
+    except InvalidInputError:  # the law's equilibrium there lies outside the joint limits
         return float("nan")
 
 

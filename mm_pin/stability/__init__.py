@@ -19,14 +19,20 @@ from mm_pin.stability.margins import StabilityReport, analyse, margins_table
 
 
 def linearise(
-    robot: MobileManipulator, law: Law, *, Ts: float | None = None, sensors: SensorSpec | None = None
+    robot: MobileManipulator,
+    law: Law,
+    *,
+    Ts: float | None = None,
+    sensors: SensorSpec | None = None,
+    elbow: int = 1,
 ) -> ClosedLoopModel:
     """The sampled closed loop of ``law`` on ``robot``, linearised at its equilibrium on the law's reference.
 
     ``operating_point`` + ``linear_plant`` + ``closed_loop`` in one call; ``analyse`` of the
-    result gives every margin.
+    result gives every margin. ``elbow`` (1 or -1, the sign of theta_2) picks the arm's
+    branch where the equilibrium is sought.
     """
-    point = operating_point(robot, None, law)
+    point = operating_point(robot, None, law, elbow=elbow)
     return closed_loop(linear_plant(robot, point), law, Ts=Ts, sensors=sensors)
 
 

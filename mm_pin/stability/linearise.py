@@ -359,6 +359,7 @@ def operating_point(
     law: Law,
     t0: float = 0.0,
     guess: FloatArray | None = None,
+    elbow: int = 1,
 ) -> OperatingPoint:
     """The closed loop's (relative) equilibrium under ``law`` on ``reference``.
 
@@ -379,6 +380,9 @@ def operating_point(
     guess : ndarray, shape (9,), optional
         Start of the solve (default: the reference's configuration with the arm
         reaching the tip reference and nu from the task velocities).
+    elbow : {1, -1}
+        The arm's branch of that default start (the sign of theta_2): a tip reference is
+        reached by two arm configurations, and the solve stays on the branch it starts on.
 
     Raises
     ------
@@ -403,7 +407,7 @@ def operating_point(
         if rate != 0.0:  # heading set by F's velocity (the paper's heading reference is not realisable)
             speed = np.linalg.norm(ref.velocity[:2])
             heading = np.arctan2(ref.velocity[1], ref.velocity[0]) - np.arctan(robot.geometry.d * rate / speed)
-        q_guess = robot.configuration_from_task(ref.position[:2], heading, ref.position[3:5], elbow=1)
+        q_guess = robot.configuration_from_task(ref.position[:2], heading, ref.position[3:5], elbow=elbow)
         J, _ = robot.task_jacobian(q_guess, np.zeros(4))
         nu_guess = np.linalg.lstsq(J[[0, 1, 3, 4]], ref.velocity[[0, 1, 3, 4]], rcond=None)[0]
         guess = moving_state(q_guess, np.asarray(nu_guess, dtype=np.float64), rate, t0, velocity)
