@@ -307,23 +307,22 @@ def _serve_until_interrupted(viewer: meshcat.Visualizer) -> None:
 def _cmd_tune(args: argparse.Namespace) -> int:
     """``mm-pin tune``: the AFC's diagonal IN, certified over the robot's joint box (mm_pin.design)."""
     from mm_pin._files import write_bytes
-    from mm_pin.design import afc_inertia
+    from mm_pin.design import afc_inertia, piafc_inertia
 
     config = _config(args)
     output = _output_file(args.output, (".toml",), args.force) if args.output is not None else None
     robot = _robot(args, config)
-    design = afc_inertia(
-        robot,
-        payload_kg=args.payload,
-        inertia_error=args.inertia_error,
-        grid=args.grid,
-        gamma=args.gamma,
-        Kd=args.Kd,
-        Ts=args.Ts,
-    )
+    common = {"payload_kg": args.payload, "inertia_error": args.inertia_error, "grid": args.grid, "Ts": args.Ts}
+    Kd = args.Kd if args.Kd > 0 else None
+    if args.law == "rac-piafc":
+        design = piafc_inertia(robot, rho=args.gamma, Kd=Kd, **common)
+    else:
+        design = afc_inertia(robot, gamma=args.gamma, Kd=Kd, **common)
     if args.json:
         record = {
+            "law": design.law,
             "IN": design.IN.tolist(),
+            "IN_I": None if design.IN_I is None else design.IN_I.tolist(),
             "gamma": design.gamma,
             "gamma_grid": design.gamma_grid,
             "joint_box": [list(b) for b in design.joint_box],
@@ -336,10 +335,17 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     else:
         (a1, b1), (a2, b2) = design.joint_box
         print(f"robot: {robot.source}")
-        print(
-            f"IN = {np.round(design.IN, 6).tolist()} kg m^2 (wheel L, wheel R, joint 1, joint 2): "
-            f"estimator rho(I - M_r^-1 IN) <= {design.gamma:.4f} (stable below 1)"
-        )
+        if design.IN_I is None:
+            print(
+                f"IN = {np.round(design.IN, 6).tolist()} kg m^2 (wheel L, wheel R, joint 1, joint 2): "
+                f"estimator rho(I - M_r^-1 IN) <= {design.gamma:.4f} (stable below 1)"
+            )
+        else:
+            print(
+                f"IN_P = {np.round(design.IN, 6).tolist()} kg m^2, IN_I = {np.round(design.IN_I, 6).tolist()} "
+                f"kg m^2/s (wheel L, wheel R, joint 1, joint 2): PIAFC estimator radius <= {design.gamma:.4f} "
+                "(stable below 1)"
+            )
         print(
             f"  certified for theta_1 in [{a1:g}, {b1:g}], theta_2 in [{a2:g}, {b2:g}] rad (between the "
             f"{design.grid[0]} x {design.grid[1]} grid corners too), payload 0-{design.payload_kg:g} kg, "
@@ -792,24 +798,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     tune = sub.add_parser(
         "tune",
-        help="the AFC's inertia IN, certified over the joint box, payloads and inertia errors",
+        help="the AFC's inertia IN (or PIAFC's IN_P, IN_I), certified over the joint box, payloads and errors",
         description="Designs the diagonal IN that minimises the AFC estimator's worst contraction "
         "rho(I - M_r^-1 IN) over every arm angle within the URDF's limits, every payload and every inertia error "
-        "in the given ranges (a semidefinite program; mm_pin.design.afc_inertia). Prints a [gains] snippet that "
-        "--config accepts.",
+        "in the given ranges (a semidefinite program; mm_pin.design.afc_inertia), or with --law rac-piafc the "
+        "IN_P, IN_I that minimise the PIAFC estimator's radius. Prints a [gains] snippet that --config accepts.",
+    )
+    tune.add_argument(
+        "--law", choices=("rac-afc", "rac-piafc"), default="rac-afc", help="whose inertia (default rac-afc)"
     )
     tune.add_argument("--payload", type=_non_negative_float, default=2.0, help="largest payload in kg (default 2)")
     tune.add_argument(
         "--inertia-error", type=_non_negative_float, default=0.2, help="relative inertia error, +/- (default 0.2)"
     )
     tune.add_argument("--grid", type=_positive_int, default=33, help="grid corners per arm angle (default 33)")
-    tune.add_argument("--gamma", type=_non_negative_float, default=None, help="ask for this contraction instead")
+    tune.add_argument(
+        "--gamma", type=_non_negative_float, default=None, help="ask for this contraction (radius) instead"
+    )
     tune.add_argument(
         "--Kd",
         type=_non_negative_float,
         default=260.0,
         help="the RAC's arm velocity gain in 1/s (default 260, the tuned gains'): keep eig(M_r^-1 IN) "
-        "below the full loop's 2/(1 + Kd Ts/2) too; 0 for the estimator's bound alone",
+        "below the full loop's 2/(1 + Kd Ts/2) too (PIAFC: 2 IN_P + Ts IN_I below 4 M_r/(1 + Kd Ts/2)); "
+        "0 for the estimator's bound alone",
     )
     tune.add_argument(
         "--Ts", type=_positive_float, default=1e-3, help="sampling period in s, with --Kd (default 0.001)"

@@ -108,8 +108,8 @@ def test_a_coarse_grid_is_refused_with_the_remedy(robot: mp.MobileManipulator) -
         afc_inertia(robot, grid=5)
 
 
-def _held_at_rest(robot: mp.MobileManipulator, plant: mp.MobileManipulator, theta, IN) -> mp.SimResult:  # type: ignore[no-untyped-def]
-    """RAC-AFC holding the arm at ``theta`` with a 1 mrad kick of joint 1, on ``plant``."""
+def _held_at_rest(robot: mp.MobileManipulator, plant: mp.MobileManipulator, theta, IN, IN_I=None) -> mp.SimResult:  # type: ignore[no-untyped-def]
+    """RAC-AFC (RAC-PIAFC with ``IN_I``) holding the arm at ``theta`` with a 1 mrad kick of joint 1, on ``plant``."""
     import dataclasses
 
     from mm_pin.references import PointToPointReference
@@ -117,8 +117,12 @@ def _held_at_rest(robot: mp.MobileManipulator, plant: mp.MobileManipulator, thet
 
     q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, *theta])
     task = robot.task_position(q)
-    gains = dataclasses.replace(TUNED_GAINS, IN=np.asarray(IN, dtype=float))
-    law = make_controller("rac-afc", robot, PointToPointReference(task, task, 1.0), gains, 1e-3)
+    IN = np.asarray(IN, dtype=float)
+    if IN_I is None:
+        name, gains = "rac-afc", dataclasses.replace(TUNED_GAINS, IN=IN)
+    else:
+        name, gains = "rac-piafc", dataclasses.replace(TUNED_GAINS, IN_P=IN, IN_I=np.asarray(IN_I, dtype=float))
+    law = make_controller(name, robot, PointToPointReference(task, task, 1.0), gains, 1e-3)
     kicked = q.copy()
     kicked[5] += 1e-3
     return mp.Simulator(plant).run(law, kicked, np.zeros(4), 0.3, raise_on_divergence=False)
@@ -274,3 +278,226 @@ def test_beyond_the_full_loop_ceiling_the_designed_in_diverges_where_it_is_tight
     above = _held_at_rest(robot, light, theta, design.IN * 1.1 * ceiling / top)
     assert not below.diverged, below.metadata["reason"]
     assert above.diverged
+
+
+# ----------------------------------------------------------------------------------- PIAFC
+def _piafc_step_map(M: np.ndarray, P: np.ndarray, I_: np.ndarray, Ts: float) -> np.ndarray:
+    """One sample of eq. 21 on ``M a = tau`` as a matrix on (tau, sigma), built by stepping basis states.
+
+    The one-sample-delay loop at a zero reference and disturbance (the error dynamics about
+    any constant pair): ``a_m = M^-1 tau_m``, ``e = -a_m``, ``sigma += Ts e``,
+    ``tau = tau_m + P e + I sigma``. Written from the law, not from the polynomial.
+    """
+    n = M.shape[0]
+    columns = []
+    for state in np.eye(2 * n):
+        tau, sigma = state[:n], state[n:]
+        e = -np.linalg.solve(M, tau)
+        sigma = sigma + Ts * e
+        columns.append(np.concatenate([tau + P * e + I_ * sigma, sigma]))
+    return np.array(columns).T
+
+
+def _random_case(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    A = rng.normal(size=(n, n))
+    M = A @ A.T + 0.1 * np.eye(n)
+    P = rng.uniform(0.05, 2.2, n) * np.diag(M)
+    Q = rng.uniform(0.0, 1.2, n) * np.diag(M)
+    return M, P, Q
+
+
+def test_piafc_matrix_conditions_are_the_scalar_ones_for_one_inertia() -> None:
+    """For one inertia J, the three matrices at rho = 1 are positive iff 0 < p < 2, q > 0 and 2p + q < 4."""
+    from mm_pin.design import piafc_lmis
+
+    J = np.array([[0.7]])
+    for p in np.linspace(-0.5, 2.5, 31) + 1e-3 * np.pi:  # off the boundaries, where rounding decides
+        for q in np.linspace(-0.5, 4.5, 41) + 1e-3 * np.e:
+            holds = all(float(X[0, 0]) > 0 for X in piafc_lmis(J, J, p * J, q * J, 1.0))
+            assert holds == (0 < p < 2 and q > 0 and 2 * p + q < 4)
+            assert holds == (np.abs(np.roots([1.0, p + q - 2.0, 1.0 - p])).max() < 1), (p, q)
+
+
+def test_piafc_matrix_condition_at_radius_one_is_exact_for_coupled_inertias() -> None:
+    """IN_I > 0 and 2 IN_P + Ts IN_I < 4 M: stable iff it holds, on 4000 random coupled M (both outcomes occur)."""
+    from mm_pin.design import piafc_estimator_matrix, piafc_lmis
+
+    rng = np.random.default_rng(11)
+    outcomes = set()
+    for _ in range(4000):
+        M, P, Q = _random_case(rng, int(rng.integers(2, 5)))
+        radius = float(np.abs(np.linalg.eigvals(piafc_estimator_matrix(M, P, Q, 1.0))).max())
+        if abs(radius - 1.0) < 1e-6:
+            continue
+        holds = all(np.linalg.eigvalsh(X)[0] > 0 for X in piafc_lmis(M, M, np.diag(P), np.diag(Q), 1.0))
+        assert holds == (radius < 1.0)
+        outcomes.add(holds)
+    assert outcomes == {True, False}
+
+
+def test_piafc_certified_radius_bounds_the_simulated_estimator() -> None:
+    """At random coupled 4 x 4 inertias the certified radius bounds eq. 21's own step map, which the model matches."""
+    from mm_pin.design import piafc_certified_radius, piafc_estimator_matrix
+
+    rng = np.random.default_rng(12)
+    checked = 0
+    while checked < 20:
+        M, P, Q = _random_case(rng, 4)
+        certified = piafc_certified_radius(P, Q, 1.0, [M], [M])
+        if not certified < 1.0:
+            continue
+        stepped = _piafc_step_map(M, P, Q, 1.0)
+        np.testing.assert_allclose(np.poly(stepped), np.poly(piafc_estimator_matrix(M, P, Q, 1.0)), atol=1e-9)
+        assert float(np.abs(np.linalg.eigvals(stepped)).max()) <= certified + 1e-6
+        checked += 1
+
+
+def test_the_piafc_radius_condition_below_one_is_only_sufficient() -> None:
+    """A coupled M, P, Q whose estimator contracts at 0.826 per sample, yet B = IN_P - (1 - rho^2) M fails at 0.9."""
+    from mm_pin.design import piafc_estimator_matrix, piafc_lmis
+
+    M = np.array([[2.19, -0.69], [-0.69, 1.29]])
+    P, Q = np.array([2.21, 0.24]), np.array([0.68, 0.94])
+    radius = np.abs(np.linalg.eigvals(_piafc_step_map(M, P, Q, 1.0))).max()
+    assert radius == pytest.approx(0.8261, abs=1e-4)
+    assert np.abs(np.linalg.eigvals(piafc_estimator_matrix(M, P, Q, 1.0))).max() == pytest.approx(radius, abs=1e-12)
+    C, B, A = piafc_lmis(M, M, np.diag(P), np.diag(Q), 0.9)
+    assert np.linalg.eigvalsh(C)[0] > 0 and np.linalg.eigvalsh(A)[0] > 0  # the necessary two hold
+    assert np.linalg.eigvalsh(B)[0] < -0.01
+
+
+def test_one_inertia_piafc_design_is_deadbeat() -> None:
+    """For one inertia J the least radius is 0: IN_P = J and Ts IN_I = J put both roots at z = 0."""
+    from mm_pin.design import design_piafc
+
+    J = np.diag([0.4, 0.4, 0.2, 0.03])
+    IN_P, IN_I, rho = design_piafc([J], [J], Ts=1e-3)
+    np.testing.assert_allclose(IN_P, np.diag(J), rtol=1e-3)
+    np.testing.assert_allclose(1e-3 * IN_I, np.diag(J), rtol=1e-3)
+    assert rho < 1e-3
+
+
+def test_a_piafc_radius_below_the_least_is_infeasible_with_the_reason() -> None:
+    from mm_pin.design import design_piafc
+
+    A, B = np.diag([0.40, 0.42, 0.15, 0.027]), np.diag([0.45, 0.41, 0.21, 0.026])
+    with pytest.raises(InfeasibleDesignError, match=r"rho = 0.05 is not certifiable .* the least is 0\.4"):
+        design_piafc([A, B], [A, B], Ts=1e-3, rho=0.05)
+
+
+@pytest.fixture(scope="module")
+def piafc_design(robot: mp.MobileManipulator):  # type: ignore[no-untyped-def]
+    from mm_pin.design import piafc_inertia
+
+    return piafc_inertia(robot, grid=33)
+
+
+def test_the_piafc_design_is_certified_at_random_plants_from_pinocchio(
+    robot: mp.MobileManipulator, piafc_design
+) -> None:  # type: ignore[no-untyped-def]
+    from mm_pin.design import piafc_estimator_matrix
+
+    d = piafc_design
+    assert d.law == "rac-piafc" and d.gamma < 1.0 and np.all(d.IN_I > 0)
+    assert "IN_P = [" in d.toml() and "IN_I = [" in d.toml()
+    rng = np.random.default_rng(4)
+    (lo1, hi1), (lo2, hi2) = robot.arm_joint_limits
+    worst = 0.0
+    for _ in range(40):
+        q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, rng.uniform(lo1, hi1), rng.uniform(lo2, hi2)])
+        scale, payload = rng.uniform(0.8, 1.2), rng.uniform(0.0, 2.0)
+        plant = with_payload(with_inertia_scale(robot, scale), payload)
+        M_r = plant.reduced_dynamics(q, np.zeros(4))[0]
+        worst = max(worst, float(np.abs(np.linalg.eigvals(piafc_estimator_matrix(M_r, d.IN, d.IN_I, 1e-3))).max()))
+    assert worst <= d.gamma + 1e-9
+    # The integral cannot beat the AFC's slowest direction: radius >= sqrt(1 - p) per mode.
+    afc = afc_inertia(robot, grid=33)
+    assert d.gamma >= np.sqrt(afc.gamma) - 1e-4
+
+
+def test_piafc_runs_inside_the_certified_set_stay_put(robot: mp.MobileManipulator, piafc_design) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(6)
+    (lo1, hi1), (_, hi2) = robot.arm_joint_limits
+    for _ in range(12):
+        theta = (rng.uniform(lo1, hi1), rng.choice([-1, 1]) * rng.uniform(0.1, hi2))
+        plant = with_payload(with_inertia_scale(robot, rng.uniform(0.8, 1.2)), rng.uniform(0.0, 2.0))
+        run = _held_at_rest(robot, plant, theta, piafc_design.IN, piafc_design.IN_I)
+        assert not run.diverged, (theta, run.metadata["reason"])
+        assert float(np.abs(run.q[:, 5:7] - np.asarray(theta)).max()) < 0.05
+
+
+def test_piafc_full_loop_mode_conditions_match_the_roots() -> None:
+    """Jury's conditions of (z-1)^3 + ((p+q) z - p)((1+k) z - 1), as piafc_inertia states them, against np.roots."""
+    rng = np.random.default_rng(9)
+    for _ in range(3000):
+        p, q, k = rng.uniform(0.0, 2.2), rng.uniform(0.0, 1.0) ** 3, rng.uniform(0.0, 1.5)
+        poly = np.polyadd(np.poly([1.0, 1.0, 1.0]), np.polymul([p + q, -p], [1.0 + k, -1.0]))
+        radius = np.abs(np.roots(poly)).max()
+        if abs(radius - 1.0) < 1e-7:
+            continue
+        jury = (
+            q * k > 0 and 2 * p + q < 4 / (1 + k / 2) and 1 - (p - 1) ** 2 > abs(q * k + 2 * p - p * (p + q) * (1 + k))
+        )
+        assert jury == (radius < 1), (p, q, k)
+
+
+def test_the_piafc_design_with_kd_is_stable_in_the_full_linear_loop(robot: mp.MobileManipulator) -> None:
+    """The Kd = 260 PIAFC design on the full linear model, held at rest at 12 corners (0.8 and 1.2 x inertia)."""
+    import dataclasses
+
+    from mm_pin.design import piafc_inertia
+    from mm_pin.references import PointToPointReference
+    from mm_pin.scenarios import make_controller
+    from mm_pin.stability import linearise
+
+    d = piafc_inertia(robot, grid=33, Kd=260.0)
+    gains = dataclasses.replace(TUNED_GAINS, IN_P=d.IN, IN_I=d.IN_I)
+    worst = 0.0
+    for theta in ((-1.3, 0.05), (-1.3, -0.05), (0.0, 1.2), (2.5, -2.4), (-2.8, 2.5), (1.0, 0.3)):
+        q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, *theta])
+        task = robot.task_position(q)
+        law = make_controller("rac-piafc", robot, PointToPointReference(task, task, 1.0), gains, 1e-3)
+        for scale in (0.8, 1.2):
+            loop = linearise(with_inertia_scale(robot, scale), law, elbow=1 if theta[1] > 0 else -1)
+            worst = max(worst, loop.growth_radius())
+    assert worst < 1.0
+
+
+def test_tune_designs_piafc_through_the_cli(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """``mm-pin tune --law rac-piafc -o f.toml``: IN_P and IN_I that --config reads back."""
+    import json
+    import subprocess
+    import sys
+
+    from mm_pin.config import load_config
+    from mm_pin.design import piafc_inertia
+
+    path = tmp_path / "piafc.toml"
+    cmd = [sys.executable, "-m", "mm_pin.cli", "tune", "--law", "rac-piafc", "--grid", "33", "--json", "-o", str(path)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    record = json.loads(out.stdout.split("\nsaved")[0])
+    expected = piafc_inertia(mp.MobileManipulator.from_urdf(), grid=33, Kd=260.0)
+    assert record["law"] == "rac-piafc"
+    np.testing.assert_allclose(record["IN"], expected.IN, rtol=1e-6)
+    np.testing.assert_allclose(record["IN_I"], expected.IN_I, rtol=1e-6)
+    gains = load_config(path).gains
+    np.testing.assert_allclose(gains.IN_P, expected.IN, rtol=1e-5)
+    np.testing.assert_allclose(gains.IN_I, expected.IN_I, rtol=1e-5)
+
+
+def test_the_elbow_branch_of_the_linearisation_is_chosen(robot: mp.MobileManipulator) -> None:
+    """At theta = (-2.175, -1.3) the default start (theta_2 > 0) lands outside joint 1's limits; elbow=-1 does not."""
+    from mm_pin.errors import InvalidInputError
+    from mm_pin.references import PointToPointReference
+    from mm_pin.scenarios import make_controller
+    from mm_pin.stability import linearise, operating_point
+
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -2.175, -1.3])
+    task = robot.task_position(q)
+    law = make_controller("rac-afc", robot, PointToPointReference(task, task, 1.0), TUNED_GAINS, 1e-3)
+    with pytest.raises(InvalidInputError, match="outside arm_joint_1's limits"):
+        linearise(robot, law)
+    point = operating_point(robot, None, law, elbow=-1)
+    np.testing.assert_allclose(point.s[3:5], [-2.175, -1.3], atol=1e-9)
+    assert np.isfinite(linearise(robot, law, elbow=-1).growth_radius())

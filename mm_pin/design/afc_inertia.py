@@ -43,8 +43,9 @@ from __future__ import annotations
 
 import itertools
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -56,15 +57,22 @@ from mm_pin.errors import InvalidInputError, MMPinError
 from mm_pin.robot import MobileManipulator
 
 __all__ = [
+    "CertifiedSet",
     "InertiaDesign",
     "InfeasibleDesignError",
     "MassMatrixModel",
     "afc_inertia",
     "certified_gamma",
+    "certified_set",
     "design_inertia",
+    "design_piafc",
     "estimator_radius",
     "full_loop_ceiling",
     "mass_matrix_model",
+    "piafc_certified_radius",
+    "piafc_estimator_matrix",
+    "piafc_inertia",
+    "piafc_lmis",
 ]
 
 #: Frequencies (k1, k2) of the trigonometric polynomial M_r(theta_1, theta_2), one sign of each pair.
@@ -168,10 +176,11 @@ class InertiaDesign:
     Attributes
     ----------
     IN : ndarray, shape (4,)
-        The designed inertia estimate in [kg m^2], actuator order.
+        The designed inertia estimate in [kg m^2], actuator order (IN_P for RAC-PIAFC).
     gamma : float
-        Certified bound on the estimator's spectral radius ``rho(I - M_r^-1 IN)`` over
-        the whole set (stable when < 1).
+        Certified bound on the estimator's spectral radius over the whole set (stable
+        when < 1): ``rho(I - M_r^-1 IN)`` for RAC-AFC, that of
+        :func:`piafc_estimator_matrix` for RAC-PIAFC.
     gamma_grid : float
         The largest spectral radius at the grid points themselves, at the set's extremes.
     joint_box : tuple of (float, float)
@@ -186,6 +195,10 @@ class InertiaDesign:
         The relative interpolation margin ``max_a D_a / s_a`` used (the same at every corner).
     fit_residual : float
         How well M_r's trigonometric model was checked, in [kg m^2].
+    law : str
+        ``"rac-afc"`` or ``"rac-piafc"``.
+    IN_I : ndarray, shape (4,), or None
+        RAC-PIAFC's integral inertia in [kg m^2/s]; None for RAC-AFC.
     """
 
     IN: FloatArray
@@ -197,15 +210,24 @@ class InertiaDesign:
     grid: tuple[int, int]
     cell_margin: float
     fit_residual: float
+    law: str = "rac-afc"
+    IN_I: FloatArray | None = None
 
     def toml(self) -> str:
-        """The design as the ``[gains]`` lines a ``--config`` file accepts."""
-        values = ", ".join(f"{v:.6g}" for v in self.IN)
+        """The design as the ``[gains]`` lines a ``--config`` file accepts (IN, or IN_P and IN_I)."""
+
+        def vector(v: FloatArray) -> str:
+            return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+
+        what = "rho(I - M_r^-1 IN)" if self.IN_I is None else "PIAFC estimator radius"
+        lines = (
+            "IN = " + vector(self.IN) if self.IN_I is None else f"IN_P = {vector(self.IN)}\nIN_I = {vector(self.IN_I)}"
+        )
         return (
-            f"# certified: rho(I - M_r^-1 IN) <= {self.gamma:.4f} over theta_1 in {self.joint_box[0]}, "
+            f"# {self.law}, certified: {what} <= {self.gamma:.4f} over theta_1 in {self.joint_box[0]}, "
             f"theta_2 in {self.joint_box[1]}, payload 0-{self.payload_kg:g} kg, "
             f"inertia +/-{100 * self.inertia_error:g} %\n"
-            f"[gains]\nIN = [{values}]\n"
+            f"[gains]\n{lines}\n"
         )
 
 
@@ -243,10 +265,50 @@ def design_inertia(
         ``gamma`` is below the least achievable, or a margin exceeds M_lo's smallest
         eigenvalue (the grid is too coarse for a certificate).
     """
-    import cvxpy as cp
-
     if len(M_lo) != len(M_hi) or not M_lo:
         raise InvalidInputError(f"M_lo and M_hi must be equally long and not empty, got {len(M_lo)} and {len(M_hi)}")
+    lo, hi = _with_margins(M_lo, M_hi, margins)
+
+    def solve(active: list[int]) -> tuple[FloatArray, float] | None:
+        import cvxpy as cp
+
+        n = lo[0].shape[0]
+        d = cp.Variable(n)
+        g = cp.Variable() if gamma is None else cp.Constant(float(gamma))
+        constraints = [d >= 1e-9]
+        for i in active:
+            if ceiling is not None:
+                constraints.append(_psd(ceiling * lo[i] - cp.diag(d)))
+            constraints += [_psd((1 + g) * lo[i] - cp.diag(d)), _psd(cp.diag(d) - (1 - g) * hi[i])]
+        problem = cp.Problem(cp.Minimize(g if gamma is None else 0), constraints)
+        if not _solved(problem):
+            return None
+        return np.asarray(d.value, dtype=float), float(np.asarray(g.value))
+
+    def excess(solution: tuple[FloatArray, float]) -> FloatArray:
+        IN, g = solution
+        own = np.array([certified_gamma(IN, [a], [b]) for a, b in zip(lo, hi, strict=True)]) - g
+        if ceiling is not None:
+            top = np.array([_top_eigenvalue(IN, a) for a in lo]) / ceiling - 1.0
+            own = np.maximum(own, top)
+        return own
+
+    solution = _with_cuts(len(lo), solve, excess, tol=1e-7)
+    if solution is None:
+        if gamma is not None:
+            _, best = design_inertia(M_lo, M_hi, margins, ceiling=ceiling)
+            raise InfeasibleDesignError(
+                f"gamma = {gamma:g} is not achievable by a diagonal IN over this set: the least is {best:.6g}"
+            )
+        raise InfeasibleDesignError("the inertia design program has no solution")
+    IN = solution[0]
+    return IN, certified_gamma(IN, lo, hi)
+
+
+def _with_margins(
+    M_lo: Sequence[FloatArray], M_hi: Sequence[FloatArray], margins: Sequence[ArrayLike] | None
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """``M_lo - D`` and ``M_hi + D``, refused when a margin leaves M_lo - D indefinite."""
     n = np.asarray(M_lo[0]).shape[0]
     eps = [np.zeros(n)] * len(M_lo) if margins is None else [np.broadcast_to(m, (n,)) for m in margins]
     lo = [np.asarray(m, dtype=float) - np.diag(e) for m, e in zip(M_lo, eps, strict=True)]
@@ -257,30 +319,51 @@ def design_inertia(
             f"a grid cell's margin exceeds the least inertia there (M_lo - D has eigenvalue {worst:.3g}); "
             "use a finer grid"
         )
-    d = cp.Variable(n)
-    g = cp.Variable() if gamma is None else cp.Constant(float(gamma))
-    constraints = [d >= 1e-9]
-    for a, b in zip(lo, hi, strict=True):
-        if ceiling is not None:
-            top = ceiling * a - cp.diag(d)
-            constraints.append(0.5 * (top + top.T) >> 0)
-        upper = (1 + g) * a - cp.diag(d)
-        lower = cp.diag(d) - (1 - g) * b
-        constraints += [0.5 * (upper + upper.T) >> 0, 0.5 * (lower + lower.T) >> 0]
-    problem = cp.Problem(cp.Minimize(g if gamma is None else 0), constraints)
+    return lo, hi
+
+
+def _psd(expression: Any) -> Any:
+    """The cvxpy constraint ``sym(expression) >= 0``."""
+    return 0.5 * (expression + expression.T) >> 0
+
+
+def _solved(problem: Any) -> bool:
+    """Solve with Clarabel; whether a solution came back (accuracy is verified by the caller)."""
+    import cvxpy as cp
+
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # "may be inaccurate": the result is verified below
-        problem.solve(solver=cp.CLARABEL)
-    if problem.status not in ("optimal", "optimal_inaccurate"):
-        if gamma is not None:
-            _, best = design_inertia(M_lo, M_hi, margins, ceiling=ceiling)
-            raise InfeasibleDesignError(
-                f"gamma = {gamma:g} is not achievable by a diagonal IN over this set: the least is {best:.6g} "
-                f"(solver status {problem.status})"
-            )
-        raise InfeasibleDesignError(f"the inertia design program has no solution (solver status {problem.status})")
-    IN = np.asarray(d.value, dtype=float)
-    return IN, certified_gamma(IN, lo, hi)
+        warnings.simplefilter("ignore", UserWarning)  # "may be inaccurate": every answer is verified
+        try:
+            problem.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError:
+            return False
+    return problem.status in ("optimal", "optimal_inaccurate")
+
+
+def _with_cuts(
+    count: int, solve: Callable[[list[int]], Any | None], excess: Callable[[Any], FloatArray], tol: float
+) -> Any | None:
+    """Solve over a few points, add the points the answer violates, repeat (a cutting-plane loop).
+
+    ``solve(active)`` solves the program on those points only (``None`` when infeasible: then
+    so is the whole); ``excess(solution)`` is each point's violation, ``<= tol`` when it holds.
+    The loop ends when no point is violated, so the answer is that of the whole program while
+    the solver sees a few dozen points rather than every grid corner.
+    """
+    active = sorted({0, count - 1, *np.linspace(0, count - 1, min(count, 9)).astype(int).tolist()})
+    while True:
+        solution = solve(active)
+        if solution is None:
+            return None
+        violation = excess(solution)
+        worst = [int(i) for i in np.argsort(violation)[::-1][:8] if violation[i] > tol and int(i) not in active]
+        if not worst:
+            return solution
+        active += worst
+
+
+def _top_eigenvalue(IN: FloatArray, M: FloatArray) -> float:
+    return float(scipy.linalg.eigh(np.diag(IN), M, eigvals_only=True)[-1])
 
 
 def certified_gamma(IN: ArrayLike, lower: Sequence[FloatArray], upper: Sequence[FloatArray]) -> float:
@@ -330,6 +413,256 @@ def estimator_radius(M_r: FloatArray, IN: ArrayLike) -> float:
     return float(np.max(np.abs(1.0 - eig)))
 
 
+def piafc_estimator_matrix(M_r: ArrayLike, IN_P: ArrayLike, IN_I: ArrayLike, Ts: float) -> FloatArray:
+    """The PIAFC estimator's error map on the state ``(e_k, sigma_(k-1))``, shape (2n, 2n).
+
+    From eq. 21 with the one-sample delay (``M_r (e_(k+1) - e_k) = -(IN_P e_k + IN_I sigma_k)``,
+    ``sigma_k = sigma_(k-1) + Ts e_k``, at a constant disturbance and reference): its spectral
+    radius is the PIAFC estimator's error factor per sample at one configuration.
+    """
+    M = np.asarray(M_r, dtype=float)
+    n = M.shape[0]
+    P, I_ = np.diag(np.asarray(IN_P, dtype=float)), np.diag(np.asarray(IN_I, dtype=float))
+    top = np.hstack([np.eye(n) - np.linalg.solve(M, P + Ts * I_), -np.linalg.solve(M, I_)])
+    return np.vstack([top, np.hstack([Ts * np.eye(n), np.eye(n)])])
+
+
+def piafc_lmis(M_lo: Any, M_hi: Any, P: Any, Q: Any, rho: float) -> tuple[Any, Any, Any]:
+    """The three matrices whose positive definiteness certifies the PIAFC estimator's radius ``<= rho``.
+
+    The estimator's characteristic matrix polynomial is ``L(z) = M z^2 + (P + Q - 2M) z + (M - P)``
+    with ``P = IN_P`` and ``Q = Ts IN_I`` (for one inertia ``J`` and ``p = P/J``, ``q = Q/J``:
+    ``z^2 + (p + q - 2) z + (1 - p)``). Its roots lie in ``|z| < rho`` when, with
+    ``f(z) = L(rho z)`` and the Moebius map ``z = (1 + w)/(1 - w)``, the matrix polynomial
+    ``(1 - w)^2 f = A w^2 + B w + C`` has every root in ``Re w < 0``, and that holds when ``A``,
+    ``B`` and ``C`` are positive definite: for a root ``w`` with ``(A w^2 + B w + C) v = 0``,
+    ``w`` is a root of the scalar ``(v*Av) w^2 + (v*Bv) w + v*Cv`` with positive coefficients.
+
+        C = L(rho)  = (1 - rho)^2 M - (1 - rho) P + rho Q
+        B / 2       = P - (1 - rho^2) M
+        A = L(-rho) = (1 + rho)^2 M - (1 + rho) P - rho Q
+
+    ``C`` and ``A`` are also necessary: if every root lies in ``|z| < rho``, the symmetric
+    ``L(z)`` is nonsingular for real ``z >= rho`` and ``z <= -rho`` and tends to ``z^2 M > 0``,
+    so it keeps M's inertia there, and ``L(rho)``, ``L(-rho)`` are positive definite. Only
+    ``B`` (``IN_P > (1 - rho^2) M``) is sufficient alone: ``tests/test_design.py`` shows a
+    coupled M, P, Q with radius 0.83 that fails it at ``rho = 0.9``.
+
+    **At ``rho = 1`` the three read ``Q > 0``, ``P > 0`` and ``2P + Q < 4M``: the matrix
+    analogue of ``q > 0``, ``0 < p < 2``, ``2p + q < 4``,** and since the law requires
+    ``IN_P > 0`` it is exact: the PIAFC estimator is stable iff ``IN_I > 0`` and
+    ``2 IN_P + Ts IN_I < 4 M_r`` (``p < 2`` follows, as for one inertia). For a radius below
+    1 the set is inner-approximated, through ``B`` only. ``M`` enters ``C`` and
+    ``A`` with a positive factor and ``B`` with a negative one, so over inertias between
+    ``M_lo`` and ``M_hi`` in the PSD order they are imposed on ``M_lo`` (C, A) and ``M_hi`` (B).
+    Works on numpy arrays and on cvxpy expressions alike.
+    """
+    C = (1 - rho) ** 2 * M_lo - (1 - rho) * P + rho * Q
+    B = P - (1 - rho**2) * M_hi
+    A = (1 + rho) ** 2 * M_lo - (1 + rho) * P - rho * Q
+    return C, B, A
+
+
+def _piafc_excess(lo: FloatArray, hi: FloatArray, P: FloatArray, Q: FloatArray, rho: float) -> float:
+    """How far the three matrices of :func:`piafc_lmis` are from positive semi-definite, relative to M."""
+    scale = float(np.linalg.eigvalsh(hi)[-1])
+    return max(-float(np.linalg.eigvalsh(0.5 * (X + X.T))[0]) for X in piafc_lmis(lo, hi, P, Q, rho)) / scale
+
+
+def piafc_certified_radius(
+    IN_P: ArrayLike, IN_I: ArrayLike, Ts: float, lower: Sequence[FloatArray], upper: Sequence[FloatArray]
+) -> float:
+    """The least radius (to 1e-7, bisection) that :func:`piafc_lmis` certifies at every pair; inf if none < 1.
+
+    Computed with ``numpy.linalg.eigvalsh``, independently of the solver's tolerances.
+    """
+    P, Q = np.diag(np.asarray(IN_P, dtype=float)), Ts * np.diag(np.asarray(IN_I, dtype=float))
+
+    def holds(rho: float) -> bool:
+        return all(_piafc_excess(a, b, P, Q, rho) < 0 for a, b in zip(lower, upper, strict=True))
+
+    if not holds(1.0):
+        return float("inf")
+    lo_r, hi_r = 0.0, 1.0
+    if holds(0.0):
+        return 0.0
+    while hi_r - lo_r > 1e-7:
+        mid = 0.5 * (lo_r + hi_r)
+        lo_r, hi_r = (lo_r, mid) if holds(mid) else (mid, hi_r)
+    return hi_r
+
+
+def design_piafc(
+    M_lo: Sequence[FloatArray],
+    M_hi: Sequence[FloatArray],
+    margins: Sequence[ArrayLike] | None = None,
+    *,
+    Ts: float,
+    rho: float | None = None,
+    ceiling: float | None = None,
+    tol: float = 1e-4,
+) -> tuple[FloatArray, FloatArray, float]:
+    """The diagonal IN_P, IN_I with the least certified PIAFC estimator radius (:func:`piafc_lmis`).
+
+    For a fixed radius the three matrix inequalities are linear in ``P = IN_P`` and
+    ``Q = Ts IN_I``: a feasibility SDP. The least radius is found by bisection on it (to
+    ``tol``), and the answer's radius is then verified by :func:`piafc_certified_radius`.
+
+    Parameters
+    ----------
+    M_lo, M_hi, margins
+        As for :func:`design_inertia`.
+    Ts : float
+        Sampling period in [s] (IN_I multiplies the integral ``Ts sum e``).
+    rho : float, optional
+        Ask for this radius instead of the least.
+    ceiling : float, optional
+        Also ``2 IN_P + Ts IN_I <= 2 ceiling (M_lo - D)``: the full loop's upper boundary
+        (:func:`piafc_inertia`), with ``ceiling`` from :func:`full_loop_ceiling`.
+    tol : float, optional
+        Bisection tolerance on the radius.
+
+    Returns
+    -------
+    IN_P : ndarray, shape (n,)
+        In [kg m^2].
+    IN_I : ndarray, shape (n,)
+        In [kg m^2/s].
+    rho : float
+        The certified radius, < 1.
+
+    Raises
+    ------
+    InfeasibleDesignError
+        ``rho`` is below the least certifiable one, or no radius < 1 is certifiable.
+    """
+    Ts = as_positive(Ts, "Ts")
+    if len(M_lo) != len(M_hi) or not M_lo:
+        raise InvalidInputError(f"M_lo and M_hi must be equally long and not empty, got {len(M_lo)} and {len(M_hi)}")
+    lo, hi = _with_margins(M_lo, M_hi, margins)
+    n = lo[0].shape[0]
+
+    def at(radius: float) -> tuple[FloatArray, FloatArray] | None:
+        def solve(active: list[int]) -> tuple[FloatArray, FloatArray] | None:
+            import cvxpy as cp
+
+            p, q = cp.Variable(n), cp.Variable(n)
+            constraints = [p >= 1e-9, q >= 1e-9]
+            for i in active:
+                constraints += [_psd(X) for X in piafc_lmis(lo[i], hi[i], cp.diag(p), cp.diag(q), radius)]
+                if ceiling is not None:
+                    constraints.append(_psd(2 * ceiling * lo[i] - 2 * cp.diag(p) - cp.diag(q)))
+            problem = cp.Problem(cp.Minimize(0), constraints)
+            return (np.asarray(p.value, dtype=float), np.asarray(q.value, dtype=float)) if _solved(problem) else None
+
+        def excess(solution: tuple[FloatArray, FloatArray]) -> FloatArray:
+            P, Q = np.diag(solution[0]), np.diag(solution[1])
+            out = np.array([_piafc_excess(a, b, P, Q, radius) for a, b in zip(lo, hi, strict=True)])
+            if ceiling is not None:
+                top = [
+                    -float(np.linalg.eigvalsh(2 * ceiling * a - 2 * P - Q)[0]) / float(np.linalg.eigvalsh(a)[-1])
+                    for a in lo
+                ]
+                out = np.maximum(out, top)
+            return out
+
+        return _with_cuts(len(lo), solve, excess, tol=1e-9)
+
+    if rho is not None:
+        found = at(float(rho))
+        if found is None:
+            _, _, best = design_piafc(M_lo, M_hi, margins, Ts=Ts, ceiling=ceiling, tol=tol)
+            raise InfeasibleDesignError(
+                f"rho = {rho:g} is not certifiable for PIAFC by diagonal IN_P, IN_I over this set: the least "
+                f"is {best:.6g}"
+            )
+    else:
+        found = at(1.0 - tol)
+        if found is None:
+            raise InfeasibleDesignError("no diagonal IN_P, IN_I certifies a PIAFC estimator radius below 1 here")
+        lo_r, hi_r = 0.0, 1.0 - tol
+        while hi_r - lo_r > tol:
+            mid = 0.5 * (lo_r + hi_r)
+            attempt = at(mid)
+            if attempt is None:
+                lo_r = mid
+            else:
+                hi_r, found = mid, attempt
+    P, Q = found
+    IN_I = Q / Ts
+    return P, IN_I, piafc_certified_radius(P, IN_I, Ts, lo, hi)
+
+
+@dataclass(frozen=True)
+class CertifiedSet:
+    """The inertias a design must hold for, as the corners of a grid over the joint box.
+
+    Attributes
+    ----------
+    M_lo, M_hi : list of ndarray, shape (4, 4)
+        At each grid corner, the least (``(1 - e) M_r``) and the largest
+        (``(1 + e) M_r + M_payload``) inertia of the set, in [kg m^2].
+    margin : ndarray, shape (4,)
+        The diagonal interpolation margin D of every corner (the same everywhere).
+    points : list of (float, float)
+        The corners' arm angles in [rad].
+    joint_box, payload_kg, inertia_error, grid, cell_margin, fit_residual
+        As in :class:`InertiaDesign`.
+    """
+
+    M_lo: list[FloatArray]
+    M_hi: list[FloatArray]
+    margin: FloatArray
+    points: list[tuple[float, float]]
+    joint_box: tuple[tuple[float, float], tuple[float, float]]
+    payload_kg: float
+    inertia_error: float
+    grid: tuple[int, int]
+    cell_margin: float
+    fit_residual: float
+
+
+def certified_set(
+    robot: MobileManipulator, *, payload_kg: float = 2.0, inertia_error: float = 0.2, grid: int | tuple[int, int] = 25
+) -> CertifiedSet:
+    """The grid corners and margins over which a certificate for ``robot`` is imposed (module docstring)."""
+    payload_kg = as_positive(payload_kg, "payload_kg", allow_zero=True)
+    inertia_error = as_positive(inertia_error, "inertia_error", allow_zero=True)
+    if inertia_error >= 1:
+        raise InvalidInputError(f"inertia_error = {inertia_error!r}, expected a fraction in [0, 1)")
+    counts = (grid, grid) if isinstance(grid, int) else tuple(grid)
+    if len(counts) != 2 or any(not isinstance(c, int) or c < 2 for c in counts):
+        raise InvalidInputError(f"grid = {grid!r}, expected an integer >= 2 or two of them")
+    nominal = mass_matrix_model(robot)
+    loaded = mass_matrix_model(with_payload(robot, payload_kg)) if payload_kg > 0 else nominal
+    scale_lo, scale_hi = 1.0 - inertia_error, 1.0 + inertia_error
+    # The extremes of the set in the PSD order, as trigonometric models of their own.
+    low = _model(scale_lo * nominal.coefficients, nominal.fit_residual)
+    high = _model(scale_hi * nominal.coefficients + (loaded.coefficients - nominal.coefficients), loaded.fit_residual)
+    box = robot.arm_joint_limits
+    # The corners of an even partition of the box, and the cells' widths.
+    axes = [np.linspace(lo, hi, c) for (lo, hi), c in zip(box, counts, strict=True)]
+    widths = [(hi - lo) / (c - 1) for (lo, hi), c in zip(box, counts, strict=True)]
+    points = [(float(a), float(b)) for a, b in itertools.product(*axes)]
+    M_lo = [low(theta) for theta in points]
+    M_hi = [high(theta) for theta in points]
+    # One diagonal margin for every corner: scaled by the least diagonal of M_lo over the corners.
+    scale = np.min([np.diag(a) for a in M_lo], axis=0)
+    margin = np.maximum(low.interpolation_bound(widths, scale), high.interpolation_bound(widths, scale))
+    return CertifiedSet(
+        M_lo=M_lo,
+        M_hi=M_hi,
+        margin=margin,
+        points=points,
+        joint_box=(box[0], box[1]),
+        payload_kg=payload_kg,
+        inertia_error=inertia_error,
+        grid=(counts[0], counts[1]),
+        cell_margin=float(np.max(margin / scale)),
+        fit_residual=max(nominal.fit_residual, loaded.fit_residual),
+    )
+
+
 def afc_inertia(
     robot: MobileManipulator,
     *,
@@ -370,41 +703,79 @@ def afc_inertia(
     InfeasibleDesignError
         The requested gamma is not achievable, or the grid is too coarse.
     """
-    payload_kg = as_positive(payload_kg, "payload_kg", allow_zero=True)
-    inertia_error = as_positive(inertia_error, "inertia_error", allow_zero=True)
-    if inertia_error >= 1:
-        raise InvalidInputError(f"inertia_error = {inertia_error!r}, expected a fraction in [0, 1)")
-    counts = (grid, grid) if isinstance(grid, int) else tuple(grid)
-    if len(counts) != 2 or any(not isinstance(c, int) or c < 2 for c in counts):
-        raise InvalidInputError(f"grid = {grid!r}, expected an integer >= 2 or two of them")
-    nominal = mass_matrix_model(robot)
-    loaded = mass_matrix_model(with_payload(robot, payload_kg)) if payload_kg > 0 else nominal
-    scale_lo, scale_hi = 1.0 - inertia_error, 1.0 + inertia_error
-    # The extremes of the set in the PSD order, as trigonometric models of their own.
-    low = _model(scale_lo * nominal.coefficients, nominal.fit_residual)
-    high = _model(scale_hi * nominal.coefficients + (loaded.coefficients - nominal.coefficients), loaded.fit_residual)
-    box = robot.arm_joint_limits
-    # The corners of an even partition of the box, and the cells' widths.
-    axes = [np.linspace(lo, hi, c) for (lo, hi), c in zip(box, counts, strict=True)]
-    widths = [(hi - lo) / (c - 1) for (lo, hi), c in zip(box, counts, strict=True)]
-    points = list(itertools.product(*axes))
-    M_lo = [low(theta) for theta in points]
-    M_hi = [high(theta) for theta in points]
-    # One diagonal margin for every corner: scaled by the least diagonal of M_lo over the corners.
-    scale = np.min([np.diag(a) for a in M_lo], axis=0)
-    margin = np.maximum(low.interpolation_bound(widths, scale), high.interpolation_bound(widths, scale))
-    margins = [margin] * len(M_lo)
+    box = certified_set(robot, payload_kg=payload_kg, inertia_error=inertia_error, grid=grid)
     ceiling = None if Kd is None else full_loop_ceiling(Kd, Ts)
-    IN, best = design_inertia(M_lo, M_hi, margins, gamma=gamma, ceiling=ceiling)
-    at_grid = max(max(estimator_radius(a, IN), estimator_radius(b, IN)) for a, b in zip(M_lo, M_hi, strict=True))
+    margins = [box.margin] * len(box.M_lo)
+    IN, best = design_inertia(box.M_lo, box.M_hi, margins, gamma=gamma, ceiling=ceiling)
+    at_grid = max(
+        max(estimator_radius(a, IN), estimator_radius(b, IN)) for a, b in zip(box.M_lo, box.M_hi, strict=True)
+    )
+    return _design(box, "rac-afc", IN, None, best, at_grid)
+
+
+def piafc_inertia(
+    robot: MobileManipulator,
+    *,
+    payload_kg: float = 2.0,
+    inertia_error: float = 0.2,
+    grid: int | tuple[int, int] = 25,
+    rho: float | None = None,
+    Kd: float | None = None,
+    Ts: float = 1e-3,
+) -> InertiaDesign:
+    """Design RAC-PIAFC's diagonal IN_P and IN_I for ``robot``, certified like :func:`afc_inertia`.
+
+    The certificate is :func:`piafc_lmis` at every grid corner (with the same interpolation
+    margin, payloads and inertia errors): the PIAFC estimator's spectral radius is at most
+    ``gamma`` over the whole set. The integral cannot beat the AFC's estimator in a slow
+    direction: for one mode with ``p = IN_P/J``, the product of the two roots is ``1 - p``,
+    so the radius is at least ``sqrt(1 - p)`` however IN_I is chosen.
+
+    The full loop, for one mode as in :func:`full_loop_ceiling` (``k = Kd Ts``, ``q = Ts IN_I / J``),
+    has the characteristic polynomial ``(z - 1)^3 + ((p + q) z - p)((1 + k) z - 1)``. Jury's
+    conditions on it are ``P(1) = q k > 0``; ``-P(-1) > 0``, i.e. ``2p + q < 4 / (1 + k/2)``,
+    the estimator's ``2p + q < 4`` lowered by the ceiling's factor; and
+    ``1 - (p - 1)^2 > |q k + 2p - p (p + q)(1 + k)|``, which for small p and q reads
+    ``p^2 k + p q (1 + k) > q k``: **the integral needs roughly ``q < p^2``**, or the RAC's
+    velocity loop and the integral together oscillate. With ``Kd`` given, the design adds the
+    first (linear) one, ``2 IN_P + Ts IN_I <= 4 (M_lo - D) / (1 + Kd Ts / 2)``; the second is
+    not linear in (IN_P, IN_I), and the designed pair is checked against the full linear
+    model instead (``analysis/afc_inertia_design.py``, ``tests/test_design.py``).
+
+    Parameters
+    ----------
+    robot, payload_kg, inertia_error, grid
+        As for :func:`afc_inertia`.
+    rho : float, optional
+        Ask for this radius instead of the least.
+    Kd : float, optional
+        The RAC's arm velocity gain [1/s]: add the full loop's upper boundary.
+    Ts : float, optional
+        Sampling period in [s] (default 1 ms).
+    """
+    box = certified_set(robot, payload_kg=payload_kg, inertia_error=inertia_error, grid=grid)
+    margins = [box.margin] * len(box.M_lo)
+    ceiling = None if Kd is None else full_loop_ceiling(Kd, Ts)
+    IN_P, IN_I, best = design_piafc(box.M_lo, box.M_hi, margins, Ts=Ts, rho=rho, ceiling=ceiling)
+    at_grid = max(
+        max(np.abs(np.linalg.eigvals(piafc_estimator_matrix(M, IN_P, IN_I, Ts)))) for M in (*box.M_lo, *box.M_hi)
+    )
+    return _design(box, "rac-piafc", IN_P, IN_I, best, float(at_grid))
+
+
+def _design(
+    box: CertifiedSet, law: str, IN: FloatArray, IN_I: FloatArray | None, gamma: float, at_grid: float
+) -> InertiaDesign:
     return InertiaDesign(
         IN=IN,
-        gamma=best,
+        gamma=gamma,
         gamma_grid=at_grid,
-        joint_box=(box[0], box[1]),
-        payload_kg=payload_kg,
-        inertia_error=inertia_error,
-        grid=(counts[0], counts[1]),
-        cell_margin=float(np.max(margin / scale)),
-        fit_residual=max(nominal.fit_residual, loaded.fit_residual),
+        joint_box=box.joint_box,
+        payload_kg=box.payload_kg,
+        inertia_error=box.inertia_error,
+        grid=box.grid,
+        cell_margin=box.cell_margin,
+        fit_residual=box.fit_residual,
+        law=law,
+        IN_I=IN_I,
     )
