@@ -14,7 +14,17 @@ Each point is a full run (``--duration``, default 15 s, errors after 5 s); a poi
 URDF limit). The linear prediction of the README (stable iff every eigenvalue of
 ``M_r^-1 IN`` at the start lies in (0, 2)) is tabulated beside it.
 
-Writes ``in_sweep.md``, ``in_sweep.json`` and ``in_sweep.png`` to ``--out``.
+Then each group's limit is compared like with like (``limits``): the simulated limit found
+by bisection on full runs (to 0.5 %), against three linear bounds for the same law and gains,
+each also by bisection:
+
+* the estimator alone at the paper's start (eig(M_r^-1 IN) < 2 there: what the table's
+  "linear" column shows);
+* the full linear loop (RAC-PIAFC) held at rest at the paper's start;
+* the full linear loop on the paper's circle, at its relative equilibrium, where the run
+  settles (the linearisation the circle's margins use).
+
+Writes ``in_sweep.md``, ``in_sweep.json``, ``in_sweep.png`` and ``in_limits.md`` to ``--out``.
 
     python analysis/in_sweep.py [--out out/in_sweep] [--workers 2] [--quick] [--speedup]
 
@@ -128,6 +138,77 @@ def linear_limit(robot: MobileManipulator, group: str, lo: float, hi: float) -> 
     return 0.5 * (lo + hi)
 
 
+def _gains_with(group: str, value: float):  # type: ignore[no-untyped-def]
+    from dataclasses import replace
+
+    IN = np.array(TUNED_GAINS.IN, dtype=float)
+    IN[GROUPS[group]] = value
+    return replace(TUNED_GAINS, IN=IN, IN_P=IN.copy())
+
+
+def _bisect(stable, lo: float, hi: float, rel: float) -> float:  # type: ignore[no-untyped-def]
+    """The boundary between a stable ``lo`` and an unstable ``hi``, to ``rel`` relative."""
+    if not stable(lo) or stable(hi):
+        raise SystemExit(f"in_sweep.py: the boundary is not bracketed by [{lo}, {hi}]")
+    while hi - lo > rel * lo:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def limits(robot: MobileManipulator, duration: float, settle: float) -> list[dict]:
+    """Per group: the simulated limit and the three linear ones (module docstring), in [kg m^2]."""
+    from mm_pin.references import PointToPointReference
+    from mm_pin.scenarios import make_controller, paper_reference
+    from mm_pin.stability import linear_plant, operating_point
+    from mm_pin.stability.linearise import stability_boundary
+
+    q0, _ = paper_initial_state(robot)
+    start = robot.task_position(q0)
+    hold, circle = PointToPointReference(start, start, 1.0), paper_reference()
+
+    def law(reference, group: str, value: float):  # type: ignore[no-untyped-def]
+        return make_controller("rac-piafc", robot, reference, _gains_with(group, value), 1e-3)
+
+    rows = []
+    for group in GROUPS:
+        tuned = float(TUNED_GAINS.IN[GROUPS[group][0]])
+
+        def simulated(value: float, group: str = group) -> bool:
+            params = {"group": group, "grid": "limit", f"IN_{group}": value, "duration": duration, "settle": settle}
+            return not run_point({**params, "controller": "rac-piafc", "disturbance": "vibration"}, 0)["diverged"]
+
+        row = {"group": group, "tuned": tuned}
+        row["simulated"] = _bisect(simulated, tuned, 20 * tuned, 0.005)
+        row["estimator_at_start"] = linear_limit(robot, group, tuned, 20 * tuned)
+        for key, reference in (("full_loop_at_start", hold), ("full_loop_on_circle", circle)):
+            base = law(reference, group, tuned)
+            plant = linear_plant(robot, operating_point(robot, reference, base))
+            row[key] = stability_boundary(
+                plant, lambda c, g=group, r=reference: law(r, g, c), tuned, 20 * tuned, tol=1e-4
+            )
+        rows.append(row)
+    return rows
+
+
+def limits_markdown(rows: list[dict]) -> str:
+    lines = [
+        "| group | tuned IN | simulated limit | estimator at the start | full loop at rest at the start "
+        "| full loop on the circle |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        sim = r["simulated"]
+        cells = [
+            f"{r[k]:.4g} ({100 * (sim / r[k] - 1):+.1f} %)"
+            for k in ("estimator_at_start", "full_loop_at_start", "full_loop_on_circle")
+        ]
+        lines.append(f"| {LABELS[r['group']]} | {r['tuned']:g} | {sim:.4g} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("In brackets: the simulated limit relative to that linear bound.")
+    return "\n".join(lines) + "\n"
+
+
 def plot(table: SweepTable, robot: MobileManipulator, path: Path) -> None:
     import matplotlib
 
@@ -198,6 +279,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     plot(table, robot, args.out / "in_sweep.png")
     print("\n".join(text))
+    if not args.quick:
+        limit_text = limits_markdown(limits(robot, duration, settle))
+        (args.out / "in_limits.md").write_text(limit_text, encoding="utf-8")
+        print(limit_text)
     print(f"wrote {args.out / 'in_sweep.md'}, in_sweep.json, in_sweep.png")
     return 0
 
