@@ -228,8 +228,8 @@ def urdfdom_messages(text: str) -> list[tuple[str, str]]:
     return messages
 
 
-def build_model(xml: str, source: str) -> pin.Model:
-    """``pin.buildModelFromXML(xml, pin.JointModelPlanar())``, urdfdom's stderr captured.
+def build_model(xml: str, source: str, root: pin.JointModel | None = None) -> pin.Model:
+    """``pin.buildModelFromXML(xml, root)``, urdfdom's stderr captured (``root``: planar by default).
 
     Raises
     ------
@@ -240,7 +240,7 @@ def build_model(xml: str, source: str) -> pin.Model:
     """
     with capture_fd2() as log:
         try:
-            model = pin.buildModelFromXML(xml, pin.JointModelPlanar())
+            model = pin.buildModelFromXML(xml, pin.JointModelPlanar() if root is None else root)
         except (ValueError, RuntimeError) as exc:
             failure: Exception | None = exc
         else:

@@ -1,0 +1,158 @@
+"""Dynamic support loads (mm_pin.loads): hand calculations, the weight, and the planar multipliers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import mm_pin as mp
+from mm_pin import dynamics
+from mm_pin.errors import InvalidInputError
+from mm_pin.loads import SupportLoads, support_loads
+from mm_pin.metrics import static_normal_forces
+from mm_pin.robot import packaged_urdf_path
+
+G = 9.81
+WHEEL_IYY = 0.05  # URDF: each wheel's inertia about its axle
+
+
+@pytest.fixture(scope="module")
+def robot() -> mp.MobileManipulator:
+    return mp.MobileManipulator.from_urdf()
+
+
+def two_caster_robot() -> mp.MobileManipulator:
+    """The packaged robot with its 0.5 kg caster split into two of 0.25 kg at x = +/-0.35 m (planar-equivalent)."""
+    text = packaged_urdf_path().read_text()
+    start, end = text.index('  <joint name="caster_joint"'), text.index('  <joint name="arm_joint_1"')
+    casters = "".join(
+        f'<joint name="{n}_joint" type="fixed"><parent link="base_link"/><child link="{n}"/>'
+        f'<origin xyz="{x} 0 -0.07" rpy="0 0 0"/></joint><link name="{n}"><inertial><origin xyz="0 0 0"/>'
+        '<mass value="0.25"/><inertia ixx="0.00016" ixy="0" ixz="0" iyy="0.00016" iyz="0" izz="0.00016"/>'
+        "</inertial></link>\n"
+        for n, x in (("caster_front", 0.35), ("caster_rear", -0.35))
+    )
+    text = text[:start] + casters + text[end:]
+    text = text.replace('<origin xyz="-0.004430379746835443 0 0.05" rpy="0 0 0"/>', '<origin xyz="0 0 0.05"/>')
+    text = text.replace('izz="11.462654683544304"', 'izz="11.46343"')
+    return mp.MobileManipulator.from_urdf_string(text)
+
+
+def _com(robot: mp.MobileManipulator, q: np.ndarray) -> tuple[float, np.ndarray]:
+    """Total mass and centre of mass in the platform frame (Pinocchio's centerOfMass)."""
+    flat = np.concatenate([[0.0, 0.0, 0.0], q[3:]])
+    return pin.computeTotalMass(robot.model), pin.centerOfMass(
+        robot.model, robot.model.createData(), robot._q_to_pin(flat)
+    )
+
+
+def test_three_contacts_at_rest_are_the_static_loads(robot: mp.MobileManipulator) -> None:
+    """With one caster the loads are determinate; at rest they are the lever-rule statics of metrics."""
+    loads = SupportLoads(robot)
+    assert loads.contacts == ("wheel_left", "wheel_right", "caster")
+    rng = np.random.default_rng(1)
+    for q in rng.uniform(-2.5, 2.5, size=(10, 7)):
+        np.testing.assert_allclose(
+            loads.normal_forces(q, np.zeros(4), np.zeros(4)), static_normal_forces(robot, q), rtol=1e-12
+        )
+
+
+def test_forward_acceleration_transfers_load_as_the_hand_calculation(robot: mp.MobileManipulator) -> None:
+    """N_caster = (m g x_c - m a h - 2 I_w a / r) / x_caster: arm COM ahead, inertial pitch, wheel spin-up."""
+    loads = SupportLoads(robot)
+    q, _ = mp.scenarios.paper_initial_state(robot)
+    m, c = _com(robot, q)
+    r = robot.geometry.r
+    h = c[2] + r  # COM height above the ground
+    x_caster = loads.positions[2, 0]
+    for a in (0.0, 0.3, 0.6, 1.0, -2.0):
+        N = loads.normal_forces(q, np.zeros(4), np.array([a / r, a / r, 0.0, 0.0]))
+        expected = (m * G * c[0] - m * a * h - 2 * WHEEL_IYY * a / r) / x_caster
+        assert N[2] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        assert N.sum() == pytest.approx(m * G, rel=1e-12)
+    # The issue's observation: the single caster unloads early. Here at 0.60 m/s^2 at the paper's start.
+    a_lift = m * G * c[0] / (m * h + 2 * WHEEL_IYY / r)
+    assert 0.5 < a_lift < 0.7
+    assert loads.normal_forces(q, np.zeros(4), np.array([0.7 / r, 0.7 / r, 0.0, 0.0]))[2] < 0
+
+
+def test_four_contacts_on_equal_springs_match_the_hand_calculation() -> None:
+    """Symmetric layout, equal stiffness: N_wheel = W/4 +/- W y_c / (2 b), N_caster = W/4 +/- (sum x N) / (2 a)."""
+    robot = two_caster_robot()
+    loads = SupportLoads(robot)
+    assert loads.contacts == ("wheel_left", "wheel_right", "caster_front", "caster_rear")
+    b, a_c, r = robot.geometry.b, 0.35, robot.geometry.r
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.7, -1.1])
+    m, c = _com(robot, q)
+    W = m * G
+    for acc in (0.0, 1.5):
+        N = loads.normal_forces(q, np.zeros(4), np.array([acc / r, acc / r, 0.0, 0.0]))
+        sum_xN = W * c[0] - m * acc * (c[2] + r) - 2 * WHEEL_IYY * acc / r
+        expected = [W / 4 + W * c[1] / (2 * b), W / 4 - W * c[1] / (2 * b)]
+        expected += [W / 4 + sum_xN / (2 * a_c), W / 4 - sum_xN / (2 * a_c)]
+        np.testing.assert_allclose(N, expected, rtol=1e-9)
+
+
+def test_the_weight_is_carried_and_the_tangential_forces_are_the_rolling_multipliers(
+    robot: mp.MobileManipulator,
+) -> None:
+    """Planar motion has no vertical acceleration: sum N = m g. F_x, F_y, M_z from 3-D RNEA equal the planar lambda."""
+    loads = SupportLoads(robot)
+    m = pin.computeTotalMass(robot.model)
+    rng = np.random.default_rng(2)
+    b = robot.geometry.b
+    for _ in range(20):
+        q, nu, tau = rng.uniform(-2, 2, 7), rng.normal(size=4), 5 * rng.normal(size=4)
+        nu_dot = robot.forward_dynamics(q, nu, tau)
+        W = loads.wrench(q, nu, nu_dot)
+        lateral, long_L, long_R = dynamics.constraint_forces(
+            robot.model, robot.model.createData(), robot._S_pin, robot._A_pin, robot._B_pin, robot._q_to_pin(q), nu, tau
+        )
+        assert W[2] == pytest.approx(m * G, rel=1e-12)
+        assert loads.normal_forces(q, nu, nu_dot).sum() == pytest.approx(m * G, rel=1e-12)
+        np.testing.assert_allclose([W[0], W[1], W[5]], [long_L + long_R, lateral, b * (long_R - long_L)], atol=1e-9)
+
+
+def test_the_stiffness_moves_the_loads_but_not_their_resultant_or_the_tip_margin() -> None:
+    robot = two_caster_robot()
+    q, nu, nu_dot = np.array([0, 0, 0, 0, 0, 0.4, 0.9]), np.array([1.0, 2.0, 0.3, -0.2]), np.array([3.0, 1.0, 0, 0])
+    equal, soft = SupportLoads(robot), SupportLoads(robot, stiffness=[1.0, 1.0, 0.2, 0.2])
+    N1, N2 = equal.normal_forces(q, nu, nu_dot), soft.normal_forces(q, nu, nu_dot)
+    assert abs(N1[2] - N2[2]) > 1.0  # softer casters carry less
+    P = equal.positions
+    for N in (N1, N2):
+        assert N.sum() == pytest.approx(N1.sum(), rel=1e-12)
+        np.testing.assert_allclose(P.T @ N, P.T @ N1, rtol=1e-10)
+    assert equal.tip_margin(q, nu, nu_dot) == pytest.approx(soft.tip_margin(q, nu, nu_dot), rel=1e-12)
+    with pytest.raises(InvalidInputError, match="stiffness"):
+        SupportLoads(robot, stiffness=[1.0, 1.0, 0.0, 1.0])
+
+
+def test_the_tip_margin_at_rest_is_the_distance_to_the_diamonds_edge() -> None:
+    """At rest the margin is a b / sqrt(a^2 + b^2), less the COM offset's projection on the nearest edge's normal."""
+    robot = two_caster_robot()
+    loads = SupportLoads(robot)
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 1.2])
+    _, c = _com(robot, q)
+    a, b = 0.35, robot.geometry.b
+    # The edges of the diamond (+/-a, 0), (0, +/-b): inward normals (-/+b, -/+a)/L at distance a b / L from G.
+    L = np.hypot(a, b)
+    expected = min(a * b / L - (sx * b * c[0] + sy * a * c[1]) / L for sx in (1, -1) for sy in (1, -1))
+    assert loads.tip_margin(q, np.zeros(4), np.zeros(4)) == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_papers_start_loses_the_caster_and_friction(robot: mp.MobileManipulator) -> None:
+    """The issue: the paper's start asks for a transient no robot could make. The history says when."""
+    from mm_pin.scenarios import TUNED_GAINS, make_controller, paper_reference
+
+    q0, nu0 = mp.scenarios.paper_initial_state(robot)
+    law = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    run = mp.Simulator(robot).run(law, q0, nu0, 1.0)
+    history = support_loads(robot, run, stride=5)
+    assert history.N.shape == (len(run.t[::5]), 3)
+    early = history.t < 0.05
+    assert (history.N[early, 2] < 0).any() or (history.friction_use[early] > 1).any()
+    intervals = history.valid_intervals()
+    assert all(t0 <= t1 for t0, t1 in intervals)
+    assert not history.valid[0:2].all() or intervals[0][0] > 0.0
