@@ -431,7 +431,10 @@ def operating_point(
         z = solution.x
     else:
         z, _info, ok, message = scipy.optimize.fsolve(equations, z0, full_output=True, xtol=1e-13)
-        if ok != 1:
+        # fsolve's own status is advisory: at xtol = 1e-13 it can report "not making good progress"
+        # on a solution already at round-off (a 5e-17 change of the URDF's inertias did that);
+        # the residual decides.
+        if ok != 1 and float(np.linalg.norm(equations(np.asarray(z, dtype=float)))) > 1e-8:
             raise MMPinError(f"no relative equilibrium found for {spec.name!r}: {message}")
     z = np.array(z, dtype=float)
     z[2] = (z[2] + np.pi) % (2 * np.pi) - np.pi  # heading in the rotating frame, in (-pi, pi]
