@@ -63,19 +63,30 @@ class ComparisonTable:
         """A Markdown table of the main metrics (errors in mm)."""
         head = (
             "| controller | disturbance | tip mean [mm] | tip RMS [mm] | tip max [mm] | F mean [mm] | F max [mm] "
-            "| peak tau [N m] | energy [J] | friction use all / settled | diverged |"
+            "| peak tau [N m] | energy [J] | friction use all / settled | min load [N] | tip margin [m] "
+            "| valid [%] | saturated [s] | diverged |"
         )
-        lines = [head, "|" + "---|" * 11]
+        lines = [head, "|" + "---|" * 15]
         for r in self.rows:
             mm = _dash if r.diverged else _millimetres
             friction = "—" if r.diverged else f"{r.friction_ratio_max:.2f} / {r.friction_ratio_settled_max:.2f}"
-
+            load = "—" if r.diverged else f"{min(r.normal_load_min_N):.4g}"
+            margin = "—" if r.diverged else f"{r.tip_margin_min_m:.3g}"
+            valid = "—" if r.diverged else f"{100 * r.valid_fraction:.1f}"
+            saturated = f"{max(r.saturation_s, default=0.0):.3g}"
             lines.append(
                 f"| {r.controller} | {r.disturbance} | {mm(r.tip_error_mean_m)} | {mm(r.tip_error_rms_m)} | "
                 f"{mm(r.tip_error_max_m)} | {mm(r.F_error_mean_m)} | {mm(r.F_error_max_m)} | {r.peak_torque_Nm:.4g} | "
-                f"{r.energy_J:.4g} | {friction} | "
+                f"{r.energy_J:.4g} | {friction} | {load} | {margin} | {valid} | {saturated} | "
                 f"{'yes' if r.diverged else 'no'} |"
             )
+        lines.append("")
+        lines.append(
+            "min load: the least normal force at any ground contact (3-D Newton-Euler, mm_pin.loads); tip margin: "
+            "the centre of pressure's least distance inside the support polygon; valid: share of the run with "
+            "every contact loaded and both wheels within friction; saturated: the longest time an actuator's "
+            "torque is at or beyond its URDF effort limit."
+        )
         return "\n".join(lines)
 
 

@@ -1,16 +1,16 @@
-"""Metrics of a run: track errors of E and F, energy, peak torque, wheel slip margin.
+"""Metrics of a run: track errors of E and F, energy, peak torque, support loads, friction, saturation.
 
 All errors are Euclidean distances in the world plane, in [m]. Means, RMS and maxima
 are taken after a settling window (``settle`` seconds, default 5 s) so that the initial
 transient (the paper starts the tip 0.14 m from its reference) does not dominate; the
 window is stated in every table.
 
-Slip: the rigid model assumes rolling without slip; the constraint forces (lateral
-and longitudinal ground forces, :meth:`MobileManipulator.constraint_forces`) show
-whether friction could provide them. Normal loads are the static ones (weight shared by
-the two wheels and the caster, from the centre of mass; dynamic load transfer is
-ignored), the lateral force is split between the wheels in proportion to their loads,
-and a wheel slips when ``sqrt(F_long^2 + F_lat^2) > mu N``.
+Whether a real robot could make the run (:mod:`mm_pin.loads`): the normal force at every
+ground contact from the 3-D Newton-Euler equations at the run's motion (load transfer
+included), the tip-over margin of the centre of pressure, and each wheel's friction use
+``sqrt(F_long^2 + F_lat^2) / (mu N)`` with those dynamic loads; the run is *valid* while
+every contact is loaded and both wheels stay within friction. Saturation time is the time
+an actuator's torque is at or beyond its URDF ``effort`` limit.
 """
 
 from __future__ import annotations
@@ -18,11 +18,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import pinocchio as pin
 
-from mm_pin import dynamics
 from mm_pin._validation import FloatArray, as_positive
 from mm_pin.errors import InvalidInputError
+from mm_pin.loads import SupportLoads, support_loads
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import MobileManipulator
 from mm_pin.simulator import SimResult
@@ -67,56 +66,26 @@ def track_errors(robot: MobileManipulator, result: SimResult, reference: TaskRef
 
 
 def static_normal_forces(robot: MobileManipulator, q: FloatArray) -> FloatArray:
-    """Static normal loads (N_left, N_right, N_caster) in [N] at configuration ``q``."""
-    return _NormalLoads(robot)(robot.check_q(q))
-
-
-class _NormalLoads:
-    """:func:`static_normal_forces` of one robot, with its data and constants kept between calls."""
-
-    def __init__(self, robot: MobileManipulator) -> None:
-        model = robot.model
-        caster_id = model.getFrameId("caster")
-        if caster_id >= len(model.frames):
-            raise InvalidInputError(f"{robot.source}: no 'caster' frame; cannot compute normal loads")
-        self._robot = robot
-        self._data = model.createData()
-        self._x_caster = model.frames[caster_id].placement.translation[0]
-        self._weight = pin.computeTotalMass(model) * GRAVITY
-
-    def __call__(self, q: FloatArray) -> FloatArray:
-        robot = self._robot
-        q_pin = robot._q_to_pin(np.concatenate([[0.0, 0.0, 0.0], q[3:]]))  # platform frame = world
-        com = pin.centerOfMass(robot.model, self._data, q_pin)
-        weight = self._weight
-        N_c = weight * com[0] / self._x_caster
-        N_w = weight - N_c
-        N_L = 0.5 * N_w + 0.5 * weight * com[1] / robot.geometry.b
-        return np.array([N_L, N_w - N_L, N_c])
+    """Normal loads at rest in [N] at configuration ``q``, one per contact (:class:`mm_pin.loads.SupportLoads`)."""
+    zero = np.zeros(4)
+    return SupportLoads(robot).normal_forces(robot.check_q(q), zero, zero)
 
 
 def friction_ratio(robot: MobileManipulator, result: SimResult, mu: float = 0.6, stride: int = 10) -> FloatArray:
-    """Per-sample max over the wheels of |ground force| / (mu N), every ``stride`` samples.
+    """Per-sample max over the wheels of |ground force| / (mu N), every ``stride`` samples, with dynamic N.
 
-    Above 1, the rolling-without-slip assumption is violated.
+    Above 1, the rolling-without-slip assumption is violated (inf: a wheel unloaded).
     """
-    mu = as_positive(mu, "mu")
-    normal_loads = _NormalLoads(robot)
-    model, data = robot.model, robot.model.createData()
-    S, A, B = robot._S_pin, robot._A_pin, robot._B_pin
-    out = []
-    for k in range(0, len(result), stride):
-        q, nu = result.q[k], result.nu[k]  # a SimResult holds finite float arrays of these shapes
-        total = result.tau[k] + result.tau_d[k]
-        lateral, long_L, long_R = dynamics.constraint_forces(model, data, S, A, B, robot._q_to_pin(q), nu, total)
-        N_L, N_R, _ = normal_loads(q)
-        if N_L <= 0 or N_R <= 0:
-            out.append(np.inf)
-            continue
-        lat_L = lateral * N_L / (N_L + N_R)
-        ratio = max(np.hypot(long_L, lat_L) / (mu * N_L), np.hypot(long_R, lateral - lat_L) / (mu * N_R))
-        out.append(ratio)
-    return np.array(out)
+    return support_loads(robot, result, mu=mu, stride=stride).friction_use.max(axis=1)
+
+
+def saturation_time(robot: MobileManipulator, result: SimResult) -> FloatArray:
+    """Per actuator, the time in [s] its torque is at or beyond the URDF ``effort`` limit, shape (4,)."""
+    if len(result) < 2:
+        return np.zeros(4)
+    at_limit = np.abs(result.tau) >= robot.effort_limits * (1.0 - 1e-9)
+    dt = np.diff(result.t)
+    return (at_limit[:-1] * dt[:, None]).sum(axis=0)
 
 
 @dataclass(frozen=True)
@@ -125,7 +94,9 @@ class RunMetrics:
 
     ``energy_J`` is the net mechanical work of the actuators, the integral of tau . nu:
     negative when the disturbances feed energy in. A diverged run has NaN errors and
-    ``slip = None`` (unknown).
+    ``slip = None`` (unknown). The support metrics (module docstring) are per contact
+    (``contacts``) and per actuator (wheel L, wheel R, joint 1, joint 2);
+    ``valid_intervals`` are the ``(start, end)`` times in [s] where the run is valid.
     """
 
     controller: str
@@ -144,6 +115,12 @@ class RunMetrics:
     friction_ratio_max: float
     friction_ratio_settled_max: float
     slip: bool | None
+    contacts: tuple[str, ...] = ()
+    normal_load_min_N: tuple[float, ...] = ()
+    tip_margin_min_m: float = float("nan")
+    saturation_s: tuple[float, ...] = ()
+    valid_fraction: float = float("nan")
+    valid_intervals: tuple[tuple[float, float], ...] = ()
 
     def as_dict(self) -> dict[str, object]:
         """A JSON-ready record."""
@@ -183,10 +160,27 @@ def compute_metrics(
     power = np.einsum("ij,ij->i", result.tau, result.nu)
     energy = float(np.trapezoid(power, result.t)) if len(result) > 1 else 0.0
     peak = float(np.abs(result.tau).max(initial=0.0))
+    saturated = tuple(float(x) for x in saturation_time(robot, result))
     if result.diverged:
         nan = float("nan")
         return RunMetrics(
-            controller, disturbance, True, settle, nan, nan, nan, nan, nan, nan, nan, energy, peak, nan, nan, None
+            controller,
+            disturbance,
+            True,
+            settle,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            energy,
+            peak,
+            nan,
+            nan,
+            None,
+            saturation_s=saturated,
         )
     errors = track_errors(robot, result, reference)
     window = errors.t >= settle
@@ -194,8 +188,9 @@ def compute_metrics(
         raise InvalidInputError(f"settle = {settle} s leaves no sample of a run of {result.t[-1]:.3f} s")
     tip, F = errors.tip[window], errors.F[window]
     stride = 10
-    ratios = friction_ratio(robot, result, mu, stride=stride)
-    settled = ratios[result.t[::stride][: len(ratios)] >= settle]
+    loads = support_loads(robot, result, mu=mu, stride=stride)
+    ratios = loads.friction_use.max(axis=1)
+    settled = ratios[loads.t >= settle]
     return RunMetrics(
         controller=controller,
         disturbance=disturbance,
@@ -213,4 +208,10 @@ def compute_metrics(
         friction_ratio_max=float(ratios.max()),
         friction_ratio_settled_max=float(settled.max()) if settled.size else float("nan"),
         slip=bool(ratios.max() > 1.0),
+        contacts=loads.contacts,
+        normal_load_min_N=tuple(float(x) for x in loads.N.min(axis=0)),
+        tip_margin_min_m=float(loads.tip_margin.min()),
+        saturation_s=saturated,
+        valid_fraction=float(loads.valid.mean()),
+        valid_intervals=tuple(loads.valid_intervals()),
     )

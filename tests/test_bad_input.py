@@ -241,7 +241,7 @@ def _extreme_gains(work: Path, good: Path) -> None:
 
 
 ARM_MOUNT = '<origin xyz="0.3 0 0.17" rpy="0 0 0"/>'
-BASE_INERTIA = '<inertia ixx="6.0" ixy="0" ixz="0" iyy="6.0" iyz="0" izz="11.462654683544304"/>'
+BASE_INERTIA = '<inertia ixx="6.0" ixy="0" ixz="0" iyy="6.0" iyz="0" izz="11.46343"/>'
 CASES = [
     # Output names.
     Case("empty -o", ("simulate", "--duration", "0.01", "-o", ""), 2, "output file name"),
@@ -409,7 +409,7 @@ CASES = [
         ("simulate", "--urdf", "robot.urdf", "--duration", "0.01"),
         2,
         "link 'base_link'",
-        _urdf(urdf_variant(BASE_INERTIA, BASE_INERTIA.replace('izz="11.462654683544304"', 'izz="-1"'))),
+        _urdf(urdf_variant(BASE_INERTIA, BASE_INERTIA.replace('izz="11.46343"', 'izz="-1"'))),
     ),
     Case(
         "inertia not PSD",
@@ -423,7 +423,7 @@ CASES = [
         ("simulate", "--urdf", "robot.urdf", "--duration", "0.01"),
         2,
         "triangle",
-        _urdf(urdf_variant(BASE_INERTIA, BASE_INERTIA.replace('izz="11.462654683544304"', 'izz="13"'))),
+        _urdf(urdf_variant(BASE_INERTIA, BASE_INERTIA.replace('izz="11.46343"', 'izz="13"'))),
     ),
     Case(
         "joint limits reversed",

@@ -213,7 +213,7 @@ def test_exported_replay_draws_the_robot(driver: Any, robot: MobileManipulator, 
     page = tmp_path / "replay.html"
     page.write_text(rep.html(), encoding="utf-8")
     expected_robot = expected_counts(vis)
-    assert expected_robot["meshes"] == len(rep.scenes[0].geometry_names) == 10
+    assert expected_robot["meshes"] == len(rep.scenes[0].geometry_names) == robot.urdf_xml.count("<visual>") == 11
 
     # The same page (camera, background, ground, animation) without the robot.
     vis_empty = vz.create_viewer(offline=True)

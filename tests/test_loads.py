@@ -22,21 +22,28 @@ def robot() -> mp.MobileManipulator:
     return mp.MobileManipulator.from_urdf()
 
 
-def two_caster_robot() -> mp.MobileManipulator:
-    """The packaged robot with its 0.5 kg caster split into two of 0.25 kg at x = +/-0.35 m (planar-equivalent)."""
+def one_caster_robot() -> mp.MobileManipulator:
+    """The earlier layout: one 0.5 kg caster 0.35 m ahead, the chassis COM 4.43 mm behind G (planar-equivalent)."""
     text = packaged_urdf_path().read_text()
-    start, end = text.index('  <joint name="caster_joint"'), text.index('  <joint name="arm_joint_1"')
-    casters = "".join(
-        f'<joint name="{n}_joint" type="fixed"><parent link="base_link"/><child link="{n}"/>'
-        f'<origin xyz="{x} 0 -0.07" rpy="0 0 0"/></joint><link name="{n}"><inertial><origin xyz="0 0 0"/>'
-        '<mass value="0.25"/><inertia ixx="0.00016" ixy="0" ixz="0" iyy="0.00016" iyz="0" izz="0.00016"/>'
+    start, end = text.index('  <joint name="caster_front_joint"'), text.index('  <joint name="arm_joint_1"')
+    caster = (
+        '<joint name="caster_joint" type="fixed"><parent link="base_link"/><child link="caster"/>'
+        '<origin xyz="0.35 0 -0.07" rpy="0 0 0"/></joint><link name="caster"><inertial><origin xyz="0 0 0"/>'
+        '<mass value="0.5"/><inertia ixx="0.00032" ixy="0" ixz="0" iyy="0.00032" iyz="0" izz="0.00032"/>'
         "</inertial></link>\n"
-        for n, x in (("caster_front", 0.35), ("caster_rear", -0.35))
     )
-    text = text[:start] + casters + text[end:]
-    text = text.replace('<origin xyz="-0.004430379746835443 0 0.05" rpy="0 0 0"/>', '<origin xyz="0 0 0.05"/>')
-    text = text.replace('izz="11.462654683544304"', 'izz="11.46343"')
+    text = text[:start] + caster + text[end:]
+    text = text.replace(
+        '<origin xyz="0 0 0.05" rpy="0 0 0"/>\n      <mass value="39.5"/>',
+        '<origin xyz="-0.004430379746835443 0 0.05"/>\n      <mass value="39.5"/>',
+    )
+    text = text.replace('izz="11.46343"', 'izz="11.462654683544304"')
     return mp.MobileManipulator.from_urdf_string(text)
+
+
+@pytest.fixture(scope="module")
+def one_caster() -> mp.MobileManipulator:
+    return one_caster_robot()
 
 
 def _com(robot: mp.MobileManipulator, q: np.ndarray) -> tuple[float, np.ndarray]:
@@ -47,19 +54,23 @@ def _com(robot: mp.MobileManipulator, q: np.ndarray) -> tuple[float, np.ndarray]
     )
 
 
-def test_three_contacts_at_rest_are_the_static_loads(robot: mp.MobileManipulator) -> None:
-    """With one caster the loads are determinate; at rest they are the lever-rule statics of metrics."""
-    loads = SupportLoads(robot)
+def test_three_contacts_at_rest_are_the_lever_rule(one_caster: mp.MobileManipulator) -> None:
+    """With one caster the loads are determinate: N_c = W x_c / x_caster, the rest shared by the wheels by y_c."""
+    loads = SupportLoads(one_caster)
     assert loads.contacts == ("wheel_left", "wheel_right", "caster")
+    b = one_caster.geometry.b
     rng = np.random.default_rng(1)
     for q in rng.uniform(-2.5, 2.5, size=(10, 7)):
-        np.testing.assert_allclose(
-            loads.normal_forces(q, np.zeros(4), np.zeros(4)), static_normal_forces(robot, q), rtol=1e-12
-        )
+        m, c = _com(one_caster, q)
+        W = m * G
+        N_c = W * c[0] / 0.35
+        N_L = 0.5 * (W - N_c) + 0.5 * W * c[1] / b
+        np.testing.assert_allclose(static_normal_forces(one_caster, q), [N_L, W - N_c - N_L, N_c], rtol=1e-11)
 
 
-def test_forward_acceleration_transfers_load_as_the_hand_calculation(robot: mp.MobileManipulator) -> None:
+def test_forward_acceleration_transfers_load_as_the_hand_calculation(one_caster: mp.MobileManipulator) -> None:
     """N_caster = (m g x_c - m a h - 2 I_w a / r) / x_caster: arm COM ahead, inertial pitch, wheel spin-up."""
+    robot = one_caster
     loads = SupportLoads(robot)
     q, _ = mp.scenarios.paper_initial_state(robot)
     m, c = _com(robot, q)
@@ -71,15 +82,14 @@ def test_forward_acceleration_transfers_load_as_the_hand_calculation(robot: mp.M
         expected = (m * G * c[0] - m * a * h - 2 * WHEEL_IYY * a / r) / x_caster
         assert N[2] == pytest.approx(expected, rel=1e-9, abs=1e-9)
         assert N.sum() == pytest.approx(m * G, rel=1e-12)
-    # The issue's observation: the single caster unloads early. Here at 0.60 m/s^2 at the paper's start.
+    # The issue's observation: a single caster unloads early. Here at 0.60 m/s^2 at the paper's start.
     a_lift = m * G * c[0] / (m * h + 2 * WHEEL_IYY / r)
     assert 0.5 < a_lift < 0.7
     assert loads.normal_forces(q, np.zeros(4), np.array([0.7 / r, 0.7 / r, 0.0, 0.0]))[2] < 0
 
 
-def test_four_contacts_on_equal_springs_match_the_hand_calculation() -> None:
+def test_four_contacts_on_equal_springs_match_the_hand_calculation(robot: mp.MobileManipulator) -> None:
     """Symmetric layout, equal stiffness: N_wheel = W/4 +/- W y_c / (2 b), N_caster = W/4 +/- (sum x N) / (2 a)."""
-    robot = two_caster_robot()
     loads = SupportLoads(robot)
     assert loads.contacts == ("wheel_left", "wheel_right", "caster_front", "caster_rear")
     b, a_c, r = robot.geometry.b, 0.35, robot.geometry.r
@@ -114,8 +124,7 @@ def test_the_weight_is_carried_and_the_tangential_forces_are_the_rolling_multipl
         np.testing.assert_allclose([W[0], W[1], W[5]], [long_L + long_R, lateral, b * (long_R - long_L)], atol=1e-9)
 
 
-def test_the_stiffness_moves_the_loads_but_not_their_resultant_or_the_tip_margin() -> None:
-    robot = two_caster_robot()
+def test_the_stiffness_moves_the_loads_but_not_their_resultant_or_the_tip_margin(robot: mp.MobileManipulator) -> None:
     q, nu, nu_dot = np.array([0, 0, 0, 0, 0, 0.4, 0.9]), np.array([1.0, 2.0, 0.3, -0.2]), np.array([3.0, 1.0, 0, 0])
     equal, soft = SupportLoads(robot), SupportLoads(robot, stiffness=[1.0, 1.0, 0.2, 0.2])
     N1, N2 = equal.normal_forces(q, nu, nu_dot), soft.normal_forces(q, nu, nu_dot)
@@ -129,9 +138,8 @@ def test_the_stiffness_moves_the_loads_but_not_their_resultant_or_the_tip_margin
         SupportLoads(robot, stiffness=[1.0, 1.0, 0.0, 1.0])
 
 
-def test_the_tip_margin_at_rest_is_the_distance_to_the_diamonds_edge() -> None:
+def test_the_tip_margin_at_rest_is_the_distance_to_the_diamonds_edge(robot: mp.MobileManipulator) -> None:
     """At rest the margin is a b / sqrt(a^2 + b^2), less the COM offset's projection on the nearest edge's normal."""
-    robot = two_caster_robot()
     loads = SupportLoads(robot)
     q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3, 1.2])
     _, c = _com(robot, q)
@@ -143,16 +151,20 @@ def test_the_tip_margin_at_rest_is_the_distance_to_the_diamonds_edge() -> None:
 
 
 def test_the_papers_start_loses_the_caster_and_friction(robot: mp.MobileManipulator) -> None:
-    """The issue: the paper's start asks for a transient no robot could make. The history says when."""
+    """The issue: the paper's start asks for a transient no robot could make. The history says when.
+
+    The start demands a tip-over (the centre of pressure outside the support polygon); after it the
+    run is valid to the end.
+    """
     from mm_pin.scenarios import TUNED_GAINS, make_controller, paper_reference
 
     q0, nu0 = mp.scenarios.paper_initial_state(robot)
     law = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
     run = mp.Simulator(robot).run(law, q0, nu0, 1.0)
     history = support_loads(robot, run, stride=5)
-    assert history.N.shape == (len(run.t[::5]), 3)
-    early = history.t < 0.05
-    assert (history.N[early, 2] < 0).any() or (history.friction_use[early] > 1).any()
+    assert history.N.shape == (len(run.t[::5]), 4)
+    assert not history.valid[0] and history.tip_margin[0] < 0
     intervals = history.valid_intervals()
+    assert intervals[-1][1] == pytest.approx(run.t[-1], abs=5e-3)
     assert all(t0 <= t1 for t0, t1 in intervals)
-    assert not history.valid[0:2].all() or intervals[0][0] > 0.0
+    assert history.valid.sum() == pytest.approx(sum(round((b - a) / 0.005) + 1 for a, b in intervals))

@@ -73,10 +73,14 @@ def test_every_link_inertia_is_physical() -> None:
 
 
 def test_platform_totals_match_parameters(robot: MobileManipulator) -> None:
-    """Chassis + caster: 40 kg, COM at G, 11.525 kg m^2 about G (PARAMETERS.md)."""
+    """Chassis + two casters: 40 kg, COM at G, 11.525 kg m^2 about G (PARAMETERS.md)."""
     urdf = yourdfpy.URDF.load(str(packaged_urdf_path()), load_meshes=False)
     parts = []
-    for name, offset in (("base_link", np.zeros(3)), ("caster", urdf.joint_map["caster_joint"].origin[:3, 3])):
+    for name, offset in (
+        ("base_link", np.zeros(3)),
+        ("caster_front", urdf.joint_map["caster_front_joint"].origin[:3, 3]),
+        ("caster_rear", urdf.joint_map["caster_rear_joint"].origin[:3, 3]),
+    ):
         inertial = urdf.link_map[name].inertial
         parts.append((inertial.mass, offset + inertial.origin[:3, 3], inertial.inertia[2, 2]))
     m = sum(p[0] for p in parts)

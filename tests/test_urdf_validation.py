@@ -24,8 +24,8 @@ from mm_pin.robot import MobileManipulator, packaged_urdf_path
 
 PACKAGED = packaged_urdf_path().read_text(encoding="utf-8")
 CASTER_INERTIAL = (
-    '<origin xyz="0 0 0" rpy="0 0 0"/>\n      <mass value="0.5"/>\n'
-    '      <inertia ixx="0.00032" ixy="0" ixz="0" iyy="0.00032" iyz="0" izz="0.00032"/>'
+    '<origin xyz="0 0 0" rpy="0 0 0"/>\n      <mass value="0.25"/>\n'
+    '      <inertia ixx="0.00016" ixy="0" ixz="0" iyy="0.00016" iyz="0" izz="0.00016"/>'
 )
 
 
@@ -38,8 +38,8 @@ def edit_link(link: str, old: str, new: str, xml: str = PACKAGED) -> str:
 
 
 def caster_inertial(inner: str) -> str:
-    """The URDF with the caster's ``<inertial>`` content replaced by ``inner``."""
-    return edit_link("caster", CASTER_INERTIAL, inner)
+    """The URDF with the front caster's ``<inertial>`` content replaced by ``inner``."""
+    return edit_link("caster_front", CASTER_INERTIAL, inner)
 
 
 def inertia(ixx: float, iyy: float, izz: float, ixy: float = 0.0, ixz: float = 0.0, iyz: float = 0.0) -> str:
@@ -69,46 +69,46 @@ def test_packaged_robot_model_is_unchanged() -> None:
 
 BAD_INERTIALS = [
     # (id, caster <inertial> content, message pattern)
-    ("mass nan", CASTER_INERTIAL.replace('"0.5"', '"nan"'), r"link 'caster': mass value = 'nan', expected a finite"),
-    ("mass inf", CASTER_INERTIAL.replace('"0.5"', '"inf"'), r"link 'caster': mass value = 'inf'"),
-    ("mass -inf", CASTER_INERTIAL.replace('"0.5"', '"-inf"'), r"link 'caster': mass value = '-inf'"),
-    ("mass overflow", CASTER_INERTIAL.replace('"0.5"', '"1e400"'), r"mass value = '1e400' is not finite"),
-    ("mass abc", CASTER_INERTIAL.replace('"0.5"', '"abc"'), r"link 'caster': mass value = 'abc'"),
-    ("mass empty", CASTER_INERTIAL.replace('"0.5"', '""'), r"link 'caster': mass value = ''"),
-    ("mass 1_0", CASTER_INERTIAL.replace('"0.5"', '"1_0"'), r"link 'caster': mass value = '1_0'"),
-    ("mass negative", CASTER_INERTIAL.replace('"0.5"', '"-0.5"'), r"link 'caster': mass = -0.5 kg, expected >= 0"),
-    ("no mass", CASTER_INERTIAL.replace('<mass value="0.5"/>', ""), r"link 'caster': <inertial> has no <mass"),
-    ("mass no value", CASTER_INERTIAL.replace('<mass value="0.5"/>', "<mass/>"), r"mass value = None"),
-    ("no inertia", CASTER_INERTIAL.split("<inertia")[0], r"link 'caster': <inertial> has no <inertia"),
-    ("ixx missing", CASTER_INERTIAL.replace('ixx="0.00032" ', ""), r"link 'caster': inertia ixx = None"),
-    ("iyz nan", CASTER_INERTIAL.replace('iyz="0"', 'iyz="nan"'), r"link 'caster': inertia iyz = 'nan'"),
-    ("ixx abc", CASTER_INERTIAL.replace('ixx="0.00032"', 'ixx="abc"'), r"link 'caster': inertia ixx = 'abc'"),
+    ("mass nan", CASTER_INERTIAL.replace('"0.25"', '"nan"'), r"link 'caster_front': mass value = 'nan', expected"),
+    ("mass inf", CASTER_INERTIAL.replace('"0.25"', '"inf"'), r"link 'caster_front': mass value = 'inf'"),
+    ("mass -inf", CASTER_INERTIAL.replace('"0.25"', '"-inf"'), r"link 'caster_front': mass value = '-inf'"),
+    ("mass overflow", CASTER_INERTIAL.replace('"0.25"', '"1e400"'), r"mass value = '1e400' is not finite"),
+    ("mass abc", CASTER_INERTIAL.replace('"0.25"', '"abc"'), r"link 'caster_front': mass value = 'abc'"),
+    ("mass empty", CASTER_INERTIAL.replace('"0.25"', '""'), r"link 'caster_front': mass value = ''"),
+    ("mass 1_0", CASTER_INERTIAL.replace('"0.25"', '"1_0"'), r"link 'caster_front': mass value = '1_0'"),
+    ("mass negative", CASTER_INERTIAL.replace('"0.25"', '"-0.5"'), r"link 'caster_front': mass = -0.5 kg, expected"),
+    ("no mass", CASTER_INERTIAL.replace('<mass value="0.25"/>', ""), r"link 'caster_front': <inertial> has no <mass"),
+    ("mass no value", CASTER_INERTIAL.replace('<mass value="0.25"/>', "<mass/>"), r"mass value = None"),
+    ("no inertia", CASTER_INERTIAL.split("<inertia")[0], r"link 'caster_front': <inertial> has no <inertia"),
+    ("ixx missing", CASTER_INERTIAL.replace('ixx="0.00016" ', ""), r"link 'caster_front': inertia ixx = None"),
+    ("iyz nan", CASTER_INERTIAL.replace('iyz="0"', 'iyz="nan"'), r"link 'caster_front': inertia iyz = 'nan'"),
+    ("ixx abc", CASTER_INERTIAL.replace('ixx="0.00016"', 'ixx="abc"'), r"link 'caster_front': inertia ixx = 'abc'"),
     ("origin xyz nan", CASTER_INERTIAL.replace('xyz="0 0 0"', 'xyz="nan 0 0"'), r"origin xyz = 'nan 0 0'"),
     ("origin xyz 2", CASTER_INERTIAL.replace('xyz="0 0 0"', 'xyz="0 0"'), r"origin xyz = '0 0' has 2 number"),
     ("origin rpy abc", CASTER_INERTIAL.replace('rpy="0 0 0"', 'rpy="0 abc 0"'), r"origin rpy = '0 abc 0'"),
     (
         "negative moment",
-        CASTER_INERTIAL.replace('ixx="0.00032"', 'ixx="-0.00032"'),
-        r"link 'caster': inertia .* expected a positive semi-definite",
+        CASTER_INERTIAL.replace('ixx="0.00016"', 'ixx="-0.00016"'),
+        r"link 'caster_front': inertia .* expected a positive semi-definite",
     ),
     (
         "not PSD (off-diagonal)",
-        CASTER_INERTIAL.replace('ixy="0"', 'ixy="0.00064"'),
-        r"principal moments \[-0\.00032, 0\.00032, 0\.00096\], expected a positive semi-definite",
+        CASTER_INERTIAL.replace('ixy="0"', 'ixy="0.00032"'),
+        r"principal moments \[-0\.00016, 0\.00016, 0\.00048\], expected a positive semi-definite",
     ),
     (
         "triangle inequality",
-        CASTER_INERTIAL.replace('izz="0.00032"', 'izz="0.00065"'),
-        r"link 'caster': .*largest exceeds the sum of the other two .*triangle inequality",
+        CASTER_INERTIAL.replace('izz="0.00016"', 'izz="0.00033"'),
+        r"link 'caster_front': .*largest exceeds the sum of the other two .*triangle inequality",
     ),
     (
         "zero mass, nonzero inertia",
-        CASTER_INERTIAL.replace('"0.5"', '"0"'),
-        r"link 'caster': mass = 0 with a nonzero inertia .* expected a zero inertia",
+        CASTER_INERTIAL.replace('"0.25"', '"0"'),
+        r"link 'caster_front': mass = 0 with a nonzero inertia .* expected a zero inertia",
     ),
     # urdfdom refuses trailing blanks in a mass and then drops the inertial; its own
     # message is reported (the error-on-success rule of build_model).
-    ("mass '0.5 '", CASTER_INERTIAL.replace('"0.5"', '"0.5 "'), r"urdfdom reported an error .*mass \[0\.5 \]"),
+    ("mass '0.25 '", CASTER_INERTIAL.replace('"0.25"', '"0.25 "'), r"urdfdom reported an error .*mass \[0\.25 \]"),
 ]
 
 
@@ -121,8 +121,8 @@ def test_impossible_inertial_is_refused(inner: str, match: str, capfd: pytest.Ca
 
 def test_message_names_the_source(tmp_path: Path) -> None:
     path = tmp_path / "neg.urdf"
-    path.write_text(caster_inertial(CASTER_INERTIAL.replace('"0.5"', '"-0.5"')))
-    with pytest.raises(URDFError, match=r"neg\.urdf: link 'caster': mass = -0\.5"):
+    path.write_text(caster_inertial(CASTER_INERTIAL.replace('"0.25"', '"-0.5"')))
+    with pytest.raises(URDFError, match=r"neg\.urdf: link 'caster_front': mass = -0\.5"):
         MobileManipulator.from_urdf(path)
 
 
@@ -299,7 +299,7 @@ BAD_FOR_URDFDOM = [
     ("no robot element", "<foo/>", r"Could not find the 'robot' element"),
     (
         "visual dropped by urdfdom",
-        edit_link("caster", '<sphere radius="0.04"/>', '<sphere radius="abc"/>'),
+        edit_link("caster_front", '<sphere radius="0.04"/>', '<sphere radius="abc"/>'),
         r"urdfdom reported an error .*radius \[abc\] is not a valid float",
     ),
 ]

@@ -158,7 +158,8 @@ def test_two_runs_side_by_side_second_is_a_ghost(robot: MobileManipulator, run: 
         ]
 
     solid, ghost = materials("0_zero"), materials("1_damped")
-    assert len(solid) == len(ghost) == 10
+    visuals = robot.urdf_xml.count("<visual>")  # 11: chassis, its badge, 2 x 2 wheel parts, 2 casters, 2 links, tip
+    assert len(solid) == len(ghost) == visuals == 11
     assert all(m["opacity"] == 1.0 and not m["transparent"] for m in solid)
     assert all(m["opacity"] == pytest.approx(0.3) and m["transparent"] for m in ghost)
     # The URDF colours are kept: the tip sphere is red in both.

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
-  mm_pin mobile manipulator: a differentially driven platform (two driven wheels, one
-  passive ball caster) carrying a two-link planar arm with vertical joint axes.
+  mm_pin mobile manipulator: a differentially driven platform (two driven wheels, two
+  passive ball casters, front and rear) carrying a two-link planar arm with vertical joint axes.
 
   Single source of truth for the robot. The wheel radius r, half track b, the distance d
   from the axle midpoint G to the arm base F, and the link lengths l1, l2 are read from
@@ -10,9 +10,13 @@
   Frames: base_link has its origin at G (axle midpoint, at axle height), x forward, z up.
   The ground is the plane z = -r of base_link. Wheel joints rotate about +y, so a
   positive wheel rate drives the platform forward.
-  Platform (chassis + caster) totals m0 = 40 kg with its centre of mass at G and a yaw
-  inertia I0 = 11.525 kg m^2 about G (PARAMETERS.md): the chassis' COM sits slightly
-  behind G so that the caster's mass does not move the platform COM.
+  Platform (chassis + casters) totals m0 = 40 kg with its centre of mass at G and a yaw
+  inertia I0 = 11.525 kg m^2 about G (PARAMETERS.md). The two casters of 0.25 kg sit at
+  x = +/-0.35 m, so the chassis' COM is at G and its yaw inertia is I0 less the casters'
+  (11.525 - 2 (0.00016 + 0.25 0.35^2) = 11.46343). Planar mass, COM and yaw inertia are
+  those of the earlier one-caster layout (0.5 kg at +0.35 m, chassis COM 4.43 mm behind G):
+  every planar result is unchanged, while the platform now stands on four points (a single
+  caster ahead of an axle under the COM carried 15 N of 421 N and unloaded at 0.7 m/s^2).
 -->
 <robot name="mm_pin_mobile_manipulator">
   <material name="grey"><color rgba="0.55 0.57 0.60 1.0"/></material>
@@ -23,9 +27,9 @@
 
   <link name="base_link">
     <inertial>
-      <origin xyz="-0.004430379746835443 0 0.05" rpy="0 0 0"/>
+      <origin xyz="0 0 0.05" rpy="0 0 0"/>
       <mass value="39.5"/>
-      <inertia ixx="6.0" ixy="0" ixz="0" iyy="6.0" iyz="0" izz="11.462654683544304"/>
+      <inertia ixx="6.0" ixy="0" ixz="0" iyy="6.0" iyz="0" izz="11.46343"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.05" rpy="0 0 0"/>
@@ -101,16 +105,38 @@
     </collision>
   </link>
 
-  <joint name="caster_joint" type="fixed">
+  <joint name="caster_front_joint" type="fixed">
     <parent link="base_link"/>
-    <child link="caster"/>
+    <child link="caster_front"/>
     <origin xyz="0.35 0 -0.07" rpy="0 0 0"/>
   </joint>
-  <link name="caster">
+  <link name="caster_front">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="0.5"/>
-      <inertia ixx="0.00032" ixy="0" ixz="0" iyy="0.00032" iyz="0" izz="0.00032"/>
+      <mass value="0.25"/>
+      <inertia ixx="0.00016" ixy="0" ixz="0" iyy="0.00016" iyz="0" izz="0.00016"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.04"/></geometry>
+      <material name="black"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.04"/></geometry>
+    </collision>
+  </link>
+
+  <joint name="caster_rear_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="caster_rear"/>
+    <origin xyz="-0.35 0 -0.07" rpy="0 0 0"/>
+  </joint>
+  <link name="caster_rear">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0.25"/>
+      <inertia ixx="0.00016" ixy="0" ixz="0" iyy="0.00016" iyz="0" izz="0.00016"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
