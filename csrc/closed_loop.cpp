@@ -438,6 +438,10 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   const auto nu_max = cfg["nu_max"].cast<double>();
   const auto check_limits = cfg["check_limits"].cast<bool>();
   const auto limits = cfg["limits"].cast<std::array<double, 4>>();
+  // The drives (mm_pin/actuators.py, the same formula): effort, and a torque-speed line to the no-load speed.
+  const auto clip_torque = cfg["clip_torque"].cast<bool>();
+  const auto effort = cfg["effort"].cast<std::array<double, 4>>();
+  const auto speed = cfg["speed"].cast<std::array<double, 4>>();
   const auto needs_kinematics = cfg["needs_kinematics"].cast<bool>();
   const auto needs_dynamics = cfg["needs_dynamics"].cast<bool>();
   const auto sensor_kind = cfg["sensors"].cast<int>();
@@ -616,6 +620,14 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
           stop = k;
           out_tau = new_tau;
           break;
+        }
+        if (clip_torque) {
+          for (int i = 0; i < M; ++i) {
+            const double w = nu(i) / speed[i];
+            const double hi = effort[i] * std::min(1.0, std::max(-1.0, 1.0 - w));
+            const double lo = -effort[i] * std::min(1.0, std::max(-1.0, 1.0 + w));
+            new_tau(i) = std::min(std::max(new_tau(i), lo), hi);
+          }
         }
         std::copy(x_next.begin(), x_next.end(), X);
         a1 = nu_dot_before + M_r_before.partialPivLu().solve(new_tau - tau);

@@ -340,6 +340,7 @@ def run(
     limits: tuple[tuple[float, float], ...] | None,
     tau_d0: FloatArray,
     checked: Callable[[Any, float], FloatArray],
+    actuators: Any = None,
     logs: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
     log_every: int = 1,
     callback: Callable[[float, FloatArray, FloatArray], None] | None = None,
@@ -353,6 +354,7 @@ def run(
     stops the run with its error at the same step as there); ``callback(t, q, nu)`` is
     called every ``callback_every`` steps, as by the Python loop. The reference, the
     disturbance and the sensor noise are sampled :func:`input_chunk` steps at a time.
+    ``actuators`` (:class:`mm_pin.actuators.ActuatorLimits` or None) clips the law's torque.
     """
     assert _ext is not None
     spec = law.spec
@@ -394,6 +396,9 @@ def run(
         "nu_max": nu_max,
         "check_limits": limits is not None,
         "limits": [limits[0][0], limits[0][1], limits[1][0], limits[1][1]] if limits is not None else [0.0] * 4,
+        "clip_torque": actuators is not None,
+        "effort": [float("inf")] * 4 if actuators is None else [float(v) for v in actuators.effort],
+        "speed": [float("inf")] * 4 if actuators is None else [float(v) for v in actuators.speed],
         "needs_kinematics": spec.needs_kinematics,
         "needs_dynamics": spec.needs_dynamics,
         "callback_every": callback_every,

@@ -249,6 +249,11 @@ class MobileManipulator:
         """Actuator torque limits in [N m], actuator order, from the URDF ``effort``."""
         return np.array([self._model.effortLimit[self._model.idx_vs[j]] for j in self._joint_ids])
 
+    @property
+    def velocity_limits(self) -> FloatArray:
+        """Actuator speed limits in [rad/s], actuator order, from the URDF ``velocity``."""
+        return np.array([self._model.velocityLimit[self._model.idx_vs[j]] for j in self._joint_ids])
+
     def __repr__(self) -> str:
         g = self._geometry
         return f"MobileManipulator(source={self._source!r}, r={g.r}, b={g.b}, d={g.d}, l1={g.l1}, l2={g.l2})"

@@ -35,6 +35,7 @@ from mm_pin import _files, _native_loop
 from mm_pin._fastpath import PhysicalState, PlantKernel, solve
 from mm_pin._system import available_memory
 from mm_pin._validation import FloatArray, as_positive, as_vector
+from mm_pin.actuators import ActuatorLimits
 from mm_pin.controllers.base import Controller
 from mm_pin.controllers.law import Law, call_step, first_state, is_law, measurement_vector, split_signals
 from mm_pin.errors import InvalidInputError, ResultFileError, SimulationDivergedError, one_line
@@ -365,12 +366,21 @@ class Simulator:
         Control period in [s], an integer multiple of ``dt`` (default: ``dt``).
     bounds : Bounds, optional
         Admissible state region.
+    actuators : ActuatorLimits, optional
+        What the drives deliver (:mod:`mm_pin.actuators`): the law's torque is clipped to
+        it at every control instant. None (default): the torque is applied as commanded.
     """
 
     def __init__(
-        self, robot: MobileManipulator, dt: float = 1e-3, Ts: float | None = None, bounds: Bounds | None = None
+        self,
+        robot: MobileManipulator,
+        dt: float = 1e-3,
+        Ts: float | None = None,
+        bounds: Bounds | None = None,
+        actuators: ActuatorLimits | None = None,
     ) -> None:
         self.robot = robot
+        self.actuators = actuators
         self.dt = as_positive(dt, "dt")
         self.Ts = self.dt if Ts is None else as_positive(Ts, "Ts")
         ratio = self.Ts / self.dt
@@ -555,6 +565,7 @@ class Simulator:
         # two times are the same number (it is a function of time).
         kernel = self._kernel()
         accel, step = kernel.accel, kernel.step
+        actuators = self.actuators
         h = self.dt
         ratio = self._ratio
         last_step = n - 1
@@ -596,6 +607,7 @@ class Simulator:
                 ratio=ratio,
                 nu_max=nu_max,
                 limits=check_limits,
+                actuators=self.actuators,
                 tau_d0=tau_d,
                 checked=_checked,
                 logs=(t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log),
@@ -669,6 +681,8 @@ class Simulator:
                     if not _isfinite(new_tau.dot(new_tau)) and not np.all(np.isfinite(new_tau)):
                         status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
                         break
+                    if actuators is not None:
+                        new_tau = actuators.apply(new_tau, nu)
                     if law is not None and spec is not None:
                         x = x_next
                         signals = split_signals(spec, sig)
@@ -734,6 +748,12 @@ class Simulator:
             "law_state_names": list(spec.state_names) if spec is not None else [],
             "q_names": list(Q_NAMES),
             "actuator_names": list(ACTUATOR_NAMES),
+            "actuator_limits": None
+            if self.actuators is None
+            else {
+                "effort": [float(v) for v in self.actuators.effort],
+                "speed": [float(v) for v in self.actuators.speed],
+            },
         }
         meta.update(dict(metadata or {}))
         result = SimResult(

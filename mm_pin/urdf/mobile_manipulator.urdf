@@ -7,6 +7,13 @@
   from the axle midpoint G to the arm base F, and the link lengths l1, l2 are read from
   this file by mm_pin; every value and its source is tabulated in README.md.
 
+  Actuator limits (<limit effort velocity>, applied by default: mm_pin.actuators): every drive
+  is the prototype's, Ktn = 0.0625 N m/A through a 100:1 gear (PARAMETERS.md), whose current
+  sensor reads +/-10 A: effort 62.5 N m. The velocity is each drive's no-load speed (its
+  torque falls linearly to zero there): 10 rad/s at the wheels (1.1 m/s of platform speed)
+  and 3 rad/s at the arm joints, our choice (a 10 rad/s no-load speed at this Ktn and gear
+  means a 62.5 V supply).
+
   Frames: base_link has its origin at G (axle midpoint, at axle height), x forward, z up.
   The ground is the plane z = -r of base_link. Wheel joints rotate about +y, so a
   positive wheel rate drives the platform forward.
@@ -52,7 +59,7 @@
     <child link="wheel_left"/>
     <origin xyz="0 0.4 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit effort="25.0" velocity="10.0"/>
+    <limit effort="62.5" velocity="10.0"/>
   </joint>
   <link name="wheel_left">
     <inertial>
@@ -81,7 +88,7 @@
     <child link="wheel_right"/>
     <origin xyz="0 -0.4 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit effort="25.0" velocity="10.0"/>
+    <limit effort="62.5" velocity="10.0"/>
   </joint>
   <link name="wheel_right">
     <inertial>
@@ -154,7 +161,7 @@
     <child link="arm_link_1"/>
     <origin xyz="0.3 0 0.17" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.9" upper="2.9" effort="5.0" velocity="3.0"/>
+    <limit lower="-2.9" upper="2.9" effort="62.5" velocity="3.0"/>
   </joint>
   <link name="arm_link_1">
     <inertial>
@@ -178,7 +185,7 @@
     <child link="arm_link_2"/>
     <origin xyz="0.4 0 0.035" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.6" upper="2.6" effort="5.0" velocity="3.0"/>
+    <limit lower="-2.6" upper="2.6" effort="62.5" velocity="3.0"/>
   </joint>
   <link name="arm_link_2">
     <inertial>

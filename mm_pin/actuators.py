@@ -1,0 +1,75 @@
+"""What the drives can deliver: a torque limit and a torque-speed line per actuator.
+
+Each actuator is a DC drive with a current limit and a supply voltage: at rest it delivers
+up to ``effort`` either way; at full voltage its torque falls linearly with speed, through
+zero at the no-load speed ``speed`` (and brakes beyond it, as a motor whose back-EMF exceeds
+the supply does); the current limit caps it at ``effort`` both ways:
+
+    hi = effort * clip(1 - nu / speed, -1, 1),    lo = -effort * clip(1 + nu / speed, -1, 1)
+
+so a drive cannot push its joint beyond ``speed``, and one driven past it brakes. The values come from the URDF's
+``<limit effort velocity>`` (:meth:`ActuatorLimits.from_robot`); the packaged robot's
+are stated in its URDF and README. The simulator applies this clip to the law's torque at
+every control instant, on both loops (``csrc/closed_loop.cpp`` holds the same formula:
+the plant's loop is the one accepted pair); what is applied is what the current sensor
+measures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from mm_pin._validation import FloatArray
+from mm_pin.errors import InvalidInputError
+from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
+
+__all__ = ["ActuatorLimits"]
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Torque limits and no-load speeds of the four drives, actuator order.
+
+    Attributes
+    ----------
+    effort : ndarray, shape (4,)
+        Peak torque in [N m], > 0 (inf: unlimited).
+    speed : ndarray, shape (4,)
+        No-load speed in [rad/s], > 0 (inf: no torque-speed line).
+    """
+
+    effort: FloatArray
+    speed: FloatArray
+
+    def __post_init__(self) -> None:
+        for name in ("effort", "speed"):
+            value = np.array(getattr(self, name), dtype=np.float64).reshape(-1)
+            value[value > 1e300] = np.inf  # Pinocchio's "no limit"
+            if value.shape != (4,):
+                raise InvalidInputError(
+                    f"actuator {name} has {value.size} values, expected 4 ({', '.join(ACTUATOR_NAMES)})"
+                )
+            if np.isnan(value).any() or not np.all(value > 0):
+                pairs = ", ".join(f"{a} {v:g}" for a, v in zip(ACTUATOR_NAMES, value, strict=True))
+                raise InvalidInputError(f"actuator {name} = ({pairs}), expected values > 0 (inf for none)")
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_robot(cls, robot: MobileManipulator) -> ActuatorLimits:
+        """The URDF's ``effort`` and ``velocity`` of the four actuated joints."""
+        return cls(robot.effort_limits, robot.velocity_limits)
+
+    def bounds(self, nu: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The least and the largest torque (4,) each in [N m] the drives give at the speeds ``nu`` (4,)."""
+        w = np.asarray(nu, dtype=np.float64) / self.speed
+        hi = self.effort * np.minimum(1.0, np.maximum(-1.0, 1.0 - w))
+        lo = -self.effort * np.minimum(1.0, np.maximum(-1.0, 1.0 + w))
+        return lo, hi
+
+    def apply(self, tau: FloatArray, nu: ArrayLike) -> FloatArray:
+        """``tau`` clipped to :meth:`bounds` at ``nu``, shape (4,)."""
+        lo, hi = self.bounds(nu)
+        return np.minimum(np.maximum(tau, lo), hi)
