@@ -9,7 +9,8 @@ vibration, with the paper's gains otherwise:
   around the tuned 0.3;
 * joint 1: 0.01..0.30 step 0.01 (tuned 0.08); joint 2: 0.0025..0.06 step 0.0025 (tuned 0.01).
 
-Each point is a full run (``--duration``, default 15 s, errors after 5 s); a point
+Each point is a full run (``--duration``, default 15 s, errors after 5 s) without the
+drives' limits (``limits: False``: as the paper ran it, and as the linear bounds assume); a point
 "diverges" when the simulator stops it (|nu| > 100 rad/s or an arm joint beyond its
 URDF limit). The linear prediction of the README (stable iff every eigenvalue of
 ``M_r^-1 IN`` at the start lies in (0, 2)) is tabulated beside it.
@@ -80,6 +81,7 @@ def points(quick: bool, duration: float, settle: float) -> list[dict]:
                     "disturbance": "vibration",
                     "duration": duration,
                     "settle": settle,
+                    "limits": False,
                 }
             )
     return out
@@ -175,7 +177,14 @@ def limits(robot: MobileManipulator, duration: float, settle: float) -> list[dic
         tuned = float(TUNED_GAINS.IN[GROUPS[group][0]])
 
         def simulated(value: float, group: str = group) -> bool:
-            params = {"group": group, "grid": "limit", f"IN_{group}": value, "duration": duration, "settle": settle}
+            params = {
+                "group": group,
+                "grid": "limit",
+                f"IN_{group}": value,
+                "duration": duration,
+                "settle": settle,
+                "limits": False,
+            }
             return not run_point({**params, "controller": "rac-piafc", "disturbance": "vibration"}, 0)["diverged"]
 
         row = {"group": group, "tuned": tuned}

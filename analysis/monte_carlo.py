@@ -8,6 +8,8 @@ Each sample (:func:`mm_pin.sweep.monte_carlo`, seeded) draws
   (``ComputedTorque(inertia_scale=1 + e)``);
 * the phases of the paper's vibration on the four actuators, uniform 0..2 pi, added to the paper's.
 
+The runs are the paper's, without the drives' limits (``limits: False``).
+
 Every controller (rac, rac-afc, rac-piafc, computed-torque; tuned gains) runs on the same
 samples (common random numbers), all points in one :func:`mm_pin.sweep.sweep`. Writes
 ``monte_carlo.md`` (per controller: median, 90th percentile and maximum of the mean tip
@@ -50,7 +52,15 @@ def samples(n: int, seed: int) -> list[dict]:
 
 def points(draws: list[dict], duration: float, settle: float) -> list[dict]:
     return [
-        {"sample": i, "controller": c, "disturbance": "vibration", "duration": duration, "settle": settle, **draw}
+        {
+            "sample": i,
+            "controller": c,
+            "disturbance": "vibration",
+            "duration": duration,
+            "settle": settle,
+            "limits": False,
+            **draw,
+        }
         for c in CONTROLLERS
         for i, draw in enumerate(draws)
     ]

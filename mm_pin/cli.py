@@ -395,7 +395,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             f"config key [scenario].disturbance lists {len(names)} disturbances {names}; "
             "simulate runs one: pass --disturbance NAME"
         )
-    scenario = config.scenario(names[0], duration=args.duration)
+    scenario = config.scenario(names[0], duration=args.duration, **_scenario_flags(args))
     gains = config.gain_set(args.gains)
     output = _output_file(args.output, (".npz",), args.force) if args.output is not None else None
     robot = _robot(args, config)
@@ -443,6 +443,33 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 1 if m.diverged else 0
 
 
+def _scenario_flags(args: argparse.Namespace) -> dict[str, Any]:
+    """The scenario flags given on the command line (``--no-limits``, ``--start``, ``--ramp-time``)."""
+    flags: dict[str, Any] = {}
+    if args.no_limits:
+        flags["limits"] = False
+    if args.start is not None:
+        flags["start"] = args.start
+    if args.ramp_time is not None:
+        flags["ramp_time"] = args.ramp_time
+    return flags
+
+
+def _add_scenario_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--no-limits",
+        action="store_true",
+        help="no actuator limits (the paper's unlimited runs); default: the URDF's effort and torque-speed line",
+    )
+    parser.add_argument(
+        "--start",
+        choices=("paper", "ramped"),
+        default=None,
+        help="the paper's start (default) or the circle entered from the robot's pose at rest",
+    )
+    parser.add_argument("--ramp-time", type=_positive_float, default=None, help="T of --start ramped in s (default 3)")
+
+
 def _check_compare_targets(out: Path, names: Sequence[str], scenarios: Sequence[Scenario], force: bool) -> None:
     """Refuse, before any run, every file of ``compare --out`` that exists (without --force) or is a folder."""
     from mm_pin.viz.report import report_files
@@ -461,8 +488,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     config = _config(args)
     _check_controllers(args.controllers)
     names = config.disturbance_names(args.disturbances, default=DEFAULT_DISTURBANCES)
-    quick = {"duration": 3.0, "settle": 1.0} if args.quick else {}
-    scenarios = [config.scenario(name, **quick) for name in names]
+    quick: dict[str, Any] = {"duration": 3.0, "settle": 1.0} if args.quick else {}
+    scenarios = [config.scenario(name, **quick, **_scenario_flags(args)) for name in names]
     gains = config.gain_set(args.gains)
     out = _output_dir(args.out) if args.out is not None else None
     robot = _robot(args, config)
@@ -485,14 +512,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             progress.close()
     written = []
     if out is not None:
-        from mm_pin.scenarios import paper_reference
+        from mm_pin.scenarios import scenario_reference
         from mm_pin.viz.report import write_report
 
-        written = write_report(table, robot, paper_reference(), out, overwrite=args.force)
+        written = write_report(table, robot, scenario_reference(robot, scenarios[0]), out, overwrite=args.force)
     if args.json:
         print(json.dumps(table.records(), indent=1))
         return 0
-    print(f"gains: {table.gains}; errors after a settling window of {table.rows[0].settle_s:g} s")
+    first = scenarios[0]
+    limits = "actuator limits on" if first.limits else "no actuator limits (--no-limits)"
+    start = "the paper's start" if first.start == "paper" else f"the ramped start (T = {first.ramp_time:g} s)"
+    print(f"gains: {table.gains}; {start}; {limits}; errors after a settling window of {table.rows[0].settle_s:g} s")
     print(table.to_markdown())
     if out is not None:
         print(f"runs saved in {out}/ (*.npz); figures and table:")
@@ -765,6 +795,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="log every N-th plant step and the last (default 1: every step): for runs too long to log in full",
     )
     sim.set_defaults(func=_cmd_simulate)
+    _add_scenario_flags(sim)
     _add_urdf(sim)
 
     cmp_ = sub.add_parser(
@@ -794,6 +825,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--quick", action="store_true", help="3 s runs (1 s settling), for smoke tests")
     cmp_.add_argument("-q", "--quiet", action="store_true", help="no progress bar (there is none off a terminal)")
     cmp_.set_defaults(func=_cmd_compare)
+    _add_scenario_flags(cmp_)
     _add_urdf(cmp_)
 
     tune = sub.add_parser(

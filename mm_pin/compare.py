@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mm_pin._files import refuse_existing
+from mm_pin.actuators import ActuatorLimits
 from mm_pin.disturbances import with_payload
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.metrics import RunMetrics, compute_metrics
@@ -22,6 +23,7 @@ from mm_pin.scenarios import (
     paper_initial_state,
     paper_reference,
     resolve_law,
+    scenario_reference,
 )
 from mm_pin.sensors import ActuatorSensors
 from mm_pin.simulator import SimResult, Simulator, StepCallback
@@ -90,6 +92,13 @@ class ComparisonTable:
         return "\n".join(lines)
 
 
+def scenario_gains(gains: GainSet, robot: MobileManipulator, scenario: Scenario) -> GainSet:
+    """``gains`` with the built-in laws' saturation at the drives' effort when ``scenario`` has limits."""
+    if scenario.limits and gains.torque_limit is None:
+        return replace(gains, torque_limit=robot.effort_limits)
+    return gains
+
+
 def run_one(
     robot: MobileManipulator,
     controller: LawChoice,
@@ -111,11 +120,17 @@ def run_one(
     kept. ``callback`` / ``callback_every`` (live viewers, progress bars), ``backend``
     (the compiled or the Python loop) and ``log_every`` (thinned logs for long runs; the
     metrics are then computed on the logged steps) are passed to :meth:`Simulator.run`.
+    The reference defaults to the scenario's (:func:`mm_pin.scenarios.scenario_reference`).
+    With ``scenario.limits`` the plant's drives clip the torque to the URDF's effort and
+    torque-speed line (:mod:`mm_pin.actuators`), and the built-in laws saturate at the
+    effort (``gains.torque_limit``).
     """
-    reference = paper_reference() if reference is None else reference
+    reference = scenario_reference(robot, scenario) if reference is None else reference
     plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
+    actuators = ActuatorLimits.from_robot(plant) if scenario.limits else None
+    gains = scenario_gains(gains, robot, scenario)
     controller = resolve_law(controller, robot, reference, gains, scenario.Ts)
-    sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts)
+    sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)
     q0, nu0 = paper_initial_state(robot)
     try:
         result = sim.run(
@@ -125,7 +140,13 @@ def run_one(
             scenario.duration,
             disturbance=scenario.disturbance,
             sensors=ActuatorSensors(scenario.sensors, scenario.Ts),
-            metadata={"scenario": scenario.name, "gains": gains.name, "payload_kg": scenario.payload_kg},
+            metadata={
+                "scenario": scenario.name,
+                "gains": gains.name,
+                "payload_kg": scenario.payload_kg,
+                "start": scenario.start,
+                "limits": scenario.limits,
+            },
             callback=callback,
             callback_every=callback_every,
             backend=backend,
@@ -174,9 +195,8 @@ def compare(
         then controller by controller, each from ``t = 0``.
     """
     robot = MobileManipulator.from_urdf() if robot is None else robot
-    reference = paper_reference()
     # Build every law first: a bad name fails before any run, naming itself.
-    built = [resolve_law(c, robot, reference, gains, PAPER_SCENARIOS["none"].Ts) for c in controllers]
+    built = [resolve_law(c, robot, paper_reference(), gains, PAPER_SCENARIOS["none"].Ts) for c in controllers]
     labels = [law.name for law in built]
     if len(set(labels)) != len(labels):
         raise InvalidInputError(f"controllers {labels} do not have distinct names; rename one (law.name = ...)")
@@ -200,10 +220,20 @@ def compare(
     rows = []
     results: dict[tuple[str, str], SimResult] = {}
     for s in resolved:
+        reference, gains_s = scenario_reference(robot, s), scenario_gains(gains, robot, s)
         for c, name in zip(controllers, labels, strict=True):
-            # Names and factories are built per scenario (its Ts); instances are used as they are.
-            law = resolve_law(c, robot, reference, gains, s.Ts)
-            outcome = run_one(robot, law, s, gains=gains, callback=callback, callback_every=callback_every)
+            # Names and factories are built per scenario (its reference, limits and Ts); instances are used as
+            # they are.
+            law = resolve_law(c, robot, reference, gains_s, s.Ts)
+            outcome = run_one(
+                robot,
+                law,
+                s,
+                gains=gains_s,
+                reference=getattr(law, "reference", None) or reference,
+                callback=callback,
+                callback_every=callback_every,
+            )
             rows.append(outcome.metrics)
             results[(name, s.name)] = outcome.result
             if (name, s.name) in targets:

@@ -30,6 +30,9 @@ Example (every key shown)::
     sensors = "ideal"          # "ideal" (the paper's simulation) or "prototype"
     payload_kg = 0.0           # mass added at the tip of the plant, >= 0
     settle = 5.0               # s, metrics ignore [0, settle); default min(5, duration / 2)
+    limits = true              # actuator limits (URDF effort, torque-speed line); false: unlimited
+    start = "paper"            # "paper" (the paper's start) or "ramped" (entered from rest)
+    ramp_time = 3.0            # s, > 0: T of the ramped start
 
 Every unknown key, wrong type or out-of-range value raises
 :class:`~mm_pin.errors.InvalidInputError` naming the key, for example
@@ -53,7 +56,7 @@ import numpy as np
 from mm_pin.controllers import RACGains
 from mm_pin.errors import InvalidInputError
 from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES
-from mm_pin.scenarios import GAIN_SETS, PAPER_SCENARIOS, GainSet, Scenario
+from mm_pin.scenarios import GAIN_SETS, PAPER_SCENARIOS, STARTS, GainSet, Scenario
 from mm_pin.sensors import SensorSpec
 
 __all__ = ["SENSOR_PRESETS", "RunConfig", "load_config", "parse_config"]
@@ -64,7 +67,18 @@ SENSOR_PRESETS = {"ideal": SensorSpec.ideal, "prototype": SensorSpec.prototype}
 _VALID: dict[str, tuple[str, ...]] = {
     "robot": ("urdf",),
     "gains": ("base", "Kp", "Kd", "heading_weight", "IN", "IN_P", "IN_I"),
-    "scenario": ("disturbance", "duration", "dt", "Ts", "sensors", "payload_kg", "settle"),
+    "scenario": (
+        "disturbance",
+        "duration",
+        "dt",
+        "Ts",
+        "sensors",
+        "payload_kg",
+        "settle",
+        "limits",
+        "start",
+        "ramp_time",
+    ),
 }
 _DEFAULT_SETTLE = 5.0
 
@@ -87,6 +101,12 @@ class RunConfig:
         ``[scenario]`` values in [s] and [kg].
     sensors : str or None
         ``[scenario].sensors``, a key of :data:`SENSOR_PRESETS`.
+    limits : bool or None
+        ``[scenario].limits``: actuator limits on or off.
+    start : str or None
+        ``[scenario].start``, one of :data:`mm_pin.scenarios.STARTS`.
+    ramp_time : float or None
+        ``[scenario].ramp_time`` in [s].
     """
 
     source: Path | None = None
@@ -99,6 +119,9 @@ class RunConfig:
     sensors: str | None = None
     payload_kg: float | None = None
     settle: float | None = None
+    limits: bool | None = None
+    start: str | None = None
+    ramp_time: float | None = None
 
     def gain_set(self, name: str | None = None) -> GainSet:
         """The gains to use: the named set when given (command line), else the file's, else tuned."""
@@ -116,14 +139,23 @@ class RunConfig:
                 raise InvalidInputError(f"unknown disturbance {name!r}; choose from {sorted(PAPER_SCENARIOS)}")
         return chosen
 
-    def scenario(self, disturbance: str, *, duration: float | None = None, settle: float | None = None) -> Scenario:
+    def scenario(
+        self,
+        disturbance: str,
+        *,
+        duration: float | None = None,
+        settle: float | None = None,
+        limits: bool | None = None,
+        start: str | None = None,
+        ramp_time: float | None = None,
+    ) -> Scenario:
         """The paper's scenario ``disturbance`` with this file's settings applied.
 
         Parameters
         ----------
         disturbance : str
             A key of :data:`mm_pin.scenarios.PAPER_SCENARIOS`; it stays the scenario's name.
-        duration, settle : float, optional
+        duration, settle, limits, start, ramp_time : optional
             Command-line values, overriding the file's.
 
         Raises
@@ -150,6 +182,10 @@ class RunConfig:
             changes["sensors"] = SENSOR_PRESETS[self.sensors]()
         if self.payload_kg is not None:
             changes["payload_kg"] = self.payload_kg
+        for key, given in (("limits", limits), ("start", start), ("ramp_time", ramp_time)):
+            value = given if given is not None else getattr(self, key)
+            if value is not None:
+                changes[key] = value
         return dataclasses.replace(base, **changes)
 
 
@@ -232,6 +268,21 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
     for key, allow_zero in (("duration", False), ("dt", False), ("Ts", False), ("payload_kg", True), ("settle", True)):
         if key in scenario:
             values[key] = _number(scenario[key], f"[scenario].{key}", allow_zero=allow_zero)
+    if "ramp_time" in scenario:
+        values["ramp_time"] = _number(scenario["ramp_time"], "[scenario].ramp_time", allow_zero=False)
+    if "limits" in scenario:
+        if not isinstance(scenario["limits"], bool):
+            raise InvalidInputError(
+                f"config key [scenario].limits = {_show(scenario['limits'])}, expected true or false"
+            )
+        values["limits"] = scenario["limits"]
+    if "start" in scenario:
+        if scenario["start"] not in STARTS:
+            choices = ", ".join(repr(p) for p in STARTS)
+            raise InvalidInputError(
+                f"config key [scenario].start = {_show(scenario['start'])}, expected one of {choices}"
+            )
+        values["start"] = scenario["start"]
     if "sensors" in scenario:
         preset = scenario["sensors"]
         if preset not in SENSOR_PRESETS:

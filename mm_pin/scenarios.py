@@ -34,6 +34,7 @@ from mm_pin.controllers.rac import check_gain_vector
 from mm_pin.disturbances import Disturbance, Impact, NoDisturbance, Vibration, from_paper_order
 from mm_pin.errors import InvalidInputError
 from mm_pin.references import CircleReference, TaskReference
+from mm_pin.references.ramped import RampedReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import SensorSpec
 
@@ -52,6 +53,10 @@ class GainSet:
         PIAFC proportional [kg m^2] and integral [kg m^2/s] gains.
     name : str
         Label.
+    torque_limit : ndarray, shape (4,), or None
+        Where the built-in laws clip their command in [N m] (their saturation, with
+        conditional integration for PIAFC); :func:`mm_pin.compare.run_one` sets it to the
+        drives' effort when the scenario has actuator limits. None: unclipped.
     """
 
     rac: RACGains
@@ -59,6 +64,7 @@ class GainSet:
     IN_P: FloatArray
     IN_I: FloatArray
     name: str = "custom"
+    torque_limit: FloatArray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "IN", check_gain_vector(self.IN, 4, "IN", ACTUATOR_NAMES, positive=True))
@@ -90,6 +96,18 @@ def paper_reference() -> CircleReference:
     return CircleReference.paper()
 
 
+#: The task references a :class:`Scenario` can start: the paper's, and the paper's entered at rest.
+STARTS: tuple[str, ...] = ("paper", "ramped")
+
+
+def scenario_reference(robot: MobileManipulator, scenario: Scenario) -> TaskReference:
+    """The task reference of ``scenario`` for ``robot`` (its ``start`` and ``ramp_time``)."""
+    if scenario.start == "paper":
+        return paper_reference()
+    q0, _ = paper_initial_state(robot)
+    return RampedReference(paper_reference(), robot.task_position(q0), scenario.ramp_time)
+
+
 def paper_initial_state(robot: MobileManipulator) -> tuple[FloatArray, FloatArray]:
     """F at (10, 0), heading pi/2.4, tip at (10.55, 0.35), at rest (the paper's start).
 
@@ -119,6 +137,16 @@ class Scenario:
         Mass added at the tip of the *plant* (controllers keep the nominal model).
     settle : float
         Settling window of the metrics in [s].
+    limits : bool
+        Actuator limits (:mod:`mm_pin.actuators`, the URDF's effort and velocity): the
+        plant's drives clip the torque, and the built-in laws saturate at the effort
+        (default True; False for the paper's unlimited runs).
+    start : {"paper", "ramped"}
+        The task reference: the paper's circle from its start (the tip 0.14 m off, F at the
+        circle's speed while the robot stands still), or the same circle entered from the
+        robot's initial pose at rest over ``ramp_time`` (:class:`~mm_pin.references.ramped.RampedReference`).
+    ramp_time : float
+        T of the ramped start in [s].
     """
 
     name: str
@@ -129,12 +157,18 @@ class Scenario:
     sensors: SensorSpec = field(default_factory=SensorSpec.ideal)
     payload_kg: float = 0.0
     settle: float = 5.0
+    limits: bool = True
+    start: str = "paper"
+    ramp_time: float = 3.0
 
     def __post_init__(self) -> None:
         as_positive(self.duration, "duration")
         as_positive(self.dt, "dt")
         as_positive(self.Ts, "Ts")
         as_positive(self.payload_kg, "payload_kg", allow_zero=True)
+        as_positive(self.ramp_time, "ramp_time")
+        if self.start not in STARTS:
+            raise InvalidInputError(f"start = {self.start!r}, expected one of {', '.join(STARTS)}")
         if self.settle >= self.duration:
             raise InvalidInputError(f"settle = {self.settle} s must be shorter than duration = {self.duration} s")
 
@@ -148,12 +182,12 @@ PAPER_SCENARIOS: dict[str, Scenario] = {
 ControllerFactory = Callable[[MobileManipulator, TaskReference, GainSet, float], Controller]
 
 CONTROLLERS: dict[str, ControllerFactory] = {
-    "rac": lambda robot, ref, g, Ts: RAC(robot, ref, g.rac, g.IN),
-    "rac-afc": lambda robot, ref, g, Ts: RACAFC(robot, ref, g.rac, g.IN),
-    "rac-piafc": lambda robot, ref, g, Ts: RACPIAFC(robot, ref, g.rac, g.IN_P, g.IN_I, Ts),
-    "computed-torque": lambda robot, ref, g, Ts: ComputedTorque(robot, ref, g.rac),
+    "rac": lambda robot, ref, g, Ts: RAC(robot, ref, g.rac, g.IN, g.torque_limit),
+    "rac-afc": lambda robot, ref, g, Ts: RACAFC(robot, ref, g.rac, g.IN, g.torque_limit),
+    "rac-piafc": lambda robot, ref, g, Ts: RACPIAFC(robot, ref, g.rac, g.IN_P, g.IN_I, Ts, g.torque_limit),
+    "computed-torque": lambda robot, ref, g, Ts: ComputedTorque(robot, ref, g.rac, torque_limit=g.torque_limit),
     "computed-torque-120": lambda robot, ref, g, Ts: _named(
-        ComputedTorque(robot, ref, g.rac, 1.2), "computed-torque-120"
+        ComputedTorque(robot, ref, g.rac, 1.2, torque_limit=g.torque_limit), "computed-torque-120"
     ),
     "pd": lambda robot, ref, g, Ts: DecentralisedPD(robot, ref, Kp=[2, 2, 0.0, 2, 2], Kv=[5.0, 5.0, 2.0, 0.5]),
 }

@@ -557,6 +557,7 @@ POINT_DEFAULTS: dict[str, Any] = {
     "phase_wheel_right": 0.0,
     "phase_joint1": 0.0,
     "phase_joint2": 0.0,
+    "limits": True,
 }
 
 
@@ -586,14 +587,16 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
     * ``inertia_error``: relative error e of the controller's inertia, ``(1 + e)`` times
       IN and IN_P for the RAC family and ``inertia_scale = 1 + e`` for computed torque
       (every inertia of its model wrong by e);
-    * ``phase_<actuator>``: phase shift in [rad] of the vibration on that actuator.
+    * ``phase_<actuator>``: phase shift in [rad] of the vibration on that actuator;
+    * ``limits``: the drives' limits (default True, :mod:`mm_pin.actuators`); False for the
+      paper's unlimited runs (stability studies compared with linear models use that).
 
     ``seed`` seeds the sensors' noise (ideal sensors here: unused, kept for the sweep
     signature). Returns the fields of :class:`mm_pin.metrics.RunMetrics` that are
     numbers (errors in [m], NaN when diverged), ``diverged`` and ``slip`` as bools, and
     ``t_end_s``, the last simulated time.
     """
-    from mm_pin.compare import run_one
+    from mm_pin.compare import run_one, scenario_gains
     from mm_pin.controllers import ComputedTorque, Controller
     from mm_pin.disturbances import Impact, NoDisturbance, Vibration
     from mm_pin.scenarios import GAIN_SETS, GainSet, Scenario, make_controller, paper_reference
@@ -617,6 +620,8 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
         scale[idx] = float(p[f"IN_{group}_scale"])
     scale = scale * (1.0 + error)
     gains = GainSet(rac=base.rac, IN=IN * scale, IN_P=IN_P * scale, IN_I=base.IN_I, name=f"{base.name} (sweep)")
+    if not isinstance(p["limits"], bool | np.bool_):
+        raise InvalidInputError(f"simulate_point: limits = {p['limits']!r}, expected True or False")
     disturbances = {
         "none": NoDisturbance(),
         "vibration": Vibration.paper(
@@ -636,14 +641,18 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
         Ts=float(p["Ts"]),
         payload_kg=float(p["payload_kg"]),
         settle=float(p["settle"]),
+        limits=bool(p["limits"]),
     )
     robot = _robot()
+    gains = scenario_gains(gains, robot, scenario)
     reference = paper_reference()
     name = str(p["controller"])
     controller: Controller
     if name in ("computed-torque", "computed-torque-120") and error != 0.0:
         nominal = 1.2 if name == "computed-torque-120" else 1.0
-        controller = ComputedTorque(robot, reference, gains.rac, inertia_scale=nominal * (1.0 + error))
+        controller = ComputedTorque(
+            robot, reference, gains.rac, inertia_scale=nominal * (1.0 + error), torque_limit=gains.torque_limit
+        )
         controller.name = name
     else:
         controller = make_controller(name, robot, reference, gains, scenario.Ts)

@@ -383,7 +383,7 @@ CASES = [
     ),
     Case(
         "extreme but valid gains",
-        ("simulate", "--config", "extreme.toml", "--duration", "0.01"),
+        ("simulate", "--config", "extreme.toml", "--duration", "0.01", "--no-limits"),
         1,
         "diverged",
         _extreme_gains,
@@ -458,7 +458,7 @@ CASES = [
         ("simulate", "--urdf", "robot.urdf"),
         2,
         "urdfdom",
-        _urdf(urdf_variant('<limit lower="-2.9" upper="2.9" effort="5.0" velocity="3.0"/>', "")),
+        _urdf(urdf_variant('<limit lower="-2.9" upper="2.9" effort="62.5" velocity="3.0"/>', "")),
     ),
 ]
 
@@ -625,7 +625,7 @@ def test_overflowing_dynamics_name_the_input() -> None:
 
 
 def test_an_operating_point_outside_the_joint_limits_is_refused() -> None:
-    limits = '<limit lower="-2.9" upper="2.9" effort="5.0" velocity="3.0"/>'
+    limits = '<limit lower="-2.9" upper="2.9" effort="62.5" velocity="3.0"/>'
     text = packaged_urdf_path().read_text().replace(limits, limits.replace('lower="-2.9"', 'lower="-0.5"'), 1)
     robot = mp.MobileManipulator.from_urdf_string(text)
     law = mp.scenarios.resolve_law("rac", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)

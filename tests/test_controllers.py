@@ -134,10 +134,16 @@ def test_saturation_limits_torque_and_freezes_the_integral(robot: MobileManipula
 
 
 def test_paper_gains_diverge_and_are_reported_as_diverged(robot: MobileManipulator) -> None:
-    outcome = run_one(robot, "rac-afc", PAPER_SCENARIOS["none"], gains=PAPER_GAINS)
+    import dataclasses
+
+    unlimited = dataclasses.replace(PAPER_SCENARIOS["none"], limits=False)
+    outcome = run_one(robot, "rac-afc", unlimited, gains=PAPER_GAINS)
     assert outcome.metrics.diverged
     assert np.isnan(outcome.metrics.tip_error_mean_m)
     assert outcome.result.t[-1] < 1.0
+    # The drives' limits bound the growth for a while (3.3 s here), but the loop is unstable all the same.
+    limited = run_one(robot, "rac-afc", PAPER_SCENARIOS["none"], gains=PAPER_GAINS)
+    assert limited.metrics.diverged and 1.0 < limited.result.t[-1] < 15.0
 
 
 @pytest.mark.parametrize(

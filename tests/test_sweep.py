@@ -52,7 +52,7 @@ POINTS = [
     {"controller": "rac-piafc", "duration": 0.4, "settle": 0.2},
     {"controller": "rac", "duration": 0.4, "settle": 0.2, "payload_kg": 1.0, "phase_joint1": 0.7},
     {"controller": "computed-torque", "duration": 0.4, "settle": 0.2, "inertia_error": 0.2},
-    {"controller": "rac-piafc", "duration": 0.4, "settle": 0.2, "IN_wheel": 2.4},  # the paper's: diverges
+    {"controller": "rac-piafc", "duration": 0.4, "settle": 0.2, "IN_wheel": 2.4, "limits": False},  # diverges
 ]
 
 

@@ -288,7 +288,7 @@ BAD_FOR_URDFDOM = [
     ),
     (
         "malformed limit number",
-        PACKAGED.replace('effort="5.0"', 'effort="abc"', 1),
+        PACKAGED.replace('upper="2.9" effort="62.5"', 'upper="2.9" effort="abc"', 1),
         r"joint \[arm_joint_1\]: effort value \(abc\) is not a valid float",
     ),
     (
