@@ -14,8 +14,11 @@ $(STAMP): pyproject.toml setup.py csrc/closed_loop.cpp
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The main job: every controller on the feasible start (the circle entered at rest, within the drives'
+# limits), then the paper's own unlimited run beside it.
 run: $(STAMP)
-	$(BIN)/mm-pin compare --out out/paper --force
+	$(BIN)/mm-pin compare --start ramped --out out/ramped --force
+	$(BIN)/mm-pin compare --no-limits --out out/paper --force
 
 test: $(STAMP)
 	bash scripts/install_chromium.sh

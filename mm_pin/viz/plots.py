@@ -171,3 +171,49 @@ def margins_along_figure(rows: Sequence[MarginsAt], title: str = "Margins along 
     fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def loads_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], title: str, mu: float = 0.6) -> Figure:
+    """Loads and validity against time, one line per run: least normal load, friction use, tip-over margin.
+
+    Left the first 0.2 s (the paper's start lives there), right the whole run; grey where a
+    run is not valid (a contact unloaded or a wheel beyond friction), for the first run.
+    """
+    from mm_pin.loads import SupportLoads
+
+    fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex="col", gridspec_kw={"width_ratios": [1, 2]})
+    rows = (("least normal load [N]", "N"), ("friction use |F_t| / (mu N)", "use"), ("tip-over margin [m]", "tip"))
+    for i, (name, run) in enumerate(runs.items()):
+        history = SupportLoads(robot).history(run, mu=mu, stride=1 if len(run) < 2000 else 2)
+        series = {"N": history.N.min(axis=1), "use": history.friction_use.max(axis=1), "tip": history.tip_margin}
+        for col, window in enumerate((history.t <= 0.2, np.ones_like(history.t, dtype=bool))):
+            for row, (_, key) in enumerate(rows):
+                ax = axes[row, col]
+                ax.plot(history.t[window], series[key][window], lw=1, label=name, color=f"C{i}")
+                if i == 0:
+                    invalid = ~history.valid[window]
+                    if invalid.any():
+                        ax.fill_between(
+                            history.t[window],
+                            0,
+                            1,
+                            where=invalid,
+                            transform=ax.get_xaxis_transform(),
+                            color="0.85",
+                            lw=0,
+                            label="not valid" if row == 0 else None,
+                        )
+    for col in range(2):
+        axes[0, col].axhline(0.0, color="k", lw=0.8)
+        axes[1, col].axhline(1.0, color="C3", lw=0.8, ls="--")
+        axes[1, col].set_yscale("log")
+        axes[2, col].axhline(0.0, color="k", lw=0.8)
+        axes[2, col].set_xlabel("t [s]")
+    for row, (label, _) in enumerate(rows):
+        axes[row, 0].set_ylabel(label)
+    axes[0, 0].set_title("first 0.2 s")
+    axes[0, 1].set_title("whole run")
+    axes[0, 1].legend(fontsize=8, loc="lower right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

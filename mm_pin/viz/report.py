@@ -15,7 +15,7 @@ from mm_pin.errors import InvalidInputError, ResultExistsError
 from mm_pin.metrics import track_errors
 from mm_pin.references.base import TaskReference
 from mm_pin.robot import MobileManipulator
-from mm_pin.viz.plots import afc_estimate_figure, path_figure, track_error_figure
+from mm_pin.viz.plots import afc_estimate_figure, loads_figure, path_figure, track_error_figure
 
 FIGURES = {
     "none": ("fig7_no_disturbance.png", "Track errors without disturbance (fig. 7a-b)"),
@@ -28,6 +28,7 @@ def report_files(out_dir: str | Path, scenarios: Sequence[str]) -> list[Path]:
     """The files :func:`write_report` writes into ``out_dir`` for these scenario names."""
     folder = Path(out_dir)
     planned = [folder / "metrics.md", folder / "fig10_path.png", folder / "afc_estimate_vibration.png"]
+    planned += [folder / f"loads_{s}.png" for s in scenarios]
     return planned + [folder / FIGURES[s][0] for s in scenarios if s in FIGURES]
 
 
@@ -39,7 +40,7 @@ def write_report(
     *,
     overwrite: bool = False,
 ) -> list[Path]:
-    """Write ``metrics.md``, figs. 7-10 and the AFC estimate into ``out_dir``; return the paths.
+    """Write ``metrics.md``, figs. 7-10, the AFC estimate and the loads per scenario into ``out_dir``; return the paths.
 
     Raises
     ------
@@ -79,6 +80,13 @@ def write_report(
         save_figure(fig, folder / name, overwrite=overwrite)
         plt.close(fig)
         written.append(folder / name)
+    for scenario in scenarios:
+        runs = {c: r for (c, s), r in table.results.items() if s == scenario and len(r) > 1}
+        if runs:
+            fig = loads_figure(robot, runs, f"Loads and validity: {scenario}")
+            save_figure(fig, folder / f"loads_{scenario}.png", overwrite=overwrite)
+            plt.close(fig)
+            written.append(folder / f"loads_{scenario}.png")
     path_runs = {c: r for (c, s), r in table.results.items() if s == "none" and not r.diverged}
     if path_runs:
         fig = path_figure(robot, path_runs, reference)
