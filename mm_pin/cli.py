@@ -452,6 +452,10 @@ def _scenario_flags(args: argparse.Namespace) -> dict[str, Any]:
         flags["start"] = args.start
     if args.ramp_time is not None:
         flags["ramp_time"] = args.ramp_time
+    if args.plant is not None:
+        flags["plant"] = args.plant
+    if args.slip_stiffness is not None:
+        flags["slip_stiffness"] = args.slip_stiffness
     return flags
 
 
@@ -468,6 +472,15 @@ def _add_scenario_flags(parser: argparse.ArgumentParser) -> None:
         help="the paper's start (default) or the circle entered from the robot's pose at rest",
     )
     parser.add_argument("--ramp-time", type=_positive_float, default=None, help="T of --start ramped in s (default 3)")
+    parser.add_argument(
+        "--plant",
+        choices=("rolling", "slip"),
+        default=None,
+        help="the rolling plant (default) or the plant that can slip (mm_pin.slip; dt 0.1 ms, Python loop)",
+    )
+    parser.add_argument(
+        "--slip-stiffness", type=_positive_float, default=None, help="the slip plant's k in N s/m (default 1e5)"
+    )
 
 
 def _check_compare_targets(out: Path, names: Sequence[str], scenarios: Sequence[Scenario], force: bool) -> None:

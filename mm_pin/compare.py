@@ -9,6 +9,7 @@ from pathlib import Path
 
 from mm_pin._files import refuse_existing
 from mm_pin.actuators import ActuatorLimits
+from mm_pin.controllers.law import Law
 from mm_pin.disturbances import with_payload
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.metrics import RunMetrics, compute_metrics
@@ -27,6 +28,7 @@ from mm_pin.scenarios import (
 )
 from mm_pin.sensors import ActuatorSensors
 from mm_pin.simulator import SimResult, Simulator, StepCallback
+from mm_pin.slip import SlipModel, simulate_slip
 
 
 def _millimetres(x: float) -> str:
@@ -130,28 +132,48 @@ def run_one(
     actuators = ActuatorLimits.from_robot(plant) if scenario.limits else None
     gains = scenario_gains(gains, robot, scenario)
     controller = resolve_law(controller, robot, reference, gains, scenario.Ts)
-    sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)
     q0, nu0 = paper_initial_state(robot)
+    metadata = {
+        "scenario": scenario.name,
+        "gains": gains.name,
+        "payload_kg": scenario.payload_kg,
+        "start": scenario.start,
+        "limits": scenario.limits,
+    }
+    sensors = ActuatorSensors(scenario.sensors, scenario.Ts)
     try:
-        result = sim.run(
-            controller,
-            q0,
-            nu0,
-            scenario.duration,
-            disturbance=scenario.disturbance,
-            sensors=ActuatorSensors(scenario.sensors, scenario.Ts),
-            metadata={
-                "scenario": scenario.name,
-                "gains": gains.name,
-                "payload_kg": scenario.payload_kg,
-                "start": scenario.start,
-                "limits": scenario.limits,
-            },
-            callback=callback,
-            callback_every=callback_every,
-            backend=backend,
-            log_every=log_every,
-        )
+        if scenario.plant == "slip":
+            if not isinstance(controller, Law):
+                raise InvalidInputError(f"the slip plant runs laws of the law protocol, not {controller.name!r}")
+            result = simulate_slip(
+                plant,
+                controller,
+                q0,
+                nu0,
+                scenario.duration,
+                model=SlipModel(stiffness=scenario.slip_stiffness),
+                dt=scenario.dt,
+                Ts=scenario.Ts,
+                disturbance=scenario.disturbance,
+                sensors=sensors,
+                actuators=actuators,
+                metadata=metadata,
+            )
+        else:
+            sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)
+            result = sim.run(
+                controller,
+                q0,
+                nu0,
+                scenario.duration,
+                disturbance=scenario.disturbance,
+                sensors=sensors,
+                metadata=metadata,
+                callback=callback,
+                callback_every=callback_every,
+                backend=backend,
+                log_every=log_every,
+            )
     except SimulationDivergedError as exc:
         result = exc.result
     metrics = compute_metrics(

@@ -33,6 +33,8 @@ Example (every key shown)::
     limits = true              # actuator limits (URDF effort, torque-speed line); false: unlimited
     start = "paper"            # "paper" (the paper's start) or "ramped" (entered from rest)
     ramp_time = 3.0            # s, > 0: T of the ramped start
+    plant = "rolling"          # "rolling" or "slip" (the plant that can slip; dt 0.1 ms by default)
+    slip_stiffness = 1e5       # N s/m, > 0: the slip plant's friction slope at zero slip
 
 Every unknown key, wrong type or out-of-range value raises
 :class:`~mm_pin.errors.InvalidInputError` naming the key, for example
@@ -56,7 +58,7 @@ import numpy as np
 from mm_pin.controllers import RACGains
 from mm_pin.errors import InvalidInputError
 from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES
-from mm_pin.scenarios import GAIN_SETS, PAPER_SCENARIOS, STARTS, GainSet, Scenario
+from mm_pin.scenarios import GAIN_SETS, PAPER_SCENARIOS, PLANTS, STARTS, GainSet, Scenario
 from mm_pin.sensors import SensorSpec
 
 __all__ = ["SENSOR_PRESETS", "RunConfig", "load_config", "parse_config"]
@@ -78,6 +80,8 @@ _VALID: dict[str, tuple[str, ...]] = {
         "limits",
         "start",
         "ramp_time",
+        "plant",
+        "slip_stiffness",
     ),
 }
 _DEFAULT_SETTLE = 5.0
@@ -107,6 +111,10 @@ class RunConfig:
         ``[scenario].start``, one of :data:`mm_pin.scenarios.STARTS`.
     ramp_time : float or None
         ``[scenario].ramp_time`` in [s].
+    plant : str or None
+        ``[scenario].plant``, ``"rolling"`` or ``"slip"``.
+    slip_stiffness : float or None
+        ``[scenario].slip_stiffness`` in [N s/m].
     """
 
     source: Path | None = None
@@ -122,6 +130,8 @@ class RunConfig:
     limits: bool | None = None
     start: str | None = None
     ramp_time: float | None = None
+    plant: str | None = None
+    slip_stiffness: float | None = None
 
     def gain_set(self, name: str | None = None) -> GainSet:
         """The gains to use: the named set when given (command line), else the file's, else tuned."""
@@ -148,6 +158,8 @@ class RunConfig:
         limits: bool | None = None,
         start: str | None = None,
         ramp_time: float | None = None,
+        plant: str | None = None,
+        slip_stiffness: float | None = None,
     ) -> Scenario:
         """The paper's scenario ``disturbance`` with this file's settings applied.
 
@@ -155,8 +167,9 @@ class RunConfig:
         ----------
         disturbance : str
             A key of :data:`mm_pin.scenarios.PAPER_SCENARIOS`; it stays the scenario's name.
-        duration, settle, limits, start, ramp_time : optional
-            Command-line values, overriding the file's.
+        duration, settle, limits, start, ramp_time, plant, slip_stiffness : optional
+            Command-line values, overriding the file's. The slip plant's step defaults to
+            0.1 ms (:data:`mm_pin.slip.MAX_DT`) where the file sets none.
 
         Raises
         ------
@@ -175,14 +188,21 @@ class RunConfig:
             settle = self.settle
         if settle is None:
             settle = min(_DEFAULT_SETTLE, 0.5 * T)
-        dt = _first(self.dt, base.dt)
+        slip = (plant or self.plant) == "slip"
+        dt = _first(self.dt, 1e-4 if slip else None, base.dt)
         Ts = _first(self.Ts, self.dt, base.Ts)
         changes: dict[str, Any] = {"duration": T, "settle": settle, "dt": dt, "Ts": Ts}
         if self.sensors is not None:
             changes["sensors"] = SENSOR_PRESETS[self.sensors]()
         if self.payload_kg is not None:
             changes["payload_kg"] = self.payload_kg
-        for key, given in (("limits", limits), ("start", start), ("ramp_time", ramp_time)):
+        for key, given in (
+            ("limits", limits),
+            ("start", start),
+            ("ramp_time", ramp_time),
+            ("plant", plant),
+            ("slip_stiffness", slip_stiffness),
+        ):
             value = given if given is not None else getattr(self, key)
             if value is not None:
                 changes[key] = value
@@ -270,6 +290,15 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
             values[key] = _number(scenario[key], f"[scenario].{key}", allow_zero=allow_zero)
     if "ramp_time" in scenario:
         values["ramp_time"] = _number(scenario["ramp_time"], "[scenario].ramp_time", allow_zero=False)
+    if "slip_stiffness" in scenario:
+        values["slip_stiffness"] = _number(scenario["slip_stiffness"], "[scenario].slip_stiffness", allow_zero=False)
+    if "plant" in scenario:
+        if scenario["plant"] not in PLANTS:
+            choices = ", ".join(repr(p) for p in PLANTS)
+            raise InvalidInputError(
+                f"config key [scenario].plant = {_show(scenario['plant'])}, expected one of {choices}"
+            )
+        values["plant"] = scenario["plant"]
     if "limits" in scenario:
         if not isinstance(scenario["limits"], bool):
             raise InvalidInputError(

@@ -153,11 +153,19 @@ class SupportLoads:
     def wrench(self, q: ArrayLike, nu: ArrayLike, nu_dot: ArrayLike) -> FloatArray:
         """The ground's total wrench ``(F, M)`` (6,) on the robot in the platform frame about G, [N], [N m]."""
         robot = self._robot
+        S = robot.constraint_basis()
+        return self.wrench_full(q, S @ as_vector(nu, 4, "nu"), S @ as_vector(nu_dot, 4, "nu_dot"))
+
+    def wrench_full(self, q: ArrayLike, v: ArrayLike, a: ArrayLike) -> FloatArray:
+        """:meth:`wrench` at a motion that need not roll: ``v``, ``a`` (7,) in the physical order.
+
+        ``v = (v_x, v_y, omega)`` of the platform frame, the wheels' and the arm's rates (the
+        slip plant's state, :mod:`mm_pin.slip`); ``a`` its time derivative.
+        """
+        robot = self._robot
         q = robot.check_q(q)
-        nu = as_vector(nu, 4, "nu")
-        nu_dot = as_vector(nu_dot, 4, "nu_dot")
-        S = robot.constraint_basis(q)
-        v, a = S @ nu, S @ nu_dot  # physical order: (v_x, v_y, omega) of the platform frame, wheels, arm
+        v = as_vector(v, 7, "v")
+        a = as_vector(a, 7, "a")
         ff = self._ff
         qf, vf, af = np.zeros(ff.nq), np.zeros(ff.nv), np.zeros(ff.nv)
         qf[0:2] = q[0:2]
@@ -171,6 +179,10 @@ class SupportLoads:
         for j, iv in enumerate(self._iv):
             vf[iv], af[iv] = v[3 + j], a[3 + j]
         return np.array(pin.rnea(ff, self._ff_data, qf, vf, af)[0:6])
+
+    def normal_forces_full(self, q: ArrayLike, v: ArrayLike, a: ArrayLike) -> FloatArray:
+        """:meth:`normal_forces` at a motion that need not roll (:meth:`wrench_full`)."""
+        return self._distribute @ self._resultant(self.wrench_full(q, v, a))
 
     def normal_forces(self, q: ArrayLike, nu: ArrayLike, nu_dot: ArrayLike) -> FloatArray:
         """``N_i`` (n_contacts,) in [N] at the motion ``(q, nu, nu_dot)``, in :attr:`contacts` order."""
@@ -198,6 +210,8 @@ class SupportLoads:
         if not isinstance(stride, int) or stride < 1:
             raise InvalidInputError(f"stride = {stride!r}, expected an integer >= 1")
         robot = self._robot
+        if result.metadata.get("plant") == "slip":
+            return self._slip_history(result, stride)
         rows = range(0, len(result), stride)
         N = np.zeros((len(rows), len(self.contacts)))
         margin, use = np.zeros(len(rows)), np.zeros((len(rows), 2))
@@ -219,6 +233,29 @@ class SupportLoads:
             lat_L = lateral * N_L / (N_L + N_R)
             use[out] = (np.hypot(long_L, lat_L) / (mu * N_L), np.hypot(long_R, lateral - lat_L) / (mu * N_R))
         return LoadHistory(result.t[::stride].copy(), self.contacts, N, margin, use, mu)
+
+    def _slip_history(self, result: SimResult, stride: int) -> LoadHistory:
+        """The history of a slip-plant run, from the loads and slips it logged (:mod:`mm_pin.slip`).
+
+        Its friction use is ``|F| / (mu N)`` of the run's own friction law, below 1 by construction;
+        a wheel counts as sliding (rolling does not hold) where it exceeds 0.99, a slip of about
+        7 times the law's regularisation ``mu N / k``.
+        """
+        from mm_pin.slip import SlipModel
+
+        law = SlipModel(float(result.metadata["slip_stiffness"]), float(result.metadata["mu"]))
+        N = np.asarray(result.signals["N"])[::stride]
+        slip = np.asarray(result.signals["slip"])[::stride]
+        use = np.zeros((len(N), 2))
+        margin = np.zeros(len(N))
+        for k in range(len(N)):
+            for wheel in range(2):
+                force, _ = law.wheel_force(np.array([slip[k, 1 + wheel], slip[k, 0]]), float(N[k, wheel]))
+                use[k, wheel] = np.inf if N[k, wheel] <= 0 else np.hypot(*force) / (law.mu * N[k, wheel])
+            sums = np.array([N[k].sum(), self.positions[:, 0] @ N[k], self.positions[:, 1] @ N[k]])
+            margin[k] = self._margin(*sums)
+        rolling_use = np.where(use > 0.99, np.maximum(use, 1.0), use)  # sliding counts as friction exhausted
+        return LoadHistory(result.t[::stride].copy(), self.contacts, N, margin, rolling_use, law.mu)
 
 
 def support_loads(

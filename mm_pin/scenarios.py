@@ -99,6 +99,9 @@ def paper_reference() -> CircleReference:
 #: The task references a :class:`Scenario` can start: the paper's, and the paper's entered at rest.
 STARTS: tuple[str, ...] = ("paper", "ramped")
 
+#: The plants a :class:`Scenario` can run on.
+PLANTS: tuple[str, ...] = ("rolling", "slip")
+
 
 def scenario_reference(robot: MobileManipulator, scenario: Scenario) -> TaskReference:
     """The task reference of ``scenario`` for ``robot`` (its ``start`` and ``ramp_time``)."""
@@ -147,6 +150,11 @@ class Scenario:
         robot's initial pose at rest over ``ramp_time`` (:class:`~mm_pin.references.ramped.RampedReference`).
     ramp_time : float
         T of the ramped start in [s].
+    plant : {"rolling", "slip"}
+        The rolling plant (the constraint projected out, exact while friction suffices) or
+        the plant that can slip (:mod:`mm_pin.slip`, Python loop, first order in dt).
+    slip_stiffness : float
+        The slip plant's friction law slope k in [N s/m].
     """
 
     name: str
@@ -160,6 +168,8 @@ class Scenario:
     limits: bool = True
     start: str = "paper"
     ramp_time: float = 3.0
+    plant: str = "rolling"
+    slip_stiffness: float = 1e5
 
     def __post_init__(self) -> None:
         as_positive(self.duration, "duration")
@@ -169,6 +179,9 @@ class Scenario:
         as_positive(self.ramp_time, "ramp_time")
         if self.start not in STARTS:
             raise InvalidInputError(f"start = {self.start!r}, expected one of {', '.join(STARTS)}")
+        if self.plant not in PLANTS:
+            raise InvalidInputError(f"plant = {self.plant!r}, expected one of {', '.join(PLANTS)}")
+        as_positive(self.slip_stiffness, "slip_stiffness")
         if self.settle >= self.duration:
             raise InvalidInputError(f"settle = {self.settle} s must be shorter than duration = {self.duration} s")
 

@@ -1,0 +1,128 @@
+"""The slip plant (mm_pin.slip): the friction law, rolling recovered as the stiffness grows, a skid."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mm_pin as mp
+from mm_pin.errors import InvalidInputError
+from mm_pin.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, scenario_reference
+from mm_pin.slip import SlipModel, simulate_slip
+
+
+@pytest.fixture(scope="module")
+def robot() -> mp.MobileManipulator:
+    return mp.MobileManipulator.from_urdf()
+
+
+def test_the_friction_law_is_linear_at_small_slip_and_saturates_at_mu_n() -> None:
+    law = SlipModel(stiffness=1e4, mu=0.5)
+    small, _ = law.wheel_force(np.array([1e-6, -2e-6]), 100.0)
+    np.testing.assert_allclose(small, [-1e-2, 2e-2], rtol=1e-6)  # -k s
+    big, _ = law.wheel_force(np.array([3.0, 4.0]), 100.0)
+    assert np.linalg.norm(big) == pytest.approx(50.0, rel=1e-6)  # mu N, against the slip
+    np.testing.assert_allclose(big / np.linalg.norm(big), [-0.6, -0.8], rtol=1e-6)
+    s = np.array([0.003, -0.001])
+    _, jac = law.wheel_force(s, 80.0)
+    h = 1e-9
+    numeric = np.column_stack(
+        [(law.wheel_force(s + h * e, 80.0)[0] - law.wheel_force(s - h * e, 80.0)[0]) / (2 * h) for e in np.eye(2)]
+    )
+    np.testing.assert_allclose(jac, numeric, rtol=1e-5)
+    assert np.all(law.wheel_force(s, 0.0)[0] == 0.0)  # a lifted wheel has no grip
+    with pytest.raises(InvalidInputError, match="stiffness"):
+        SlipModel(stiffness=0.0)
+
+
+def _ramped_law(robot: mp.MobileManipulator, name: str = "rac-afc"):  # type: ignore[no-untyped-def]
+    scenario = Scenario("none", duration=2.0, settle=1.0, start="ramped")
+    return make_controller(name, robot, scenario_reference(robot, scenario), TUNED_GAINS, 1e-3)
+
+
+def test_the_slip_plant_converges_to_the_rolling_plant(robot: mp.MobileManipulator) -> None:
+    """RAC on the ramped start (friction-feasible), 1.5 s: the gap to the rolling run shrinks like 1/k."""
+    q0, nu0 = paper_initial_state(robot)
+    rolling = mp.Simulator(robot, dt=1e-4, Ts=1e-3).run(_ramped_law(robot, "rac"), q0, nu0, 1.5)
+    gaps = []
+    for k in (1e3, 1e4, 1e5):
+        run = simulate_slip(robot, _ramped_law(robot, "rac"), q0, nu0, 1.5, model=SlipModel(stiffness=k), dt=1e-4)
+        gaps.append(float(np.abs(run.q[:, 0:2] - rolling.q[:, 0:2]).max()))
+    assert gaps[0] > gaps[1] > gaps[2]
+    orders = -np.diff(np.log10(gaps))
+    assert orders[0] > 0.7, gaps  # about first order in 1/k until the integrator's own error takes over
+
+
+def test_a_skid_when_the_torque_exceeds_friction(robot: mp.MobileManipulator) -> None:
+    """Full torque on both wheels from rest: 62.5 N m at the rim is 570 N, mu N about 65 N per wheel.
+
+    The wheels spin up to the drives' no-load speed while the platform accelerates only as fast
+    as friction on the wheels' dynamic loads allows: a <= mu (N_L + N_R) / m.
+    """
+    import pinocchio as pin
+
+    from mm_pin.actuators import ActuatorLimits
+    from tests.test_actuators import ConstantTorque
+
+    q0, nu0 = paper_initial_state(robot)
+    run = simulate_slip(
+        robot,
+        ConstantTorque([500.0, 500.0, 0.0, 0.0]),
+        q0,
+        nu0,
+        0.3,
+        model=SlipModel(stiffness=1e4),
+        actuators=ActuatorLimits.from_robot(robot),
+    )
+    slip, N = run.signals["slip"], run.signals["N"]
+    assert slip[:, 1].min() < -0.5 and slip[:, 2].min() < -0.5  # the contact points move backwards: wheels spin
+    # The centre of mass gains at most the momentum friction can give (the free arm swings, so not G's speed).
+    v = robot.v_to_pinocchio(np.concatenate([run.signals["v_platform"][-1], run.nu[-1]]))
+    data = robot.model.createData()
+    pin.centerOfMass(robot.model, data, robot.q_to_pinocchio(run.q[-1]), v)
+    v_com = data.vcom[0][:2]  # a norm, so the frame it is expressed in does not matter
+    mass = pin.computeTotalMass(robot.model)
+    bound = 0.6 * float(np.trapezoid(N[:, 0] + N[:, 1], run.t)) / mass
+    assert 0.9 * bound < np.hypot(*v_com) <= 1.001 * bound
+    assert run.metadata["plant"] == "slip"
+
+
+def test_the_afc_loses_stability_on_a_compliant_tyre(robot: mp.MobileManipulator) -> None:
+    """The AFC's wheel IN (0.3) is tuned on the rolling inertia (0.41); on a soft tyre the wheel alone (0.05) answers.
+
+    With k = 1e4 N s/m the wheel's own mode is fast enough for the one-sample-delay estimator to
+    see IN / I_wheel = 6 > 2: RAC-AFC diverges on the feasible start, where RAC does not. With
+    k = 1e5 it holds.
+    """
+    q0, nu0 = paper_initial_state(robot)
+    soft = simulate_slip(
+        robot, _ramped_law(robot), q0, nu0, 0.3, model=SlipModel(stiffness=1e4), raise_on_divergence=False
+    )
+    assert soft.metadata["status"] == "diverged" and soft.t[-1] < 0.1
+    rac = simulate_slip(robot, _ramped_law(robot, "rac"), q0, nu0, 0.3, model=SlipModel(stiffness=1e4))
+    assert rac.metadata["status"] == "completed"
+    stiff = simulate_slip(robot, _ramped_law(robot), q0, nu0, 0.3, model=SlipModel(stiffness=1e5))
+    assert stiff.metadata["status"] == "completed"
+
+
+def test_the_slip_plant_through_run_one_the_config_and_the_cli(robot: mp.MobileManipulator, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import subprocess
+    import sys
+
+    from mm_pin.compare import run_one
+    from mm_pin.config import parse_config
+
+    scenario = Scenario("none", duration=0.3, settle=0.1, start="ramped", plant="slip", dt=1e-4)
+    outcome = run_one(robot, "rac-piafc", scenario)
+    assert outcome.result.metadata["plant"] == "slip" and not outcome.metrics.diverged
+    assert outcome.metrics.valid_fraction == 1.0 and min(outcome.metrics.normal_load_min_N) > 50
+    assert parse_config({"scenario": {"plant": "slip"}}).scenario("none").dt == 1e-4  # its own default step
+    with pytest.raises(InvalidInputError, match=r"dt = 0.001 s is too coarse for the slip plant"):
+        run_one(robot, "rac", Scenario("none", duration=0.3, settle=0.1, plant="slip"))
+    with pytest.raises(InvalidInputError, match=r"\[scenario\]\.plant = 'ice'"):
+        parse_config({"scenario": {"plant": "ice"}})
+    path = tmp_path / "slip.npz"
+    cmd = [sys.executable, "-m", "mm_pin.cli", "simulate", "--plant", "slip", "--start", "ramped"]
+    out = subprocess.run([*cmd, "--duration", "0.2", "-o", str(path)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert mp.SimResult.load(path).metadata["plant"] == "slip"
