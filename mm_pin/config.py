@@ -293,12 +293,7 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
     if "slip_stiffness" in scenario:
         values["slip_stiffness"] = _number(scenario["slip_stiffness"], "[scenario].slip_stiffness", allow_zero=False)
     if "plant" in scenario:
-        if scenario["plant"] not in PLANTS:
-            choices = ", ".join(repr(p) for p in PLANTS)
-            raise InvalidInputError(
-                f"config key [scenario].plant = {_show(scenario['plant'])}, expected one of {choices}"
-            )
-        values["plant"] = scenario["plant"]
+        values["plant"] = _choice(scenario["plant"], "plant", PLANTS)
     if "limits" in scenario:
         if not isinstance(scenario["limits"], bool):
             raise InvalidInputError(
@@ -306,12 +301,7 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
             )
         values["limits"] = scenario["limits"]
     if "start" in scenario:
-        if scenario["start"] not in STARTS:
-            choices = ", ".join(repr(p) for p in STARTS)
-            raise InvalidInputError(
-                f"config key [scenario].start = {_show(scenario['start'])}, expected one of {choices}"
-            )
-        values["start"] = scenario["start"]
+        values["start"] = _choice(scenario["start"], "start", STARTS)
     if "sensors" in scenario:
         preset = scenario["sensors"]
         if preset not in SENSOR_PRESETS:
@@ -332,6 +322,14 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
         )
     gain_set = None if gains is None else _gain_set(gains, src)
     return RunConfig(source=src, urdf=urdf, gains=gain_set, **values)
+
+
+def _choice(value: object, key: str, choices: tuple[str, ...]) -> str:
+    """``[scenario].<key>`` when it is one of ``choices``; else an error naming the value and the choices."""
+    if value not in choices:
+        listed = ", ".join(repr(c) for c in choices)
+        raise InvalidInputError(f"config key [scenario].{key} = {_show(value)}, expected one of {listed}")
+    return str(value)
 
 
 def _owner_hint(key: str) -> str:

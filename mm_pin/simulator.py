@@ -731,30 +731,17 @@ class Simulator:
         keep = slice(0, _native_loop.rows_through(last, n, log_every))
         if state_log.shape[1] and last >= 0:
             sig_log["law_state"] = state_log
-        meta = {
-            "controller": controller.name,
-            "dt": self.dt,
-            "Ts": self.Ts,
-            "duration": duration,
-            "log_every": log_every,
-            "status": status,
-            "reason": reason,
-            "robot_source": robot.source,
-            "robot_sha256": urdf_sha256(robot.urdf_xml),
-            "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
-            "sensors": type(sensors).__name__,
-            "backend": "native" if native else "python",
-            "law_mode": mode if law is not None else "controller",
-            "law_state_names": list(spec.state_names) if spec is not None else [],
-            "q_names": list(Q_NAMES),
-            "actuator_names": list(ACTUATOR_NAMES),
-            "actuator_limits": None
-            if self.actuators is None
-            else {
-                "effort": [float(v) for v in self.actuators.effort],
-                "speed": [float(v) for v in self.actuators.speed],
-            },
-        }
+        meta = run_metadata(
+            controller.name, robot, self.dt, self.Ts, duration, status, reason, disturbance, sensors, self.actuators
+        )
+        meta.update(
+            {
+                "log_every": log_every,
+                "backend": "native" if native else "python",
+                "law_mode": mode if law is not None else "controller",
+                "law_state_names": list(spec.state_names) if spec is not None else [],
+            }
+        )
         meta.update(dict(metadata or {}))
         result = SimResult(
             t=t_log[keep],
@@ -781,6 +768,40 @@ class Simulator:
     @staticmethod
     def _disturbance_at(disturbance: DisturbanceFn, t: float) -> FloatArray:
         return as_vector(disturbance(t), 4, f"disturbance({t:g})", ACTUATOR_NAMES)
+
+
+def run_metadata(
+    controller: str,
+    robot: MobileManipulator,
+    dt: float,
+    Ts: float,
+    duration: float,
+    status: str,
+    reason: str,
+    disturbance: Any,
+    sensors: Any,
+    actuators: ActuatorLimits | None,
+) -> dict[str, Any]:
+    """The facts every run stores (either plant): what ran, on which robot, how it ended."""
+    return {
+        "controller": controller,
+        "dt": dt,
+        "Ts": Ts,
+        "duration": duration,
+        "log_every": 1,
+        "status": status,
+        "reason": reason,
+        "robot_source": robot.source,
+        "robot_sha256": urdf_sha256(robot.urdf_xml),
+        "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
+        "sensors": type(sensors).__name__,
+        "backend": "python",
+        "q_names": list(Q_NAMES),
+        "actuator_names": list(ACTUATOR_NAMES),
+        "actuator_limits": None
+        if actuators is None
+        else {"effort": [float(v) for v in actuators.effort], "speed": [float(v) for v in actuators.speed]},
+    }
 
 
 def run_bytes(n_rows: int, n_signals: int, *, native: bool, chunk: int = 0, ratio: int = 1) -> int:

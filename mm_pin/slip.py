@@ -52,7 +52,7 @@ from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.loads import SupportLoads
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
-from mm_pin.simulator import Bounds, SimResult, _check_state, urdf_sha256
+from mm_pin.simulator import Bounds, SimResult, _check_state, run_metadata
 
 __all__ = ["MAX_DT", "SlipModel", "SlipPlant", "simulate_slip"]
 
@@ -255,28 +255,16 @@ def simulate_slip(
             array[k] = np.ravel(signals.get(key, np.nan))
         q_pin, v_pin = q_next, v_next
     keep = slice(0, last + 1)
-    meta = {
-        "controller": law.name,
-        "plant": "slip",
-        "slip_stiffness": model.stiffness,
-        "mu": model.mu,
-        "dt": dt,
-        "Ts": Ts,
-        "duration": duration,
-        "log_every": 1,
-        "status": status,
-        "reason": reason,
-        "robot_source": robot.source,
-        "robot_sha256": urdf_sha256(robot.urdf_xml),
-        "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
-        "sensors": type(sensors).__name__,
-        "backend": "python",
-        "contacts": list(plant.loads.contacts),
-        "actuator_limits": None
-        if actuators is None
-        else {"effort": actuators.effort.tolist(), "speed": actuators.speed.tolist()},
-        **dict(metadata or {}),
-    }
+    meta = run_metadata(law.name, robot, dt, Ts, duration, status, reason, disturbance, sensors, actuators)
+    meta.update(
+        {
+            "plant": "slip",
+            "slip_stiffness": model.stiffness,
+            "mu": model.mu,
+            "contacts": list(plant.loads.contacts),
+            **dict(metadata or {}),
+        }
+    )
     result = SimResult(
         t=np.arange(n, dtype=np.float64)[keep] * dt,
         q=logs["q"][keep],
