@@ -172,13 +172,15 @@ def simulate_slip(
     bounds: Bounds | None = None,
     metadata: Mapping[str, Any] | None = None,
     raise_on_divergence: bool = True,
+    support_stiffness: ArrayLike | None = None,
 ) -> SimResult:
     """Simulate ``law`` on the slip plant from a rolling start ``(q0, nu0)`` (zero slip) for ``duration`` s.
 
     Returns a :class:`~mm_pin.simulator.SimResult` like the rolling plant's (``nu`` the
     actuator speeds), with the signals ``v_platform`` (3: v_x, v_y, omega), ``slip``
     (3: lateral, longitudinal L and R, [m/s]) and ``N`` (the normal loads) besides the law's.
-    ``metadata["plant"] == "slip"``.
+    ``metadata["plant"] == "slip"``. ``support_stiffness`` is the loads' distribution model
+    (:class:`mm_pin.loads.SupportLoads`; default equal).
     """
     model = SlipModel() if model is None else model
     dt = as_positive(dt, "dt")
@@ -199,7 +201,7 @@ def simulate_slip(
     nu = as_vector(nu0, 4, "nu0", ACTUATOR_NAMES)
     sensors = IdealSensors() if sensors is None else sensors
     bounds = Bounds() if bounds is None else bounds
-    plant = SlipPlant(robot, model)
+    plant = SlipPlant(robot, model, support_stiffness)
     spec = law.spec
     law_model = law.model if law.model is not None else robot
     p = np.array(law.params(), dtype=np.float64).ravel()
