@@ -1,8 +1,9 @@
 """Reproduce the paper's figures 7-10 and its metrics table on the physically correct robot.
 
-The same comparison as ``make run`` (``mm-pin compare --out``): RAC, RAC-AFC, RAC-PIAFC and
-computed torque, without disturbance, with vibration and with impacts, tuned gains by
-default. Writes PNG figures, ``metrics.md`` and every run (``.npz``) into ``--out``.
+The same comparison as ``make run``'s second one (``mm-pin compare --no-limits --out``): RAC,
+RAC-AFC, RAC-PIAFC and computed torque, without disturbance, with vibration and with impacts,
+tuned gains by default, from the paper's start without actuator limits, as the paper ran it.
+Writes PNG figures, ``metrics.md`` and every run (``.npz``) into ``--out``.
 
     python analysis/paper_figures.py [--out out/paper] [--gains tuned|paper] [--quick] [--force]
 """
@@ -25,7 +26,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="3 s runs with 1 s settling (for CI)")
     parser.add_argument("--force", action="store_true", help="overwrite existing files in --out")
     args = parser.parse_args()
-    scenarios = list(PAPER_SCENARIOS.values())
+    scenarios = [dataclasses.replace(s, limits=False) for s in PAPER_SCENARIOS.values()]
     if args.quick:
         scenarios = [dataclasses.replace(s, duration=3.0, settle=1.0) for s in scenarios]
     robot = MobileManipulator.from_urdf()

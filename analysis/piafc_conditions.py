@@ -1,6 +1,6 @@
 """When does PIAFC's integral term matter? RAC-AFC vs RAC-PIAFC under degraded conditions.
 
-Runs both controllers (tuned gains) under the paper's vibration in conditions where the
+Runs both controllers (tuned gains) under the paper's vibration, without actuator limits, in conditions where the
 AFC's estimate is imperfect, and writes a Markdown table (mean tip error after 5 s).
 
     python analysis/piafc_conditions.py [--out out/piafc] [--quick] [--force]
@@ -45,7 +45,7 @@ def main() -> None:
     if target.exists() and not args.force:
         raise SystemExit(f"{target} exists; pass --force to replace it")
     robot = MobileManipulator.from_urdf()
-    base = PAPER_SCENARIOS["vibration"]
+    base = dataclasses.replace(PAPER_SCENARIOS["vibration"], limits=False)  # the paper's runs, as the README's table
     if args.quick:
         base = dataclasses.replace(base, duration=4.0, settle=2.0)
     lines = [
