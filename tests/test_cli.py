@@ -366,12 +366,17 @@ def test_live_session_stops_streaming_when_the_server_stops_answering(
 
 @pytest.mark.parametrize(
     "script",
-    [["analysis/paper_figures.py", "--quick"], ["analysis/tune_in.py"], ["analysis/piafc_conditions.py", "--quick"]],
+    [
+        ["analysis/paper_figures.py", "--quick"],
+        ["analysis/tune_in.py"],
+        ["analysis/piafc_conditions.py", "--quick"],
+        ["analysis/feasibility.py", "--quick", "--plants", "rolling"],
+    ],
 )
 def test_analysis_scripts_run_in_quick_mode(script: list[str], tmp_path: Path) -> None:
     root = Path(__file__).resolve().parents[1]
     args = [sys.executable, str(root / script[0]), *script[1:]]
-    if script[0] != "analysis/tune_in.py":
+    if script[0] not in ("analysis/tune_in.py", "analysis/feasibility.py"):
         args += ["--out", str(tmp_path / "out")]
     out = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
@@ -380,6 +385,9 @@ def test_analysis_scripts_run_in_quick_mode(script: list[str], tmp_path: Path) -
         assert (tmp_path / "out" / "metrics.md").is_file()
     if script[0] == "analysis/tune_in.py":
         assert "tuned IN = [0.3, 0.3, 0.08, 0.01]" in out.stdout
+    if script[0] == "analysis/feasibility.py":
+        ramped = [line for line in out.stdout.splitlines() if "| ramped |" in line]
+        assert len(ramped) == 5 and all("| 100.0 |" in line for line in ramped)  # valid throughout, every law
 
 
 def test_margins_json_and_bad_controller() -> None:
