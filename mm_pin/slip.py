@@ -30,8 +30,8 @@ plant's RK4 is fourth: compare the two at a step small enough for the question a
 **The loop** samples the law every ``Ts`` (a multiple of ``dt``) and holds its torque, as
 :class:`mm_pin.simulator.Simulator` does; the law sees what a robot's sensors see: the
 configuration, the actuator speeds ``nu = (wheel L, wheel R, joint 1, joint 2)``, their
-acceleration and the torque. Every law runs on it unchanged. This loop is Python only;
-the compiled loop runs the rolling plant.
+acceleration (over the last plant step) and the torque. Every law runs on it unchanged.
+This loop is Python only (about 120 us per step); the compiled loop runs the rolling plant.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.loads import SupportLoads
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
-from mm_pin.simulator import Bounds, SimResult, _check_state, run_metadata
+from mm_pin.simulator import Bounds, SimResult, _check_state, check_memory, run_bytes, run_metadata
 
 __all__ = ["MAX_DT", "SlipModel", "SlipPlant", "simulate_slip"]
 
@@ -206,6 +206,10 @@ def simulate_slip(
     law_model = law.model if law.model is not None else robot
     p = np.array(law.params(), dtype=np.float64).ravel()
     n = round(duration / dt) + 1
+    # Every step is logged (no log_every here): the logs, the slip plant's own signals and the law's.
+    check_memory(
+        run_bytes(n, spec.n_signals + 6 + len(plant.loads.contacts), native=False), f"a {duration:g} s slip run"
+    )
     q_pin = robot._q_to_pin(q)
     v_pin = robot._S_pin @ nu  # a rolling start
     limits = robot.arm_joint_limits if bounds.joint_limits else None

@@ -126,3 +126,12 @@ def test_the_slip_plant_through_run_one_the_config_and_the_cli(robot: mp.MobileM
     out = subprocess.run([*cmd, "--duration", "0.2", "-o", str(path)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert mp.SimResult.load(path).metadata["plant"] == "slip"
+
+
+def test_a_slip_run_too_long_for_the_memory_is_refused_before_it_starts(
+    robot: mp.MobileManipulator, monkeypatch
+) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setattr("mm_pin.simulator.available_memory", lambda: 10**8)
+    q0, nu0 = paper_initial_state(robot)
+    with pytest.raises(InvalidInputError, match=r"a 1000 s slip run needs about .* GB of memory"):
+        simulate_slip(robot, _ramped_law(robot, "rac"), q0, nu0, 1000.0)
