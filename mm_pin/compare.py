@@ -145,6 +145,11 @@ def run_one(
         if scenario.plant == "slip":
             if not isinstance(controller, Law):
                 raise InvalidInputError(f"the slip plant runs laws of the law protocol, not {controller.name!r}")
+            if log_every != 1 or backend == "native":
+                raise InvalidInputError(
+                    f"the slip plant runs on its own Python loop and logs every step: log_every = {log_every}, "
+                    f"backend = {backend!r} apply to the rolling plant only"
+                )
             result = simulate_slip(
                 plant,
                 controller,
@@ -158,6 +163,8 @@ def run_one(
                 sensors=sensors,
                 actuators=actuators,
                 metadata=metadata,
+                callback=callback,
+                callback_every=callback_every,
             )
         else:
             sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)

@@ -173,6 +173,8 @@ def simulate_slip(
     metadata: Mapping[str, Any] | None = None,
     raise_on_divergence: bool = True,
     support_stiffness: ArrayLike | None = None,
+    callback: Any = None,
+    callback_every: int = 1,
 ) -> SimResult:
     """Simulate ``law`` on the slip plant from a rolling start ``(q0, nu0)`` (zero slip) for ``duration`` s.
 
@@ -180,7 +182,8 @@ def simulate_slip(
     actuator speeds), with the signals ``v_platform`` (3: v_x, v_y, omega), ``slip``
     (3: lateral, longitudinal L and R, [m/s]) and ``N`` (the normal loads) besides the law's.
     ``metadata["plant"] == "slip"``. ``support_stiffness`` is the loads' distribution model
-    (:class:`mm_pin.loads.SupportLoads`; default equal).
+    (:class:`mm_pin.loads.SupportLoads`; default equal). ``callback(t, q, nu)`` is called every
+    ``callback_every`` plant steps, as by :meth:`mm_pin.simulator.Simulator.run`.
     """
     model = SlipModel() if model is None else model
     dt = as_positive(dt, "dt")
@@ -259,6 +262,8 @@ def simulate_slip(
         extra["v_platform"][k], extra["slip"][k], extra["N"][k] = v_phys[0:3], slip, N
         for key, array in sig_log.items():
             array[k] = np.ravel(signals.get(key, np.nan))
+        if callback is not None and k % callback_every == 0:
+            callback(t, q_phys.copy(), nu.copy())
         q_pin, v_pin = q_next, v_next
     keep = slice(0, last + 1)
     meta = run_metadata(law.name, robot, dt, Ts, duration, status, reason, disturbance, sensors, actuators)

@@ -119,6 +119,11 @@ def test_the_slip_plant_through_run_one_the_config_and_the_cli(robot: mp.MobileM
     assert parse_config({"scenario": {"plant": "slip"}}).scenario("none").dt == 1e-4  # its own default step
     with pytest.raises(InvalidInputError, match=r"dt = 0.001 s is too coarse for the slip plant"):
         run_one(robot, "rac", Scenario("none", duration=0.3, settle=0.1, plant="slip"))
+    with pytest.raises(InvalidInputError, match=r"logs every step: log_every = 5"):
+        run_one(robot, "rac", scenario, log_every=5)
+    seen: list[float] = []
+    run_one(robot, "rac", scenario, callback=lambda t, q, nu: seen.append(t), callback_every=1000)
+    assert seen == pytest.approx([0.0, 0.1, 0.2, 0.3])
     with pytest.raises(InvalidInputError, match=r"\[scenario\]\.plant = 'ice'"):
         parse_config({"scenario": {"plant": "ice"}})
     path = tmp_path / "slip.npz"
