@@ -132,12 +132,12 @@ def markdown(table: SweepTable, robot: MobileManipulator) -> str:
 
 def linear_limit(robot: MobileManipulator, group: str, lo: float, hi: float) -> float | None:
     """The IN of ``group`` above which the linear prediction turns unstable (bisection), if below ``hi``."""
-    if not predicted_stable(robot, group, lo)[0] or predicted_stable(robot, group, hi)[0]:
+    def stable(value: float) -> bool:
+        return predicted_stable(robot, group, value)[0]
+
+    if not stable(lo) or stable(hi):
         return None
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if predicted_stable(robot, group, mid)[0] else (lo, mid)
-    return 0.5 * (lo + hi)
+    return _bisect(stable, lo, hi, 1e-12)
 
 
 def _gains_with(group: str, value: float):  # type: ignore[no-untyped-def]

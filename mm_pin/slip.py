@@ -236,9 +236,8 @@ def simulate_slip(
         if problem or not (np.all(np.isfinite(q_phys)) and np.all(np.isfinite(v_phys))):
             status, reason, last = "diverged", problem or "the state is not finite", k - 1
             break
-        a_phys = a_pin[plant._perm]
         if k % ratio == 0:
-            truth = Measurement(t, q_phys, nu.copy(), a_phys[3:7].copy(), tau.copy())
+            truth = Measurement(t, q_phys, nu.copy(), a_pin[plant._perm][3:7], tau.copy())
             y = measurement_vector(sensors.measure(truth))
             new_tau, x, sig = call_step(law, spec, t, y, x, p, model=law_model)
             new_tau = np.asarray(new_tau, dtype=np.float64)
