@@ -108,6 +108,7 @@ pin::SE3 se3_from(const py::array_t<double, py::array::c_style | py::array::forc
 
 pin::JointModel joint_from(const std::string& kind, const Eigen::Vector3d& axis) {
   if (kind == "JointModelPlanar") return pin::JointModelPlanar();
+  if (kind == "JointModelFreeFlyer") return pin::JointModelFreeFlyer();
   if (kind == "JointModelRX") return pin::JointModelRX();
   if (kind == "JointModelRY") return pin::JointModelRY();
   if (kind == "JointModelRZ") return pin::JointModelRZ();
@@ -117,6 +118,36 @@ pin::JointModel joint_from(const std::string& kind, const Eigen::Vector3d& axis)
   if (kind == "JointModelRevoluteUnaligned") return pin::JointModelRevoluteUnaligned(axis);
   if (kind == "JointModelRevoluteUnboundedUnaligned") return pin::JointModelRevoluteUnboundedUnaligned(axis);
   throw std::invalid_argument("joint type " + kind + " is not supported by the compiled loop");
+}
+
+// Adds the joints (kind, parent, placement, mass, lever, inertia, axis) to `model`, in order:
+// the Python model's own numbers (mm_pin._native_loop.joint_tuples).
+void add_joints(pin::Model& model, const std::vector<py::tuple>& joints) {
+  for (std::size_t k = 0; k < joints.size(); ++k) {
+    const py::tuple& j = joints[k];
+    if (j.size() != 7) throw std::invalid_argument("a joint is (kind, parent, placement, mass, lever, inertia, axis)");
+    auto kind = j[0].cast<std::string>();
+    auto parent = j[1].cast<pin::JointIndex>();
+    auto placement = se3_from(j[2].cast<RowArray>());
+    auto mass = j[3].cast<double>();
+    // Named: a converted array must outlive the views into it.
+    const auto lever_array = j[4].cast<RowArray>();
+    const auto I_array = j[5].cast<RowArray>();
+    const auto axis_array = j[6].cast<RowArray>();
+    if (lever_array.size() != 3 || I_array.ndim() != 2 || I_array.shape(0) != 3 || I_array.shape(1) != 3 ||
+        axis_array.size() != 3)
+      throw std::invalid_argument("a joint's lever and axis are (3,), its inertia (3, 3)");
+    auto lever = lever_array.unchecked<1>();
+    auto I = I_array.unchecked<2>();
+    auto ax = axis_array.unchecked<1>();
+    Eigen::Vector3d axis(ax(0), ax(1), ax(2));
+    Eigen::Matrix3d inertia;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) inertia(a, b) = I(a, b);
+    auto jid = model.addJoint(parent, joint_from(kind, axis), placement, "joint_" + std::to_string(k + 1));
+    // Assigned, not appended: appending to a zero inertia rescales the lever by m (1/m).
+    model.inertias[jid] = pin::Inertia(mass, Eigen::Vector3d(lever(0), lever(1), lever(2)), pin::Symmetric3(inertia));
+  }
 }
 
 // A Pinocchio model rebuilt joint by joint from the Python model's own numbers, with the
@@ -136,31 +167,7 @@ struct KinematicModel {
   KinematicModel(const std::vector<py::tuple>& joints, const py::tuple& frame_F, const py::tuple& frame_E,
                  const RowArray& S_pin, int iq_root_, const std::vector<int>& iq_, const RowArray& heading,
                  const RowArray& armature, const RowArray& gravity) {
-    for (std::size_t k = 0; k < joints.size(); ++k) {
-      const py::tuple& j = joints[k];
-      if (j.size() != 7) throw std::invalid_argument("a joint is (kind, parent, placement, mass, lever, inertia, axis)");
-      auto kind = j[0].cast<std::string>();
-      auto parent = j[1].cast<pin::JointIndex>();
-      auto placement = se3_from(j[2].cast<RowArray>());
-      auto mass = j[3].cast<double>();
-      // Named: a converted array must outlive the views into it.
-      const auto lever_array = j[4].cast<RowArray>();
-      const auto I_array = j[5].cast<RowArray>();
-      const auto axis_array = j[6].cast<RowArray>();
-      if (lever_array.size() != 3 || I_array.ndim() != 2 || I_array.shape(0) != 3 || I_array.shape(1) != 3 ||
-          axis_array.size() != 3)
-        throw std::invalid_argument("a joint's lever and axis are (3,), its inertia (3, 3)");
-      auto lever = lever_array.unchecked<1>();
-      auto I = I_array.unchecked<2>();
-      auto ax = axis_array.unchecked<1>();
-      Eigen::Vector3d axis(ax(0), ax(1), ax(2));
-      Eigen::Matrix3d inertia;
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) inertia(a, b) = I(a, b);
-      auto jid = model.addJoint(parent, joint_from(kind, axis), placement, "joint_" + std::to_string(k + 1));
-      // Assigned, not appended: appending to a zero inertia rescales the lever by m (1/m).
-      model.inertias[jid] = pin::Inertia(mass, Eigen::Vector3d(lever(0), lever(1), lever(2)), pin::Symmetric3(inertia));
-    }
+    add_joints(model, joints);
     if (model.nq != NQ || model.nv != NV)
       throw std::invalid_argument("the compiled loop needs nq = 10 and nv = 7, got nq = " + std::to_string(model.nq) +
                                   ", nv = " + std::to_string(model.nv));
@@ -289,6 +296,146 @@ void rk4_step(KinematicModel& km, double h, const VecQ& q, const Vec4& nu, const
   pin::integrate(model, q, w1, qa);
   pin::integrate(model, qa, w2, q_new);
   nu_new = nu + w3;
+}
+
+// The slip plant of mm_pin/slip.py (SlipPlant.step): the platform a free planar body, the
+// wheel-ground forces a regularised Coulomb law on the dynamic normal loads of
+// mm_pin/loads.py (SupportLoads.normal_forces_full), one semi-implicit Euler step linearly
+// implicit in the friction. The same formulas in the same order; the plant's Pinocchio
+// model is the loop's KinematicModel, the loads' free-flyer model is built here.
+struct SlipPlantModel {
+  pin::Model ff;
+  pin::Data ff_data;
+  Eigen::Matrix<double, 3, NV> A;  // slip velocities (lateral, long L, long R) from v, Pinocchio's order
+  Eigen::Matrix<double, NV, 3> AT;
+  MatS B;                              // actuators -> generalised forces, Pinocchio's order
+  std::array<int, NV> perm{};          // physical index -> Pinocchio index
+  Eigen::MatrixXd distribute;          // (n_contacts, 3): N from (sum N, sum x N, sum y N)
+  std::array<int, 4> ff_iq{}, ff_iv{};  // free-flyer q and v index of wheel L, wheel R, joint 1, joint 2
+  double r = 0.0, mu = 0.0, k = 0.0;
+
+  SlipPlantModel(const std::vector<py::tuple>& ff_joints, const RowArray& ff_armature, const RowArray& ff_gravity,
+                 const RowArray& A_pin, const RowArray& B_pin, const std::vector<int>& perm_,
+                 const RowArray& distribute_, const std::vector<int>& ff_iq_, const std::vector<int>& ff_iv_,
+                 double r_, double mu_, double k_) {
+    add_joints(ff, ff_joints);
+    if (ff.nq != NQ + 3 || ff.nv != NV + 3 || ff_armature.size() != ff.nv || ff_gravity.size() != 6)
+      throw std::invalid_argument("the loads' model must be the robot on a free-flyer (nq 13, nv 10)");
+    for (int i = 0; i < ff.nv; ++i) ff.armature(i) = ff_armature.data()[i];
+    ff.gravity = pin::Motion(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(ff_gravity.data()));
+    ff_data = pin::Data(ff);
+    if (A_pin.ndim() != 2 || A_pin.shape(0) != 3 || A_pin.shape(1) != NV || B_pin.ndim() != 2 ||
+        B_pin.shape(0) != NV || B_pin.shape(1) != M || perm_.size() != NV || ff_iq_.size() != 4 ||
+        ff_iv_.size() != 4 || distribute_.ndim() != 2 || distribute_.shape(1) != 3)
+      throw std::invalid_argument("A (3, 7), B (7, 4), perm (7), distribute (n, 3), ff indices (4)");
+    A = Eigen::Map<const Eigen::Matrix<double, 3, NV, Eigen::RowMajor>>(A_pin.data());
+    AT = A.transpose();
+    B = Eigen::Map<const Eigen::Matrix<double, NV, M, Eigen::RowMajor>>(B_pin.data());
+    for (int i = 0; i < NV; ++i) perm[i] = perm_[i];
+    for (int i = 0; i < 4; ++i) {
+      ff_iq[i] = ff_iq_[i];
+      ff_iv[i] = ff_iv_[i];
+    }
+    distribute = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(
+        distribute_.data(), distribute_.shape(0), 3);
+    r = r_;
+    mu = mu_;
+    k = k_;
+  }
+
+  int contacts() const { return static_cast<int>(distribute.rows()); }
+
+  // SupportLoads.normal_forces_full at the plant state (Pinocchio's order) and acceleration a.
+  void normal_loads(const KinematicModel& km, const VecQ& q, const VecV& v, const VecV& a, Eigen::VectorXd& N) {
+    const int i = km.iq_root;
+    const double phi = std::atan2(q(i + 3), q(i + 2));
+    const double thL = std::atan2(q(km.iq[0] + 1), q(km.iq[0]));
+    const double thR = std::atan2(q(km.iq[1] + 1), q(km.iq[1]));
+    Eigen::VectorXd qf = Eigen::VectorXd::Zero(ff.nq), vf = Eigen::VectorXd::Zero(ff.nv),
+                    af = Eigen::VectorXd::Zero(ff.nv);
+    qf(0) = q(i);
+    qf(1) = q(i + 1);
+    qf(5) = std::sin(0.5 * phi);
+    qf(6) = std::cos(0.5 * phi);
+    qf(ff_iq[0]) = std::cos(thL);
+    qf(ff_iq[0] + 1) = std::sin(thL);
+    qf(ff_iq[1]) = std::cos(thR);
+    qf(ff_iq[1] + 1) = std::sin(thR);
+    qf(ff_iq[2]) = q(km.iq[2]);
+    qf(ff_iq[3]) = q(km.iq[3]);
+    vf(0) = v(perm[0]);
+    vf(1) = v(perm[1]);
+    vf(5) = v(perm[2]);
+    af(0) = a(perm[0]);
+    af(1) = a(perm[1]);
+    af(5) = a(perm[2]);
+    for (int j = 0; j < 4; ++j) {
+      vf(ff_iv[j]) = v(perm[3 + j]);
+      af(ff_iv[j]) = a(perm[3 + j]);
+    }
+    const Eigen::VectorXd W = pin::rnea(ff, ff_data, qf, vf, af).head<6>();
+    const Eigen::Vector3d resultant(W(2), -W(4) - r * W(0), W(3) - r * W(1));
+    N = distribute * resultant;
+  }
+
+  // SlipModel.wheel_force: the force (2,) at slip s (2,) and load N, and its Jacobian (2, 2).
+  void wheel_force(const Eigen::Vector2d& s, double N, Eigen::Vector2d& F, Eigen::Matrix2d& J) const {
+    if (N <= 0.0) {
+      F.setZero();
+      J.setZero();
+      return;
+    }
+    const double c = mu * N;
+    const double eps = c / k;
+    const double rho = std::sqrt(s.dot(s) + eps * eps);
+    F = -c * s / rho;
+    J = -c * (Eigen::Matrix2d::Identity() / rho - (s * s.transpose()) / std::pow(rho, 3.0));
+  }
+
+  // One step from (q, v) under tau_total with the last step's acceleration a_prev: (q_next, v_next),
+  // the acceleration a, the slip s (3,) and the normal loads N at the step's start.
+  void step(KinematicModel& km, const VecQ& q, const VecV& v, const Vec4& tau_total, const VecV& a_prev, double dt,
+            VecQ& q_next, VecV& v_next, VecV& a, Eigen::Vector3d& s, Eigen::VectorXd& N) {
+    const Mat7& Mq = km.mass_matrix(q);
+    const VecV h = km.nonlinear_effects(q, v);
+    normal_loads(km, q, v, a_prev, N);
+    s = A * v;
+    Eigen::Vector2d FL, FR;
+    Eigen::Matrix2d JL, JR;
+    wheel_force(Eigen::Vector2d(s(1), s(0)), N(0), FL, JL);  // wheel L: (long, lat) = (s1, s0)
+    wheel_force(Eigen::Vector2d(s(2), s(0)), N(1), FR, JR);  // wheel R: (s2, s0)
+    const Eigen::Vector3d lam(FL(1) + FR(1), FL(0), FR(0));
+    Eigen::Matrix3d D = Eigen::Matrix3d::Zero();
+    D(0, 0) = JL(1, 1) + JR(1, 1);
+    D(0, 1) = JL(1, 0);
+    D(0, 2) = JR(1, 0);
+    D(1, 0) = JL(0, 1);
+    D(1, 1) = JL(0, 0);
+    D(2, 0) = JR(0, 1);
+    D(2, 2) = JR(0, 0);
+    const Mat7 lhs = Mq - dt * (AT * D * A);
+    const VecV rhs = dt * (B * tau_total - h + AT * lam);
+    const VecV dv = lhs.partialPivLu().solve(rhs);
+    v_next = v + dv;
+    pin::integrate(km.model, q, (v_next * dt).eval(), q_next);
+    a = dv / dt;
+  }
+};
+
+// The physical configuration after a step, continued by unwrapping (mm_pin._fastpath.PhysicalState).
+void unwrap_physical(const KinematicModel& km, const VecQ& q_pin, std::array<double, 7>& phys) {
+  const int ip = km.iq_root;
+  const double w0 = std::atan2(q_pin(ip + 3), q_pin(ip + 2));
+  const double wL = std::atan2(q_pin(km.iq[0] + 1), q_pin(km.iq[0]));
+  const double wR = std::atan2(q_pin(km.iq[1] + 1), q_pin(km.iq[1]));
+  const double p2 = phys[2], p3 = phys[3], p4 = phys[4];
+  phys[0] = q_pin(ip);
+  phys[1] = q_pin(ip + 1);
+  phys[2] = p2 + py_mod(w0 - p2 + PI, TWO_PI) - PI;
+  phys[3] = p3 + py_mod(wL - p3 + PI, TWO_PI) - PI;
+  phys[4] = p4 + py_mod(wR - p4 + PI, TWO_PI) - PI;
+  phys[5] = q_pin(km.iq[2]);
+  phys[6] = q_pin(km.iq[3]);
 }
 
 enum Status : int { COMPLETED = 0, BOUND = 1, TAU_NOT_FINITE = 2, STATE_NOT_FINITE = 3, LAW_BAD_OUTPUT = 4 };
@@ -427,7 +574,8 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
                    LogArray t_log, const RowArray& q_pin0, const RowArray& q0, const RowArray& nu0, LogArray ref,
                    LogArray d_mid, LogArray d_end, LogArray d_log, LogArray noise, const py::object& refill,
                    LogArray q_log, LogArray nu_log, LogArray nu_dot_log, LogArray tau_log, LogArray tau_d_log,
-                   LogArray sig_log, LogArray x_log, LogArray tau_out, LogArray last_state, LogArray last_sig) {
+                   LogArray sig_log, LogArray x_log, LogArray tau_out, LogArray last_state, LogArray last_sig,
+                   const py::object& slip_plant, LogArray vp_log, LogArray slip_log, LogArray load_log) {
   auto n = cfg["n"].cast<std::int64_t>();  // the last step is n - 1; refill may end the run earlier
   const auto n_total = cfg["n_total"].cast<std::int64_t>();
   const auto chunk = cfg["chunk"].cast<std::int64_t>();
@@ -510,6 +658,12 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   double* LAST_STATE = data_of(last_state, 11, 0, "last_state");  // (q, nu) of the step reached
   double* LAST_SIG = law.n_sig > 0 ? data_of(last_sig, law.n_sig, 0, "last_sig") : nullptr;  // signals held last
   if (q_pin0.size() != NQ || q0.size() != 7 || nu0.size() != M) throw std::invalid_argument("bad initial state");
+  // The slip plant (None: the rolling plant) and its own logs: platform velocity, slip, normal loads.
+  SlipPlantModel* slip = slip_plant.is_none() ? nullptr : slip_plant.cast<SlipPlantModel*>();
+  const int n_contacts = slip == nullptr ? 0 : slip->contacts();
+  double* VP = slip == nullptr ? nullptr : data_of(vp_log, n_log, 3, "vp_log");
+  double* SL = slip == nullptr ? nullptr : data_of(slip_log, n_log, 3, "slip_log");
+  double* NL = slip == nullptr ? nullptr : data_of(load_log, n_log, n_contacts, "load_log");
 
   VecQ q_pin;
   for (int i = 0; i < NQ; ++i) q_pin(i) = q_pin0.data()[i];
@@ -525,12 +679,19 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   Vec4 out_tau = Vec4::Zero();
   {
     py::gil_scoped_release release;
-    const int ip = plant.iq_root;
     Vec4 tau = Vec4::Zero();
     Vec4 tau_d = Eigen::Map<const Vec4>(Dl);
     Vec4 nu_dot_before, a1, a_meas, tau_meas, new_tau;
     Mat4 M_r_before;
-    plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
+    // The slip plant's state is (q, v) with the last step's acceleration; it starts rolling, at rest acceleration.
+    VecV v_slip = plant.S * nu, a_slip = VecV::Zero(), v_next, a_next;
+    Eigen::Vector3d slip_now = Eigen::Vector3d::Zero();
+    Eigen::VectorXd loads_now = Eigen::VectorXd::Zero(n_contacts);
+    if (slip == nullptr) {
+      plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
+    } else {
+      nu_dot_before.setZero();
+    }
     std::vector<double> x_next(static_cast<std::size_t>(law.n_x), 0.0), signals(static_cast<std::size_t>(law.n_sig), 0.0);
     Vec5 p, Jdot_nu;
     Mat54 J;
@@ -630,10 +791,14 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
           }
         }
         std::copy(x_next.begin(), x_next.end(), X);
-        a1 = nu_dot_before + M_r_before.partialPivLu().solve(new_tau - tau);
+        if (slip == nullptr) a1 = nu_dot_before + M_r_before.partialPivLu().solve(new_tau - tau);
         tau = new_tau;
       } else {
         a1 = nu_dot_before;
+      }
+      if (slip != nullptr) {  // the step is taken here (the last one too): its acceleration is logged
+        slip->step(plant, q_pin, v_slip, tau + tau_d, a_slip, h, q_next, v_next, a_next, slip_now, loads_now);
+        for (int i = 0; i < M; ++i) a1(i) = a_next(slip->perm[3 + i]);
       }
       if (row >= 0) {
         for (int i = 0; i < M; ++i) {
@@ -643,9 +808,33 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
         }
         for (std::int64_t i = 0; i < law.n_sig; ++i) SIG[row * law.n_sig + i] = signals[i];
         for (std::int64_t i = 0; i < law.n_x; ++i) XLOG[row * law.n_x + i] = X[i];
+        if (slip != nullptr) {
+          for (int i = 0; i < 3; ++i) {
+            VP[row * 3 + i] = v_slip(slip->perm[i]);
+            SL[row * 3 + i] = slip_now(i);
+          }
+          for (int i = 0; i < n_contacts; ++i) NL[row * n_contacts + i] = loads_now(i);
+        }
       }
       for (std::int64_t i = 0; i < law.n_sig; ++i) LAST_SIG[i] = signals[i];
       if (k == n - 1) break;
+      if (slip != nullptr) {
+        tau_d = Eigen::Map<const Vec4>(Dl + (k + 1 - k0) * 4);
+        if (!all_finite(v_next) || !all_finite(q_next)) {
+          status = STATE_NOT_FINITE;
+          stop = k;
+          break;
+        }
+        q_pin = q_next;
+        v_slip = v_next;
+        a_slip = a_next;
+        for (int i = 0; i < M; ++i) {
+          nu(i) = v_slip(slip->perm[3 + i]);
+          nu_dot_before(i) = a_slip(slip->perm[3 + i]);
+        }
+        unwrap_physical(plant, q_pin, phys);
+        continue;
+      }
       const Vec4 tau_mid = tau + Eigen::Map<const Vec4>(Dm + (k - k0) * 4);
       const Vec4 tau_end = tau + Eigen::Map<const Vec4>(De + (k - k0) * 4);
       rk4_step(plant, h, q_pin, nu, a1, tau_mid, tau_end, q_next, nu_next);
@@ -657,18 +846,7 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
       }
       q_pin = q_next;
       nu = nu_next;
-      // The physical configuration, continued by unwrapping (mm_pin._fastpath.PhysicalState).
-      const double w0 = std::atan2(q_pin(ip + 3), q_pin(ip + 2));
-      const double wL = std::atan2(q_pin(plant.iq[0] + 1), q_pin(plant.iq[0]));
-      const double wR = std::atan2(q_pin(plant.iq[1] + 1), q_pin(plant.iq[1]));
-      const double p2 = phys[2], p3 = phys[3], p4 = phys[4];
-      phys[0] = q_pin(ip);
-      phys[1] = q_pin(ip + 1);
-      phys[2] = p2 + py_mod(w0 - p2 + PI, TWO_PI) - PI;
-      phys[3] = p3 + py_mod(wL - p3 + PI, TWO_PI) - PI;
-      phys[4] = p4 + py_mod(wR - p4 + PI, TWO_PI) - PI;
-      phys[5] = q_pin(plant.iq[2]);
-      phys[6] = q_pin(plant.iq[3]);
+      unwrap_physical(plant, q_pin, phys);
       plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
     }
   }
@@ -755,5 +933,13 @@ PYBIND11_MODULE(_closed_loop, m) {
   m.def("crba_nle", &crba_nle, py::arg("model"), py::arg("q"), py::arg("v"));
   m.def("task_kinematics", &task_kinematics, py::arg("model"), py::arg("q"), py::arg("nu"));
   m.def("floor_step_seconds", &floor_step_seconds, py::arg("model"), py::arg("q"), py::arg("v"), py::arg("calls"));
+  py::class_<SlipPlantModel>(m, "SlipPlantModel")
+      .def(py::init<const std::vector<py::tuple>&, const RowArray&, const RowArray&, const RowArray&, const RowArray&,
+                    const std::vector<int>&, const RowArray&, const std::vector<int>&, const std::vector<int>&, double,
+                    double, double>(),
+           py::arg("ff_joints"), py::arg("ff_armature"), py::arg("ff_gravity"), py::arg("A_pin"), py::arg("B_pin"),
+           py::arg("perm"), py::arg("distribute"), py::arg("ff_iq"), py::arg("ff_iv"), py::arg("r"), py::arg("mu"),
+           py::arg("stiffness"))
+      .def_property_readonly("contacts", &SlipPlantModel::contacts);
   m.def("run_loop", &run_loop);
 }

@@ -46,6 +46,7 @@ from mm_pin.sensors import ActuatorSensors, IdealSensors, Sensors
 
 if TYPE_CHECKING:  # pragma: no cover
     from mm_pin.robot import MobileManipulator
+    from mm_pin.slip import SlipPlant
 
 try:
     from mm_pin import _closed_loop as _ext  # type: ignore[attr-defined]
@@ -77,17 +78,8 @@ def unavailable_reason() -> str:
     return _IMPORT_ERROR
 
 
-def kinematic_model(robot: MobileManipulator) -> Any:
-    """The extension's copy of ``robot``'s model: the same joints, placements and inertias.
-
-    Raises
-    ------
-    ValueError
-        A joint type the extension does not rebuild (the loop then does not apply).
-    """
-    if _ext is None:
-        raise ValueError(_IMPORT_ERROR)
-    model = robot.model
+def joint_tuples(model: pin.Model) -> list[tuple[Any, ...]]:
+    """Every joint of ``model`` as the extension rebuilds it: (kind, parent, placement, mass, lever, inertia, axis)."""
     neutral = pin.neutral(model)
     joints = []
     for i in range(1, model.njoints):
@@ -110,6 +102,21 @@ def kinematic_model(robot: MobileManipulator) -> Any:
                 axis,
             )
         )
+    return joints
+
+
+def kinematic_model(robot: MobileManipulator) -> Any:
+    """The extension's copy of ``robot``'s model: the same joints, placements and inertias.
+
+    Raises
+    ------
+    ValueError
+        A joint type the extension does not rebuild (the loop then does not apply).
+    """
+    if _ext is None:
+        raise ValueError(_IMPORT_ERROR)
+    model = robot.model
+    joints = joint_tuples(model)
     frames = []
     for fid in (robot._fid_F, robot._fid_E):
         frame = model.frames[fid]
@@ -124,6 +131,35 @@ def kinematic_model(robot: MobileManipulator) -> Any:
         robot._S[2],
         np.asarray(model.armature, dtype=np.float64),
         np.asarray(model.gravity.vector, dtype=np.float64),
+    )
+
+
+def slip_model(plant: SlipPlant) -> Any:
+    """The extension's copy of a slip plant (:class:`mm_pin.slip.SlipPlant`): its loads' free-flyer model,
+    the slip rows ``A``, the actuation ``B``, the loads' distribution and the friction law.
+
+    Raises
+    ------
+    ValueError
+        The extension is not built, or cannot rebuild the free-flyer model.
+    """
+    if _ext is None:
+        raise ValueError(_IMPORT_ERROR)
+    loads, robot = plant.loads, plant.robot
+    ff = loads._ff
+    return _ext.SlipPlantModel(
+        joint_tuples(ff),
+        np.asarray(ff.armature, dtype=np.float64),
+        np.asarray(ff.gravity.vector, dtype=np.float64),
+        robot._A_pin,
+        robot._B_pin,
+        [int(i) for i in robot._v_perm],
+        loads._distribute,
+        [int(i) for i in loads._iq],
+        [int(i) for i in loads._iv],
+        float(robot.geometry.r),
+        float(plant.model.mu),
+        float(plant.model.stiffness),
     )
 
 
@@ -192,6 +228,9 @@ class NativeRun:
         ``"compiled"`` (numba, no GIL) or ``"python"`` (plain step, GIL per sample).
     last_state : ndarray, shape (11,)
         (q, nu) at step ``k``, logged or not: the state that left its bounds (``BOUND``).
+    plant_signals : dict of str to ndarray
+        The slip plant's own logs ``v_platform`` (n_log, 3), ``slip`` (n_log, 3), ``N``
+        (n_log, n_contacts); empty for the rolling plant.
     """
 
     status: int
@@ -201,6 +240,7 @@ class NativeRun:
     states: FloatArray
     mode: str
     last_state: FloatArray
+    plant_signals: Mapping[str, FloatArray]
 
 
 def _sensor_config(sensors: Sensors) -> tuple[dict[str, Any], Callable[[int], FloatArray]]:
@@ -345,6 +385,7 @@ def run(
     log_every: int = 1,
     callback: Callable[[float, FloatArray, FloatArray], None] | None = None,
     callback_every: int = 1,
+    slip: Any = None,
 ) -> NativeRun:
     """Run :meth:`Simulator.run`'s loop in the extension on ``models`` (:attr:`Plan.models`), writing into ``logs``.
 
@@ -355,6 +396,8 @@ def run(
     called every ``callback_every`` steps, as by the Python loop. The reference, the
     disturbance and the sensor noise are sampled :func:`input_chunk` steps at a time.
     ``actuators`` (:class:`mm_pin.actuators.ActuatorLimits` or None) clips the law's torque.
+    ``slip`` (:func:`slip_model`, or None for the rolling plant) makes the plant the slip plant:
+    its semi-implicit step instead of RK4, the disturbance held over each step as there.
     """
     assert _ext is not None
     spec = law.spec
@@ -416,6 +459,8 @@ def run(
     last_state = np.zeros(11)
     last_sig = np.zeros(n_sig)
     t_log, q_log, nu_log, nu_dot_log, tau_log, tau_d_log = logs
+    n_contacts = 0 if slip is None else slip.contacts
+    plant_logs = {"v_platform": np.zeros((n_log, 3)), "slip": np.zeros((n_log, 3)), "N": np.zeros((n_log, n_contacts))}
     status, k = _ext.run_loop(
         models[0],
         models[1],
@@ -445,10 +490,23 @@ def run(
         bad_tau,
         last_state,
         last_sig,
+        slip,
+        plant_logs["v_platform"],
+        plant_logs["slip"],
+        plant_logs["N"],
     )
     if bad and status == COMPLETED:
         checked(bad[0][1], bad[0][0] * dt)  # raises, as the Python loop does after step bad - 1
     # Leave the law as the Python loop leaves it: its last state and signals.
     law._x = buffers[3].copy()
     law._last_signals = split_signals(spec, last_sig) if n_sig else {}
-    return NativeRun(int(status), int(k), bad_tau, split_signals(spec, sig), states, mode, last_state)
+    return NativeRun(
+        int(status),
+        int(k),
+        bad_tau,
+        split_signals(spec, sig),
+        states,
+        mode,
+        last_state,
+        plant_logs if slip is not None else {},
+    )

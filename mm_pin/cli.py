@@ -476,7 +476,7 @@ def _add_scenario_flags(parser: argparse.ArgumentParser) -> None:
         "--plant",
         choices=("rolling", "slip"),
         default=None,
-        help="the rolling plant (default) or the plant that can slip (mm_pin.slip; dt 0.1 ms, Python loop)",
+        help="the rolling plant (default) or the plant that can slip (mm_pin.slip; dt 0.1 ms)",
     )
     parser.add_argument(
         "--slip-stiffness", type=_positive_float, default=None, help="the slip plant's k in N s/m (default 1e5)"

@@ -145,10 +145,9 @@ def run_one(
         if scenario.plant == "slip":
             if not isinstance(controller, Law):
                 raise InvalidInputError(f"the slip plant runs laws of the law protocol, not {controller.name!r}")
-            if log_every != 1 or backend == "native":
+            if log_every != 1:
                 raise InvalidInputError(
-                    f"the slip plant runs on its own Python loop and logs every step: log_every = {log_every}, "
-                    f"backend = {backend!r} apply to the rolling plant only"
+                    f"the slip plant logs every step: log_every = {log_every} applies to the rolling plant only"
                 )
             result = simulate_slip(
                 plant,
@@ -165,6 +164,7 @@ def run_one(
                 metadata=metadata,
                 callback=callback,
                 callback_every=callback_every,
+                backend=backend,
             )
         else:
             sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)

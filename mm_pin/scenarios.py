@@ -152,7 +152,7 @@ class Scenario:
         T of the ramped start in [s].
     plant : {"rolling", "slip"}
         The rolling plant (the constraint projected out, exact while friction suffices) or
-        the plant that can slip (:mod:`mm_pin.slip`, Python loop, first order in dt).
+        the plant that can slip (:mod:`mm_pin.slip`, first order in dt; the compiled loop where it applies).
     slip_stiffness : float
         The slip plant's friction law slope k in [N s/m].
     """

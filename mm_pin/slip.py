@@ -31,7 +31,14 @@ plant's RK4 is fourth: compare the two at a step small enough for the question a
 :class:`mm_pin.simulator.Simulator` does; the law sees what a robot's sensors see: the
 configuration, the actuator speeds ``nu = (wheel L, wheel R, joint 1, joint 2)``, their
 acceleration (over the last plant step) and the torque. Every law runs on it unchanged.
-This loop is Python only (about 120 us per step); the compiled loop runs the rolling plant.
+
+**Two loops, one plant.** The compiled closed loop of the rolling plant
+(``csrc/closed_loop.cpp``, :mod:`mm_pin._native_loop`) runs the slip plant too: the same
+sampling, sensors, law calls, drive limits and logs, with this module's step (``SlipPlant.step``,
+the same formulas in C++) in place of RK4. It is the default wherever it applies
+(``backend="auto"``: laws of the law protocol, ideal or actuator sensors): 3.7 us per step
+against the Python loop's 109 (``python bench/bench_slip.py``, RAC-PIAFC). The Python loop below is its reference
+(``tests/test_slip.py`` compares the two) and the fallback where the extension is not built.
 """
 
 from __future__ import annotations
@@ -45,6 +52,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from mm_pin import _native_loop
 from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.actuators import ActuatorLimits
 from mm_pin.controllers.law import Law, call_step, first_state, measurement_vector, split_signals
@@ -52,7 +60,7 @@ from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.loads import SupportLoads
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
-from mm_pin.simulator import Bounds, SimResult, _check_state, check_memory, run_bytes, run_metadata
+from mm_pin.simulator import Bounds, SimResult, _check_state, _checked, check_memory, run_bytes, run_metadata
 
 __all__ = ["MAX_DT", "SlipModel", "SlipPlant", "simulate_slip"]
 
@@ -175,6 +183,7 @@ def simulate_slip(
     support_stiffness: ArrayLike | None = None,
     callback: Any = None,
     callback_every: int = 1,
+    backend: str = "auto",
 ) -> SimResult:
     """Simulate ``law`` on the slip plant from a rolling start ``(q0, nu0)`` (zero slip) for ``duration`` s.
 
@@ -184,6 +193,9 @@ def simulate_slip(
     ``metadata["plant"] == "slip"``. ``support_stiffness`` is the loads' distribution model
     (:class:`mm_pin.loads.SupportLoads`; default equal). ``callback(t, q, nu)`` is called every
     ``callback_every`` plant steps, as by :meth:`mm_pin.simulator.Simulator.run`.
+    ``backend`` chooses the loop as there (module docstring): ``"auto"`` the compiled loop where it
+    applies, ``"native"`` it or an error saying why not, ``"python"`` the reference loop;
+    ``metadata["backend"]`` says which ran.
     """
     model = SlipModel() if model is None else model
     dt = as_positive(dt, "dt")
@@ -200,75 +212,146 @@ def simulate_slip(
     duration = as_positive(duration, "duration")
     if not isinstance(law, Law):
         raise InvalidInputError(f"the slip plant runs laws of the law protocol (mm_pin.Law), got {type(law).__name__}")
+    if backend not in _native_loop.BACKENDS:
+        raise InvalidInputError(f"backend = {backend!r}, expected one of {', '.join(_native_loop.BACKENDS)}")
     q = robot.check_q(q0)
     nu = as_vector(nu0, 4, "nu0", ACTUATOR_NAMES)
     sensors = IdealSensors() if sensors is None else sensors
     bounds = Bounds() if bounds is None else bounds
     plant = SlipPlant(robot, model, support_stiffness)
+    plan = _native_loop.Plan("the Python loop was asked for")
+    if backend != "python":
+        plan = _native_loop.plan(law, sensors, robot)
+    if backend == "native" and plan.models is None:
+        raise InvalidInputError(f"backend 'native' cannot run this slip simulation: {plan.reason}")
     spec = law.spec
     law_model = law.model if law.model is not None else robot
     p = np.array(law.params(), dtype=np.float64).ravel()
     n = round(duration / dt) + 1
     # Every step is logged (no log_every here): the logs, the slip plant's own signals and the law's.
+    native = plan.models is not None
     check_memory(
-        run_bytes(n, spec.n_signals + 6 + len(plant.loads.contacts), native=False), f"a {duration:g} s slip run"
+        run_bytes(
+            n,
+            spec.n_signals + 6 + len(plant.loads.contacts),
+            native=native,
+            chunk=_native_loop.input_chunk(n, ratio),
+            ratio=ratio,
+        ),
+        f"a {duration:g} s slip run",
     )
+    law.reset()
+    sensors.reset()
     q_pin = robot._q_to_pin(q)
     v_pin = robot._S_pin @ nu  # a rolling start
     limits = robot.arm_joint_limits if bounds.joint_limits else None
     problem = _check_state(q, nu, bounds.nu_max, limits)
     if problem:
         raise InvalidInputError(f"initial state is not admissible: {problem}")
-    logs = {key: np.zeros((n, size)) for key, size in (("q", 7), ("nu", 4), ("nu_dot", 4), ("tau", 4), ("tau_d", 4))}
-    extra = {"v_platform": np.zeros((n, 3)), "slip": np.zeros((n, 3)), "N": np.zeros((n, len(plant.loads.contacts)))}
-    sig_log: dict[str, FloatArray] = {}
-    tau = np.zeros(4)
-    a_pin = np.zeros(7)
-    x = first_state(law, spec, 0.0, measurement_vector(Measurement(0.0, q, nu, np.zeros(4), tau)), model=law_model)
+    x = first_state(
+        law, spec, 0.0, measurement_vector(Measurement(0.0, q, nu, np.zeros(4), np.zeros(4))), model=law_model
+    )
     status, reason, last = "completed", "", n - 1
-    signals: dict[str, Any] = {}
-    q_phys = q.copy()
-    for k in range(n):
-        t = k * dt
-        q_phys, v_phys = plant.physical(q_pin, v_pin, q_phys)
-        nu = v_phys[3:7]
-        problem = _check_state(q_phys, nu, bounds.nu_max, limits)
-        if problem or not (np.all(np.isfinite(q_phys)) and np.all(np.isfinite(v_phys))):
-            status, reason, last = "diverged", problem or "the state is not finite", k - 1
-            break
-        if k % ratio == 0:
-            truth = Measurement(t, q_phys, nu.copy(), a_pin[plant._perm][3:7], tau.copy())
-            y = measurement_vector(sensors.measure(truth))
-            new_tau, x, sig = call_step(law, spec, t, y, x, p, model=law_model)
-            new_tau = np.asarray(new_tau, dtype=np.float64)
-            if not np.all(np.isfinite(new_tau)):
-                status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
+    sig_log: dict[str, FloatArray]
+    if plan.models is not None:
+        logs = {
+            key: np.zeros((n, size)) for key, size in (("q", 7), ("nu", 4), ("nu_dot", 4), ("tau", 4), ("tau_d", 4))
+        }
+        tau_d0 = np.zeros(4) if disturbance is None else _checked(disturbance(0.0), 0.0)
+        outcome = _native_loop.run(
+            plan.models,
+            law,
+            sensors,
+            disturbance,
+            q_pin0=q_pin,
+            q0=q,
+            nu0=nu,
+            x0=x,
+            n=n,
+            dt=dt,
+            ratio=ratio,
+            nu_max=bounds.nu_max,
+            limits=limits,
+            tau_d0=tau_d0,
+            checked=_checked,
+            actuators=actuators,
+            logs=(np.zeros(n), logs["q"], logs["nu"], logs["nu_dot"], logs["tau"], logs["tau_d"]),
+            callback=callback,
+            callback_every=callback_every,
+            slip=_native_loop.slip_model(plant),
+        )
+        k = outcome.k
+        if outcome.status == _native_loop.BOUND:
+            stopped = outcome.last_state
+            status, reason, last = "diverged", _check_state(stopped[:7], stopped[7:], bounds.nu_max, limits), k - 1
+        elif outcome.status == _native_loop.TAU_NOT_FINITE:
+            status, reason, last = "diverged", f"controller output tau = {outcome.bad_tau} is not finite", k - 1
+        elif outcome.status == _native_loop.STATE_NOT_FINITE:
+            status, reason, last = "diverged", "the state is not finite", k
+        elif outcome.status == _native_loop.LAW_BAD_OUTPUT:
+            raise InvalidInputError(
+                f"law {law.name!r} returned outputs of other sizes than it declares: tau (4,), "
+                f"x_next ({spec.n_state},), sig ({spec.n_signals},) at t = {k * dt:.6g} s"
+            )
+        extra = dict(outcome.plant_signals)
+        sig_log = dict(outcome.signals) if last >= 0 else {}
+    else:
+        logs = {
+            key: np.zeros((n, size)) for key, size in (("q", 7), ("nu", 4), ("nu_dot", 4), ("tau", 4), ("tau_d", 4))
+        }
+        extra = {
+            "v_platform": np.zeros((n, 3)),
+            "slip": np.zeros((n, 3)),
+            "N": np.zeros((n, len(plant.loads.contacts))),
+        }
+        sig_log = {}
+        tau = np.zeros(4)
+        a_pin = np.zeros(7)
+        signals: dict[str, Any] = {}
+        q_phys = q.copy()
+        for k in range(n):
+            t = k * dt
+            q_phys, v_phys = plant.physical(q_pin, v_pin, q_phys)
+            nu = v_phys[3:7]
+            problem = _check_state(q_phys, nu, bounds.nu_max, limits)
+            if problem or not (np.all(np.isfinite(q_phys)) and np.all(np.isfinite(v_phys))):
+                status, reason, last = "diverged", problem or "the state is not finite", k - 1
                 break
-            tau = new_tau if actuators is None else actuators.apply(new_tau, nu)
-            signals = split_signals(spec, sig)
-            if k == 0:
-                sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
-        tau_d = np.zeros(4) if disturbance is None else as_vector(disturbance(t), 4, f"disturbance({t:g})")
-        q_next, v_next, a_pin, slip, N = plant.step(q_pin, v_pin, tau + tau_d, a_pin, dt)
-        for key, value in (
-            ("q", q_phys),
-            ("nu", nu),
-            ("nu_dot", a_pin[plant._perm][3:7]),
-            ("tau", tau),
-            ("tau_d", tau_d),
-        ):
-            logs[key][k] = value
-        extra["v_platform"][k], extra["slip"][k], extra["N"][k] = v_phys[0:3], slip, N
-        for key, array in sig_log.items():
-            array[k] = np.ravel(signals.get(key, np.nan))
-        if callback is not None and k % callback_every == 0:
-            callback(t, q_phys.copy(), nu.copy())
-        q_pin, v_pin = q_next, v_next
+            if k % ratio == 0:
+                truth = Measurement(t, q_phys, nu.copy(), a_pin[plant._perm][3:7], tau.copy())
+                y = measurement_vector(sensors.measure(truth))
+                new_tau, x, sig = call_step(law, spec, t, y, x, p, model=law_model)
+                new_tau = np.asarray(new_tau, dtype=np.float64)
+                if not np.all(np.isfinite(new_tau)):
+                    status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
+                    break
+                tau = new_tau if actuators is None else actuators.apply(new_tau, nu)
+                signals = split_signals(spec, sig)
+                if k == 0:
+                    sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
+            tau_d = np.zeros(4) if disturbance is None else as_vector(disturbance(t), 4, f"disturbance({t:g})")
+            q_next, v_next, a_pin, slip, N = plant.step(q_pin, v_pin, tau + tau_d, a_pin, dt)
+            for key, value in (
+                ("q", q_phys),
+                ("nu", nu),
+                ("nu_dot", a_pin[plant._perm][3:7]),
+                ("tau", tau),
+                ("tau_d", tau_d),
+            ):
+                logs[key][k] = value
+            extra["v_platform"][k], extra["slip"][k], extra["N"][k] = v_phys[0:3], slip, N
+            for key, array in sig_log.items():
+                array[k] = np.ravel(signals.get(key, np.nan))
+            if callback is not None and k % callback_every == 0:
+                callback(t, q_phys.copy(), nu.copy())
+            q_pin, v_pin = q_next, v_next
     keep = slice(0, last + 1)
     meta = run_metadata(law.name, robot, dt, Ts, duration, status, reason, disturbance, sensors, actuators)
     meta.update(
         {
             "plant": "slip",
+            "backend": "native" if native else "python",
+            "law_mode": outcome.mode if native else "python",
             "slip_stiffness": model.stiffness,
             "mu": model.mu,
             "contacts": list(plant.loads.contacts),

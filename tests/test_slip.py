@@ -105,6 +105,63 @@ def test_the_afc_loses_stability_on_a_compliant_tyre(robot: mp.MobileManipulator
     assert stiff.metadata["status"] == "completed"
 
 
+@pytest.mark.skipif(not mp._native_loop.available(), reason="the compiled loop is not built")
+def test_the_compiled_slip_loop_runs_the_python_loop(robot: mp.MobileManipulator) -> None:
+    """Both loops, one plant: RAC-PIAFC from the paper's start (the wheels skid), actuator sensors with noise,
+    a vibration, drive limits. Every log and signal agrees to round-off; so does a divergence."""
+    from mm_pin.actuators import ActuatorLimits
+    from mm_pin.sensors import ActuatorSensors
+
+    q0, nu0 = paper_initial_state(robot)
+    scenario = Scenario("vibration", duration=1.0, settle=0.5)
+    runs = {}
+    for backend in ("python", "native"):
+        law = make_controller("rac-piafc", robot, scenario_reference(robot, scenario), TUNED_GAINS, 1e-3)
+        runs[backend] = simulate_slip(
+            robot,
+            law,
+            q0,
+            nu0,
+            0.3,
+            disturbance=scenario.disturbance,
+            sensors=ActuatorSensors(scenario.sensors, 1e-3),
+            actuators=ActuatorLimits.from_robot(robot),
+            backend=backend,
+        )
+    python, native = runs["python"], runs["native"]
+    assert (python.metadata["backend"], native.metadata["backend"]) == ("python", "native")
+    # It skidded: the wheels slid at 100 times the friction law's linear range mu N / k (about 6e-4 m/s).
+    assert np.abs(native.signals["slip"][:, 1:]).max() > 0.06
+    for key in ("t", "q", "nu", "nu_dot", "tau", "tau_d"):
+        a, b = getattr(python, key), getattr(native, key)
+        assert a.shape == b.shape and np.abs(a - b).max() <= 1e-11 * (1 + np.abs(a).max()), key
+    assert python.signals.keys() == native.signals.keys()
+    for key, a in python.signals.items():
+        assert np.abs(a - native.signals[key]).max() <= 1e-11 * (1 + np.abs(a).max()), key
+    diverged = [
+        simulate_slip(
+            robot,
+            _ramped_law(robot),
+            q0,
+            nu0,
+            0.3,
+            model=SlipModel(stiffness=1e4),
+            raise_on_divergence=False,
+            backend=backend,
+        )
+        for backend in ("python", "native")
+    ]
+    assert [run.metadata["status"] for run in diverged] == ["diverged", "diverged"]
+    assert diverged[0].metadata["reason"] == diverged[1].metadata["reason"]
+    assert len(diverged[0].t) == len(diverged[1].t) < 1000
+    with pytest.raises(InvalidInputError, match=r"backend 'native' cannot run this slip simulation: sensors"):
+        simulate_slip(robot, _ramped_law(robot), q0, nu0, 0.01, sensors=_OtherSensors(), backend="native")
+
+
+class _OtherSensors(mp.IdealSensors):
+    """Sensors of a type the compiled loop does not model."""
+
+
 def test_the_slip_plant_through_run_one_the_config_and_the_cli(robot: mp.MobileManipulator, tmp_path) -> None:  # type: ignore[no-untyped-def]
     import subprocess
     import sys
@@ -119,7 +176,7 @@ def test_the_slip_plant_through_run_one_the_config_and_the_cli(robot: mp.MobileM
     assert parse_config({"scenario": {"plant": "slip"}}).scenario("none").dt == 1e-4  # its own default step
     with pytest.raises(InvalidInputError, match=r"dt = 0.001 s is too coarse for the slip plant"):
         run_one(robot, "rac", Scenario("none", duration=0.3, settle=0.1, plant="slip"))
-    with pytest.raises(InvalidInputError, match=r"logs every step: log_every = 5"):
+    with pytest.raises(InvalidInputError, match=r"logs every step: log_every = 5 applies to the rolling plant only"):
         run_one(robot, "rac", scenario, log_every=5)
     seen: list[float] = []
     run_one(robot, "rac", scenario, callback=lambda t, q, nu: seen.append(t), callback_every=1000)
