@@ -145,10 +145,6 @@ def run_one(
         if scenario.plant == "slip":
             if not isinstance(controller, Law):
                 raise InvalidInputError(f"the slip plant runs laws of the law protocol, not {controller.name!r}")
-            if log_every != 1:
-                raise InvalidInputError(
-                    f"the slip plant logs every step: log_every = {log_every} applies to the rolling plant only"
-                )
             result = simulate_slip(
                 plant,
                 controller,
@@ -165,6 +161,7 @@ def run_one(
                 callback=callback,
                 callback_every=callback_every,
                 backend=backend,
+                log_every=log_every,
             )
         else:
             sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)

@@ -184,6 +184,7 @@ def simulate_slip(
     callback: Any = None,
     callback_every: int = 1,
     backend: str = "auto",
+    log_every: int = 1,
 ) -> SimResult:
     """Simulate ``law`` on the slip plant from a rolling start ``(q0, nu0)`` (zero slip) for ``duration`` s.
 
@@ -195,7 +196,8 @@ def simulate_slip(
     ``callback_every`` plant steps, as by :meth:`mm_pin.simulator.Simulator.run`.
     ``backend`` chooses the loop as there (module docstring): ``"auto"`` the compiled loop where it
     applies, ``"native"`` it or an error saying why not, ``"python"`` the reference loop;
-    ``metadata["backend"]`` says which ran.
+    ``metadata["backend"]`` says which ran. ``log_every`` keeps every N-th step and the last,
+    as :meth:`mm_pin.simulator.Simulator.run` does (a long run at 0.1 ms logs 10^4 rows a second).
     """
     model = SlipModel() if model is None else model
     dt = as_positive(dt, "dt")
@@ -228,11 +230,14 @@ def simulate_slip(
     law_model = law.model if law.model is not None else robot
     p = np.array(law.params(), dtype=np.float64).ravel()
     n = round(duration / dt) + 1
-    # Every step is logged (no log_every here): the logs, the slip plant's own signals and the law's.
+    if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
+        raise InvalidInputError(f"log_every = {log_every!r}, expected an integer >= 1 (1 logs every step)")
+    log_every = min(log_every, n)
+    n_log = _native_loop.log_rows(n, log_every)
     native = plan.models is not None
     check_memory(
         run_bytes(
-            n,
+            n_log,
             spec.n_signals + 6 + len(plant.loads.contacts),
             native=native,
             chunk=_native_loop.input_chunk(n, ratio),
@@ -253,10 +258,12 @@ def simulate_slip(
     )
     status, reason, last = "completed", "", n - 1
     sig_log: dict[str, FloatArray]
+    # Rows: every log_every-th step and the last (mm_pin._native_loop.log_rows), as the rolling plant's.
+    t_log = np.zeros(n_log)
+    logs = {
+        key: np.zeros((n_log, size)) for key, size in (("q", 7), ("nu", 4), ("nu_dot", 4), ("tau", 4), ("tau_d", 4))
+    }
     if plan.models is not None:
-        logs = {
-            key: np.zeros((n, size)) for key, size in (("q", 7), ("nu", 4), ("nu_dot", 4), ("tau", 4), ("tau_d", 4))
-        }
         tau_d0 = np.zeros(4) if disturbance is None else _checked(disturbance(0.0), 0.0)
         outcome = _native_loop.run(
             plan.models,
@@ -275,7 +282,8 @@ def simulate_slip(
             tau_d0=tau_d0,
             checked=_checked,
             actuators=actuators,
-            logs=(np.zeros(n), logs["q"], logs["nu"], logs["nu_dot"], logs["tau"], logs["tau_d"]),
+            logs=(t_log, logs["q"], logs["nu"], logs["nu_dot"], logs["tau"], logs["tau_d"]),
+            log_every=log_every,
             callback=callback,
             callback_every=callback_every,
             slip=_native_loop.slip_model(plant),
@@ -296,13 +304,10 @@ def simulate_slip(
         extra = dict(outcome.plant_signals)
         sig_log = dict(outcome.signals) if last >= 0 else {}
     else:
-        logs = {
-            key: np.zeros((n, size)) for key, size in (("q", 7), ("nu", 4), ("nu_dot", 4), ("tau", 4), ("tau_d", 4))
-        }
         extra = {
-            "v_platform": np.zeros((n, 3)),
-            "slip": np.zeros((n, 3)),
-            "N": np.zeros((n, len(plant.loads.contacts))),
+            "v_platform": np.zeros((n_log, 3)),
+            "slip": np.zeros((n_log, 3)),
+            "N": np.zeros((n_log, len(plant.loads.contacts))),
         }
         sig_log = {}
         tau = np.zeros(4)
@@ -328,28 +333,32 @@ def simulate_slip(
                 tau = new_tau if actuators is None else actuators.apply(new_tau, nu)
                 signals = split_signals(spec, sig)
                 if k == 0:
-                    sig_log = {key: np.zeros((n, np.size(val))) for key, val in signals.items()}
+                    sig_log = {key: np.zeros((n_log, np.size(val))) for key, val in signals.items()}
             tau_d = np.zeros(4) if disturbance is None else as_vector(disturbance(t), 4, f"disturbance({t:g})")
             q_next, v_next, a_pin, slip, N = plant.step(q_pin, v_pin, tau + tau_d, a_pin, dt)
-            for key, value in (
-                ("q", q_phys),
-                ("nu", nu),
-                ("nu_dot", a_pin[plant._perm][3:7]),
-                ("tau", tau),
-                ("tau_d", tau_d),
-            ):
-                logs[key][k] = value
-            extra["v_platform"][k], extra["slip"][k], extra["N"][k] = v_phys[0:3], slip, N
-            for key, array in sig_log.items():
-                array[k] = np.ravel(signals.get(key, np.nan))
+            row = k // log_every if k % log_every == 0 else (n_log - 1 if k == n - 1 else -1)
+            if row >= 0:
+                t_log[row] = t
+                for key, value in (
+                    ("q", q_phys),
+                    ("nu", nu),
+                    ("nu_dot", a_pin[plant._perm][3:7]),
+                    ("tau", tau),
+                    ("tau_d", tau_d),
+                ):
+                    logs[key][row] = value
+                extra["v_platform"][row], extra["slip"][row], extra["N"][row] = v_phys[0:3], slip, N
+                for key, array in sig_log.items():
+                    array[row] = np.ravel(signals.get(key, np.nan))
             if callback is not None and k % callback_every == 0:
                 callback(t, q_phys.copy(), nu.copy())
             q_pin, v_pin = q_next, v_next
-    keep = slice(0, last + 1)
+    keep = slice(0, _native_loop.rows_through(last, n, log_every))
     meta = run_metadata(law.name, robot, dt, Ts, duration, status, reason, disturbance, sensors, actuators)
     meta.update(
         {
             "plant": "slip",
+            "log_every": log_every,
             "backend": "native" if native else "python",
             "law_mode": outcome.mode if native else "python",
             "slip_stiffness": model.stiffness,
@@ -359,7 +368,7 @@ def simulate_slip(
         }
     )
     result = SimResult(
-        t=np.arange(n, dtype=np.float64)[keep] * dt,
+        t=t_log[keep],
         q=logs["q"][keep],
         nu=logs["nu"][keep],
         nu_dot=logs["nu_dot"][keep],

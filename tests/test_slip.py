@@ -176,8 +176,15 @@ def test_the_slip_plant_through_run_one_the_config_and_the_cli(robot: mp.MobileM
     assert parse_config({"scenario": {"plant": "slip"}}).scenario("none").dt == 1e-4  # its own default step
     with pytest.raises(InvalidInputError, match=r"dt = 0.001 s is too coarse for the slip plant"):
         run_one(robot, "rac", Scenario("none", duration=0.3, settle=0.1, plant="slip"))
-    with pytest.raises(InvalidInputError, match=r"logs every step: log_every = 5 applies to the rolling plant only"):
-        run_one(robot, "rac", scenario, log_every=5)
+    full = run_one(robot, "rac", scenario).result
+    for backend in ("python", "native"):  # thinned logs: every 7th step and the last, the full run's rows
+        thin = run_one(robot, "rac", scenario, log_every=7, backend=backend).result
+        rows = [*range(0, len(full.t), 7), len(full.t) - 1]
+        assert thin.metadata["log_every"] == 7 and len(thin.t) == len(rows)
+        for key in ("t", "q", "nu", "tau"):
+            np.testing.assert_allclose(getattr(thin, key), getattr(full, key)[rows], rtol=0, atol=1e-12)
+        for key in ("N", "slip", "v_platform"):
+            np.testing.assert_allclose(thin.signals[key], full.signals[key][rows], rtol=1e-12, atol=1e-12)
     seen: list[float] = []
     run_one(robot, "rac", scenario, callback=lambda t, q, nu: seen.append(t), callback_every=1000)
     assert seen == pytest.approx([0.0, 0.1, 0.2, 0.3])
