@@ -132,6 +132,7 @@ def markdown(table: SweepTable, robot: MobileManipulator) -> str:
 
 def linear_limit(robot: MobileManipulator, group: str, lo: float, hi: float) -> float | None:
     """The IN of ``group`` above which the linear prediction turns unstable (bisection), if below ``hi``."""
+
     def stable(value: float) -> bool:
         return predicted_stable(robot, group, value)[0]
 

@@ -2,7 +2,8 @@
 
 A plain script, not a test: nothing here is asserted. The run is the feasibility table's
 hardest slip case (``analysis/feasibility.py``): RAC-PIAFC (tuned gains) from the paper's
-start, the paper's vibration, ideal actuator sensors, drive limits, k = 1e5 N s/m, dt = 0.1 ms,
+start, the paper's vibration (``PAPER_SCENARIOS["vibration"]``: its disturbance and its ideal
+actuator sensors), drive limits, k = 1e5 N s/m, dt = 0.1 ms,
 Ts = 1 ms. Each backend runs it ``--repeats`` times and the best time per plant step is
 reported (CPU clock of this process by default, or ``--clock wall``), with the real-time
 factor (simulated seconds per second). The law is compiled by numba before the timing
@@ -16,6 +17,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
 import sys
 from pathlib import Path
@@ -27,7 +29,13 @@ from _protocol import CLOCKS, render, write_json  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
 from mm_pin.actuators import ActuatorLimits  # noqa: E402
-from mm_pin.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, scenario_reference  # noqa: E402
+from mm_pin.scenarios import (  # noqa: E402
+    PAPER_SCENARIOS,
+    TUNED_GAINS,
+    make_controller,
+    paper_initial_state,
+    scenario_reference,
+)
 from mm_pin.sensors import ActuatorSensors  # noqa: E402
 from mm_pin.slip import SlipModel, simulate_slip  # noqa: E402
 
@@ -41,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     clock = CLOCKS[args.clock]
     robot = mp.MobileManipulator.from_urdf()
-    scenario = Scenario("vibration", duration=args.duration, settle=0.5)
+    scenario = dataclasses.replace(PAPER_SCENARIOS["vibration"], duration=args.duration, settle=0.5)
     q0, nu0 = paper_initial_state(robot)
     dt = 1e-4
     steps = round(args.duration / dt)

@@ -36,14 +36,15 @@ acceleration (over the last plant step) and the torque. Every law runs on it unc
 (``csrc/closed_loop.cpp``, :mod:`mm_pin._native_loop`) runs the slip plant too: the same
 sampling, sensors, law calls, drive limits and logs, with this module's step (``SlipPlant.step``,
 the same formulas in C++) in place of RK4. It is the default wherever it applies
-(``backend="auto"``: laws of the law protocol, ideal or actuator sensors): 3.7 us per step
-against the Python loop's 109 (``python bench/bench_slip.py``, RAC-PIAFC). The Python loop below is its reference
+(``backend="auto"``: laws of the law protocol, ideal or actuator sensors): 4.0 us per step
+against the Python loop's 116 (``python bench/bench_slip.py``, RAC-PIAFC). The Python loop below is its reference
 (``tests/test_slip.py`` compares the two) and the fallback where the extension is not built.
 """
 
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -214,6 +215,12 @@ def simulate_slip(
     duration = as_positive(duration, "duration")
     if not isinstance(law, Law):
         raise InvalidInputError(f"the slip plant runs laws of the law protocol (mm_pin.Law), got {type(law).__name__}")
+    if law.spec.Ts is not None and abs(law.spec.Ts - Ts) > 1e-12 * Ts:
+        raise InvalidInputError(
+            f"law {law.spec.name!r} is built for Ts = {law.spec.Ts:g} s but the slip plant samples at Ts = {Ts:g} s"
+        )
+    if isinstance(callback_every, bool) or not isinstance(callback_every, int) or callback_every < 1:
+        raise InvalidInputError(f"callback_every = {callback_every!r}, expected an integer >= 1")
     if backend not in _native_loop.BACKENDS:
         raise InvalidInputError(f"backend = {backend!r}, expected one of {', '.join(_native_loop.BACKENDS)}")
     q = robot.check_q(q0)
@@ -230,9 +237,13 @@ def simulate_slip(
     law_model = law.model if law.model is not None else robot
     p = np.array(law.params(), dtype=np.float64).ravel()
     n = round(duration / dt) + 1
-    if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
+    try:
+        every = operator.index(log_every) if not isinstance(log_every, bool) else 0
+    except TypeError:
+        every = 0
+    if every < 1:
         raise InvalidInputError(f"log_every = {log_every!r}, expected an integer >= 1 (1 logs every step)")
-    log_every = min(log_every, n)
+    log_every = min(every, n)
     n_log = _native_loop.log_rows(n, log_every)
     native = plan.models is not None
     check_memory(
@@ -316,12 +327,20 @@ def simulate_slip(
         q_phys = q.copy()
         for k in range(n):
             t = k * dt
-            q_phys, v_phys = plant.physical(q_pin, v_pin, q_phys)
+            if k > 0:  # the first row is the initial state as given, as in the compiled loop
+                q_phys, v_phys = plant.physical(q_pin, v_pin, q_phys)
+            else:
+                v_phys = v_pin[plant._perm]
             nu = v_phys[3:7]
-            problem = _check_state(q_phys, nu, bounds.nu_max, limits)
-            if problem or not (np.all(np.isfinite(q_phys)) and np.all(np.isfinite(v_phys))):
-                status, reason, last = "diverged", problem or "the state is not finite", k - 1
+            if not (np.all(np.isfinite(q_phys)) and np.all(np.isfinite(v_phys))):
+                status, reason, last = "diverged", "the state is not finite", k - 1
                 break
+            problem = _check_state(q_phys, nu, bounds.nu_max, limits)
+            if problem:
+                status, reason, last = "diverged", problem, k - 1
+                break
+            if callback is not None and k % callback_every == 0:
+                callback(t, q_phys.copy(), nu.copy())
             if k % ratio == 0:
                 truth = Measurement(t, q_phys, nu.copy(), a_pin[plant._perm][3:7], tau.copy())
                 y = measurement_vector(sensors.measure(truth))
@@ -334,7 +353,7 @@ def simulate_slip(
                 signals = split_signals(spec, sig)
                 if k == 0:
                     sig_log = {key: np.zeros((n_log, np.size(val))) for key, val in signals.items()}
-            tau_d = np.zeros(4) if disturbance is None else as_vector(disturbance(t), 4, f"disturbance({t:g})")
+            tau_d = np.zeros(4) if disturbance is None else _checked(disturbance(t), t)
             q_next, v_next, a_pin, slip, N = plant.step(q_pin, v_pin, tau + tau_d, a_pin, dt)
             row = k // log_every if k % log_every == 0 else (n_log - 1 if k == n - 1 else -1)
             if row >= 0:
@@ -350,9 +369,9 @@ def simulate_slip(
                 extra["v_platform"][row], extra["slip"][row], extra["N"][row] = v_phys[0:3], slip, N
                 for key, array in sig_log.items():
                     array[row] = np.ravel(signals.get(key, np.nan))
-            if callback is not None and k % callback_every == 0:
-                callback(t, q_phys.copy(), nu.copy())
             q_pin, v_pin = q_next, v_next
+        law._x = np.array(x)
+        law._last_signals = {key: np.array(value) for key, value in signals.items()}
     keep = slice(0, _native_loop.rows_through(last, n, log_every))
     meta = run_metadata(law.name, robot, dt, Ts, duration, status, reason, disturbance, sensors, actuators)
     meta.update(

@@ -107,37 +107,55 @@ def test_the_afc_loses_stability_on_a_compliant_tyre(robot: mp.MobileManipulator
 
 @pytest.mark.skipif(not mp._native_loop.available(), reason="the compiled loop is not built")
 def test_the_compiled_slip_loop_runs_the_python_loop(robot: mp.MobileManipulator) -> None:
-    """Both loops, one plant: RAC-PIAFC from the paper's start (the wheels skid), actuator sensors with noise,
-    a vibration, drive limits. Every log and signal agrees to round-off; so does a divergence."""
+    """Both loops, one plant. Every log and signal agrees to round-off:
+
+    * RAC-PIAFC from the paper's start, where the wheels skid, with the drives' limits and
+      ideal actuator sensors, undisturbed (a skid under the vibration carries round-off into
+      0.1 rad/s within 0.3 s, in either loop against itself with nu0 moved by 1e-15);
+    * RAC-AFC on the ramped start under the paper's vibration, with the prototype's noisy
+      sensors and the limits;
+    * a divergence (the AFC on a soft tyre): the same step, the same reason, the same callbacks.
+    """
     from mm_pin.actuators import ActuatorLimits
-    from mm_pin.sensors import ActuatorSensors
+    from mm_pin.scenarios import PAPER_SCENARIOS
+    from mm_pin.sensors import ActuatorSensors, SensorSpec
 
     q0, nu0 = paper_initial_state(robot)
-    scenario = Scenario("vibration", duration=1.0, settle=0.5)
-    runs = {}
-    for backend in ("python", "native"):
-        law = make_controller("rac-piafc", robot, scenario_reference(robot, scenario), TUNED_GAINS, 1e-3)
-        runs[backend] = simulate_slip(
-            robot,
-            law,
-            q0,
-            nu0,
-            0.3,
-            disturbance=scenario.disturbance,
-            sensors=ActuatorSensors(scenario.sensors, 1e-3),
-            actuators=ActuatorLimits.from_robot(robot),
-            backend=backend,
-        )
-    python, native = runs["python"], runs["native"]
-    assert (python.metadata["backend"], native.metadata["backend"]) == ("python", "native")
-    # It skidded: the wheels slid at 100 times the friction law's linear range mu N / k (about 6e-4 m/s).
-    assert np.abs(native.signals["slip"][:, 1:]).max() > 0.06
-    for key in ("t", "q", "nu", "nu_dot", "tau", "tau_d"):
-        a, b = getattr(python, key), getattr(native, key)
-        assert a.shape == b.shape and np.abs(a - b).max() <= 1e-11 * (1 + np.abs(a).max()), key
-    assert python.signals.keys() == native.signals.keys()
-    for key, a in python.signals.items():
-        assert np.abs(a - native.signals[key]).max() <= 1e-11 * (1 + np.abs(a).max()), key
+    vibration = PAPER_SCENARIOS["vibration"].disturbance
+    cases = (
+        ("rac-piafc", Scenario("none", duration=1.0, settle=0.5), None, SensorSpec.ideal()),
+        ("rac-afc", Scenario("vibration", duration=1.0, settle=0.5, start="ramped"), vibration, SensorSpec.prototype()),
+    )
+    for name, scenario, disturbance, spec in cases:
+        runs = {}
+        for backend in ("python", "native"):
+            law = make_controller(name, robot, scenario_reference(robot, scenario), TUNED_GAINS, 1e-3)
+            runs[backend] = simulate_slip(
+                robot,
+                law,
+                q0,
+                nu0,
+                0.3,
+                disturbance=disturbance,
+                sensors=ActuatorSensors(spec, 1e-3),
+                actuators=ActuatorLimits.from_robot(robot),
+                backend=backend,
+            )
+            assert law.state is not None and law.signals()  # the law is left as the run ended, by either loop
+        python, native = runs["python"], runs["native"]
+        assert (python.metadata["backend"], native.metadata["backend"]) == ("python", "native")
+        for key in ("t", "q", "nu", "nu_dot", "tau", "tau_d"):
+            a, b = getattr(python, key), getattr(native, key)
+            assert a.shape == b.shape and np.abs(a - b).max() <= 1e-11 * (1 + np.abs(a).max()), (name, key)
+        assert python.signals.keys() == native.signals.keys()
+        for key, a in python.signals.items():
+            assert np.abs(a - native.signals[key]).max() <= 1e-11 * (1 + np.abs(a).max()), (name, key)
+        if disturbance is None:
+            # It skidded: the wheels slid at 100 times the friction law's linear range mu N / k (about 6e-4 m/s).
+            assert np.abs(native.signals["slip"][:, 1:]).max() > 0.06
+        else:
+            assert np.abs(native.tau_d).max() > 1.0 and np.ptp(native.tau[:, 0]) > 0.1  # disturbed, noisy
+    seen: dict[str, list[float]] = {"python": [], "native": []}
     diverged = [
         simulate_slip(
             robot,
@@ -148,14 +166,21 @@ def test_the_compiled_slip_loop_runs_the_python_loop(robot: mp.MobileManipulator
             model=SlipModel(stiffness=1e4),
             raise_on_divergence=False,
             backend=backend,
+            callback=lambda t, q, nu, b=backend: seen[b].append(t),  # type: ignore[misc]
+            callback_every=10,
         )
         for backend in ("python", "native")
     ]
     assert [run.metadata["status"] for run in diverged] == ["diverged", "diverged"]
     assert diverged[0].metadata["reason"] == diverged[1].metadata["reason"]
     assert len(diverged[0].t) == len(diverged[1].t) < 1000
+    assert seen["python"] == seen["native"] and len(seen["python"]) > 5
     with pytest.raises(InvalidInputError, match=r"backend 'native' cannot run this slip simulation: sensors"):
         simulate_slip(robot, _ramped_law(robot), q0, nu0, 0.01, sensors=_OtherSensors(), backend="native")
+    with pytest.raises(InvalidInputError, match=r"callback_every = 0, expected an integer >= 1"):
+        simulate_slip(robot, _ramped_law(robot), q0, nu0, 0.01, callback_every=0)
+    with pytest.raises(InvalidInputError, match=r"built for Ts = 0.001 s but the slip plant samples at Ts = 0.002 s"):
+        simulate_slip(robot, _ramped_law(robot, "rac-piafc"), q0, nu0, 0.01, Ts=2e-3)
 
 
 class _OtherSensors(mp.IdealSensors):
