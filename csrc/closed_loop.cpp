@@ -313,6 +313,7 @@ struct SlipPlantModel {
   Eigen::MatrixXd distribute;          // (n_contacts, 3): N from (sum N, sum x N, sum y N)
   std::array<int, 4> ff_iq{}, ff_iv{};  // free-flyer q and v index of wheel L, wheel R, joint 1, joint 2
   double r = 0.0, mu = 0.0, k = 0.0;
+  Eigen::VectorXd qf, vf, af;  // the loads' free-flyer state, reused from step to step
 
   SlipPlantModel(const std::vector<py::tuple>& ff_joints, const RowArray& ff_armature, const RowArray& ff_gravity,
                  const RowArray& A_pin, const RowArray& B_pin, const std::vector<int>& perm_,
@@ -324,6 +325,9 @@ struct SlipPlantModel {
     for (int i = 0; i < ff.nv; ++i) ff.armature(i) = ff_armature.data()[i];
     ff.gravity = pin::Motion(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(ff_gravity.data()));
     ff_data = pin::Data(ff);
+    qf = Eigen::VectorXd::Zero(ff.nq);
+    vf = Eigen::VectorXd::Zero(ff.nv);
+    af = Eigen::VectorXd::Zero(ff.nv);
     if (A_pin.ndim() != 2 || A_pin.shape(0) != 3 || A_pin.shape(1) != NV || B_pin.ndim() != 2 ||
         B_pin.shape(0) != NV || B_pin.shape(1) != M || perm_.size() != NV || ff_iq_.size() != 4 ||
         ff_iv_.size() != 4 || distribute_.ndim() != 2 || distribute_.shape(1) != 3)
@@ -351,8 +355,7 @@ struct SlipPlantModel {
     const double phi = std::atan2(q(i + 3), q(i + 2));
     const double thL = std::atan2(q(km.iq[0] + 1), q(km.iq[0]));
     const double thR = std::atan2(q(km.iq[1] + 1), q(km.iq[1]));
-    Eigen::VectorXd qf = Eigen::VectorXd::Zero(ff.nq), vf = Eigen::VectorXd::Zero(ff.nv),
-                    af = Eigen::VectorXd::Zero(ff.nv);
+    // Every entry the rnea reads is set below but the free-flyer's roll, pitch, height and their rates, which stay 0.
     qf(0) = q(i);
     qf(1) = q(i + 1);
     qf(5) = std::sin(0.5 * phi);

@@ -615,21 +615,7 @@ class Simulator:
                 callback=callback,
                 callback_every=callback_every,
             )
-            k = outcome.k
-            if outcome.status == _native_loop.BOUND:
-                stopped = outcome.last_state
-                status, reason, last = "diverged", _check_state(stopped[:7], stopped[7:], nu_max, check_limits), k - 1
-            elif outcome.status == _native_loop.TAU_NOT_FINITE:
-                reason = f"controller output tau = {outcome.bad_tau} is not finite"
-                status, last = "diverged", k - 1
-            elif outcome.status == _native_loop.STATE_NOT_FINITE:
-                status, reason, last = "diverged", f"state became non-finite after t = {k * h:.6g} s", k
-            elif outcome.status == _native_loop.LAW_BAD_OUTPUT:
-                raise InvalidInputError(
-                    f"law {controller.name!r} returned outputs of other sizes than it declares: tau (4,), "
-                    f"x_next ({spec.n_state if spec else 0},), sig ({spec.n_signals if spec else 0},) "
-                    f"at t = {k * h:.6g} s"
-                )
+            status, reason, last = native_stop(outcome, law, h, nu_max, check_limits)
             sig_log = dict(outcome.signals) if last >= 0 else {}
             state_log = outcome.states
             mode = outcome.mode
@@ -768,6 +754,34 @@ class Simulator:
     @staticmethod
     def _disturbance_at(disturbance: DisturbanceFn, t: float) -> FloatArray:
         return as_vector(disturbance(t), 4, f"disturbance({t:g})", ACTUATOR_NAMES)
+
+
+def native_stop(
+    outcome: _native_loop.NativeRun,
+    law: Law,
+    dt: float,
+    nu_max: float,
+    limits: tuple[tuple[float, float], ...] | None,
+) -> tuple[str, str, int]:
+    """``(status, reason, last)`` of a compiled run (either plant), worded as the Python loops word it.
+
+    ``last`` is the last admissible step. Raises :class:`InvalidInputError` when the law
+    returned outputs of other sizes than it declares.
+    """
+    k, spec = outcome.k, law.spec
+    if outcome.status == _native_loop.BOUND:
+        stopped = outcome.last_state
+        return "diverged", _check_state(stopped[:7], stopped[7:], nu_max, limits), k - 1
+    if outcome.status == _native_loop.TAU_NOT_FINITE:
+        return "diverged", f"controller output tau = {outcome.bad_tau} is not finite", k - 1
+    if outcome.status == _native_loop.STATE_NOT_FINITE:
+        return "diverged", f"state became non-finite after t = {k * dt:.6g} s", k
+    if outcome.status == _native_loop.LAW_BAD_OUTPUT:
+        raise InvalidInputError(
+            f"law {law.name!r} returned outputs of other sizes than it declares: tau (4,), "
+            f"x_next ({spec.n_state},), sig ({spec.n_signals},) at t = {k * dt:.6g} s"
+        )
+    return "completed", "", outcome.k
 
 
 def run_metadata(

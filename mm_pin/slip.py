@@ -61,7 +61,16 @@ from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.loads import SupportLoads
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
-from mm_pin.simulator import Bounds, SimResult, _check_state, _checked, check_memory, run_bytes, run_metadata
+from mm_pin.simulator import (
+    Bounds,
+    SimResult,
+    _check_state,
+    _checked,
+    check_memory,
+    native_stop,
+    run_bytes,
+    run_metadata,
+)
 
 __all__ = ["MAX_DT", "SlipModel", "SlipPlant", "simulate_slip"]
 
@@ -299,19 +308,7 @@ def simulate_slip(
             callback_every=callback_every,
             slip=_native_loop.slip_model(plant),
         )
-        k = outcome.k
-        if outcome.status == _native_loop.BOUND:
-            stopped = outcome.last_state
-            status, reason, last = "diverged", _check_state(stopped[:7], stopped[7:], bounds.nu_max, limits), k - 1
-        elif outcome.status == _native_loop.TAU_NOT_FINITE:
-            status, reason, last = "diverged", f"controller output tau = {outcome.bad_tau} is not finite", k - 1
-        elif outcome.status == _native_loop.STATE_NOT_FINITE:
-            status, reason, last = "diverged", "the state is not finite", k
-        elif outcome.status == _native_loop.LAW_BAD_OUTPUT:
-            raise InvalidInputError(
-                f"law {law.name!r} returned outputs of other sizes than it declares: tau (4,), "
-                f"x_next ({spec.n_state},), sig ({spec.n_signals},) at t = {k * dt:.6g} s"
-            )
+        status, reason, last = native_stop(outcome, law, dt, bounds.nu_max, limits)
         extra = dict(outcome.plant_signals)
         sig_log = dict(outcome.signals) if last >= 0 else {}
     else:
@@ -333,7 +330,7 @@ def simulate_slip(
                 v_phys = v_pin[plant._perm]
             nu = v_phys[3:7]
             if not (np.all(np.isfinite(q_phys)) and np.all(np.isfinite(v_phys))):
-                status, reason, last = "diverged", "the state is not finite", k - 1
+                status, reason, last = "diverged", f"state became non-finite after t = {(k - 1) * dt:.6g} s", k - 1
                 break
             problem = _check_state(q_phys, nu, bounds.nu_max, limits)
             if problem:
