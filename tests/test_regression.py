@@ -49,10 +49,20 @@ def test_every_logged_array_equals_the_stored_run(
         assert np.abs(now - stored).max(initial=0.0) <= REL_RUN * scale, key
 
 
+#: Pole counts stored without a tolerance, and the count of the poles within POLE_TOL that
+#: round-off may have put on either side (mm_pin.stability.poles): the stored count must lie
+#: in [unstable now, unstable now + marginal now].
+_COUNTS = {"open_loop_unstable_poles": "open_loop_marginal_poles"}
+
+
 def _close(now: Any, stored: Any, where: str) -> None:
     if isinstance(stored, dict):
         assert set(now) >= set(stored), where
         for key, value in stored.items():
+            if key in _COUNTS:
+                marginal = now[_COUNTS[key]]
+                assert now[key] <= value <= now[key] + marginal, (f"{where}.{key}", value, now[key], marginal)
+                continue
             _close(now[key], value, f"{where}.{key}")
     elif isinstance(stored, list):
         assert isinstance(now, (list, tuple)) and len(now) == len(stored), where

@@ -67,6 +67,7 @@ from mm_pin.references.circle import CircleReference
 from mm_pin.references.line import LineReference
 from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import SensorSpec
+from mm_pin.stability.poles import POLE_TOL, count_poles, structural
 
 #: Names of the linear model's plant states.
 STATE_NAMES: tuple[str, ...] = ("x_r", "y_r", "phi_r", "theta_1", "theta_2", "nu_L", "nu_R", "nu_1", "nu_2")
@@ -667,23 +668,36 @@ class ClosedLoopModel:
         """Largest |z| over all poles."""
         return float(np.abs(self.poles()).max())
 
-    def marginal_poles(self, tol: float = 1e-8) -> int:
-        """Number of poles at z = 1 (within ``tol``): structural, a continuum of equilibria.
+    def marginal_poles(self, tol: float = POLE_TOL) -> int:
+        """Number of poles within ``tol`` of the unit circle (:mod:`mm_pin.stability.poles`).
 
-        At rest the nonholonomic platform can sit at any heading that keeps the tasks'
-        weighted error stationary, which leaves one pole exactly at z = 1.
+        They include the structural poles at z = 1: at rest the nonholonomic platform can
+        sit at any heading that keeps the tasks' weighted error stationary, which leaves one
+        pole exactly at z = 1 (:meth:`structural_poles`).
         """
-        return int(np.sum(np.abs(self.poles() - 1.0) < tol))
+        return count_poles(self.poles(), tol=tol).marginal
 
-    def growth_radius(self, tol: float = 1e-8) -> float:
-        """Largest |z| over the poles that are not structural (z = 1): below 1 means stable."""
+    def structural_poles(self) -> int:
+        """Number of poles at z = 1 (within :data:`~mm_pin.stability.poles.STRUCTURAL_TOL`)."""
+        return int(np.sum(structural(self.poles())))
+
+    def growth_radius(self) -> float:
+        """Largest |z| over the poles that are not structural (z = 1)."""
         z = self.poles()
-        z = z[np.abs(z - 1.0) >= tol]
-        return float(np.abs(z).max(initial=0.0))
+        return float(np.abs(z[~structural(z)]).max(initial=0.0))
+
+    def verdict(self, tol: float = POLE_TOL) -> str:
+        """``"stable"``, ``"marginal"`` or ``"unstable"``: the growth radius below ``1 - tol``, within it, above.
+
+        A marginal loop is one whose slowest non-structural pole lies so close to the unit
+        circle that round-off decides its side (:mod:`mm_pin.stability.poles`).
+        """
+        rho = self.growth_radius()
+        return "stable" if rho < 1.0 - tol else ("unstable" if rho > 1.0 + tol else "marginal")
 
     def is_stable(self) -> bool:
-        """Every non-structural pole strictly inside the unit circle."""
-        return self.growth_radius() < 1.0
+        """Every non-structural pole inside ``|z| < 1 - POLE_TOL`` (:meth:`verdict` is ``"stable"``)."""
+        return self.verdict() == "stable"
 
 
 def closed_loop(

@@ -20,6 +20,7 @@ from mm_pin._validation import FloatArray
 from mm_pin.controllers.law import Law
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import LinearPlant, closed_loop
+from mm_pin.stability.poles import POLE_TOL
 
 #: Actuator groups of the maps (indices in actuator order).
 GROUPS: dict[str, tuple[int, ...]] = {"wheels": (0, 1), "joints": (2, 3)}
@@ -52,8 +53,8 @@ class StabilityMap:
     title: str
 
     def stable_fraction(self) -> float:
-        """Share of the grid where the loop is stable."""
-        return float(np.mean(self.values < 1.0))
+        """Share of the grid where the loop is stable (growth radius below ``1 - POLE_TOL``)."""
+        return float(np.mean(self.values < 1.0 - POLE_TOL))
 
 
 def _scale_margin(stable_at: Callable[[float], bool], k_max: float, steps: int = 12) -> float:

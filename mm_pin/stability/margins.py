@@ -26,6 +26,7 @@ from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.scenarios import GainSet, LawChoice
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point
+from mm_pin.stability.poles import count_poles, structural
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,12 @@ class LoopMargins:
         is scaled by any k in this interval (found from the closed-loop poles, so it is
         right even where the broken loop is itself unstable and the classical margins
         above are hard to read).
+    open_loop_unstable_poles : int
+        Poles of the broken loop with ``|z| > 1 + POLE_TOL`` (:mod:`mm_pin.stability.poles`).
+    open_loop_marginal_poles : int
+        Poles of the broken loop within ``POLE_TOL`` of the unit circle (the platform's
+        pose integrators at z = 1 among them): on neither side, since round-off can put
+        them on either.
     """
 
     actuator: str
@@ -68,22 +75,31 @@ class LoopMargins:
     stability_margin: float
     gain_interval: tuple[float, float]
     open_loop_unstable_poles: int
+    open_loop_marginal_poles: int
 
 
 @dataclass(frozen=True)
 class StabilityReport:
     """Everything the analysis says about one closed loop (SI units, plain floats).
 
-    ``spectral_radius`` is the largest |z| of the non-structural poles (``marginal_poles``
-    counts those at z = 1); rates are ``-Re(ln z)/Ts`` in [rad/s]. ``disk_gain_margin`` is
-    a factor k (all loop gains may change within [1/k, k] at once), ``disk_gain_margin_dB``
-    the same in dB (python-control's unit); ``disk_margin`` is the disk size alpha.
+    ``verdict`` is ``"stable"`` (every pole but the structural ones at z = 1 inside
+    ``|z| < 1 - POLE_TOL``), ``"marginal"`` (the largest of them within ``POLE_TOL`` of the
+    unit circle: round-off decides its side, so no margin is claimed) or ``"unstable"``;
+    ``stable`` is ``verdict == "stable"``. ``spectral_radius`` is the largest |z| of the
+    non-structural poles; ``marginal_poles`` counts the poles within ``POLE_TOL`` of the
+    circle (the structural ones at z = 1 among them) and ``unstable_poles`` those beyond
+    it (:mod:`mm_pin.stability.poles`). Rates are ``-Re(ln z)/Ts`` in [rad/s].
+    ``disk_gain_margin`` is a factor k (all loop gains may change within [1/k, k] at once),
+    ``disk_gain_margin_dB`` the same in dB (python-control's unit); ``disk_margin`` is the
+    disk size alpha.
     """
 
     law: str
     stable: bool
+    verdict: str
     spectral_radius: float
     marginal_poles: int
+    unstable_poles: int
     slowest_rate_rad_s: float
     fastest_rate_rad_s: float
     min_damping: float
@@ -140,9 +156,12 @@ def gain_interval(model: ClosedLoopModel, i: int, k_max: float = 1e3, tol: float
     others = [j for j in range(4) if j != i]
     A_i = A - B[:, others] @ C[others]
 
+    # The edges are where a pole crosses the unit circle: found by bisection on |z| < 1 itself
+    # (a band of POLE_TOL would move the edge by dk = POLE_TOL / (d|z|/dk), 0.6 % at the
+    # lower edge of the packaged robot's wheel loops, where the crossing is slow).
     def stable(k: float) -> bool:
         z = np.linalg.eigvals(A_i - k * np.outer(B[:, i], C[i]))
-        return bool(np.abs(z[np.abs(z - 1.0) >= 1e-8]).max(initial=0.0) < 1.0)
+        return bool(np.abs(z[~structural(z)]).max(initial=0.0) < 1.0)
 
     if not stable(1.0):
         return (float("nan"), float("nan"))
@@ -202,7 +221,8 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
     omega = frequency_grid(model.Ts) if omega is None else np.asarray(omega, dtype=float)
     poles = model.poles()
     rho = model.growth_radius()
-    poles = poles[np.abs(poles - 1.0) >= 1e-8]  # structural z = 1 modes say nothing of rates
+    counts = count_poles(poles)
+    poles = poles[~structural(poles)]  # structural z = 1 modes say nothing of rates
     rates = continuous_rates(poles, model.Ts)
     real = -rates.real
     magnitude = np.abs(rates)
@@ -218,7 +238,7 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
         sm = float(np.abs(1.0 + L_w).min())
         gm, pm, wpc, wgc = (float(x) for x in (gm, pm, wpc, wgc))
         delay = _delay_margin(L_w, omega)
-        unstable_open = int(np.sum(np.abs(np.linalg.eigvals(np.asarray(loop.A))) > 1.0 + 1e-9))
+        open_counts = count_poles(np.linalg.eigvals(np.asarray(loop.A)))
         loops.append(
             LoopMargins(
                 actuator=name,
@@ -230,7 +250,8 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
                 crossover_phase_rad_s=wpc,
                 stability_margin=sm,
                 gain_interval=gain_interval(model, i),
-                open_loop_unstable_poles=unstable_open,
+                open_loop_unstable_poles=open_counts.unstable,
+                open_loop_marginal_poles=open_counts.marginal,
             )
         )
     dm, dgm, dpm = control.disk_margins(model.open_loop, omega)
@@ -245,8 +266,10 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
     return StabilityReport(
         law=model.law,
         stable=model.is_stable(),
+        verdict=model.verdict(),
         spectral_radius=rho,
-        marginal_poles=model.marginal_poles(),
+        marginal_poles=counts.marginal,
+        unstable_poles=counts.unstable,
         slowest_rate_rad_s=float(real.min()) if real.size else float("nan"),
         fastest_rate_rad_s=float(real.max()) if real.size else float("nan"),
         min_damping=float(damping.min()) if damping.size else float("nan"),
@@ -278,8 +301,9 @@ def margins_table(
     :data:`mm_pin.scenarios.MARGIN_LAWS`. Linearised at the law's (relative) equilibrium:
     ``at="circle"`` on the paper's circle (the steady run), ``at="start"`` at the paper's
     start configuration held at rest (the arm configuration of the start transient, whose
-    reduced inertia is more coupled). An explicit ``reference`` overrides ``at``. An
-    unstable loop gets its growth radius and no margins.
+    reduced inertia is more coupled). An explicit ``reference`` overrides ``at``. A loop
+    that is not stable (unstable, or marginal: a pole within ``POLE_TOL`` of the unit
+    circle) gets its verdict and growth radius, and no margins.
     """
     from mm_pin.references import PointToPointReference
     from mm_pin.scenarios import (
@@ -316,7 +340,12 @@ def margins_table(
             if model.is_stable():
                 record = analyse(model).as_dict()
             else:
-                record = {"law": model.law, "stable": False, "spectral_radius": model.growth_radius()}
+                record = {
+                    "law": model.law,
+                    "stable": False,
+                    "verdict": model.verdict(),
+                    "spectral_radius": model.growth_radius(),
+                }
             record["gains"] = "own" if own else gains.name
             record["at"] = reference.name
             records.append(record)
@@ -333,7 +362,8 @@ def margins_markdown(records: Sequence[dict[str, object]]) -> str:
     for r in records:
         if not r["stable"]:
             radius = float(r["spectral_radius"])  # type: ignore[arg-type]
-            lines.append(f"| {r['law']} | {r['gains']} | **no** | {radius:.4g} |" + " — |" * 10)
+            shown = f"marginal | {radius:.9f}" if r.get("verdict") == "marginal" else f"**no** | {radius:.4g}"
+            lines.append(f"| {r['law']} | {r['gains']} | {shown} |" + " — |" * 10)
             continue
         loops: list[dict[str, Any]] = r["loops"]  # type: ignore[assignment]
         loop = next(m for m in loops if m["actuator"] == r["critical_loop"])
