@@ -411,6 +411,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if progress_enabled(args.quiet):
             progress = Progress([scenario.duration], f"{args.controller} / {scenario.name}")
             stack.callback(progress.close)
+        if not args.quiet:  # says the run has started (also to a script waiting on it)
+            print(f"simulating {args.controller} / {scenario.name}: {scenario.duration:g} s", flush=True)
         outcome = run_one(
             robot,
             args.controller,
@@ -784,7 +786,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--config", default=None, metavar="FILE.toml", help=config_help)
     sim.add_argument("-o", "--output", default=None, help="save the run to this .npz file")
     sim.add_argument("--force", action="store_true", help="overwrite an existing output file")
-    sim.add_argument("-q", "--quiet", action="store_true", help="no progress bar (there is none off a terminal)")
+    sim.add_argument(
+        "-q", "--quiet", action="store_true", help="no start line and no progress bar (there is none off a terminal)"
+    )
     sim.add_argument(
         "--live",
         action="store_true",

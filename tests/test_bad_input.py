@@ -694,17 +694,19 @@ def test_a_long_run_fits_with_log_every(tmp_path: Path) -> None:
 
 
 def test_sigterm_during_a_run_saves_nothing_and_says_so(tmp_path: Path) -> None:
+    """SIGTERM once the run has said it started (its first line), however long the imports took."""
     import signal
-    import time
 
     proc = subprocess.Popen(
-        [*MM_PIN, "simulate", "--duration", "600", "-q", "-o", "t.npz"],
+        [*MM_PIN, "simulate", "--duration", "600", "--backend", "python", "-o", "t.npz"],
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(4.0)
+    assert proc.stdout is not None
+    first = proc.stdout.readline()  # blocks until the run has started (or the process ended)
+    assert first.startswith("simulating rac-piafc / none: 600 s"), (first, proc.poll())
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err

@@ -189,10 +189,9 @@ def test_compare_out_refuses_existing_files_before_any_run(tmp_path: Path) -> No
     out_dir = tmp_path / "out"
     out_dir.mkdir()
     (out_dir / "fig7_no_disturbance.png").write_bytes(b"mine")
-    t0 = time.monotonic()
     out = run("compare", "--quick", "--controllers", "rac", "--disturbances", "none", "--out", str(out_dir))
     assert_one_line_error(out, "fig7_no_disturbance.png' exists; pass --force")
-    assert time.monotonic() - t0 < 20
+    assert out.stdout == ""  # refused before any run: no table, no run's line
     assert sorted(p.name for p in out_dir.iterdir()) == ["fig7_no_disturbance.png"]  # nothing written
     assert (out_dir / "fig7_no_disturbance.png").read_bytes() == b"mine"
 

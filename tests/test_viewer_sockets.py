@@ -144,7 +144,7 @@ def test_server_stops_with_the_interpreter(ending: str) -> None:
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     pid = int(out.stdout.split("pid ", 1)[1].split()[0])
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 120.0  # waits for the event; the bound only keeps a bug from hanging the suite
     while alive(pid) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not alive(pid), f"the server (pid {pid}) outlived its interpreter"
