@@ -1,17 +1,24 @@
-# make run  : create .venv, install mm_pin, run the main job on the packaged robot
-# make test : create .venv if needed, install, lint (ruff, mypy), run the whole test suite
+# make run         : create .venv, install mm_pin, run the main job on the packaged robot
+# make test        : create .venv if needed, install, lint (ruff, mypy), run the whole test suite
+# make test-latest : the same on a copy of this checkout, with the newest releases instead of constraints.txt
+# make constraints : write constraints.txt from .venv (after the suite passed in it)
 PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The versions with which the suite last passed, for the install and for the build of the compiled loop.
+# CONSTRAINTS= (empty) installs the newest releases instead: that is what test-latest does.
+CONSTRAINTS ?= constraints.txt
+PINS := $(if $(CONSTRAINTS),-c $(CONSTRAINTS) --build-constraint $(CONSTRAINTS))
+LATEST := .latest
 
-.PHONY: run test lint bench clean
+.PHONY: run test test-latest lint constraints clean
 
 # The compiled loop (csrc/) is built by the install: a change to it reinstalls.
-$(STAMP): pyproject.toml setup.py csrc/closed_loop.cpp
+$(STAMP): pyproject.toml setup.py csrc/closed_loop.cpp $(CONSTRAINTS)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) --upgrade pip setuptools
+	$(BIN)/python -m pip install --quiet $(PINS) -e '.[dev]'
 	touch $(STAMP)
 
 # The main job: every controller on the feasible start (the circle entered at rest, within the drives'
@@ -22,13 +29,30 @@ run: $(STAMP)
 
 test: $(STAMP)
 	bash scripts/install_chromium.sh
+	$(BIN)/python -m pip list --format=freeze | grep -iE '^(numpy|scipy|control|pin|slycot|numba|ruff|mypy)=' | tr '\n' ' '; echo
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
+
+# A copy of the checkout (tracked and untracked files, not ignored ones), so that its own .venv and
+# its in-place build of the compiled loop leave this one's alone. On success it writes the versions it
+# ran with to .latest/constraints.txt: `cp .latest/constraints.txt constraints.txt` adopts them.
+test-latest:
+	rm -rf $(LATEST) && mkdir $(LATEST)
+	git ls-files -z --cached --others --exclude-standard | tar --null -T - --ignore-failed-read -cf - | tar -xf - -C $(LATEST)
+	$(MAKE) -C $(LATEST) test CONSTRAINTS=
+	$(MAKE) -C $(LATEST) constraints CONSTRAINTS=
+	@echo "test-latest passed; newest versions in $(LATEST)/constraints.txt (diff it with constraints.txt)"
+
+constraints:
+	{ echo "# The versions with which 'make test' last passed: $$(date -u +%F), $$($(BIN)/python --version)."; \
+	  echo "# Written by 'make constraints'; 'make test' installs and builds with them, 'make test-latest' without."; \
+	  $(BIN)/python -m pip freeze --all --exclude-editable | grep -v '^mm_pin'; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
 clean:
-	rm -rf $(VENV) build *.egg-info mm_pin/_closed_loop*.so
+	rm -rf $(VENV) $(LATEST) build *.egg-info mm_pin/_closed_loop*.so
