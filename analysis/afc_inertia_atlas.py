@@ -28,12 +28,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mm_pin._files import output_path, refuse_existing
 from mm_pin.design import afc_inertia, estimator_radius, mass_matrix_model
 from mm_pin.errors import InvalidInputError
+from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller
+from mm_pin.files import output_path, refuse_existing
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import PointToPointReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller
 from mm_pin.stability import linearise
 from mm_pin.viz.report import save_figure
 

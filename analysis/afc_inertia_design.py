@@ -20,9 +20,9 @@ import numpy as np
 
 from mm_pin.design import afc_inertia, estimator_radius, mass_matrix_model, piafc_estimator_matrix, piafc_inertia
 from mm_pin.disturbances import with_inertia_scale, with_payload
+from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import PointToPointReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller
 from mm_pin.stability import linearise
 
 

@@ -3,7 +3,7 @@
     python analysis/feasibility.py [--disturbance vibration] [--plants rolling slip] [--quick]
 
 For each controller (``rac rac-afc rac-piafc computed-torque pd``) and plant (rolling; slip,
-k = 1e5 N s/m at dt = 0.1 ms, :mod:`mm_pin.slip`) three runs of the paper's task under one
+k = 1e5 N s/m at dt = 0.1 ms, :mod:`mm_pin.plants.slip`) three runs of the paper's task under one
 disturbance:
 
 * ``paper, unlimited``: the paper's start without actuator limits (``--no-limits``), as the paper ran it;
@@ -20,9 +20,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from mm_pin.compare import run_one
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_SCENARIOS
+from mm_pin.experiments.compare import run_one
+from mm_pin.experiments.scenarios import PAPER_SCENARIOS
+from mm_pin.model.robot import MobileManipulator
 
 CONTROLLERS = ("rac", "rac-afc", "rac-piafc", "computed-torque", "pd")
 STARTS = (("paper, unlimited", {"limits": False}), ("paper, limited", {}), ("ramped", {"start": "ramped"}))

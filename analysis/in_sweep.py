@@ -1,7 +1,7 @@
 """The paper's IN sweep, simulated: divergence and tip error of RAC-PIAFC vs the fixed inertia IN per actuator group.
 
 The paper (section 4) swept IN from 1.0 to 2.8 kg m^2 in steps of 0.1. Here each actuator
-group's IN (= IN_P) is swept with :func:`mm_pin.sweep.sweep` while the other groups keep
+group's IN (= IN_P) is swept with :func:`mm_pin.experiments.sweep.sweep` while the other groups keep
 the tuned values (scenarios.TUNED_GAINS; IN = (0.3, 0.3, 0.08, 0.01)), under the paper's
 vibration, with the paper's gains otherwise:
 
@@ -42,9 +42,9 @@ from pathlib import Path
 import numpy as np
 
 from mm_pin.errors import MMPinError
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import TUNED_GAINS, paper_initial_state
-from mm_pin.sweep import SweepTable, default_workers, simulate_point, timed_sweep
+from mm_pin.experiments.scenarios import TUNED_GAINS, paper_initial_state
+from mm_pin.experiments.sweep import SweepTable, default_workers, simulate_point, timed_sweep
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.viz.report import claim_output_dir
 
 GROUPS = {"wheel": [0, 1], "joint1": [2], "joint2": [3]}
@@ -161,8 +161,8 @@ def _bisect(stable, lo: float, hi: float, rel: float) -> float:  # type: ignore[
 
 def limits(robot: MobileManipulator, duration: float, settle: float) -> list[dict]:
     """Per group: the simulated limit and the three linear ones (module docstring), in [kg m^2]."""
+    from mm_pin.experiments.scenarios import make_controller, paper_reference
     from mm_pin.references import PointToPointReference
-    from mm_pin.scenarios import make_controller, paper_reference
     from mm_pin.stability import linear_plant, operating_point
     from mm_pin.stability.linearise import stability_boundary
 

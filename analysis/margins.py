@@ -15,10 +15,10 @@ import warnings
 
 import numpy as np
 
-from mm_pin.controllers import RACAFC
 from mm_pin.errors import MMPinError
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
+from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
+from mm_pin.laws import RACAFC
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import closed_loop, linear_plant, operating_point, stability_boundary
 from mm_pin.stability.margins import loop_at, margins_markdown, margins_table

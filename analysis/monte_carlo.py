@@ -1,6 +1,6 @@
 """Monte Carlo robustness: the distribution of the tip error per controller under random plant and disturbance.
 
-Each sample (:func:`mm_pin.sweep.monte_carlo`, seeded) draws
+Each sample (:func:`mm_pin.experiments.sweep.monte_carlo`, seeded) draws
 
 * a payload at the tip of the plant, uniform 0..2 kg (the controllers keep the nominal model);
 * an inertia error e, uniform -20 %..+20 %: the RAC family uses IN and IN_P scaled by
@@ -11,7 +11,7 @@ Each sample (:func:`mm_pin.sweep.monte_carlo`, seeded) draws
 The runs are the paper's, without the drives' limits (``limits: False``).
 
 Every controller (rac, rac-afc, rac-piafc, computed-torque; tuned gains) runs on the same
-samples (common random numbers), all points in one :func:`mm_pin.sweep.sweep`. Writes
+samples (common random numbers), all points in one :func:`mm_pin.experiments.sweep.sweep`. Writes
 ``monte_carlo.md`` (per controller: median, 90th percentile and maximum of the mean tip
 error after the settling window, divergences), ``monte_carlo.json`` and
 ``monte_carlo.png`` (box plot and tip error vs payload) to ``--out``.
@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from mm_pin.errors import MMPinError
-from mm_pin.sweep import SweepTable, default_workers, monte_carlo, simulate_point, timed_sweep
+from mm_pin.experiments.sweep import SweepTable, default_workers, monte_carlo, simulate_point, timed_sweep
 from mm_pin.viz.report import claim_output_dir
 
 CONTROLLERS = ("rac", "rac-afc", "rac-piafc", "computed-torque")

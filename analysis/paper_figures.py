@@ -13,9 +13,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from mm_pin.compare import compare
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import GAIN_SETS, PAPER_SCENARIOS, paper_reference
+from mm_pin.experiments.compare import compare
+from mm_pin.experiments.scenarios import GAIN_SETS, PAPER_SCENARIOS, paper_reference
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.viz.report import write_report
 
 

@@ -12,9 +12,9 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from mm_pin.compare import run_one
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_SCENARIOS, TUNED_GAINS, GainSet
+from mm_pin.experiments.compare import run_one
+from mm_pin.experiments.scenarios import PAPER_SCENARIOS, TUNED_GAINS, GainSet
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
 
 

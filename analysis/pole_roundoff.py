@@ -15,9 +15,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from mm_pin.experiments.scenarios import (
+    MARGIN_LAWS,
+    PAPER_GAINS,
+    TUNED_GAINS,
+    paper_initial_state,
+    paper_reference,
+    resolve_law,
+)
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import PointToPointReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import MARGIN_LAWS, PAPER_GAINS, TUNED_GAINS, paper_initial_state, paper_reference, resolve_law
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import closed_loop, linear_plant, operating_point
 from mm_pin.stability.margins import loop_at

@@ -35,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mm_pin as mp
-from mm_pin.slip import SlipModel, simulate_slip
+from mm_pin.plants.slip import SlipModel, simulate_slip
 from tests.test_actuators import ConstantTorque
 
 SPIN = (20.0, -20.0)

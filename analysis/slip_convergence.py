@@ -16,8 +16,8 @@ import argparse
 import numpy as np
 
 import mm_pin as mp
-from mm_pin.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, scenario_reference
-from mm_pin.slip import SlipModel, simulate_slip
+from mm_pin.experiments.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, scenario_reference
+from mm_pin.plants.slip import SlipModel, simulate_slip
 
 STIFFNESS = (1e3, 1e4, 1e5, 1e6, 1e7)
 

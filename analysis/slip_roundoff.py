@@ -17,10 +17,16 @@ import argparse
 import numpy as np
 
 import mm_pin as mp
-from mm_pin.actuators import ActuatorLimits
-from mm_pin.scenarios import PAPER_SCENARIOS, TUNED_GAINS, make_controller, paper_initial_state, scenario_reference
+from mm_pin.experiments.scenarios import (
+    PAPER_SCENARIOS,
+    TUNED_GAINS,
+    make_controller,
+    paper_initial_state,
+    scenario_reference,
+)
+from mm_pin.model.actuators import ActuatorLimits
+from mm_pin.plants.slip import simulate_slip
 from mm_pin.sensors import ActuatorSensors
-from mm_pin.slip import simulate_slip
 
 
 def main() -> None:

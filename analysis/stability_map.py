@@ -14,10 +14,10 @@ import argparse
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mm_pin.controllers import RACAFC, RACPIAFC
 from mm_pin.errors import MMPinError
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
+from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
+from mm_pin.laws import RACAFC, RACPIAFC
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import LinearPlant, linear_plant, operating_point
 from mm_pin.stability.maps import GROUPS, StabilityMap, stability_map

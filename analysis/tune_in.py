@@ -15,8 +15,8 @@ import itertools
 
 import numpy as np
 
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_GAINS, paper_initial_state
+from mm_pin.experiments.scenarios import PAPER_GAINS, paper_initial_state
+from mm_pin.model.robot import MobileManipulator
 
 WHEEL = np.arange(0.05, 0.801, 0.05)
 JOINT_1 = np.arange(0.01, 0.301, 0.01)

@@ -29,12 +29,12 @@ the real-time factor is given on both clocks.
   logging, and for the compiled loop the sampling of reference and disturbance too; on
   the compiled loop (``backend="native"``) and on the Python loop (``"python"``); its
   real-time factor is simulated seconds per wall second (best of ``--run-repeats``).
-  The same run through :func:`mm_pin.compare.run_one` (which adds the metrics) is timed
+  The same run through :func:`mm_pin.experiments.compare.run_one` (which adds the metrics) is timed
   once as well.
 
-* sweep speed-up (``--sweep-points N``, 0 to skip): N points of :func:`mm_pin.sweep.simulate_point`
+* sweep speed-up (``--sweep-points N``, 0 to skip): N points of :func:`mm_pin.experiments.sweep.simulate_point`
   (RAC-PIAFC, vibration, 10 s, ``IN_wheel`` from 0.1 to 0.45 kg m^2) through
-  :func:`mm_pin.sweep.timed_sweep` on ``--workers`` processes and on 1 (wall clock; the rows must
+  :func:`mm_pin.experiments.sweep.timed_sweep` on ``--workers`` processes and on 1 (wall clock; the rows must
   be identical).
 
 Usage::
@@ -57,14 +57,14 @@ import numpy as np
 import pinocchio as pin
 from _protocol import CLOCKS, min_per_call, render, write_json
 
-from mm_pin import _native_loop
-from mm_pin.compare import run_one
 from mm_pin.disturbances import Vibration
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, paper_reference
+from mm_pin.experiments.compare import run_one
+from mm_pin.experiments.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, paper_reference
+from mm_pin.experiments.sweep import default_workers, grid, simulate_point, timed_sweep
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import ActuatorSensors, Measurement, SensorSpec
-from mm_pin.simulator import Simulator
-from mm_pin.sweep import default_workers, grid, simulate_point, timed_sweep
+from mm_pin.sim import native as _native_loop
+from mm_pin.sim.simulator import Simulator
 
 DT = 1e-3
 

@@ -35,9 +35,9 @@ import numpy as np
 import pinocchio as pin
 from _protocol import min_per_call, render, write_json
 
-from mm_pin.controllers.base import ZeroTorque
-from mm_pin.robot import MobileManipulator
-from mm_pin.simulator import Bounds, Simulator
+from mm_pin.laws.controller import ZeroTorque
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.sim.simulator import Bounds, Simulator
 
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.2])
 NU0 = np.array([2.0, 1.5, 0.2, -0.2])

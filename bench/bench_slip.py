@@ -28,16 +28,16 @@ sys.path.insert(0, str(HERE))
 from _protocol import CLOCKS, render, write_json  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
-from mm_pin.actuators import ActuatorLimits  # noqa: E402
-from mm_pin.scenarios import (  # noqa: E402
+from mm_pin.experiments.scenarios import (  # noqa: E402
     PAPER_SCENARIOS,
     TUNED_GAINS,
     make_controller,
     paper_initial_state,
     scenario_reference,
 )
+from mm_pin.model.actuators import ActuatorLimits  # noqa: E402
+from mm_pin.plants.slip import SlipModel, simulate_slip  # noqa: E402
 from mm_pin.sensors import ActuatorSensors  # noqa: E402
-from mm_pin.slip import SlipModel, simulate_slip  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

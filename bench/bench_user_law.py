@@ -33,7 +33,7 @@ from _protocol import render, write_json  # noqa: E402
 from sliding_mode import SlidingMode  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
-from mm_pin import _native_loop  # noqa: E402
+from mm_pin.sim import native as _native_loop  # noqa: E402
 
 
 class PlainSlidingMode(SlidingMode):

@@ -5,8 +5,20 @@ result, the comparison, the control laws and their protocol (to write your own),
 references, disturbances and sensors, and the stability analysis.
 """
 
-from mm_pin.compare import ComparisonTable, compare, run_one
-from mm_pin.controllers import (
+from mm_pin.disturbances import ConstantLoad, Disturbance, Impact, NoDisturbance, Vibration, with_payload
+from mm_pin.errors import MMPinError
+from mm_pin.experiments.compare import ComparisonTable, compare, run_one
+from mm_pin.experiments.scenarios import (
+    CONTROLLERS,
+    PAPER_GAINS,
+    PAPER_SCENARIOS,
+    TUNED_GAINS,
+    GainSet,
+    Scenario,
+    paper_initial_state,
+    paper_reference,
+)
+from mm_pin.laws import (
     MODEL_QUANTITIES,
     RAC,
     RACAFC,
@@ -35,22 +47,10 @@ from mm_pin.controllers import (
     weighted_resolution,
     wrap_angle,
 )
-from mm_pin.disturbances import ConstantLoad, Disturbance, Impact, NoDisturbance, Vibration, with_payload
-from mm_pin.errors import MMPinError
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import CircleReference, LineReference, PointToPointReference, TaskReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import (
-    CONTROLLERS,
-    PAPER_GAINS,
-    PAPER_SCENARIOS,
-    TUNED_GAINS,
-    GainSet,
-    Scenario,
-    paper_initial_state,
-    paper_reference,
-)
 from mm_pin.sensors import ActuatorSensors, IdealSensors, Measurement, SensorSpec
-from mm_pin.simulator import Bounds, SimResult, Simulator
+from mm_pin.sim.simulator import Bounds, SimResult, Simulator
 from mm_pin.stability import (
     analyse,
     closed_loop,

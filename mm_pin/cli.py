@@ -3,7 +3,7 @@
 Every command prints one clear line and exits non-zero on bad input; package errors are
 never shown as tracebacks. Commands: ``info``, ``simulate``, ``compare``, ``view``.
 ``simulate`` and ``compare`` read gains, robot and scenario from ``--config FILE.toml``
-(:mod:`mm_pin.config`); flags given on the command line override the file.
+(:mod:`mm_pin.experiments.config`); flags given on the command line override the file.
 """
 
 from __future__ import annotations
@@ -22,17 +22,17 @@ from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 import numpy as np
 
-from mm_pin._files import output_path, refuse_existing
 from mm_pin.errors import InvalidInputError, MMPinError, one_line
-from mm_pin.robot import MobileManipulator
+from mm_pin.files import output_path, refuse_existing
+from mm_pin.model.robot import MobileManipulator
 
 if TYPE_CHECKING:  # pragma: no cover
     import meshcat
 
-    from mm_pin._validation import FloatArray
-    from mm_pin.config import RunConfig
-    from mm_pin.scenarios import Scenario
-    from mm_pin.simulator import SimResult
+    from mm_pin.experiments.config import RunConfig
+    from mm_pin.experiments.scenarios import Scenario
+    from mm_pin.sim.simulator import SimResult
+    from mm_pin.validation import FloatArray
     from mm_pin.viz.meshcat import LiveViewer
 
 #: Simulator callback period in plant steps: progress bar alone, and with a live viewer.
@@ -47,7 +47,7 @@ DEFAULT_DISTURBANCES = ("none", "vibration", "impact")
 
 # ---------------------------------------------------------------------------- helpers
 def _config(args: argparse.Namespace) -> RunConfig:
-    from mm_pin.config import RunConfig, load_config
+    from mm_pin.experiments.config import RunConfig, load_config
 
     return load_config(args.config) if getattr(args, "config", None) else RunConfig()
 
@@ -60,7 +60,7 @@ def _robot(args: argparse.Namespace, config: RunConfig | None = None) -> MobileM
 
 def _check_controllers(names: Sequence[str]) -> None:
     """Refuse, before any run, a name that is neither a package law nor a loadable ``file.py:Name``/``module:Name``."""
-    from mm_pin.scenarios import CONTROLLERS, load_object
+    from mm_pin.experiments.scenarios import CONTROLLERS, load_object
 
     unknown = [n for n in names if n not in CONTROLLERS and ":" not in n]
     if unknown:
@@ -78,7 +78,7 @@ def _output_file(name: str, suffixes: tuple[str, ...], force: bool, *, ignore_ca
     """The file a result will be written to, refused now (before any work) if it exists.
 
     ``suffixes[0]`` is appended when the name has none of ``suffixes`` (as the writers do).
-    An empty name, a folder and a missing folder are refused (:func:`mm_pin._files.output_path`).
+    An empty name, a folder and a missing folder are refused (:func:`mm_pin.files.output_path`).
     """
     target = output_path(name, suffixes, ignore_case=ignore_case)
     refuse_existing(target, force, "pass --force")
@@ -180,7 +180,7 @@ def _callbacks(*functions: Callable[[float, FloatArray, FloatArray], None] | Non
 # ---------------------------------------------------------------------------- meshcat
 def _paper_paths(runs: Sequence[SimResult]) -> tuple[FloatArray | None, FloatArray | None]:
     """The paper's reference paths of F and of the tip (K, 2) over the runs of the paper's scenarios."""
-    from mm_pin.scenarios import PAPER_SCENARIOS, paper_reference
+    from mm_pin.experiments.scenarios import PAPER_SCENARIOS, paper_reference
 
     ends = [float(r.t[-1]) for r in runs if r.metadata.get("scenario") in PAPER_SCENARIOS]
     if not ends:
@@ -192,7 +192,7 @@ def _paper_paths(runs: Sequence[SimResult]) -> tuple[FloatArray | None, FloatArr
 
 def _frame_live_scene(live: LiveViewer, scenario: Scenario) -> None:
     """Draw the paper's reference paths over the run and frame the camera on them."""
-    from mm_pin.scenarios import paper_reference
+    from mm_pin.experiments.scenarios import paper_reference
 
     path = paper_reference().path(np.linspace(0.0, scenario.duration, 600))  # x_F, y_F, phi, x_E, y_E
     reference_F, reference_tip = path[:, 0:2], path[:, 3:5]
@@ -306,8 +306,8 @@ def _serve_until_interrupted(viewer: meshcat.Visualizer) -> None:
 # ---------------------------------------------------------------------------- commands
 def _cmd_tune(args: argparse.Namespace) -> int:
     """``mm-pin tune``: the AFC's diagonal IN, certified over the robot's joint box (mm_pin.design)."""
-    from mm_pin._files import write_bytes
     from mm_pin.design import afc_inertia, piafc_inertia
+    from mm_pin.files import write_bytes
 
     config = _config(args)
     output = _output_file(args.output, (".toml",), args.force) if args.output is not None else None
@@ -369,13 +369,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print("  reduced inertia M_r at rest, arm stretched ahead [kg m^2]:")
     for row in M_r:
         print("    " + "  ".join(f"{x:+.4f}" for x in row))
-    from mm_pin import _native_loop
+    from mm_pin.sim import native as _native_loop
 
     if _native_loop.available():
         print("simulation loop: compiled (mm_pin._closed_loop), for every law of the law protocol")
     else:
         print(f"simulation loop: Python only ({_native_loop.unavailable_reason()})")
-    from mm_pin.controllers import _compile
+    from mm_pin.laws import compile as _compile
 
     if _compile.available():
         print("laws: compiled by numba from their Python step (called without the GIL)")
@@ -385,7 +385,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from mm_pin.compare import run_one
+    from mm_pin.experiments.compare import run_one
 
     config = _config(args)
     _check_controllers([args.controller])
@@ -403,7 +403,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         live = None
         if args.live:
-            from mm_pin.scenarios import paper_initial_state
+            from mm_pin.experiments.scenarios import paper_initial_state
 
             live = LiveSession(robot, scenario, paper_initial_state(robot)[0], wait=not args.no_wait, host=args.host)
             stack.callback(live.close)
@@ -478,7 +478,7 @@ def _add_scenario_flags(parser: argparse.ArgumentParser) -> None:
         "--plant",
         choices=("rolling", "slip"),
         default=None,
-        help="the rolling plant (default) or the plant that can slip (mm_pin.slip; dt 0.1 ms)",
+        help="the rolling plant (default) or the plant that can slip (mm_pin.plants.slip; dt 0.1 ms)",
     )
     parser.add_argument(
         "--slip-stiffness", type=_positive_float, default=None, help="the slip plant's k in N s/m (default 1e5)"
@@ -498,7 +498,7 @@ def _check_compare_targets(out: Path, names: Sequence[str], scenarios: Sequence[
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from mm_pin.compare import compare
+    from mm_pin.experiments.compare import compare
 
     config = _config(args)
     _check_controllers(args.controllers)
@@ -509,7 +509,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     out = _output_dir(args.out) if args.out is not None else None
     robot = _robot(args, config)
     if out is not None:
-        from mm_pin.scenarios import paper_reference, resolve_law
+        from mm_pin.experiments.scenarios import paper_reference, resolve_law
 
         names = [resolve_law(c, robot, paper_reference(), gains, scenarios[0].Ts).name for c in args.controllers]
         _check_compare_targets(out, names, scenarios, args.force)
@@ -527,7 +527,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             progress.close()
     written = []
     if out is not None:
-        from mm_pin.scenarios import scenario_reference
+        from mm_pin.experiments.scenarios import scenario_reference
         from mm_pin.viz.report import write_report
 
         written = write_report(table, robot, scenario_reference(robot, scenarios[0]), out, overwrite=args.force)
@@ -552,7 +552,7 @@ def _replay_robots(args: argparse.Namespace, runs: Sequence[SimResult]) -> list[
     ``--urdf`` must be the robot a run stores (its meshes' folder, say): another robot is refused.
     """
     if args.urdf is not None:
-        from mm_pin.simulator import urdf_sha256
+        from mm_pin.sim.simulator import urdf_sha256
 
         robot = MobileManipulator.from_urdf(args.urdf)
         digest = urdf_sha256(robot.urdf_xml)
@@ -591,8 +591,8 @@ def _run_names(paths: Sequence[str]) -> list[str]:
 def _cmd_margins(args: argparse.Namespace) -> int:
     import warnings
 
-    from mm_pin.config import SENSOR_PRESETS
-    from mm_pin.scenarios import GAIN_SETS, MARGIN_LAWS
+    from mm_pin.experiments.config import SENSOR_PRESETS
+    from mm_pin.experiments.scenarios import GAIN_SETS, MARGIN_LAWS
     from mm_pin.stability.margins import margins_markdown, margins_table
 
     config = _config(args)
@@ -631,8 +631,8 @@ def _margins_along(args: argparse.Namespace, config: RunConfig, sensors: Any) ->
     """``mm-pin margins RUN.npz --along DT``: the frozen-time linearisation along a saved run."""
     import warnings
 
-    from mm_pin.scenarios import GAIN_SETS, paper_reference, resolve_law
-    from mm_pin.simulator import SimResult
+    from mm_pin.experiments.scenarios import GAIN_SETS, paper_reference, resolve_law
+    from mm_pin.sim.simulator import SimResult
     from mm_pin.stability.along import along_markdown, margins_along
 
     plot = _output_file(args.plot, (".png",), args.force) if args.plot is not None else None
@@ -665,7 +665,7 @@ def _margins_along(args: argparse.Namespace, config: RunConfig, sensors: Any) ->
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from mm_pin.simulator import SimResult
+    from mm_pin.sim.simulator import SimResult
 
     html = _output_file(args.html, (".html", ".htm"), args.force, ignore_case=True) if args.html is not None else None
     runs = [_replayable(SimResult.load(p), p) for p in args.runs]
@@ -760,10 +760,10 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_cmd_info)
     _add_urdf(info)
 
-    from mm_pin.scenarios import CONTROLLERS, GAIN_SETS, PAPER_SCENARIOS
+    from mm_pin.experiments.scenarios import CONTROLLERS, GAIN_SETS, PAPER_SCENARIOS
 
     controllers, disturbances, gains = sorted(CONTROLLERS), sorted(PAPER_SCENARIOS), sorted(GAIN_SETS)
-    config_help = "TOML file with [gains], [robot] and [scenario] (see mm_pin.config); flags override it"
+    config_help = "TOML file with [gains], [robot] and [scenario] (see mm_pin.experiments.config); flags override it"
     host_help = (
         "address the meshcat page listens on (default 127.0.0.1, this machine only); another address, such as "
         "0.0.0.0, is an explicit opt-in to serve the page to other machines (the command socket stays on 127.0.0.1)"

@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
-    from mm_pin.simulator import SimResult
+    from mm_pin.sim.simulator import SimResult
 
 
 def one_line(exc: BaseException, limit: int = 2000) -> str:

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mm_pin._validation import FloatArray, as_positive
 from mm_pin.errors import InvalidInputError
+from mm_pin.validation import FloatArray, as_positive
 
 _concatenate = np.concatenate
 

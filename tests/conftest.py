@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mm_pin.robot import MobileManipulator, packaged_urdf_path
+from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
 
 
 @pytest.fixture(scope="session")

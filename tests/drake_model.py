@@ -17,7 +17,7 @@ tolerance). Both are solved implicitly by Newton iterations, with no convex rela
 a sliding contact's normal force is what the springs give, nothing lifts the wheel.
 
 **Why it tests the slip plant's loads.** Four contacts of equal stiffness under a body that
-is rigid are the slip plant's distribution model (:mod:`mm_pin.loads`: a rigid platform on
+is rigid are the slip plant's distribution model (:mod:`mm_pin.plants.loads`: a rigid platform on
 vertical springs of equal stiffness): the deflections form a plane. The slip plant takes the
 quasi-static limit (the loads follow the 3-D Newton-Euler wrench instantly); Drake keeps the
 springs' dynamics: heave, pitch and roll of the chassis on its contacts, at about
@@ -46,13 +46,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 import mm_pin as mp
-from mm_pin.loads import SupportLoads
+from mm_pin.plants.loads import SupportLoads
 
 FloatArray = NDArray[np.float64]
 
 #: Caster ball radius in [m] (the URDF's caster spheres, and tests/mujoco_model.py).
 CASTER_RADIUS = 0.04
-#: Contact names in the slip plant's order (:attr:`mm_pin.loads.SupportLoads.contacts`).
+#: Contact names in the slip plant's order (:attr:`mm_pin.plants.loads.SupportLoads.contacts`).
 CONTACTS = ("wheel_left", "wheel_right", "caster_front", "caster_rear")
 
 

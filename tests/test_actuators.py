@@ -1,4 +1,4 @@
-"""Actuator limits (mm_pin.actuators): the torque-speed line, both loops, and the default of every scenario."""
+"""Actuator limits (mm_pin.model.actuators): the torque-speed line, both loops, and the default of every scenario."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import mm_pin as mp
-from mm_pin.actuators import ActuatorLimits
-from mm_pin.compare import run_one
 from mm_pin.errors import InvalidInputError
-from mm_pin.scenarios import PAPER_SCENARIOS, Scenario, paper_initial_state
+from mm_pin.experiments.compare import run_one
+from mm_pin.experiments.scenarios import PAPER_SCENARIOS, Scenario, paper_initial_state
+from mm_pin.model.actuators import ActuatorLimits
 
 
 def constant_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
@@ -71,7 +71,7 @@ def test_a_drive_cannot_pass_its_no_load_speed(robot: mp.MobileManipulator, back
     The free arm swings and trades momentum with the platform, so a wheel overshoots the no-load
     speed for a while; past it the drive brakes.
     """
-    from mm_pin.simulator import Bounds
+    from mm_pin.sim.simulator import Bounds
 
     limits = ActuatorLimits.from_robot(robot)
     sim = mp.Simulator(robot, actuators=limits, bounds=Bounds(joint_limits=False))  # the arm swings freely

@@ -21,10 +21,11 @@ import numpy as np
 import pytest
 
 import mm_pin as mp
-from mm_pin import _files, _native_loop
+from mm_pin import files as _files
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError
-from mm_pin.robot import packaged_urdf_path
-from mm_pin.simulator import SimResult, Simulator, check_memory, run_bytes, urdf_sha256
+from mm_pin.model.robot import packaged_urdf_path
+from mm_pin.sim import native as _native_loop
+from mm_pin.sim.simulator import SimResult, Simulator, check_memory, run_bytes, urdf_sha256
 
 MM_PIN = [sys.executable, "-m", "mm_pin.cli"]
 
@@ -655,7 +656,7 @@ def test_memory_estimate_bounds_a_measured_run() -> None:
 
 
 def test_memory_refusal_gives_the_figures(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr("mm_pin.simulator.available_memory", lambda: 10**9)
+    monkeypatch.setattr("mm_pin.sim.simulator.available_memory", lambda: 10**9)
     with pytest.raises(InvalidInputError, match=r"needs about 2 GB of memory for its logs but 1 GB are available"):
         check_memory(2 * 10**9, "a run")
     check_memory(10**8, "a run")
@@ -672,7 +673,7 @@ def test_log_every_is_the_remedy_of_a_refused_run(monkeypatch: pytest.MonkeyPatc
     robot = mp.MobileManipulator.from_urdf()
     q0, nu0 = mp.scenarios.paper_initial_state(robot)
     law = mp.scenarios.resolve_law("rac", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
-    monkeypatch.setattr("mm_pin.simulator.available_memory", lambda: 15 * 10**6)
+    monkeypatch.setattr("mm_pin.sim.simulator.available_memory", lambda: 15 * 10**6)
     with pytest.raises(InvalidInputError, match=r"GB of memory.*--log-every N"):
         Simulator(robot).run(law, q0, nu0, 30.0)
     assert len(Simulator(robot).run(law, q0, nu0, 30.0, log_every=100)) == 301

@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mm_pin.controllers.base import FunctionController, ZeroTorque
-from mm_pin.robot import MobileManipulator
-from mm_pin.simulator import SimResult, Simulator
+from mm_pin.laws.controller import FunctionController, ZeroTorque
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.sim.simulator import SimResult, Simulator
 from mm_pin.viz import meshcat as vz
 
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.2])

@@ -177,7 +177,7 @@ def test_config_file_and_flags_that_override_it(tmp_path: Path) -> None:
     )
     out = run("simulate", "--config", "cfg.toml", "--duration", "0.5", "-o", "cfg_run", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    from mm_pin.simulator import SimResult
+    from mm_pin.sim.simulator import SimResult
 
     meta = SimResult.load(tmp_path / "cfg_run.npz").metadata
     assert meta["scenario"] == "vibration"  # from the file
@@ -314,15 +314,15 @@ def test_progress_follows_consecutive_runs() -> None:
 
 @pytest.fixture(scope="module")
 def short_scenario() -> Any:
-    from mm_pin.scenarios import PAPER_SCENARIOS
+    from mm_pin.experiments.scenarios import PAPER_SCENARIOS
 
     return dataclasses.replace(PAPER_SCENARIOS["vibration"], duration=0.3, settle=0.1)
 
 
 def test_live_session_on_an_offline_viewer(robot: Any, short_scenario: Any) -> None:
     from mm_pin.cli import LiveSession
-    from mm_pin.compare import run_one
-    from mm_pin.scenarios import paper_initial_state
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.scenarios import paper_initial_state
     from mm_pin.viz.meshcat import create_viewer
 
     viewer = create_viewer(offline=True)
@@ -343,7 +343,7 @@ def test_live_session_stops_streaming_when_the_server_stops_answering(
     import zmq
 
     from mm_pin.cli import LiveSession
-    from mm_pin.scenarios import paper_initial_state
+    from mm_pin.experiments.scenarios import paper_initial_state
     from mm_pin.viz.meshcat import create_viewer
 
     session = LiveSession(

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import mm_pin as mp
-from mm_pin.controllers import _compile
+from mm_pin.laws import compile as _compile
 
 pytestmark = pytest.mark.skipif(not _compile.available(), reason="numba is not installed")
 

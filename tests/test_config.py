@@ -1,4 +1,4 @@
-"""mm_pin.config: the TOML run configuration, its defaults, precedence and every error message."""
+"""mm_pin.experiments.config: the TOML run configuration, its defaults, precedence and every error message."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-import mm_pin.config as config_module
-from mm_pin.config import RunConfig, load_config, parse_config
+import mm_pin.experiments.config as config_module
 from mm_pin.errors import InvalidInputError
-from mm_pin.robot import packaged_urdf_path
-from mm_pin.scenarios import PAPER_GAINS, PAPER_SCENARIOS, TUNED_GAINS
+from mm_pin.experiments.config import RunConfig, load_config, parse_config
+from mm_pin.experiments.scenarios import PAPER_GAINS, PAPER_SCENARIOS, TUNED_GAINS
+from mm_pin.model.robot import packaged_urdf_path
 from mm_pin.sensors import SensorSpec
 
 

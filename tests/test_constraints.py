@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_pin import constraints
-from mm_pin.robot import MobileManipulator
+from mm_pin.model import constraints
+from mm_pin.model.robot import MobileManipulator
 
 from .conftest import random_states
 

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_pin.compare import run_one
-from mm_pin.controllers import RACAFC, RACPIAFC, ComputedTorque, RACGains
-from mm_pin.controllers.rac import RAC
 from mm_pin.disturbances import ConstantLoad
 from mm_pin.errors import InvalidGainsError
+from mm_pin.experiments.compare import run_one
+from mm_pin.experiments.scenarios import PAPER_GAINS, PAPER_SCENARIOS, TUNED_GAINS, paper_initial_state
+from mm_pin.laws import RACAFC, RACPIAFC, ComputedTorque, RACGains
+from mm_pin.laws.rac import RAC
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import CircleReference, PointToPointReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_GAINS, PAPER_SCENARIOS, TUNED_GAINS, paper_initial_state
 from mm_pin.sensors import Measurement
-from mm_pin.simulator import Simulator
+from mm_pin.sim.simulator import Simulator
 
 IN = TUNED_GAINS.IN
 

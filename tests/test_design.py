@@ -112,8 +112,8 @@ def _held_at_rest(robot: mp.MobileManipulator, plant: mp.MobileManipulator, thet
     """RAC-AFC (RAC-PIAFC with ``IN_I``) holding the arm at ``theta`` with a 1 mrad kick of joint 1, on ``plant``."""
     import dataclasses
 
+    from mm_pin.experiments.scenarios import make_controller
     from mm_pin.references import PointToPointReference
-    from mm_pin.scenarios import make_controller
 
     q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, *theta])
     task = robot.task_position(q)
@@ -148,7 +148,7 @@ def test_tune_designs_a_second_robot_whose_runs_are_stable(tmp_path) -> None:  #
     import subprocess
     import sys
 
-    from mm_pin.robot import packaged_urdf_path
+    from mm_pin.model.robot import packaged_urdf_path
 
     text = packaged_urdf_path().read_text()
     text = text.replace('<origin xyz="0.4 0 0.035" rpy="0 0 0"/>', '<origin xyz="0.5 0 0.035" rpy="0 0 0"/>')
@@ -205,8 +205,8 @@ def test_the_full_loop_ceiling_matches_the_full_linear_model(robot: mp.MobileMan
     """2 / (1 + Kd Ts / 2) of the estimator's bound: the full loop's boundary, to 1 %, along two IN directions."""
     import dataclasses
 
-    from mm_pin.controllers import RACAFC
     from mm_pin.design import full_loop_ceiling
+    from mm_pin.laws import RACAFC
     from mm_pin.references import PointToPointReference
     from mm_pin.stability.linearise import linear_plant, operating_point, stability_boundary
 
@@ -446,8 +446,8 @@ def test_the_piafc_design_with_kd_is_stable_in_the_full_linear_loop(robot: mp.Mo
     import dataclasses
 
     from mm_pin.design import piafc_inertia
+    from mm_pin.experiments.scenarios import make_controller
     from mm_pin.references import PointToPointReference
-    from mm_pin.scenarios import make_controller
     from mm_pin.stability import linearise
 
     d = piafc_inertia(robot, grid=33, Kd=260.0)
@@ -469,8 +469,8 @@ def test_tune_designs_piafc_through_the_cli(tmp_path) -> None:  # type: ignore[n
     import subprocess
     import sys
 
-    from mm_pin.config import load_config
     from mm_pin.design import piafc_inertia
+    from mm_pin.experiments.config import load_config
 
     path = tmp_path / "piafc.toml"
     cmd = [sys.executable, "-m", "mm_pin.cli", "tune", "--law", "rac-piafc", "--grid", "33", "--json", "-o", str(path)]
@@ -489,8 +489,8 @@ def test_tune_designs_piafc_through_the_cli(tmp_path) -> None:  # type: ignore[n
 def test_the_elbow_branch_of_the_linearisation_is_chosen(robot: mp.MobileManipulator) -> None:
     """At theta = (-2.175, -1.3) the default start (theta_2 > 0) lands outside joint 1's limits; elbow=-1 does not."""
     from mm_pin.errors import InvalidInputError
+    from mm_pin.experiments.scenarios import make_controller
     from mm_pin.references import PointToPointReference
-    from mm_pin.scenarios import make_controller
     from mm_pin.stability import linearise, operating_point
 
     q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -2.175, -1.3])

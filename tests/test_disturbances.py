@@ -15,7 +15,7 @@ from mm_pin.disturbances import (
     with_payload,
 )
 from mm_pin.errors import InvalidInputError
-from mm_pin.robot import MobileManipulator
+from mm_pin.model.robot import MobileManipulator
 
 
 def test_paper_order_is_converted_to_actuator_order() -> None:
@@ -114,7 +114,7 @@ def test_inertia_scale_scales_the_reduced_inertia_and_keeps_the_centres_of_mass(
     import pinocchio as pin
 
     from mm_pin.disturbances import with_inertia_scale
-    from mm_pin.robot import MobileManipulator
+    from mm_pin.model.robot import MobileManipulator
 
     robot = MobileManipulator.from_urdf()
     heavy = with_inertia_scale(robot, 1.2)

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import mm_pin as mp
-from mm_pin.slip import SlipModel, simulate_slip
+from mm_pin.plants.slip import SlipModel, simulate_slip
 
 pytest.importorskip("pydrake", reason="drake is not installed (pip install drake): the skid cross-check")
 

@@ -1,10 +1,10 @@
 """The simulator's fast plant path equals the straightforward one to 1e-12.
 
 The reference here is written from the public API only: accelerations from
-:func:`mm_pin.dynamics.forward_dynamics` (what :meth:`MobileManipulator.forward_dynamics`
+:func:`mm_pin.model.dynamics.forward_dynamics` (what :meth:`MobileManipulator.forward_dynamics`
 evaluates, without the round trip through physical coordinates) and configuration updates
 by ``pinocchio.integrate`` with the commutator-free RK4 formulas of the
-:mod:`mm_pin.simulator` docstring, written out literally. No timing is asserted here.
+:mod:`mm_pin.sim.simulator` docstring, written out literally. No timing is asserted here.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mm_pin import dynamics
-from mm_pin.controllers.base import FunctionController
-from mm_pin.robot import MobileManipulator
-from mm_pin.simulator import Bounds, Simulator
+from mm_pin.laws.controller import FunctionController
+from mm_pin.model import dynamics
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.sim.simulator import Bounds, Simulator
 
 TOL = 1e-12
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.2])
@@ -154,7 +154,7 @@ def test_changing_dt_after_first_use_is_honoured(robot: MobileManipulator, refer
 
 def test_a_failed_lapack_solve_falls_back_to_numpy(robot: MobileManipulator, monkeypatch: pytest.MonkeyPatch) -> None:
     """When dgesv reports failure (info != 0), the result is numpy.linalg.solve's."""
-    from mm_pin import _fastpath
+    from mm_pin.plants import kernels as _fastpath
 
     def failing_dgesv(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         return a, np.zeros(4, dtype=np.int32), np.full_like(b, np.nan), 1
@@ -173,8 +173,8 @@ def test_a_failed_lapack_solve_falls_back_to_numpy(robot: MobileManipulator, mon
 
 # --------------------------------------------------------------------------- the closed loop
 # A straightforward RAC-PIAFC closed loop written from the public API and the docstrings
-# only: the RAC law of mm_pin.controllers.rac (weighted least squares, here by
-# numpy.linalg.lstsq on W^1/2 J), robot.task_kinematics, eq. 21 of mm_pin.controllers.afc,
+# only: the RAC law of mm_pin.laws.rac (weighted least squares, here by
+# numpy.linalg.lstsq on W^1/2 J), robot.task_kinematics, eq. 21 of mm_pin.laws.afc,
 # ideal sensors (the torque held over the previous period and the acceleration at its
 # end), robot.forward_dynamics and the Reference RK4 step above.
 
@@ -183,7 +183,7 @@ def reference_closed_loop(
     robot: MobileManipulator, duration: float, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     from mm_pin.disturbances import Vibration
-    from mm_pin.scenarios import TUNED_GAINS, paper_initial_state, paper_reference
+    from mm_pin.experiments.scenarios import TUNED_GAINS, paper_initial_state, paper_reference
 
     ref, gains, vibration = paper_reference(), TUNED_GAINS, Vibration.paper()
     Kp, Kd, w = gains.rac.Kp, gains.rac.Kd, gains.rac.heading_weight
@@ -223,7 +223,7 @@ def reference_closed_loop(
 def test_closed_loop_rac_piafc_run_equals_the_straightforward_loop(robot: MobileManipulator, backend: str) -> None:
     """1 s of the paper's RAC-PIAFC run under vibration: Simulator.run (either loop) vs the loop above."""
     from mm_pin.disturbances import Vibration
-    from mm_pin.scenarios import TUNED_GAINS, make_controller, paper_initial_state, paper_reference
+    from mm_pin.experiments.scenarios import TUNED_GAINS, make_controller, paper_initial_state, paper_reference
     from mm_pin.sensors import ActuatorSensors, SensorSpec
 
     dt = 1e-3
@@ -250,7 +250,7 @@ def test_closed_loop_rac_piafc_run_equals_the_straightforward_loop(robot: Mobile
 
 def test_task_kinematics_kernel_equals_the_robot_path_bitwise(robot: MobileManipulator) -> None:
     """The controller's kernel converts q with math.cos/sin: the same doubles as np.cos/np.sin."""
-    from mm_pin._fastpath import TaskKinematicsKernel
+    from mm_pin.plants.kernels import TaskKinematicsKernel
 
     kernel = TaskKinematicsKernel(robot)
     rng = np.random.default_rng(9)
@@ -292,8 +292,8 @@ def test_task_kinematics_equals_the_straightforward_pinocchio_sequence(robot: Mo
 
 def test_physical_state_equals_the_simulator_unwrap_bitwise(robot: MobileManipulator) -> None:
     """PhysicalState (Python floats, one arctan2 call) vs _unwrap_update(prev, robot._q_from_pin(q_pin))."""
-    from mm_pin._fastpath import PhysicalState
-    from mm_pin.simulator import _unwrap_update
+    from mm_pin.plants.kernels import PhysicalState
+    from mm_pin.sim.simulator import _unwrap_update
 
     rng = np.random.default_rng(11)
     q = np.concatenate([rng.uniform(-10, 10, 2), rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2.5, 2.5, 2)])
@@ -306,7 +306,7 @@ def test_physical_state_equals_the_simulator_unwrap_bitwise(robot: MobileManipul
 
 
 def test_fast_solve_equals_numpy_solve_and_raises_alike() -> None:
-    from mm_pin._fastpath import solve
+    from mm_pin.plants.kernels import solve
 
     rng = np.random.default_rng(12)
     for _ in range(200):

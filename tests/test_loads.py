@@ -1,4 +1,4 @@
-"""Dynamic support loads (mm_pin.loads): hand calculations, the weight, and the planar multipliers."""
+"""Dynamic support loads (mm_pin.plants.loads): hand calculations, the weight, and the planar multipliers."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import pinocchio as pin
 import pytest
 
 import mm_pin as mp
-from mm_pin import dynamics
 from mm_pin.errors import InvalidInputError
-from mm_pin.loads import SupportLoads, support_loads
-from mm_pin.metrics import static_normal_forces
-from mm_pin.robot import packaged_urdf_path
+from mm_pin.experiments.metrics import static_normal_forces
+from mm_pin.model import dynamics
+from mm_pin.model.robot import packaged_urdf_path
+from mm_pin.plants.loads import SupportLoads, support_loads
 
 G = 9.81
 WHEEL_IYY = 0.05  # URDF: each wheel's inertia about its axle
@@ -156,7 +156,7 @@ def test_the_papers_start_loses_the_caster_and_friction(robot: mp.MobileManipula
     The start demands a tip-over (the centre of pressure outside the support polygon); after it the
     run is valid to the end.
     """
-    from mm_pin.scenarios import TUNED_GAINS, make_controller, paper_reference
+    from mm_pin.experiments.scenarios import TUNED_GAINS, make_controller, paper_reference
 
     q0, nu0 = mp.scenarios.paper_initial_state(robot)
     law = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)

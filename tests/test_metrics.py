@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_pin.metrics import compute_metrics, static_normal_forces, track_errors
+from mm_pin.experiments.metrics import compute_metrics, static_normal_forces, track_errors
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import PointToPointReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.simulator import SimResult
+from mm_pin.sim.simulator import SimResult
 
 
 def synthetic_run(q: np.ndarray, n: int = 11, tau: float = 2.0, nu: float = 0.5) -> SimResult:

@@ -80,7 +80,7 @@ def test_in_a_skid_mujoco_moves_by_coulomb_friction_on_its_own_larger_loads(robo
     shrinks (it is its contact model, not its step); the yaw scaled by the load ratio agrees to
     0.2 %, and closer at the finer step.
     """
-    from mm_pin.slip import SlipModel, simulate_slip
+    from mm_pin.plants.slip import SlipModel, simulate_slip
 
     for tau in ((8.5, -8.5), (9.0, -9.0)):
         ours = simulate_slip(

@@ -21,15 +21,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mm_pin import _native_loop
-from mm_pin.controllers import RAC, RACPIAFC, FunctionController
 from mm_pin.disturbances import ConstantLoad, Impact, Vibration, with_payload
 from mm_pin.errors import InvalidInputError
+from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller, paper_initial_state, paper_reference
+from mm_pin.laws import RAC, RACPIAFC, FunctionController
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import CircleReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller, paper_initial_state, paper_reference
 from mm_pin.sensors import ActuatorSensors, IdealSensors, SensorSpec
-from mm_pin.simulator import SimResult, Simulator
+from mm_pin.sim import native as _native_loop
+from mm_pin.sim.simulator import SimResult, Simulator
 from tests.conftest import random_states
 
 REL = 1e-12

@@ -7,8 +7,8 @@ import pytest
 
 import mm_pin as mp
 from mm_pin.errors import InvalidInputError
+from mm_pin.experiments.scenarios import paper_initial_state, paper_reference
 from mm_pin.references.ramped import RampedReference, smooth_step
-from mm_pin.scenarios import paper_initial_state, paper_reference
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +55,8 @@ def test_a_bad_ramp_time_is_refused() -> None:
 
 
 def test_the_config_and_the_scenario_take_the_start_and_the_limits() -> None:
-    from mm_pin.config import parse_config
-    from mm_pin.scenarios import Scenario
+    from mm_pin.experiments.config import parse_config
+    from mm_pin.experiments.scenarios import Scenario
 
     config = parse_config({"scenario": {"start": "ramped", "ramp_time": 2.0, "limits": False}})
     scenario = config.scenario("none")

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from mm_pin.robot import MobileManipulator
+from mm_pin.model.robot import MobileManipulator
 from tests.fixtures import make_regression_plants as fixtures
 
 REL_RUN = 1e-12

@@ -10,7 +10,7 @@ import pytest
 import yourdfpy
 
 from mm_pin.errors import InvalidInputError, URDFError, URDFNotFoundError
-from mm_pin.robot import MobileManipulator, packaged_urdf_path
+from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
 
 from .conftest import random_states
 

@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mm_pin import constraints
-from mm_pin.controllers.base import Controller, FunctionController, ZeroTorque
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError, SimulationDivergedError
-from mm_pin.robot import MobileManipulator
+from mm_pin.laws.controller import Controller, FunctionController, ZeroTorque
+from mm_pin.model import constraints
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import Measurement
-from mm_pin.simulator import Bounds, SimResult, Simulator
+from mm_pin.sim.simulator import Bounds, SimResult, Simulator
 
 Q0 = np.array([1.0, -2.0, 0.3, 0.0, 0.0, -0.8, 1.0])
 NU0 = np.array([2.0, 1.0, 0.4, -0.5])
@@ -219,7 +219,7 @@ def test_callback_sees_every_nth_recorded_sample(robot: MobileManipulator) -> No
 
 
 def test_a_result_as_named_columns_and_as_a_dataframe(robot: MobileManipulator) -> None:
-    from mm_pin.controllers import ZeroTorque
+    from mm_pin.laws import ZeroTorque
 
     res = Simulator(robot).run(ZeroTorque(), np.zeros(7), np.array([1.0, 0.5, 0.0, 0.0]), 0.01)
     cols = res.columns()

@@ -1,4 +1,4 @@
-"""The slip plant (mm_pin.slip): the friction law, rolling recovered as the stiffness grows, a skid."""
+"""The slip plant (mm_pin.plants.slip): the friction law, rolling recovered as the stiffness grows, a skid."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import pytest
 
 import mm_pin as mp
 from mm_pin.errors import InvalidInputError
-from mm_pin.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, scenario_reference
-from mm_pin.slip import SlipModel, simulate_slip
+from mm_pin.experiments.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, scenario_reference
+from mm_pin.plants.slip import SlipModel, simulate_slip
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def test_a_skid_when_the_torque_exceeds_friction(robot: mp.MobileManipulator) ->
     """
     import pinocchio as pin
 
-    from mm_pin.actuators import ActuatorLimits
+    from mm_pin.model.actuators import ActuatorLimits
     from tests.test_actuators import ConstantTorque
 
     q0, nu0 = paper_initial_state(robot)
@@ -116,8 +116,8 @@ def test_the_compiled_slip_loop_runs_the_python_loop(robot: mp.MobileManipulator
       sensors and the limits;
     * a divergence (the AFC on a soft tyre): the same step, the same reason, the same callbacks.
     """
-    from mm_pin.actuators import ActuatorLimits
-    from mm_pin.scenarios import PAPER_SCENARIOS
+    from mm_pin.experiments.scenarios import PAPER_SCENARIOS
+    from mm_pin.model.actuators import ActuatorLimits
     from mm_pin.sensors import ActuatorSensors, SensorSpec
 
     q0, nu0 = paper_initial_state(robot)
@@ -191,8 +191,8 @@ def test_the_slip_plant_through_run_one_the_config_and_the_cli(robot: mp.MobileM
     import subprocess
     import sys
 
-    from mm_pin.compare import run_one
-    from mm_pin.config import parse_config
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.config import parse_config
 
     scenario = Scenario("none", duration=0.3, settle=0.1, start="ramped", plant="slip", dt=1e-4)
     outcome = run_one(robot, "rac-piafc", scenario)
@@ -225,7 +225,7 @@ def test_the_slip_plant_through_run_one_the_config_and_the_cli(robot: mp.MobileM
 def test_a_slip_run_too_long_for_the_memory_is_refused_before_it_starts(
     robot: mp.MobileManipulator, monkeypatch
 ) -> None:  # type: ignore[no-untyped-def]
-    monkeypatch.setattr("mm_pin.simulator.available_memory", lambda: 10**8)
+    monkeypatch.setattr("mm_pin.sim.simulator.available_memory", lambda: 10**8)
     q0, nu0 = paper_initial_state(robot)
     with pytest.raises(InvalidInputError, match=r"a 1000 s slip run needs about .* GB of memory"):
         simulate_slip(robot, _ramped_law(robot, "rac"), q0, nu0, 1000.0)

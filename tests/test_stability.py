@@ -8,14 +8,13 @@ import control
 import numpy as np
 import pytest
 
-from mm_pin._validation import as_positive
-from mm_pin.controllers import RACAFC, ComputedTorque, FunctionController, Law, afc_estimate, afc_torque
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
+from mm_pin.experiments.scenarios import TUNED_GAINS, paper_initial_state, paper_reference
+from mm_pin.laws import RACAFC, ComputedTorque, FunctionController, Law, afc_estimate, afc_torque
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import PointToPointReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import TUNED_GAINS, paper_initial_state, paper_reference
 from mm_pin.sensors import SensorSpec
-from mm_pin.simulator import Simulator
+from mm_pin.sim.simulator import Simulator
 from mm_pin.stability.linearise import (
     LinearPlant,
     OperatingPoint,
@@ -28,6 +27,7 @@ from mm_pin.stability.linearise import (
     world_state,
 )
 from mm_pin.stability.margins import analyse, continuous_rates
+from mm_pin.validation import as_positive
 
 from .conftest import random_states
 

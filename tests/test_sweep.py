@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mm_pin.errors import InvalidInputError, MMPinError
-from mm_pin.sweep import SweepError, SweepTable, grid, item_seeds, monte_carlo, simulate_point, sweep
+from mm_pin.experiments.sweep import SweepError, SweepTable, grid, item_seeds, monte_carlo, simulate_point, sweep
 
 
 def noisy_square(params: dict, seed: int) -> dict:
@@ -119,10 +119,10 @@ def test_simulate_point_rows_are_identical_serially_and_on_processes() -> None:
 
 
 def test_simulate_point_matches_run_one() -> None:
-    from mm_pin.compare import run_one
     from mm_pin.disturbances import Vibration
-    from mm_pin.robot import MobileManipulator
-    from mm_pin.scenarios import Scenario
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.scenarios import Scenario
+    from mm_pin.model.robot import MobileManipulator
 
     row = simulate_point({"duration": 0.4, "settle": 0.2})
     ref = run_one(MobileManipulator.from_urdf(), "rac-piafc", Scenario("vibration", Vibration.paper(), 0.4, settle=0.2))
@@ -240,7 +240,7 @@ def _square(params: dict) -> dict:
 
 
 def test_timed_sweep_measures_the_speedup_on_identical_rows() -> None:
-    from mm_pin.sweep import timed_sweep
+    from mm_pin.experiments.sweep import timed_sweep
 
     timing = timed_sweep(_square, grid(x=[1, 2, 3, 4]), 2, speedup=True)
     assert [r["y"] for r in timing.table.rows] == [1.0, 4.0, 9.0, 16.0]

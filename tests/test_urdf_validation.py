@@ -18,9 +18,9 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from mm_pin import _urdf_checks
 from mm_pin.errors import URDFError
-from mm_pin.robot import MobileManipulator, packaged_urdf_path
+from mm_pin.model import urdf_checks as _urdf_checks
+from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
 
 PACKAGED = packaged_urdf_path().read_text(encoding="utf-8")
 CASTER_INERTIAL = (

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from mm_pin.errors import URDFError
-from mm_pin.robot import MobileManipulator, packaged_urdf_path
+from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
 from mm_pin.viz import meshcat as vz
 
 MESH_LINK = "arm_link_1"

@@ -18,10 +18,10 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-from mm_pin.controllers.base import FunctionController, ZeroTorque
 from mm_pin.errors import InvalidInputError, MMPinError, ResultExistsError
-from mm_pin.robot import MobileManipulator
-from mm_pin.simulator import SimResult, Simulator
+from mm_pin.laws.controller import FunctionController, ZeroTorque
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.sim.simulator import SimResult, Simulator
 from mm_pin.viz import meshcat as vz
 
 meshcat = vz.meshcat  # the meshcat package, imported by mm_pin.viz.meshcat without its import-time warning

@@ -51,10 +51,10 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray, as_positive
-from mm_pin.disturbances.payload import with_payload
 from mm_pin.errors import InvalidInputError, MMPinError
-from mm_pin.robot import MobileManipulator
+from mm_pin.model.payload import with_payload
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.validation import FloatArray, as_positive
 
 __all__ = [
     "CertifiedSet",

@@ -3,8 +3,8 @@
 from mm_pin.disturbances.base import PAPER_ORDER, Disturbance, NoDisturbance, SumOfDisturbances, from_paper_order
 from mm_pin.disturbances.constant import ConstantLoad
 from mm_pin.disturbances.impact import Impact
-from mm_pin.disturbances.payload import with_inertia_scale, with_payload
 from mm_pin.disturbances.vibration import Vibration
+from mm_pin.model.payload import with_inertia_scale, with_payload
 
 __all__ = [
     "PAPER_ORDER",

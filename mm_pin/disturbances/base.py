@@ -14,8 +14,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray, as_vector
-from mm_pin.robot import ACTUATOR_NAMES
+from mm_pin.model.robot import ACTUATOR_NAMES
+from mm_pin.validation import FloatArray, as_vector
 
 #: The paper's order of per-actuator values (section 5, PARAMETERS.md).
 PAPER_ORDER: tuple[str, ...] = ("arm_joint_1", "arm_joint_2", "wheel_left", "wheel_right")

@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray, as_vector
 from mm_pin.disturbances.base import Disturbance, from_paper_order
-from mm_pin.robot import ACTUATOR_NAMES
+from mm_pin.model.robot import ACTUATOR_NAMES
+from mm_pin.validation import FloatArray, as_vector
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray
+from mm_pin.validation import FloatArray
 
 
 @dataclass(frozen=True)

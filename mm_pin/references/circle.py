@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray, as_positive
 from mm_pin.errors import InvalidInputError
 from mm_pin.references.base import TaskReference, TaskSample
+from mm_pin.validation import FloatArray, as_positive
 
 
 @dataclass(frozen=True)

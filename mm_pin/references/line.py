@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mm_pin._validation import FloatArray, as_vector
 from mm_pin.references.base import TaskReference, TaskSample
+from mm_pin.validation import FloatArray, as_vector
 
 
 @dataclass(frozen=True)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mm_pin._validation import FloatArray, as_positive, as_vector
+from mm_pin.model.robot import TASK_NAMES
 from mm_pin.references.base import TaskReference, TaskSample
-from mm_pin.robot import TASK_NAMES
+from mm_pin.validation import FloatArray, as_positive, as_vector
 
 
 @dataclass(frozen=True)

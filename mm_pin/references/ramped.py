@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.references.base import TaskReference, TaskSample
+from mm_pin.validation import FloatArray, as_positive, as_vector
 
 
 def smooth_step(x: float) -> tuple[float, float, float]:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from mm_pin.controllers.law import Law
-from mm_pin.robot import MobileManipulator
+from mm_pin.laws.protocol import Law
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.along import MarginsAt, margins_along
 from mm_pin.stability.linearise import (

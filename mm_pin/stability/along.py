@@ -21,16 +21,16 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mm_pin._validation import as_positive
-from mm_pin.controllers.law import Law, first_state, is_law
 from mm_pin.errors import InvalidInputError
+from mm_pin.laws.protocol import Law, first_state, is_law
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.circle import CircleReference
 from mm_pin.references.line import LineReference
-from mm_pin.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
-from mm_pin.simulator import SimResult
+from mm_pin.sim.simulator import SimResult
 from mm_pin.stability.linearise import OperatingPoint, closed_loop, frame_motion, linear_plant, moving_state
 from mm_pin.stability.margins import analyse
+from mm_pin.validation import as_positive
 
 
 @dataclass(frozen=True)

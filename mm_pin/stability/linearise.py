@@ -15,7 +15,7 @@ coordinates the closed loop is time-invariant and one LTI model describes the wh
 are left out: the plant does not depend on them, and a law that does is refused.
 
 The linear model is the Jacobian of the loop's one-control-period map, and it knows the
-law protocol only (:mod:`mm_pin.controllers.law`), never a law by name:
+law protocol only (:mod:`mm_pin.laws.protocol`), never a law by name:
 
 * ``d nu_dot / d(theta, nu, tau)``: Pinocchio's analytic RNEA derivatives
   (``computeRNEADerivatives``) projected through S (:func:`plant_jacobians`), with the
@@ -45,8 +45,8 @@ import pinocchio as pin
 import scipy.optimize
 from numpy.typing import NDArray
 
-from mm_pin._validation import FloatArray, as_positive
-from mm_pin.controllers.law import (
+from mm_pin.errors import InvalidInputError, MMPinError
+from mm_pin.laws.protocol import (
     DYNAMIC_QUANTITIES,
     KINEMATIC_QUANTITIES,
     MODEL_QUANTITIES,
@@ -61,13 +61,13 @@ from mm_pin.controllers.law import (
     is_law,
     model_quantities,
 )
-from mm_pin.errors import InvalidInputError, MMPinError
+from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.references.circle import CircleReference
 from mm_pin.references.line import LineReference
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.poles import POLE_TOL, count_poles, structural
+from mm_pin.validation import FloatArray, as_positive
 
 #: Names of the linear model's plant states.
 STATE_NAMES: tuple[str, ...] = ("x_r", "y_r", "phi_r", "theta_1", "theta_2", "nu_L", "nu_R", "nu_1", "nu_2")

@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mm_pin._validation import FloatArray
-from mm_pin.controllers.law import Law
+from mm_pin.laws.protocol import Law
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import LinearPlant, closed_loop
 from mm_pin.stability.poles import POLE_TOL
+from mm_pin.validation import FloatArray
 
 #: Actuator groups of the maps (indices in actuator order).
 GROUPS: dict[str, tuple[int, ...]] = {"wheels": (0, 1), "joints": (2, 3)}

@@ -18,15 +18,15 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from mm_pin._validation import FloatArray
-from mm_pin.controllers.law import Law, is_law
 from mm_pin.errors import InvalidInputError
+from mm_pin.experiments.scenarios import GainSet, LawChoice
+from mm_pin.laws.protocol import Law, is_law
+from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.references.base import TaskReference
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
-from mm_pin.scenarios import GainSet, LawChoice
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point
 from mm_pin.stability.poles import count_poles, structural
+from mm_pin.validation import FloatArray
 
 
 @dataclass(frozen=True)
@@ -295,18 +295,17 @@ def margins_table(
 ) -> list[dict[str, object]]:
     """One record per law x gain set: stability, poles, every margin (JSON-ready).
 
-    ``laws`` are names (:data:`mm_pin.scenarios.CONTROLLERS`, ``file.py:Name``,
+    ``laws`` are names (:data:`mm_pin.experiments.scenarios.CONTROLLERS`, ``file.py:Name``,
     ``module:Name``), factories ``(robot, reference, gains, Ts) -> Law`` or Law instances
     (used as they are, once, whatever ``gain_sets``); default
-    :data:`mm_pin.scenarios.MARGIN_LAWS`. Linearised at the law's (relative) equilibrium:
+    :data:`mm_pin.experiments.scenarios.MARGIN_LAWS`. Linearised at the law's (relative) equilibrium:
     ``at="circle"`` on the paper's circle (the steady run), ``at="start"`` at the paper's
     start configuration held at rest (the arm configuration of the start transient, whose
     reduced inertia is more coupled). An explicit ``reference`` overrides ``at``. A loop
     that is not stable (unstable, or marginal: a pole within ``POLE_TOL`` of the unit
     circle) gets its verdict and growth radius, and no margins.
     """
-    from mm_pin.references import PointToPointReference
-    from mm_pin.scenarios import (
+    from mm_pin.experiments.scenarios import (
         MARGIN_LAWS,
         PAPER_GAINS,
         TUNED_GAINS,
@@ -314,6 +313,7 @@ def margins_table(
         paper_reference,
         resolve_law,
     )
+    from mm_pin.references import PointToPointReference
 
     if reference is None:
         if at == "circle":

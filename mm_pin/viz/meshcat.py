@@ -8,7 +8,7 @@ meshcat's animation API (:class:`meshcat.animation.Animation`,
 
 * :class:`RobotVisual` loads one robot's visual geometry under a meshcat path prefix and
   computes the world transform of each geometry object for a configuration.
-* :func:`replay` turns one or several :class:`~mm_pin.simulator.SimResult` into a meshcat
+* :func:`replay` turns one or several :class:`~mm_pin.sim.simulator.SimResult` into a meshcat
   animation (the first robot opaque, the others semi-transparent "ghosts"), with the
   traces of F and of the tip E drawn as lines and optional reference paths.
 * :func:`export_html` writes that replay to one self-contained HTML file that plays
@@ -24,7 +24,7 @@ A viewer is a :class:`meshcat.Visualizer`. :func:`create_viewer` makes one of tw
   static HTML; it is what :func:`export_html` uses by default, and what tests use.
 * otherwise a viewer on meshcat's zmq server, already running at ``zmq_url`` or started
   as a subprocess (``zmq_url=None``: meshcat's own server run by
-  :mod:`mm_pin.viz._server`, its web page on 127.0.0.1 unless ``host`` says otherwise,
+  :mod:`mm_pin.viz.server`, its web page on 127.0.0.1 unless ``host`` says otherwise,
   its command socket on 127.0.0.1 always); open its :meth:`~meshcat.Visualizer.url` in a
   browser yourself.
 
@@ -58,12 +58,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from mm_pin._files import output_path, refuse_existing, write_bytes
-from mm_pin._validation import FloatArray
 from mm_pin.errors import InvalidInputError, MMPinError, URDFError, ViewerServerError, one_line
-from mm_pin.robot import MobileManipulator
-from mm_pin.simulator import SimResult
-from mm_pin.viz._server import check_host
+from mm_pin.files import output_path, refuse_existing, write_bytes
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.sim.simulator import SimResult
+from mm_pin.validation import FloatArray
+from mm_pin.viz.server import check_host
 
 with warnings.catch_warnings():
     # meshcat's visualizer module imports its server, which imports the deprecated
@@ -241,7 +241,7 @@ def _stop_servers_at_exit() -> None:
 
 
 def _start_server(host: str) -> tuple[subprocess.Popen[bytes], str, str]:
-    """Start ``python -m mm_pin.viz._server --web-host host``; return (process, zmq_url, web_url).
+    """Start ``python -m mm_pin.viz.server --web-host host``; return (process, zmq_url, web_url).
 
     The same handshake as meshcat's ``start_zmq_server_as_subprocess``: the server prints
     ``zmq_url=...`` and ``web_url=...``. It runs in its own session (a Ctrl-C in the
@@ -254,7 +254,7 @@ def _start_server(host: str) -> tuple[subprocess.Popen[bytes], str, str]:
         The server exited, or printed no URLs within ``SERVER_START_TIMEOUT``.
     """
     package_root = Path(__file__).resolve().parents[2]  # the folder holding mm_pin/
-    args = [sys.executable, "-u", "-m", "mm_pin.viz._server", "--web-host", host, "--parent-pid", str(os.getpid())]
+    args = [sys.executable, "-u", "-m", "mm_pin.viz.server", "--web-host", host, "--parent-pid", str(os.getpid())]
     with tempfile.TemporaryFile() as stderr:  # a file, not a pipe: nothing to drain while serving
         # cwd: ``-m`` puts the working folder first on sys.path; this one imports the same mm_pin.
         proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=stderr, cwd=package_root, start_new_session=True)
@@ -291,7 +291,7 @@ def _start_server(host: str) -> tuple[subprocess.Popen[bytes], str, str]:
         else f"exited with code {proc.returncode} before printing its URLs"
     )
     reason = errors[-1] if errors else "no error output"
-    raise ViewerServerError(f"the meshcat server (python -m mm_pin.viz._server --web-host {host}) {what}: {reason}")
+    raise ViewerServerError(f"the meshcat server (python -m mm_pin.viz.server --web-host {host}) {what}: {reason}")
 
 
 def create_viewer(zmq_url: str | None = None, *, offline: bool = False, host: str = "127.0.0.1") -> meshcat.Visualizer:
@@ -302,7 +302,7 @@ def create_viewer(zmq_url: str | None = None, *, offline: bool = False, host: st
     zmq_url : str, optional
         Address of a running ``meshcat-server`` (``"tcp://127.0.0.1:6000"``). Without it
         (and without ``offline``) a meshcat server is started as a subprocess
-        (``python -m mm_pin.viz._server``, meshcat's own server bound to one address):
+        (``python -m mm_pin.viz.server``, meshcat's own server bound to one address):
         its web page listens on ``host`` only and its zmq command socket on 127.0.0.1
         only. Stop it with :func:`shutdown_viewer`; it is also stopped when this
         interpreter exits.

@@ -18,10 +18,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from mm_pin.metrics import TrackErrors
+from mm_pin.experiments.metrics import TrackErrors
+from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.references.base import TaskReference
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
-from mm_pin.simulator import SimResult
+from mm_pin.sim.simulator import SimResult
 
 if TYPE_CHECKING:
     from mm_pin.stability.along import MarginsAt  # pragma: no cover
@@ -179,7 +179,7 @@ def loads_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], title:
     Left the first 0.2 s (the paper's start lives there), right the whole run; grey where a
     run is not valid (a contact unloaded or a wheel beyond friction), for the first run.
     """
-    from mm_pin.loads import SupportLoads
+    from mm_pin.plants.loads import SupportLoads
 
     fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex="col", gridspec_kw={"width_ratios": [1, 2]})
     rows = (("least normal load [N]", "N"), ("friction use |F_t| / (mu N)", "use"), ("tip-over margin [m]", "tip"))

@@ -9,12 +9,12 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 
-from mm_pin._files import write_bytes, write_file
-from mm_pin.compare import ComparisonTable
 from mm_pin.errors import InvalidInputError, ResultExistsError
-from mm_pin.metrics import track_errors
+from mm_pin.experiments.compare import ComparisonTable
+from mm_pin.experiments.metrics import track_errors
+from mm_pin.files import write_bytes, write_file
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
-from mm_pin.robot import MobileManipulator
 from mm_pin.viz.plots import afc_estimate_figure, loads_figure, path_figure, track_error_figure
 
 FIGURES = {
@@ -103,7 +103,7 @@ def write_report(
 
 
 def save_figure(fig: Any, target: Path, *, overwrite: bool = False, dpi: int = 110) -> Path:
-    """Write a matplotlib figure as PNG through :func:`mm_pin._files.write_file` (never half a file)."""
+    """Write a matplotlib figure as PNG through :func:`mm_pin.files.write_file` (never half a file)."""
     return write_file(target, lambda handle: fig.savefig(handle, format="png", dpi=dpi), overwrite=overwrite)
 
 

@@ -12,9 +12,9 @@ import io
 import numpy as np
 import yourdfpy
 
-from mm_pin._validation import as_positive
 from mm_pin.errors import URDFError
-from mm_pin.robot import MobileManipulator
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.validation import as_positive
 
 
 def with_payload(robot: MobileManipulator, mass: float, radius: float = 0.03) -> MobileManipulator:

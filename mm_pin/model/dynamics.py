@@ -19,7 +19,7 @@ C_v2 terms) are kept exactly. M and h come from Pinocchio's ``crba`` and
 
 The functions here take Pinocchio's configuration vector ``q_pin`` (nq = 10), the basis
 ``S_pin`` (7, 4) in Pinocchio's velocity order and a ``data`` to write into; they do not
-validate input. :class:`mm_pin.robot.MobileManipulator` wraps them with checks and the
+validate input. :class:`mm_pin.model.robot.MobileManipulator` wraps them with checks and the
 physical coordinates.
 """
 
@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from mm_pin._validation import FloatArray
+from mm_pin.validation import FloatArray
 
 
 def reduced_dynamics(

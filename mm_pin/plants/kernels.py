@@ -1,7 +1,7 @@
 """The simulator's hot path: reduced forward dynamics and one commutator-free RK4 step.
 
-Private to :mod:`mm_pin.simulator`. The arithmetic is that of the straightforward path
-(:func:`mm_pin.dynamics.forward_dynamics` and the formulas in the simulator's module
+Private to :mod:`mm_pin.sim.simulator`. The arithmetic is that of the straightforward path
+(:func:`mm_pin.model.dynamics.forward_dynamics` and the formulas in the simulator's module
 docstring); only the number of NumPy/LAPACK calls is cut, because on a model this small
 (nv = 7, four actuators) their per-call overhead, not their flops, is the cost. The
 results agree with the straightforward path to round-off (``tests/test_fastpath.py``
@@ -25,7 +25,7 @@ checks 1e-12). What is done, and why (``.notes/bench.md`` has the numbers):
   constant matrix; and step sizes are 0-d arrays, which NumPy multiplies faster than
   Python floats.
 
-The kernel keeps a snapshot of S and of the step; :class:`mm_pin.simulator.Simulator`
+The kernel keeps a snapshot of S and of the step; :class:`mm_pin.sim.simulator.Simulator`
 rebuilds it when its model, data, basis or dt is replaced.
 
 The closed loop's other hot paths (``.notes/sweep.md`` has the numbers) live here too:
@@ -53,11 +53,11 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
-from mm_pin import dynamics
-from mm_pin._validation import FloatArray
+from mm_pin.model import dynamics
+from mm_pin.validation import FloatArray
 
 if TYPE_CHECKING:  # pragma: no cover
-    from mm_pin.robot import MobileManipulator
+    from mm_pin.model.robot import MobileManipulator
 
 _crba = pin.crba
 _nle = pin.nonLinearEffects
@@ -194,7 +194,7 @@ class PlantKernel:
 class TaskKinematicsKernel:
     """``robot._task_kinematics(q, nu)`` (task position, J, J_dot nu) with a cheaper ``q`` conversion.
 
-    The arithmetic is :func:`mm_pin.dynamics.task_kinematics` on the configuration that
+    The arithmetic is :func:`mm_pin.model.dynamics.task_kinematics` on the configuration that
     ``robot._q_to_pin(q)`` builds; the cos/sin pairs are computed on Python floats.
     Inputs that are not float arrays go through ``robot._task_kinematics`` unchanged.
     """
@@ -241,7 +241,7 @@ class PhysicalState:
 
     ``update(q_pin)`` returns, as a list of 7 floats, what
     ``_unwrap_update(previous, robot._q_from_pin(q_pin))`` returns in
-    :mod:`mm_pin.simulator`, and keeps it as the next ``previous``.
+    :mod:`mm_pin.sim.simulator`, and keeps it as the next ``previous``.
 
     Parameters
     ----------

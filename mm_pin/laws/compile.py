@@ -1,6 +1,6 @@
 """A law's step compiled by numba, as a C function pointer for the compiled loop.
 
-The same Python source the loops run as plain Python (:mod:`mm_pin.controllers.law`) is
+The same Python source the loops run as plain Python (:mod:`mm_pin.laws.protocol`) is
 compiled with ``numba.njit(nogil=True)`` inside a ``numba.cfunc`` adapter of the loop's C ABI::
 
     int32 law(float64 t, float64* y, float64* mq, float64* ref, float64* x, int64 n_x,
@@ -36,8 +36,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mm_pin.controllers.law import StepFunction, compiled_forms, jitable_helpers
 from mm_pin.errors import InvalidInputError
+from mm_pin.laws.protocol import StepFunction, compiled_forms, jitable_helpers
 
 numba: Any
 try:  # pragma: no cover - depends on the environment
@@ -101,7 +101,7 @@ and Python's versions: a change to any makes a new file (and a new numba cache e
 
 from numba import carray, cfunc, njit
 
-from mm_pin.controllers._compile import SIGNATURE, pending_step
+from mm_pin.laws.compile import SIGNATURE, pending_step
 
 _step = njit(nogil=True)(pending_step("{digest}"))
 

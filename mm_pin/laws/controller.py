@@ -13,8 +13,8 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from mm_pin._validation import FloatArray
 from mm_pin.sensors import Measurement
+from mm_pin.validation import FloatArray
 
 
 class Controller(ABC):

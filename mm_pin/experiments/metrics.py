@@ -5,7 +5,7 @@ are taken after a settling window (``settle`` seconds, default 5 s) so that the 
 transient (the paper starts the tip 0.14 m from its reference) does not dominate; the
 window is stated in every table.
 
-Whether a real robot could make the run (:mod:`mm_pin.loads`): the normal force at every
+Whether a real robot could make the run (:mod:`mm_pin.plants.loads`): the normal force at every
 ground contact from the 3-D Newton-Euler equations at the run's motion (load transfer
 included), the tip-over margin of the centre of pressure, and each wheel's friction use
 ``sqrt(F_long^2 + F_lat^2) / (mu N)`` with those dynamic loads; the run is *valid* while
@@ -19,12 +19,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mm_pin._validation import FloatArray, as_positive
 from mm_pin.errors import InvalidInputError
-from mm_pin.loads import SupportLoads, support_loads
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants.loads import SupportLoads, support_loads
 from mm_pin.references.base import TaskReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.simulator import SimResult
+from mm_pin.sim.simulator import SimResult
+from mm_pin.validation import FloatArray, as_positive
 
 GRAVITY = 9.81
 
@@ -66,7 +66,7 @@ def track_errors(robot: MobileManipulator, result: SimResult, reference: TaskRef
 
 
 def static_normal_forces(robot: MobileManipulator, q: FloatArray) -> FloatArray:
-    """Normal loads at rest in [N] at configuration ``q``, one per contact (:class:`mm_pin.loads.SupportLoads`)."""
+    """Normal loads at rest in [N] at ``q``, one per contact (:class:`mm_pin.plants.loads.SupportLoads`)."""
     zero = np.zeros(4)
     return SupportLoads(robot).normal_forces(robot.check_q(q), zero, zero)
 

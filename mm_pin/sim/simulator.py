@@ -31,16 +31,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin import _files, _native_loop
-from mm_pin._fastpath import PhysicalState, PlantKernel, solve
-from mm_pin._system import available_memory
-from mm_pin._validation import FloatArray, as_positive, as_vector
-from mm_pin.actuators import ActuatorLimits
-from mm_pin.controllers.base import Controller
-from mm_pin.controllers.law import Law, call_step, first_state, is_law, measurement_vector, split_signals
+from mm_pin import files as _files
 from mm_pin.errors import InvalidInputError, ResultFileError, SimulationDivergedError, one_line
-from mm_pin.robot import ACTUATOR_NAMES, Q_NAMES, MobileManipulator
+from mm_pin.laws.controller import Controller
+from mm_pin.laws.protocol import Law, call_step, first_state, is_law, measurement_vector, split_signals
+from mm_pin.model.actuators import ActuatorLimits
+from mm_pin.model.robot import ACTUATOR_NAMES, Q_NAMES, MobileManipulator
+from mm_pin.plants.kernels import PhysicalState, PlantKernel, solve
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
+from mm_pin.sim import native as _native_loop
+from mm_pin.system import available_memory
+from mm_pin.validation import FloatArray, as_positive, as_vector
 
 #: A disturbance: time in [s] to torques (4,) in [N m], actuator order.
 DisturbanceFn = Callable[[float], FloatArray]
@@ -186,7 +187,7 @@ class SimResult:
             Replace an existing file. Without it an existing file is never touched.
 
         The file appears complete or not at all: it is written under a random temporary
-        name in the same folder and then linked into place (:mod:`mm_pin._files`), so a
+        name in the same folder and then linked into place (:mod:`mm_pin.files`), so a
         symlink at the destination is never followed and two processes saving the same
         name cannot both succeed.
 
@@ -367,7 +368,7 @@ class Simulator:
     bounds : Bounds, optional
         Admissible state region.
     actuators : ActuatorLimits, optional
-        What the drives deliver (:mod:`mm_pin.actuators`): the law's torque is clipped to
+        What the drives deliver (:mod:`mm_pin.model.actuators`): the law's torque is clipped to
         it at every control instant. None (default): the torque is applied as commanded.
     """
 
@@ -394,7 +395,7 @@ class Simulator:
 
     # ---------------------------------------------------------------- plant
     def _accel(self, q_pin: FloatArray, nu: FloatArray, tau_total: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """nu_dot (4,) and M_r (4, 4) at a plant state (see :mod:`mm_pin._fastpath`)."""
+        """nu_dot (4,) and M_r (4, 4) at a plant state (see :mod:`mm_pin.plants.kernels`)."""
         return self._kernel().accel(q_pin, nu, tau_total)
 
     def _kernel(self) -> PlantKernel:
@@ -448,7 +449,7 @@ class Simulator:
         ----------
         controller : Law or Controller
             Called every ``Ts`` with the sensors' measurement; its torque is held. A
-            :class:`~mm_pin.controllers.law.Law` (the package's laws and a user's) runs on
+            :class:`~mm_pin.laws.protocol.Law` (the package's laws and a user's) runs on
             the compiled loop, compiled by numba or as plain Python; a controller written
             against ``Controller.compute`` runs on the Python loop.
         q0 : array_like, shape (7,)
@@ -474,7 +475,7 @@ class Simulator:
         callback_every : int, optional
             Calling period in plant steps (>= 1).
         backend : {"auto", "native", "python"}, optional
-            Which loop runs: ``"native"`` the compiled loop (:mod:`mm_pin._native_loop`:
+            Which loop runs: ``"native"`` the compiled loop (:mod:`mm_pin.sim.native`:
             the package's controllers and sensors; about 12 times faster),
             ``"python"`` this module's loop, ``"auto"`` (default) the compiled one
             whenever it applies. Both give the same run to round-off (1e-12 on the
@@ -823,7 +824,7 @@ def run_bytes(n_rows: int, n_signals: int, *, native: bool, chunk: int = 0, rati
 
     Per row: the 24 logged numbers and the signals, twice (the loop's logs and the
     result's read-only copies). The compiled loop also holds one chunk of ``chunk`` steps
-    of inputs (:data:`mm_pin._native_loop.INPUT_CHUNK`): the disturbance at three times per
+    of inputs (:data:`mm_pin.sim.native.INPUT_CHUNK`): the disturbance at three times per
     step and the reference and sensor noise at each control sample. For a 300 s RAC-PIAFC
     run (21 signal columns, every step logged) this gives 842 bytes per row where
     ``tracemalloc`` measured a peak of 720 (``tests/test_bad_input.py`` bounds the ratio).

@@ -1,6 +1,6 @@
 """Active force control (eqs. 17-19) and proportional-integral AFC (eqs. 20-21) on RAC.
 
-Both sit behind the RAC of :mod:`mm_pin.controllers.rac`, which supplies
+Both sit behind the RAC of :mod:`mm_pin.laws.rac`, which supplies
 ``nu_dot_ref``. The measurements are what :mod:`mm_pin.sensors` reports at the control
 instant t_k: the actuator torque ``tau_m`` held over the previous period (a current
 sensor, eq. 18b) and the acceleration ``a_m`` at its end; the AFC loop therefore has one
@@ -33,7 +33,7 @@ memory is the *measured* torque, so it never winds up, and the PIAFC integral is
 frozen (conditional integration) on any actuator whose command is saturated in the
 direction the error pushes.
 
-Each law is a pure step (:mod:`mm_pin.controllers.law`); the estimate and the force
+Each law is a pure step (:mod:`mm_pin.laws.protocol`); the estimate and the force
 loop are helpers (:func:`afc_estimate`, :func:`afc_torque`), so a variant that changes
 one of them (a filtered estimate, say) reuses the rest.
 """
@@ -43,9 +43,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray
-from mm_pin.controllers.law import jitable
-from mm_pin.controllers.rac import (
+from mm_pin.laws.protocol import jitable
+from mm_pin.laws.rac import (
     RAC,
     RACGains,
     RACLaw,
@@ -54,8 +53,9 @@ from mm_pin.controllers.rac import (
     resolved_acceleration,
     saturate,
 )
+from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.references.base import TaskReference
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.validation import FloatArray
 
 
 @jitable
@@ -100,7 +100,7 @@ def rac_piafc_step(
 class RACAFC(RAC):
     """RAC with active force control, ``tau = IN nu_dot_ref + tau_m - IN a_m``.
 
-    Parameters are those of :class:`~mm_pin.controllers.rac.RAC` (and so are its parameter
+    Parameters are those of :class:`~mm_pin.laws.rac.RAC` (and so are its parameter
     vector and names); ``IN`` (4,) is the fixed inertia estimate in [kg m^2], actuator order.
     """
 
@@ -115,7 +115,7 @@ class RACPIAFC(RACLaw):
     Parameters
     ----------
     robot, reference, gains, torque_limit
-        As for :class:`~mm_pin.controllers.rac.RAC`.
+        As for :class:`~mm_pin.laws.rac.RAC`.
     IN_P : array_like, shape (4,)
         Proportional inertia estimate in [kg m^2], actuator order.
     IN_I : array_like, shape (4,)

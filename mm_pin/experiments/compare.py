@@ -7,15 +7,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from mm_pin._files import refuse_existing
-from mm_pin.actuators import ActuatorLimits
-from mm_pin.controllers.law import Law
 from mm_pin.disturbances import with_payload
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
-from mm_pin.metrics import RunMetrics, compute_metrics
-from mm_pin.references import TaskReference
-from mm_pin.robot import MobileManipulator
-from mm_pin.scenarios import (
+from mm_pin.experiments.metrics import RunMetrics, compute_metrics
+from mm_pin.experiments.scenarios import (
     PAPER_SCENARIOS,
     TUNED_GAINS,
     GainSet,
@@ -26,9 +21,14 @@ from mm_pin.scenarios import (
     resolve_law,
     scenario_reference,
 )
+from mm_pin.files import refuse_existing
+from mm_pin.laws.protocol import Law
+from mm_pin.model.actuators import ActuatorLimits
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants.slip import SlipModel, simulate_slip
+from mm_pin.references import TaskReference
 from mm_pin.sensors import ActuatorSensors
-from mm_pin.simulator import SimResult, Simulator, StepCallback
-from mm_pin.slip import SlipModel, simulate_slip
+from mm_pin.sim.simulator import SimResult, Simulator, StepCallback
 
 
 def _millimetres(x: float) -> str:
@@ -86,7 +86,8 @@ class ComparisonTable:
             )
         lines.append("")
         lines.append(
-            "min load: the least normal force at any ground contact (3-D Newton-Euler, mm_pin.loads); tip margin: "
+            "min load: the least normal force at any ground contact (3-D Newton-Euler, mm_pin.plants.loads); "
+            "tip margin: "
             "the centre of pressure's least distance inside the support polygon; valid: share of the run with "
             "every contact loaded and both wheels within friction; saturated: the longest time an actuator's "
             "torque is at or beyond its URDF effort limit."
@@ -115,16 +116,16 @@ def run_one(
 ) -> RunOutcome:
     """Simulate one controller on one scenario from the paper's initial state.
 
-    ``controller`` is a name of :data:`mm_pin.scenarios.CONTROLLERS`, ``"file.py:Name"`` or
+    ``controller`` is a name of :data:`mm_pin.experiments.scenarios.CONTROLLERS`, ``"file.py:Name"`` or
     ``"module:Name"``, or a factory ``(robot, reference, gains, Ts) -> Law`` (all built with
     ``gains`` on ``robot``), or a Law or Controller instance, used as it is. A diverging run is not an error
     here: its metrics say ``diverged`` and carry NaN errors, and its partial result is
     kept. ``callback`` / ``callback_every`` (live viewers, progress bars), ``backend``
     (the compiled or the Python loop) and ``log_every`` (thinned logs for long runs; the
     metrics are then computed on the logged steps) are passed to :meth:`Simulator.run`.
-    The reference defaults to the scenario's (:func:`mm_pin.scenarios.scenario_reference`).
+    The reference defaults to the scenario's (:func:`mm_pin.experiments.scenarios.scenario_reference`).
     With ``scenario.limits`` the plant's drives clip the torque to the URDF's effort and
-    torque-speed line (:mod:`mm_pin.actuators`), and the built-in laws saturate at the
+    torque-speed line (:mod:`mm_pin.model.actuators`), and the built-in laws saturate at the
     effort (``gains.torque_limit``).
     """
     reference = scenario_reference(robot, scenario) if reference is None else reference
@@ -202,11 +203,11 @@ def compare(
     Parameters
     ----------
     controllers : sequence of str, factory or Law
-        Names from :data:`mm_pin.scenarios.CONTROLLERS`, ``"file.py:Name"``, ``"module:Name"``,
+        Names from :data:`mm_pin.experiments.scenarios.CONTROLLERS`, ``"file.py:Name"``, ``"module:Name"``,
         factories ``(robot, reference, gains, Ts) -> Law`` or Law / Controller instances
         (an instance's state is reset before each run).
     scenarios : sequence of Scenario or str
-        Scenarios, or names of :data:`mm_pin.scenarios.PAPER_SCENARIOS`.
+        Scenarios, or names of :data:`mm_pin.experiments.scenarios.PAPER_SCENARIOS`.
     robot : MobileManipulator, optional
         The robot (default: the packaged one).
     gains : GainSet

@@ -33,7 +33,7 @@ objects; gains in ``p``, never in globals or closures), so that the same source 
 
 * as plain Python: the loops call it at each control sample (any Python is allowed if
   the law sets ``jit = False``);
-* compiled by numba (:mod:`mm_pin.controllers._compile`): the compiled loop calls it
+* compiled by numba (:mod:`mm_pin.laws.compile`): the compiled loop calls it
   through a C function pointer without the GIL.
 
 Helpers a step calls from another module must be made callable from numba with
@@ -41,7 +41,7 @@ Helpers a step calls from another module must be made callable from numba with
 what is not arithmetic: its reference, its model, its parameters and its initial state.
 The loops and the linearisation know this protocol only, never a law's class.
 
-A :class:`Law` is also a :class:`~mm_pin.controllers.base.Controller`: ``compute(t, y)``
+A :class:`Law` is also a :class:`~mm_pin.laws.controller.Controller`: ``compute(t, y)``
 runs the step on Python-side model quantities and keeps the state on the instance, for
 code written against the older interface.
 """
@@ -56,15 +56,15 @@ from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 
-from mm_pin._fastpath import solve as _fast_solve
-from mm_pin._validation import FloatArray, as_vector
-from mm_pin.controllers.base import Controller
 from mm_pin.errors import InvalidInputError
+from mm_pin.laws.controller import Controller
+from mm_pin.plants.kernels import solve as _fast_solve
 from mm_pin.sensors import Measurement
+from mm_pin.validation import FloatArray, as_vector
 
 if TYPE_CHECKING:  # pragma: no cover
+    from mm_pin.model.robot import MobileManipulator
     from mm_pin.references.base import TaskReference
-    from mm_pin.robot import MobileManipulator
 
 #: Layout of the measurement ``y`` (19,).
 Y_Q, Y_NU, Y_NU_DOT, Y_TAU = slice(0, 7), slice(7, 11), slice(11, 15), slice(15, 19)

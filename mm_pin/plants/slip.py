@@ -6,7 +6,7 @@ omega) of the platform frame, the two wheel spins and the two arm joints, and
 
     M(q) v_dot + h(q, v) = B (tau + tau_d) + A^T lambda
 
-with ``A`` the rolling constraint's rows (:func:`mm_pin.constraints.constraint_matrix`):
+with ``A`` the rolling constraint's rows (:func:`mm_pin.model.constraints.constraint_matrix`):
 ``A v`` are now the slip velocities, lateral at the contact line and longitudinal at each
 wheel's contact. ``lambda`` are the ground's forces along those rows, from a regularised
 Coulomb law per wheel on the slip vector ``s_i = (s_long_i, s_lat)``:
@@ -14,7 +14,7 @@ Coulomb law per wheel on the slip vector ``s_i = (s_long_i, s_lat)``:
     F_i = -mu N_i s_i / sqrt(|s_i|^2 + (mu N_i / k)^2)
 
 linear with slope ``k`` [N s/m] (the slip stiffness) for small slip, saturating at
-``mu N_i``. ``N_i`` are the dynamic normal loads of :mod:`mm_pin.loads` at the state and
+``mu N_i``. ``N_i`` are the dynamic normal loads of :mod:`mm_pin.plants.loads` at the state and
 the previous step's acceleration (a one-step lag; exact as dt -> 0). As ``k`` grows, the
 slip velocities vanish wherever friction suffices and the motion tends to the rolling
 plant's (``tests/test_slip.py``, ``analysis/slip_convergence.py``).
@@ -28,12 +28,12 @@ planar joint's group (``pin.integrate``). It is first order in dt, where the rol
 plant's RK4 is fourth: compare the two at a step small enough for the question asked.
 
 **The loop** samples the law every ``Ts`` (a multiple of ``dt``) and holds its torque, as
-:class:`mm_pin.simulator.Simulator` does; the law sees what a robot's sensors see: the
+:class:`mm_pin.sim.simulator.Simulator` does; the law sees what a robot's sensors see: the
 configuration, the actuator speeds ``nu = (wheel L, wheel R, joint 1, joint 2)``, their
 acceleration (over the last plant step) and the torque. Every law runs on it unchanged.
 
 **Two loops, one plant.** The compiled closed loop of the rolling plant
-(``csrc/closed_loop.cpp``, :mod:`mm_pin._native_loop`) runs the slip plant too: the same
+(``csrc/closed_loop.cpp``, :mod:`mm_pin.sim.native`) runs the slip plant too: the same
 sampling, sensors, law calls, drive limits and logs, with this module's step (``SlipPlant.step``,
 the same formulas in C++) in place of RK4. It is the default wherever it applies
 (``backend="auto"``: laws of the law protocol, ideal or actuator sensors): 4.0 us per step
@@ -53,15 +53,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from mm_pin import _native_loop
-from mm_pin._validation import FloatArray, as_positive, as_vector
-from mm_pin.actuators import ActuatorLimits
-from mm_pin.controllers.law import Law, call_step, first_state, measurement_vector, split_signals
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
-from mm_pin.loads import SupportLoads
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.laws.protocol import Law, call_step, first_state, measurement_vector, split_signals
+from mm_pin.model.actuators import ActuatorLimits
+from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.plants.loads import SupportLoads
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
-from mm_pin.simulator import (
+from mm_pin.sim import native as _native_loop
+from mm_pin.sim.simulator import (
     Bounds,
     SimResult,
     _check_state,
@@ -71,6 +70,7 @@ from mm_pin.simulator import (
     run_bytes,
     run_metadata,
 )
+from mm_pin.validation import FloatArray, as_positive, as_vector
 
 __all__ = ["MAX_DT", "SlipModel", "SlipPlant", "simulate_slip"]
 
@@ -198,16 +198,16 @@ def simulate_slip(
 ) -> SimResult:
     """Simulate ``law`` on the slip plant from a rolling start ``(q0, nu0)`` (zero slip) for ``duration`` s.
 
-    Returns a :class:`~mm_pin.simulator.SimResult` like the rolling plant's (``nu`` the
+    Returns a :class:`~mm_pin.sim.simulator.SimResult` like the rolling plant's (``nu`` the
     actuator speeds), with the signals ``v_platform`` (3: v_x, v_y, omega), ``slip``
     (3: lateral, longitudinal L and R, [m/s]) and ``N`` (the normal loads) besides the law's.
     ``metadata["plant"] == "slip"``. ``support_stiffness`` is the loads' distribution model
-    (:class:`mm_pin.loads.SupportLoads`; default equal). ``callback(t, q, nu)`` is called every
-    ``callback_every`` plant steps, as by :meth:`mm_pin.simulator.Simulator.run`.
+    (:class:`mm_pin.plants.loads.SupportLoads`; default equal). ``callback(t, q, nu)`` is called every
+    ``callback_every`` plant steps, as by :meth:`mm_pin.sim.simulator.Simulator.run`.
     ``backend`` chooses the loop as there (module docstring): ``"auto"`` the compiled loop where it
     applies, ``"native"`` it or an error saying why not, ``"python"`` the reference loop;
     ``metadata["backend"]`` says which ran. ``log_every`` keeps every N-th step and the last,
-    as :meth:`mm_pin.simulator.Simulator.run` does (a long run at 0.1 ms logs 10^4 rows a second).
+    as :meth:`mm_pin.sim.simulator.Simulator.run` does (a long run at 0.1 ms logs 10^4 rows a second).
     """
     model = SlipModel() if model is None else model
     dt = as_positive(dt, "dt")
@@ -278,7 +278,7 @@ def simulate_slip(
     )
     status, reason, last = "completed", "", n - 1
     sig_log: dict[str, FloatArray]
-    # Rows: every log_every-th step and the last (mm_pin._native_loop.log_rows), as the rolling plant's.
+    # Rows: every log_every-th step and the last (mm_pin.sim.native.log_rows), as the rolling plant's.
     t_log = np.zeros(n_log)
     logs = {
         key: np.zeros((n_log, size)) for key, size in (("q", 7), ("nu", 4), ("nu_dot", 4), ("tau", 4), ("tau_d", 4))

@@ -1,11 +1,11 @@
 """The compiled closed loop: when it applies, and how :meth:`Simulator.run` hands a run to it.
 
 The extension ``mm_pin._closed_loop`` (``csrc/closed_loop.cpp``) is the loop of
-:meth:`mm_pin.simulator.Simulator.run`, plant RK4, sensors, model quantities and logs,
+:meth:`mm_pin.sim.simulator.Simulator.run`, plant RK4, sensors, model quantities and logs,
 written on Pinocchio's C++ algorithms, so that a step costs a few microseconds instead of
 about a hundred calls from Python into Pinocchio and NumPy (``.notes/native.md``). It runs:
 
-* any control law of the law protocol (:class:`~mm_pin.controllers.law.Law`, the
+* any control law of the law protocol (:class:`~mm_pin.laws.protocol.Law`, the
   package's five and a user's alike): compiled by numba from its Python step and called
   through a C function pointer without the GIL, or, for a law that is not compiled
   (``jit = False``, or numba unavailable), its plain Python step called at each control
@@ -36,17 +36,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from mm_pin._validation import FloatArray
-from mm_pin.controllers import _compile
-from mm_pin.controllers.base import Controller
-from mm_pin.controllers.law import MQ_SIZE, REF_SIZE, Y_SIZE, Law, is_law, split_signals
 from mm_pin.disturbances.base import Disturbance
+from mm_pin.laws import compile as _compile
+from mm_pin.laws.controller import Controller
+from mm_pin.laws.protocol import MQ_SIZE, REF_SIZE, Y_SIZE, Law, is_law, split_signals
 from mm_pin.references.base import TaskReference
 from mm_pin.sensors import ActuatorSensors, IdealSensors, Sensors
+from mm_pin.validation import FloatArray
 
 if TYPE_CHECKING:  # pragma: no cover
-    from mm_pin.robot import MobileManipulator
-    from mm_pin.slip import SlipPlant
+    from mm_pin.model.robot import MobileManipulator
+    from mm_pin.plants.slip import SlipPlant
 
 try:
     from mm_pin import _closed_loop as _ext  # type: ignore[attr-defined]
@@ -135,7 +135,7 @@ def kinematic_model(robot: MobileManipulator) -> Any:
 
 
 def slip_model(plant: SlipPlant) -> Any:
-    """The extension's copy of a slip plant (:class:`mm_pin.slip.SlipPlant`): its loads' free-flyer model,
+    """The extension's copy of a slip plant (:class:`mm_pin.plants.slip.SlipPlant`): its loads' free-flyer model,
     the slip rows ``A``, the actuation ``B``, the loads' distribution and the friction law.
 
     Raises
@@ -395,7 +395,7 @@ def run(
     stops the run with its error at the same step as there); ``callback(t, q, nu)`` is
     called every ``callback_every`` steps, as by the Python loop. The reference, the
     disturbance and the sensor noise are sampled :func:`input_chunk` steps at a time.
-    ``actuators`` (:class:`mm_pin.actuators.ActuatorLimits` or None) clips the law's torque.
+    ``actuators`` (:class:`mm_pin.model.actuators.ActuatorLimits` or None) clips the law's torque.
     ``slip`` (:func:`slip_model`, or None for the rolling plant) makes the plant the slip plant:
     its semi-implicit step instead of RK4, the disturbance held over each step as there.
     """

@@ -31,8 +31,8 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from mm_pin._system import available_memory, umask
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError
+from mm_pin.system import available_memory, umask
 
 #: The suffix of temporaries (``.<name>.<random>.partial``), removed on every failure.
 PARTIAL_SUFFIX = ".partial"

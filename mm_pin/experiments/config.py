@@ -55,10 +55,10 @@ from typing import Any
 
 import numpy as np
 
-from mm_pin.controllers import RACGains
 from mm_pin.errors import InvalidInputError
-from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES
-from mm_pin.scenarios import GAIN_SETS, PAPER_SCENARIOS, PLANTS, STARTS, GainSet, Scenario
+from mm_pin.experiments.scenarios import GAIN_SETS, PAPER_SCENARIOS, PLANTS, STARTS, GainSet, Scenario
+from mm_pin.laws import RACGains
+from mm_pin.model.robot import ACTUATOR_NAMES, TASK_NAMES
 from mm_pin.sensors import SensorSpec
 
 __all__ = ["SENSOR_PRESETS", "RunConfig", "load_config", "parse_config"]
@@ -108,7 +108,7 @@ class RunConfig:
     limits : bool or None
         ``[scenario].limits``: actuator limits on or off.
     start : str or None
-        ``[scenario].start``, one of :data:`mm_pin.scenarios.STARTS`.
+        ``[scenario].start``, one of :data:`mm_pin.experiments.scenarios.STARTS`.
     ramp_time : float or None
         ``[scenario].ramp_time`` in [s].
     plant : str or None
@@ -166,10 +166,10 @@ class RunConfig:
         Parameters
         ----------
         disturbance : str
-            A key of :data:`mm_pin.scenarios.PAPER_SCENARIOS`; it stays the scenario's name.
+            A key of :data:`mm_pin.experiments.scenarios.PAPER_SCENARIOS`; it stays the scenario's name.
         duration, settle, limits, start, ramp_time, plant, slip_stiffness : optional
             Command-line values, overriding the file's. The slip plant's step defaults to
-            0.1 ms (:data:`mm_pin.slip.MAX_DT`) where the file sets none.
+            0.1 ms (:data:`mm_pin.plants.slip.MAX_DT`) where the file sets none.
 
         Raises
         ------

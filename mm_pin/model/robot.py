@@ -18,8 +18,8 @@ joint as (cos theta, sin theta), and orders its joints its own way; every index 
 here by joint name, and no user-facing array carries cos/sin pairs.
 
 The dynamics are those of the rolling platform: the constraint basis S and the reduced
-dynamics ``M_r(q) nu_dot + h_r(q, nu) = tau + tau_d`` live in :mod:`mm_pin.constraints`
-and :mod:`mm_pin.dynamics`; this class offers them as methods.
+dynamics ``M_r(q) nu_dot + h_r(q, nu) = tau + tau_d`` live in :mod:`mm_pin.model.constraints`
+and :mod:`mm_pin.model.dynamics`; this class offers them as methods.
 """
 
 from __future__ import annotations
@@ -34,10 +34,11 @@ import pinocchio as pin
 import yourdfpy
 from numpy.typing import ArrayLike
 
-from mm_pin import _urdf_checks, constraints, dynamics
-from mm_pin._files import not_a_file
-from mm_pin._validation import FloatArray, as_vector, check_overflow
 from mm_pin.errors import InvalidInputError, URDFError, URDFNotFoundError
+from mm_pin.files import not_a_file
+from mm_pin.model import constraints, dynamics
+from mm_pin.model import urdf_checks as _urdf_checks
+from mm_pin.validation import FloatArray, as_vector, check_overflow
 
 #: Names of the physical configuration coordinates, in order.
 Q_NAMES: tuple[str, ...] = ("x", "y", "phi", "theta_L", "theta_R", "theta_1", "theta_2")
@@ -341,7 +342,7 @@ class MobileManipulator:
 
         In Pinocchio's body-frame velocity convention S does not depend on q; ``q`` is
         accepted (and validated) for symmetry with the other methods. See
-        :func:`mm_pin.constraints.constraint_basis`.
+        :func:`mm_pin.model.constraints.constraint_basis`.
         """
         if q is not None:
             self.check_q(q)
@@ -350,7 +351,7 @@ class MobileManipulator:
     def constraint_matrix(self, q: ArrayLike | None = None) -> FloatArray:
         """The constraint matrix A (3, 7) with A v = 0; rows (lateral, rolling L, rolling R).
 
-        Constant in the body-frame convention; see :func:`mm_pin.constraints.constraint_matrix`.
+        Constant in the body-frame convention; see :func:`mm_pin.model.constraints.constraint_matrix`.
         """
         if q is not None:
             self.check_q(q)

@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray
-from mm_pin.controllers.law import Law, task_jacobian, task_position, wrap_angle
-from mm_pin.controllers.rac import check_gain_vector, weighted_resolution
+from mm_pin.laws.protocol import Law, task_jacobian, task_position, wrap_angle
+from mm_pin.laws.rac import check_gain_vector, weighted_resolution
+from mm_pin.model.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
 from mm_pin.references.base import TaskReference
-from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
+from mm_pin.validation import FloatArray
 
 
 def pd_step(

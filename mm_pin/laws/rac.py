@@ -23,7 +23,7 @@ no disturbance compensation.
 
 The arithmetic is written once, in :func:`resolved_acceleration` (a helper any law may
 call, from Python or compiled), and the laws of this family are pure steps on the law
-protocol (:mod:`mm_pin.controllers.law`).
+protocol (:mod:`mm_pin.laws.protocol`).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray, as_vector
-from mm_pin.controllers.law import (
+from mm_pin.errors import InvalidGainsError
+from mm_pin.laws.protocol import (
     KINEMATIC_QUANTITIES,
     Law,
     jitable,
@@ -49,10 +49,10 @@ from mm_pin.controllers.law import (
     task_position,
     wrap_angle,
 )
-from mm_pin.errors import InvalidGainsError
+from mm_pin.model.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
 from mm_pin.references.base import TaskReference
-from mm_pin.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
 from mm_pin.sensors import Measurement
+from mm_pin.validation import FloatArray, as_vector
 
 
 def check_gain_vector(

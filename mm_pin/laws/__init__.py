@@ -1,15 +1,16 @@
 """Control laws: one protocol (:class:`Law`), one family member per file.
 
 The package's five laws are written through the same public extension point a user has:
-a pure ``step`` on flat arrays plus declarations (:mod:`mm_pin.controllers.law`). The
+a pure ``step`` on flat arrays plus declarations (:mod:`mm_pin.laws.protocol`). The
 older interface, :class:`Controller` with ``compute(t, y)``, keeps working (on the Python
 loop).
 """
 
-from mm_pin.controllers.afc import RACAFC, RACPIAFC, afc_estimate, afc_torque
-from mm_pin.controllers.base import Controller, FunctionController, ZeroTorque
-from mm_pin.controllers.computed_torque import ComputedTorque
-from mm_pin.controllers.law import (
+from mm_pin.laws.afc import RACAFC, RACPIAFC, afc_estimate, afc_torque
+from mm_pin.laws.computed_torque import ComputedTorque
+from mm_pin.laws.controller import Controller, FunctionController, ZeroTorque
+from mm_pin.laws.pd import DecentralisedPD
+from mm_pin.laws.protocol import (
     MODEL_QUANTITIES,
     Law,
     LawSpec,
@@ -24,8 +25,7 @@ from mm_pin.controllers.law import (
     task_position,
     wrap_angle,
 )
-from mm_pin.controllers.pd import DecentralisedPD
-from mm_pin.controllers.rac import (
+from mm_pin.laws.rac import (
     RAC,
     RACGains,
     RACLaw,

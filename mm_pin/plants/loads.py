@@ -34,11 +34,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from mm_pin import _urdf_checks, dynamics
-from mm_pin._validation import FloatArray, as_positive, as_vector
 from mm_pin.errors import InvalidInputError
-from mm_pin.robot import MobileManipulator
-from mm_pin.simulator import SimResult
+from mm_pin.model import dynamics
+from mm_pin.model import urdf_checks as _urdf_checks
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.sim.simulator import SimResult
+from mm_pin.validation import FloatArray, as_positive, as_vector
 
 __all__ = ["LoadHistory", "SupportLoads", "support_loads"]
 
@@ -160,7 +161,7 @@ class SupportLoads:
         """:meth:`wrench` at a motion that need not roll: ``v``, ``a`` (7,) in the physical order.
 
         ``v = (v_x, v_y, omega)`` of the platform frame, the wheels' and the arm's rates (the
-        slip plant's state, :mod:`mm_pin.slip`); ``a`` its time derivative.
+        slip plant's state, :mod:`mm_pin.plants.slip`); ``a`` its time derivative.
         """
         robot = self._robot
         q = robot.check_q(q)
@@ -235,13 +236,13 @@ class SupportLoads:
         return LoadHistory(result.t[::stride].copy(), self.contacts, N, margin, use, mu)
 
     def _slip_history(self, result: SimResult, stride: int) -> LoadHistory:
-        """The history of a slip-plant run, from the loads and slips it logged (:mod:`mm_pin.slip`).
+        """The history of a slip-plant run, from the loads and slips it logged (:mod:`mm_pin.plants.slip`).
 
         Its friction use is ``|F| / (mu N)`` of the run's own friction law, below 1 by construction;
         a wheel counts as sliding (rolling does not hold) where it exceeds 0.99, a slip of about
         7 times the law's regularisation ``mu N / k``.
         """
-        from mm_pin.slip import SlipModel
+        from mm_pin.plants.slip import SlipModel
 
         law = SlipModel(float(result.metadata["slip_stiffness"]), float(result.metadata["mu"]))
         N = np.asarray(result.signals["N"])[::stride]

@@ -28,10 +28,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray, as_vector
+from mm_pin.validation import FloatArray, as_vector
 
 if TYPE_CHECKING:  # pragma: no cover
-    from mm_pin.robot import MobileManipulator, RobotGeometry
+    from mm_pin.model.robot import MobileManipulator, RobotGeometry
 
 #: Rows of the constraint matrix A (and entries of the constraint forces lambda).
 CONSTRAINT_NAMES: tuple[str, ...] = ("lateral", "rolling_left", "rolling_right")

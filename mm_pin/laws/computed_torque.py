@@ -13,11 +13,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray, as_positive
-from mm_pin.controllers.law import DYNAMIC_QUANTITIES, KINEMATIC_QUANTITIES, matvec, reduced_bias, reduced_inertia
-from mm_pin.controllers.rac import RACGains, RACLaw, limit_vector, resolved_acceleration, saturate
+from mm_pin.laws.protocol import DYNAMIC_QUANTITIES, KINEMATIC_QUANTITIES, matvec, reduced_bias, reduced_inertia
+from mm_pin.laws.rac import RACGains, RACLaw, limit_vector, resolved_acceleration, saturate
+from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.references.base import TaskReference
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.validation import FloatArray, as_positive
 
 
 def computed_torque_step(

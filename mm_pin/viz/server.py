@@ -11,7 +11,7 @@ module runs meshcat's own :class:`~meshcat.servers.zmqserver.ZMQWebSocketBridge`
 * the zmq command socket always listens on 127.0.0.1: it accepts drawing commands from
   anyone who can reach it, so it is never put on the opt-in address.
 
-Run it as ``python -m mm_pin.viz._server [--web-host HOST]``; like meshcat's launcher it
+Run it as ``python -m mm_pin.viz.server [--web-host HOST]``; like meshcat's launcher it
 prints ``zmq_url=tcp://127.0.0.1:PORT`` and ``web_url=http://HOST:PORT/static/`` on two
 lines, then serves until interrupted. :func:`mm_pin.viz.meshcat.create_viewer` starts it
 as a subprocess and reads those two lines.
@@ -158,7 +158,7 @@ def _stop_when_orphaned(bridge: LoopbackBridge, parent_pid: int) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Start the server, print its two URL lines, serve until interrupted; return the exit code."""
     parser = argparse.ArgumentParser(
-        prog="python -m mm_pin.viz._server",
+        prog="python -m mm_pin.viz.server",
         description="meshcat's server with its web page on one address (127.0.0.1 unless told otherwise) and its "
         "zmq command socket on 127.0.0.1.",
     )

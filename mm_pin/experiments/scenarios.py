@@ -28,15 +28,15 @@ from typing import Any
 
 import numpy as np
 
-from mm_pin._validation import FloatArray, as_positive
-from mm_pin.controllers import RAC, RACAFC, RACPIAFC, ComputedTorque, Controller, DecentralisedPD, RACGains
-from mm_pin.controllers.rac import check_gain_vector
 from mm_pin.disturbances import Disturbance, Impact, NoDisturbance, Vibration, from_paper_order
 from mm_pin.errors import InvalidInputError
+from mm_pin.laws import RAC, RACAFC, RACPIAFC, ComputedTorque, Controller, DecentralisedPD, RACGains
+from mm_pin.laws.rac import check_gain_vector
+from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.references import CircleReference, TaskReference
 from mm_pin.references.ramped import RampedReference
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
 from mm_pin.sensors import SensorSpec
+from mm_pin.validation import FloatArray, as_positive
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ class GainSet:
         Label.
     torque_limit : ndarray, shape (4,), or None
         Where the built-in laws clip their command in [N m] (their saturation, with
-        conditional integration for PIAFC); :func:`mm_pin.compare.run_one` sets it to the
+        conditional integration for PIAFC); :func:`mm_pin.experiments.compare.run_one` sets it to the
         drives' effort when the scenario has actuator limits. None: unclipped.
     """
 
@@ -141,7 +141,7 @@ class Scenario:
     settle : float
         Settling window of the metrics in [s].
     limits : bool
-        Actuator limits (:mod:`mm_pin.actuators`, the URDF's effort and velocity): the
+        Actuator limits (:mod:`mm_pin.model.actuators`, the URDF's effort and velocity): the
         plant's drives clip the torque, and the built-in laws saturate at the effort
         (default True; False for the paper's unlimited runs).
     start : {"paper", "ramped"}
@@ -152,7 +152,7 @@ class Scenario:
         T of the ramped start in [s].
     plant : {"rolling", "slip"}
         The rolling plant (the constraint projected out, exact while friction suffices) or
-        the plant that can slip (:mod:`mm_pin.slip`, first order in dt; the compiled loop where it applies).
+        the plant that can slip (:mod:`mm_pin.plants.slip`, first order in dt; the compiled loop where it applies).
     slip_stiffness : float
         The slip plant's friction law slope k in [N s/m].
     """

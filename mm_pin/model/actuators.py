@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin._validation import FloatArray
 from mm_pin.errors import InvalidInputError
-from mm_pin.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.validation import FloatArray
 
 __all__ = ["ActuatorLimits"]
 

@@ -25,7 +25,7 @@ inertia error, vibration phases) and returns the run's metrics.
 
 Example::
 
-    from mm_pin.sweep import grid, simulate_point, sweep
+    from mm_pin.experiments.sweep import grid, simulate_point, sweep
 
     table = sweep(simulate_point, grid(IN_wheel=[0.2, 0.3, 0.4], duration=[6.0]), workers=2)
     print(table.to_markdown(["IN_wheel", "diverged", "tip_error_mean_m"]))
@@ -562,7 +562,7 @@ POINT_DEFAULTS: dict[str, Any] = {
 
 
 def _robot() -> Any:
-    from mm_pin.robot import MobileManipulator
+    from mm_pin.model.robot import MobileManipulator
 
     robot = getattr(_LOCAL, "robot", None)
     if robot is None:
@@ -575,7 +575,7 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
 
     Parameters (all optional; :data:`POINT_DEFAULTS`):
 
-    * ``controller``: a name of :data:`mm_pin.scenarios.CONTROLLERS` (``"rac-piafc"``), or a
+    * ``controller``: a name of :data:`mm_pin.experiments.scenarios.CONTROLLERS` (``"rac-piafc"``), or a
       user's law as ``"path/to/file.py:Name"`` or ``"package.module:Name"``;
     * ``disturbance``: ``"none"``, ``"vibration"`` or ``"impact"`` (the paper's);
     * ``gains``: base gain set, ``"tuned"`` or ``"paper"``;
@@ -588,18 +588,18 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
       IN and IN_P for the RAC family and ``inertia_scale = 1 + e`` for computed torque
       (every inertia of its model wrong by e);
     * ``phase_<actuator>``: phase shift in [rad] of the vibration on that actuator;
-    * ``limits``: the drives' limits (default True, :mod:`mm_pin.actuators`); False for the
+    * ``limits``: the drives' limits (default True, :mod:`mm_pin.model.actuators`); False for the
       paper's unlimited runs (stability studies compared with linear models use that).
 
     ``seed`` seeds the sensors' noise (ideal sensors here: unused, kept for the sweep
-    signature). Returns the fields of :class:`mm_pin.metrics.RunMetrics` that are
+    signature). Returns the fields of :class:`mm_pin.experiments.metrics.RunMetrics` that are
     numbers (errors in [m], NaN when diverged), ``diverged`` and ``slip`` as bools, and
     ``t_end_s``, the last simulated time.
     """
-    from mm_pin.compare import run_one, scenario_gains
-    from mm_pin.controllers import ComputedTorque, Controller
     from mm_pin.disturbances import Impact, NoDisturbance, Vibration
-    from mm_pin.scenarios import GAIN_SETS, GainSet, Scenario, make_controller, paper_reference
+    from mm_pin.experiments.compare import run_one, scenario_gains
+    from mm_pin.experiments.scenarios import GAIN_SETS, GainSet, Scenario, make_controller, paper_reference
+    from mm_pin.laws import ComputedTorque, Controller
 
     unknown = sorted(set(params) - set(POINT_DEFAULTS))
     if unknown:

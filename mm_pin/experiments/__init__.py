@@ -1,0 +1,1 @@
+"""Experiments: the paper's scenarios, run configurations, comparisons, metrics and sweeps."""
