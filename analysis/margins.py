@@ -16,12 +16,13 @@ import warnings
 import numpy as np
 
 from mm_pin.errors import MMPinError
+from mm_pin.experiments.margins import margins_table
 from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
 from mm_pin.laws import RACAFC
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
 from mm_pin.stability.linearise import closed_loop, linear_plant, operating_point, stability_boundary
-from mm_pin.stability.margins import loop_at, margins_markdown, margins_table
+from mm_pin.stability.margins import loop_at, margins_markdown
 from mm_pin.viz.report import claim_output_dir
 
 

@@ -35,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mm_pin as mp
-from mm_pin.plants.slip import SlipModel, simulate_slip
+from mm_pin.plants.slip import SlipModel, SlipPlant
 from tests.test_actuators import ConstantTorque
 
 SPIN = (20.0, -20.0)
@@ -56,7 +56,7 @@ def ours(
     """The slip plant's run of constant wheel torques ``tau`` [N m] from rest at step ``dt`` [s]."""
     law = ConstantTorque([*tau, 0.0, 0.0])
     model = SlipModel(stiffness=k, mu=mu)
-    return simulate_slip(robot, law, np.zeros(7), np.zeros(4), duration, model=model, dt=dt, Ts=dt)
+    return mp.Simulator(SlipPlant(robot, model), dt=dt, Ts=dt).run(law, np.zeros(7), np.zeros(4), duration)
 
 
 def sampled(run: mp.SimResult) -> tuple[np.ndarray, np.ndarray]:

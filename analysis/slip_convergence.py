@@ -17,7 +17,7 @@ import numpy as np
 
 import mm_pin as mp
 from mm_pin.experiments.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, scenario_reference
-from mm_pin.plants.slip import SlipModel, simulate_slip
+from mm_pin.plants.slip import SlipModel, SlipPlant
 
 STIFFNESS = (1e3, 1e4, 1e5, 1e6, 1e7)
 
@@ -45,9 +45,8 @@ def main() -> None:
         cells = []
         slip = 0.0
         for dt in (1e-4, 5e-5):
-            run = simulate_slip(
-                robot, law(), q0, nu0, args.duration, model=SlipModel(stiffness=k), dt=dt, raise_on_divergence=False
-            )
+            sim = mp.Simulator(SlipPlant(robot, SlipModel(stiffness=k)), dt=dt, Ts=1e-3)
+            run = sim.run(law(), q0, nu0, args.duration, raise_on_divergence=False)
             if run.metadata["status"] != "completed":
                 cells += [f"diverged at {run.t[-1]:.3f} s", "—"]
                 continue

@@ -25,7 +25,7 @@ from mm_pin.experiments.scenarios import (
     scenario_reference,
 )
 from mm_pin.model.actuators import ActuatorLimits
-from mm_pin.plants.slip import simulate_slip
+from mm_pin.plants.slip import SlipPlant
 from mm_pin.sensors import ActuatorSensors
 
 
@@ -39,15 +39,14 @@ def main() -> None:
 
     def run(nu: np.ndarray, backend: str) -> mp.SimResult:
         law = make_controller("rac-piafc", robot, scenario_reference(robot, scenario), TUNED_GAINS, scenario.Ts)
-        return simulate_slip(
-            robot,
+        sim = mp.Simulator(SlipPlant(robot), dt=1e-4, Ts=scenario.Ts, actuators=ActuatorLimits.from_robot(robot))
+        return sim.run(
             law,
             q0,
             nu,
             args.duration,
             disturbance=scenario.disturbance,
             sensors=ActuatorSensors(scenario.sensors, scenario.Ts),
-            actuators=ActuatorLimits.from_robot(robot),
             backend=backend,
         )
 

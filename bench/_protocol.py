@@ -44,3 +44,19 @@ def write_json(path: Path | None, report: dict[str, Any]) -> None:
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+
+
+def environment() -> dict[str, str]:
+    """The date, machine and versions a report was measured with."""
+    import platform
+
+    import numpy as np
+    import pinocchio as pin
+
+    return {
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pinocchio": pin.__version__,
+    }

@@ -16,13 +16,13 @@ the real-time factor is given on both clocks.
   ``forwardKinematics`` (with velocity and zero acceleration) + ``computeJointJacobians``
   + ``updateFramePlacements`` + two frame Jacobians and two frame classical
   accelerations (F and the tip E);
-* plant step (Python loop): ``Simulator._step`` (three stages) + ``Simulator._accel`` (the
-  fourth, which ``Simulator.run`` evaluates after each step), with the paper's vibration;
+* plant step (Python loop): ``PlantKernel.step`` (three stages) + ``PlantKernel.accel`` (the
+  fourth, which the rolling plant evaluates after each step), with the paper's vibration;
 * controller step (Python loop): RAC-PIAFC (tuned gains) on
   ``ActuatorSensors(SensorSpec.ideal(), Ts)``, ``controller.compute(t, sensors.measure(truth))``
   plus ``controller.signals()``;
 * floor called from C++: the same Pinocchio calls made by the compiled extension in a C++
-  loop (``mm_pin._closed_loop.floor_step_seconds``, wall clock): Pinocchio's work alone;
+  loop (:func:`mm_pin.plants.compiled.floor_step_seconds`, wall clock): Pinocchio's work alone;
 * closed-loop step: ``Simulator.run`` of the paper's RAC-PIAFC run (dt = Ts = 1 ms,
   tuned gains, the paper's initial state and circle reference, vibration, ideal
   ActuatorSensors) divided by its number of steps: plant + controller + sensors +
@@ -62,8 +62,9 @@ from mm_pin.experiments.compare import run_one
 from mm_pin.experiments.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, paper_reference
 from mm_pin.experiments.sweep import default_workers, grid, simulate_point, timed_sweep
 from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants import compiled
+from mm_pin.plants.kernels import PlantKernel
 from mm_pin.sensors import ActuatorSensors, Measurement, SensorSpec
-from mm_pin.sim import native as _native_loop
 from mm_pin.sim.simulator import Simulator
 
 DT = 1e-3
@@ -93,10 +94,10 @@ def measure(repeats: int = 200, n: int = 250, duration: float = 20.0, run_repeat
     model = robot.model
     data = model.createData()
     q, nu, nu_dot, tau, t = _mid_run_state(robot)
-    q_pin = robot._q_to_pin(q)
-    v_pin = robot._S_pin @ nu
+    q_pin = robot.q_to_pinocchio(q)
+    v_pin = robot.S_pin @ nu
     a_zero = np.zeros(model.nv)
-    fid_F, fid_E = robot._fid_F, robot._fid_E
+    fid_F, fid_E = robot.task_frames
     crba, nle = pin.crba, pin.nonLinearEffects
     fk, jac, frames = pin.forwardKinematics, pin.computeJointJacobians, pin.updateFramePlacements
     frame_jac, frame_acc, lwa = pin.getFrameJacobian, pin.getFrameClassicalAcceleration, pin.LOCAL_WORLD_ALIGNED
@@ -125,13 +126,13 @@ def measure(repeats: int = 200, n: int = 250, duration: float = 20.0, run_repeat
         kinematics()
 
     vibration = Vibration.paper()
-    sim = Simulator(robot, dt=DT, Ts=DT)
+    kernel = PlantKernel(model, model.createData(), robot.S_pin, DT)
     tau_d = vibration(t)
-    a1, _ = sim._accel(q_pin, nu, tau + tau_d)
+    a1, _ = kernel.accel(q_pin, nu, tau + tau_d)
 
     def plant_step() -> None:
-        q2, nu2 = sim._step(q_pin, nu, a1, tau, t, vibration)
-        sim._accel(q2, nu2, tau + tau_d)
+        q2, nu2 = kernel.step(q_pin, nu, a1, tau + vibration(t + 0.5 * DT), tau + vibration(t + DT))
+        kernel.accel(q2, nu2, tau + tau_d)
 
     controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, DT)
     sensors = ActuatorSensors(SensorSpec.ideal(), DT)
@@ -153,11 +154,8 @@ def measure(repeats: int = 200, n: int = 250, duration: float = 20.0, run_repeat
     }
 
     # Pinocchio's work per closed-loop step called from C++ (no Python call overhead).
-    if _native_loop.available():
-        native_model = _native_loop.kinematic_model(robot)
-        r["floor_native_step_us"] = us * min(
-            _native_loop._ext.floor_step_seconds(native_model, q_pin, v_pin, n) for _ in range(repeats)
-        )
+    if compiled.available():
+        r["floor_native_step_us"] = us * min(compiled.floor_step_seconds(robot, q, nu, n) for _ in range(repeats))
 
     # The paper's run, as run_one sets it up (without the metrics), timed alone, on each loop.
     scenario = Scenario("vibration", Vibration.paper(), duration=duration, settle=min(5.0, duration / 2))
@@ -167,7 +165,7 @@ def measure(repeats: int = 200, n: int = 250, duration: float = 20.0, run_repeat
     run_sensors = ActuatorSensors(scenario.sensors, scenario.Ts)
     statuses: list[str] = []
     n_steps = round(duration / DT)
-    backends = ["native", "python"] if _native_loop.available() else ["python"]
+    backends = ["native", "python"] if compiled.available() else ["python"]
     for backend in backends:
 
         def paper_run(backend: str = backend) -> None:
@@ -263,7 +261,7 @@ def table(report: dict[str, Any]) -> str:
     if "floor_native_step_us" in r:
         rows.append(("floor called from C++ (no call overhead)", f"{r['floor_native_step_us']:10.2f} us"))
     rows += [
-        ("Python loop: plant step (_step + _accel)", f"{r['plant_step_us']:10.2f} us"),
+        ("Python loop: plant step (kernel step + accel)", f"{r['plant_step_us']:10.2f} us"),
         ("Python loop: controller step (sensors + RAC-PIAFC)", f"{r['controller_step_us']:10.2f} us"),
         ("ratio Python plant / floor pairs", f"{r['ratio_plant_to_floor_pairs']:10.2f}"),
         ("ratio Python controller / floor kinematics", f"{r['ratio_controller_to_floor_kinematics']:10.2f}"),

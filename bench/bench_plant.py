@@ -10,8 +10,8 @@ run, on one state:
   Pinocchio calls every forward-dynamics evaluation needs), and four such pairs, the
   floor of one RK4 step (four stages);
 * ``robot.forward_dynamics``: the public, validated path;
-* ``Simulator._accel``: the simulator's forward dynamics;
-* ``Simulator._step``: one commutator-free RK4 plant step;
+* ``PlantKernel.accel``: the rolling plant's forward dynamics (:mod:`mm_pin.plants.kernels`);
+* ``PlantKernel.step``: one commutator-free RK4 plant step;
 * ``Simulator.run``: a whole open-loop run (``ZeroTorque``), its time per plant step and
   its real-time factor (simulated seconds per wall second).
 
@@ -37,6 +37,7 @@ from _protocol import min_per_call, render, write_json
 
 from mm_pin.laws.controller import ZeroTorque
 from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants.kernels import PlantKernel
 from mm_pin.sim.simulator import Bounds, Simulator
 
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.2])
@@ -51,8 +52,9 @@ def measure(repeats: int = 7, n: int = 20000, duration: float = 20.0, run_repeat
     model = robot.model
     data = model.createData()
     sim = Simulator(robot, dt=DT, bounds=Bounds(joint_limits=False))
-    q_pin = robot._q_to_pin(Q0)
-    v_pin = robot._S_pin @ NU0
+    kernel = PlantKernel(model, model.createData(), robot.S_pin, DT)
+    q_pin = robot.q_to_pinocchio(Q0)
+    v_pin = robot.S_pin @ NU0
     crba, nle = pin.crba, pin.nonLinearEffects
 
     def pair() -> None:
@@ -69,14 +71,14 @@ def measure(repeats: int = 7, n: int = 20000, duration: float = 20.0, run_repeat
         crba(model, data, q_pin)
         nle(model, data, q_pin, v_pin)
 
-    a1, _ = sim._accel(q_pin, NU0, TAU0)
+    a1, _ = kernel.accel(q_pin, NU0, TAU0)
     us = 1e6
     results: dict[str, float] = {
         "floor_pair_us": us * min_per_call(pair, n, repeats),
         "floor_step_us": us * min_per_call(four_pairs, n // 4, repeats),
         "forward_dynamics_us": us * min_per_call(lambda: robot.forward_dynamics(Q0, NU0, TAU0), n, repeats),
-        "accel_us": us * min_per_call(lambda: sim._accel(q_pin, NU0, TAU0), n, repeats),
-        "step_us": us * min_per_call(lambda: sim._step(q_pin, NU0, a1, TAU0, 0.0, None), n // 4, repeats),
+        "accel_us": us * min_per_call(lambda: kernel.accel(q_pin, NU0, TAU0), n, repeats),
+        "step_us": us * min_per_call(lambda: kernel.step(q_pin, NU0, a1, TAU0, TAU0), n // 4, repeats),
     }
     controller = ZeroTorque()
     wall = min_per_call(lambda: sim.run(controller, Q0, NU0, duration), 1, run_repeats)
@@ -115,8 +117,8 @@ def table(report: dict[str, Any]) -> str:
         ("floor: crba + nonLinearEffects (1 pair)", f"{r['floor_pair_us']:10.2f} us"),
         ("floor: one RK4 step (4 pairs)", f"{r['floor_step_us']:10.2f} us"),
         ("robot.forward_dynamics (public)", f"{r['forward_dynamics_us']:10.2f} us"),
-        ("Simulator._accel", f"{r['accel_us']:10.2f} us"),
-        ("Simulator._step (RK4)", f"{r['step_us']:10.2f} us"),
+        ("PlantKernel.accel", f"{r['accel_us']:10.2f} us"),
+        ("PlantKernel.step (RK4)", f"{r['step_us']:10.2f} us"),
         (f"Simulator.run {report['protocol']['run']['duration_s']:g} s, per step", f"{r['run_per_step_us']:10.2f} us"),
         ("Simulator.run wall time", f"{r['run_wall_s']:10.3f} s"),
         ("real-time factor (sim s / wall s)", f"{r['real_time_factor']:10.2f}"),

@@ -36,7 +36,8 @@ from mm_pin.experiments.scenarios import (  # noqa: E402
     scenario_reference,
 )
 from mm_pin.model.actuators import ActuatorLimits  # noqa: E402
-from mm_pin.plants.slip import SlipModel, simulate_slip  # noqa: E402
+from mm_pin.plants import compiled  # noqa: E402
+from mm_pin.plants.slip import SlipModel, SlipPlant  # noqa: E402
 from mm_pin.sensors import ActuatorSensors  # noqa: E402
 
 
@@ -57,24 +58,23 @@ def main(argv: list[str] | None = None) -> int:
     def run(backend: str) -> float:
         law = make_controller("rac-piafc", robot, scenario_reference(robot, scenario), TUNED_GAINS, 1e-3)
         t0 = clock()
-        result = simulate_slip(
-            robot,
+        sim = mp.Simulator(
+            SlipPlant(robot, SlipModel(stiffness=1e5)), dt=dt, Ts=1e-3, actuators=ActuatorLimits.from_robot(robot)
+        )
+        result = sim.run(
             law,
             q0,
             nu0,
             args.duration,
-            model=SlipModel(stiffness=1e5),
-            dt=dt,
             disturbance=scenario.disturbance,
             sensors=ActuatorSensors(scenario.sensors, 1e-3),
-            actuators=ActuatorLimits.from_robot(robot),
             backend=backend,
         )
         elapsed = clock() - t0
         assert result.metadata["backend"] == backend
         return elapsed
 
-    backends = ["python"] + (["native"] if mp._native_loop.available() else [])
+    backends = ["python"] + (["native"] if compiled.available() else [])
     report: dict[str, object] = {"python": platform.python_version(), "clock": args.clock, "steps": steps}
     rows = [("steps per run", f"{steps} (dt = 0.1 ms, {args.duration:g} s)")]
     for backend in backends:

@@ -18,22 +18,19 @@ and period, the paper's start and circle), 3 s runs of ``Simulator.run``, best o
 from __future__ import annotations
 
 import argparse
-import platform
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "examples"))
 
-from _protocol import render, write_json  # noqa: E402
+from _protocol import environment, render, write_json  # noqa: E402
 from sliding_mode import SlidingMode  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
-from mm_pin.sim import native as _native_loop  # noqa: E402
+from mm_pin.plants import compiled  # noqa: E402
 
 
 class PlainSlidingMode(SlidingMode):
@@ -74,10 +71,7 @@ def main() -> int:
             best = min(best, time.process_time() - t0)
         per_ms[name] = 1e6 * best / (1e3 * args.duration)
         modes[name] = f"{res.metadata['backend']} loop, law {res.metadata['law_mode']}"
-    model = _native_loop.kinematic_model(robot)
-    q_pin = robot.q_to_pinocchio(q0)
-    v = np.zeros(7)
-    floor = min(_native_loop._ext.floor_step_seconds(model, q_pin, v, 2000) for _ in range(50)) * 1e6
+    floor = min(compiled.floor_step_seconds(robot, q0, nu0, 2000) for _ in range(50)) * 1e6
     base = per_ms["rac-afc (built-in)"]
     rows = [(name, f"{value:7.2f} µs/ms  {value / base:5.2f}x  ({modes[name]})") for name, value in per_ms.items()]
     rows.append(("Pinocchio's work per step, from C++", f"{floor:7.2f} µs"))
@@ -86,9 +80,7 @@ def main() -> int:
     write_json(
         args.json,
         {
-            "date": time.strftime("%Y-%m-%d"),
-            "machine": platform.platform(),
-            "python": platform.python_version(),
+            **environment(),
             "duration_s": args.duration,
             "repeats": args.repeats,
             "us_per_simulated_ms": per_ms,

@@ -1,28 +1,31 @@
-// The closed loop of mm_pin.simulator.Simulator.run in compiled code: the plant and the sensors.
+// The closed loop of mm_pin.sim.simulator.Simulator.run in compiled code: one loop, any plant, any law.
 //
-// What this file computes is the Python loop of Simulator.run for the package's sensor
-// models, any disturbance and task reference given as samples, and any control law of
-// the law protocol (mm_pin/controllers/law.py): the same formulas, in the same order, on
-// Pinocchio's own C++ algorithms (crba, nonLinearEffects, integrate, forwardKinematics,
-// frame Jacobians and classical accelerations) instead of its Python bindings. No physics
-// and no control law is written here: the law is called through a C function pointer (a
-// numba cfunc compiled from the law's Python step) or, for a plain Python law, as a Python
-// callable with the GIL taken; this file only hands it the measurement, the model
-// quantities it declares (task position, J, J_dot nu, M_r, h_r on its own model), the
-// reference sample, its state and its parameters.
+// What this file computes is the Python loop of Simulator.run (mm_pin/sim/simulator.py) for
+// the package's sensor models, any disturbance and task reference given as samples, any
+// control law of the law protocol (mm_pin/laws/protocol.py) and either plant of
+// mm_pin/plants: the same formulas, in the same order, on Pinocchio's own C++ algorithms
+// (crba, nonLinearEffects, rnea, integrate, forwardKinematics, frame Jacobians and
+// classical accelerations) instead of its Python bindings. No control law is written here:
+// the law is called through a C function pointer (a numba cfunc compiled from the law's
+// Python step) or, for a plain Python law, as a Python callable with the GIL taken; this
+// file only hands it the measurement, the model quantities it declares (task position, J,
+// J_dot nu, M_r, h_r on its own model), the reference sample, its state and its parameters.
 //
-// The Python side (mm_pin/_native_loop.py) decides when this loop applies, samples the
+// Every size comes from the robot's layout at run time (mm_pin/model/layout.py): nq, nv,
+// the n actuators and the n_task task rows; the buffers are allocated once per run. The
+// plants stand behind one interface (Plant, below), as in mm_pin/plants/base.py: the
+// rolling plant's commutator-free RK4 on the reduced dynamics (mm_pin/plants/rolling.py)
+// and the slip plant's semi-implicit step (mm_pin/plants/slip.py). The loop names neither.
+//
+// The Python side (mm_pin/sim/native.py) decides when this loop applies, samples the
 // reference and the disturbance (functions of time) into arrays, allocates the logs, and
 // words any divergence. The inputs come in chunks of `chunk` steps (a multiple of the
 // control ratio): at the start of each later chunk the loop calls `refill(k0)`, which
 // writes the inputs of steps k0 .. k0 + chunk - 1 into the same arrays, so a long run holds
 // one chunk of inputs, not the whole run's. The logs keep every `log_every`-th step and
-// the last one; tests/test_native_loop.py checks it against the Python loop to
+// the last one; tests/test_native_loop.py checks the loop against the Python loop to
 // 1e-12. The round-off differs from the Python loop only where the operations differ:
-// Eigen's LU and products instead of LAPACK's and NumPy's, glibc's atan2 instead of
-// NumPy's.
-//
-// Sizes are those MobileManipulator enforces: nq = 10, nv = 7, four actuators, five tasks.
+// Eigen's LU and products instead of LAPACK's and NumPy's, glibc's atan2 instead of NumPy's.
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -33,10 +36,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
-#include <deque>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -55,24 +59,11 @@ namespace pin = pinocchio;
 
 namespace {
 
-constexpr int NQ = 10;
-constexpr int NV = 7;
-constexpr int M = 4;  // actuators
-constexpr int T = 5;  // tasks (x_F, y_F, phi, x_E, y_E)
-
-using Vec4 = Eigen::Matrix<double, M, 1>;
-using Vec5 = Eigen::Matrix<double, T, 1>;
-using Mat4 = Eigen::Matrix<double, M, M>;
-using Mat54 = Eigen::Matrix<double, T, M>;
-using MatS = Eigen::Matrix<double, NV, M>;
-using MatST = Eigen::Matrix<double, M, NV>;
-using VecV = Eigen::Matrix<double, NV, 1>;
-using VecQ = Eigen::Matrix<double, NQ, 1>;
-using Mat7 = Eigen::Matrix<double, NV, NV>;
-using Mat6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
-using Mat6V = Eigen::Matrix<double, 6, NV>;
-
+using Vec = Eigen::VectorXd;
+using Mat = Eigen::MatrixXd;
 using RowArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+using OutArray = py::array_t<double, py::array::c_style>;
+using Slot = std::pair<int, int>;  // (physical index, Pinocchio q index)
 
 const double PI = M_PI;  // math.pi, the same double
 const double TWO_PI = 2.0 * PI;
@@ -88,13 +79,7 @@ inline double py_mod(double x, double y) {
   return mod;
 }
 
-
-template <typename Derived>
-bool all_finite(const Eigen::MatrixBase<Derived>& x) {
-  return x.allFinite();
-}
-
-pin::SE3 se3_from(const py::array_t<double, py::array::c_style | py::array::forcecast>& H) {
+pin::SE3 se3_from(const RowArray& H) {
   if (H.ndim() != 2 || H.shape(0) != 4 || H.shape(1) != 4) throw std::invalid_argument("a placement must be 4x4");
   auto h = H.unchecked<2>();
   Eigen::Matrix3d R;
@@ -117,11 +102,15 @@ pin::JointModel joint_from(const std::string& kind, const Eigen::Vector3d& axis)
   if (kind == "JointModelRUBZ") return pin::JointModelRUBZ();
   if (kind == "JointModelRevoluteUnaligned") return pin::JointModelRevoluteUnaligned(axis);
   if (kind == "JointModelRevoluteUnboundedUnaligned") return pin::JointModelRevoluteUnboundedUnaligned(axis);
+  if (kind == "JointModelPX") return pin::JointModelPX();
+  if (kind == "JointModelPY") return pin::JointModelPY();
+  if (kind == "JointModelPZ") return pin::JointModelPZ();
+  if (kind == "JointModelPrismaticUnaligned") return pin::JointModelPrismaticUnaligned(axis);
   throw std::invalid_argument("joint type " + kind + " is not supported by the compiled loop");
 }
 
 // Adds the joints (kind, parent, placement, mass, lever, inertia, axis) to `model`, in order:
-// the Python model's own numbers (mm_pin._native_loop.joint_tuples).
+// the Python model's own numbers (mm_pin.plants.compiled.joint_tuples).
 void add_joints(pin::Model& model, const std::vector<py::tuple>& joints) {
   for (std::size_t k = 0; k < joints.size(); ++k) {
     const py::tuple& j = joints[k];
@@ -150,263 +139,483 @@ void add_joints(pin::Model& model, const std::vector<py::tuple>& joints) {
   }
 }
 
-// A Pinocchio model rebuilt joint by joint from the Python model's own numbers, with the
-// two frames the RAC needs (F and the tip E), the constraint basis and the layout of q.
-struct KinematicModel {
+// A Pinocchio model rebuilt joint by joint from the Python model's own numbers (its joints,
+// armature and gravity), with gravity and armature set as there.
+void build_model(pin::Model& model, const std::vector<py::tuple>& joints, const RowArray& armature,
+                 const RowArray& gravity) {
+  add_joints(model, joints);
+  if (armature.size() != model.nv || gravity.size() != 6)
+    throw std::invalid_argument("armature must be (nv,) and gravity (6,)");
+  for (int i = 0; i < model.nv; ++i) model.armature(i) = armature.data()[i];
+  model.gravity = pin::Motion(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(gravity.data()));
+}
+
+Mat matrix_from(const RowArray& a, int rows, int cols, const char* name) {
+  if (a.ndim() != 2 || a.shape(0) != rows || a.shape(1) != cols)
+    throw std::invalid_argument(std::string(name) + " must be " + std::to_string(rows) + " x " + std::to_string(cols));
+  return Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(a.data(), rows,
+                                                                                                   cols);
+}
+
+// The robot as the loop sees it (mm_pin.model.robot.MobileManipulator): its Pinocchio model,
+// the constraint basis S, the map between the physical configuration and Pinocchio's
+// (mm_pin.model.coordinates.Coordinates) and the task plan (mm_pin.model.dynamics.TaskPlan).
+// Every buffer is sized here, once.
+struct RobotModel {
   pin::Model model;
   pin::Data data;
-  MatS S;
-  MatST ST;
-  Vec4 heading_row;
-  pin::FrameIndex fid_F = 0, fid_E = 0;
-  int iq_root = 0;
-  std::array<int, 4> iq{};  // Pinocchio q index of wheel L, wheel R, joint 1, joint 2
-  Mat7 M_fixed;             // M at the last call of mass_matrix (both triangles)
-  Mat6V JF = Mat6V::Zero(), JE = Mat6V::Zero();  // frame Jacobians: the columns outside the frame's chain stay 0
+  int nv = 0, n = 0, nq = 0, n_task = 0;
+  Mat S, ST;
+  std::vector<Slot> linear, angles;
+  std::vector<int> v_perm;  // Pinocchio's velocity index of each physical velocity coordinate
+  struct FrameRows {
+    pin::FrameIndex fid;
+    int row, comp, count;
+  };
+  std::vector<FrameRows> frames;
+  int heading = -1;
+  std::vector<std::array<int, 3>> posture;  // (task row, nu column, physical q index)
+  Vec heading_row;
+  Mat M_full;  // M at the last call of mass_matrix (both triangles)
+  std::vector<Mat> J6;  // one frame Jacobian per task frame: the columns outside its chain stay 0
+  // Scratch of the dynamics (sized once).
+  Vec v, rhs, h;
+  Mat MS, STM;
+  int iq_root = 0;  // Pinocchio's q index of the planar root's x
+  Eigen::PartialPivLU<Mat> lu;
 
-  KinematicModel(const std::vector<py::tuple>& joints, const py::tuple& frame_F, const py::tuple& frame_E,
-                 const RowArray& S_pin, int iq_root_, const std::vector<int>& iq_, const RowArray& heading,
-                 const RowArray& armature, const RowArray& gravity) {
-    add_joints(model, joints);
-    if (model.nq != NQ || model.nv != NV)
-      throw std::invalid_argument("the compiled loop needs nq = 10 and nv = 7, got nq = " + std::to_string(model.nq) +
-                                  ", nv = " + std::to_string(model.nv));
-    fid_F = model.addFrame(pin::Frame("F", frame_F[0].cast<pin::JointIndex>(), se3_from(frame_F[1].cast<RowArray>()),
-                                      pin::OP_FRAME),
-                           false);
-    fid_E = model.addFrame(pin::Frame("E", frame_E[0].cast<pin::JointIndex>(), se3_from(frame_E[1].cast<RowArray>()),
-                                      pin::OP_FRAME),
-                           false);
-    // Pinocchio's crba adds the armature and nonLinearEffects the gravity: the Python model's own.
-    if (armature.size() != model.nv || gravity.size() != 6)
-      throw std::invalid_argument("armature must be (nv,) and gravity (6,)");
-    for (int i = 0; i < model.nv; ++i) model.armature(i) = armature.data()[i];
-    model.gravity = pin::Motion(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(gravity.data()));
+  RobotModel(const std::vector<py::tuple>& joints, const RowArray& armature, const RowArray& gravity,
+             const std::vector<py::tuple>& task_frames, const RowArray& S_pin, const std::vector<Slot>& linear_,
+             const std::vector<Slot>& angles_, const std::vector<int>& v_perm_, int n_task_,
+             const std::vector<std::array<int, 4>>& frame_rows, int heading_, const std::vector<std::array<int, 3>>& posture_,
+             const RowArray& heading_row_) {
+    build_model(model, joints, armature, gravity);
+    // The task frames (F, E) as Pinocchio frames on the rebuilt model: (parent joint, placement).
+    std::vector<pin::FrameIndex> fids;
+    for (std::size_t i = 0; i < task_frames.size(); ++i) {
+      const py::tuple& f = task_frames[i];
+      fids.push_back(model.addFrame(pin::Frame("task_" + std::to_string(i), f[0].cast<pin::JointIndex>(),
+                                               se3_from(f[1].cast<RowArray>()), pin::OP_FRAME),
+                                    false));
+    }
     data = pin::Data(model);
-    if (S_pin.ndim() != 2 || S_pin.shape(0) != NV || S_pin.shape(1) != M) throw std::invalid_argument("S must be 7x4");
-    auto s = S_pin.unchecked<2>();
-    for (int i = 0; i < NV; ++i)
-      for (int j = 0; j < M; ++j) S(i, j) = s(i, j);
+    nv = model.nv;
+    n = static_cast<int>(S_pin.ndim() == 2 ? S_pin.shape(1) : 0);
+    S = matrix_from(S_pin, nv, n, "S_pin");
     ST = S.transpose();
-    auto hr = heading.unchecked<1>();
-    for (int j = 0; j < M; ++j) heading_row(j) = hr(j);
-    iq_root = iq_root_;
-    if (iq_.size() != 4) throw std::invalid_argument("iq must list 4 indices");
-    for (int j = 0; j < 4; ++j) iq[j] = iq_[j];
+    linear = linear_;
+    angles = angles_;
+    nq = static_cast<int>(linear.size() + angles.size());
+    v_perm = v_perm_;
+    if (static_cast<int>(v_perm.size()) != nv || nq != nv) throw std::invalid_argument("bad coordinates");
+    for (const auto& s : linear)
+      if (s.first < 0 || s.first >= nq || s.second < 0 || s.second >= model.nq) throw std::invalid_argument("bad slot");
+    for (const auto& s : angles)
+      if (s.first < 0 || s.first >= nq || s.second < 0 || s.second + 1 >= model.nq) throw std::invalid_argument("bad slot");
+    n_task = n_task_;
+    for (const auto& r : frame_rows) {
+      if (r[0] < 0 || r[0] >= static_cast<int>(fids.size()) || r[1] + r[3] > n_task || r[2] + r[3] > 3)
+        throw std::invalid_argument("bad task frame rows");
+      frames.push_back({fids[r[0]], r[1], r[2], r[3]});
+    }
+    heading = heading_;
+    posture = posture_;
+    if (heading_row_.size() != n) throw std::invalid_argument("heading_row must be (n,)");
+    heading_row = Eigen::Map<const Vec>(heading_row_.data(), n);
+    M_full = Mat::Zero(nv, nv);
+    J6.assign(frames.size(), Mat::Zero(6, nv));
+    v = Vec::Zero(nv);
+    rhs = Vec::Zero(n);
+    h = Vec::Zero(nv);
+    MS = Mat::Zero(nv, n);
+    STM = Mat::Zero(n, nv);
+    lu = Eigen::PartialPivLU<Mat>(n);
+    bool found = false;
+    for (const auto& s : linear)
+      if (s.first == 0) {
+        iq_root = s.second;
+        found = true;
+      }
+    if (!found) throw std::invalid_argument("the platform's x has no slot");
   }
 
-  // M_r = S^T (M S) and the reduced acceleration under tau_total (the plant's forward dynamics).
-  void accel(const VecQ& q, const Vec4& nu, const Vec4& tau_total, Vec4& nu_dot, Mat4& M_r) {
-    VecV v = S * nu;
+  // Physical configuration to Pinocchio's (Coordinates.to_pin).
+  void to_pin(const double* q, Vec& q_pin) const {
+    for (const auto& s : linear) q_pin(s.second) = q[s.first];
+    for (const auto& s : angles) {
+      q_pin(s.second) = std::cos(q[s.first]);
+      q_pin(s.second + 1) = std::sin(q[s.first]);
+    }
+  }
+
+  // The physical configuration after a step, its angles continued from `phys` (Coordinates.unwrap).
+  void unwrap(const Vec& q_pin, std::vector<double>& phys) const {
+    for (const auto& s : linear) phys[s.first] = q_pin(s.second);
+    for (const auto& s : angles) {
+      const double w = std::atan2(q_pin(s.second + 1), q_pin(s.second));
+      const double p = phys[s.first];
+      phys[s.first] = p + py_mod(w - p + PI, TWO_PI) - PI;
+    }
+  }
+
+  // M (nv, nv) at q, both triangles (crba fills the upper one; the Python binding mirrors it too).
+  const Mat& mass_matrix(const Vec& q) {
+    pin::crba(model, data, q, pin::Convention::LOCAL);
+    M_full = data.M;
+    M_full.triangularView<Eigen::StrictlyLower>() = M_full.transpose().triangularView<Eigen::StrictlyLower>();
+    return M_full;
+  }
+
+  const Vec& nonlinear_effects(const Vec& q, const Vec& vel) {
+    h = pin::nonLinearEffects(model, data, q, vel);
+    return h;
+  }
+
+  // M_r = S^T (M S) and the reduced acceleration under tau_total at (q, v = S nu) (the rolling plant's forward dynamics).
+  void accel_v(const Vec& q, const Vec& vel, const Vec& tau_total, Vec& nu_dot, Mat& M_r) {
+    MS.noalias() = mass_matrix(q) * S;
+    M_r.noalias() = ST * MS;
+    rhs = tau_total;
+    rhs.noalias() -= ST * nonlinear_effects(q, vel);
+    lu.compute(M_r);
+    nu_dot = lu.solve(rhs);
+  }
+
+  void accel(const Vec& q, const Vec& nu, const Vec& tau_total, Vec& nu_dot, Mat& M_r) {
+    v.noalias() = S * nu;
     accel_v(q, v, tau_total, nu_dot, M_r);
   }
 
-  // M (nv, nv) at q, both triangles (crba fills the upper one; the Python binding mirrors it too), as a
-  // fixed-size matrix so that the products with S are unrolled (no dynamic-size kernels).
-  const Mat7& mass_matrix(const VecQ& q) {
-    pin::crba(model, data, q, pin::Convention::LOCAL);
-    M_fixed = data.M;
-    M_fixed.triangularView<Eigen::StrictlyLower>() = M_fixed.transpose().triangularView<Eigen::StrictlyLower>();
-    return M_fixed;
+  // M_r (symmetrised) and h_r at (q, nu) (mm_pin.model.dynamics.reduced_dynamics): the law's model quantities,
+  // in that function's order of products, (S^T M) S.
+  void reduced_dynamics(const Vec& q, const Vec& nu, Mat& M_r, Vec& h_r) {
+    STM.noalias() = ST * mass_matrix(q);
+    M_r.noalias() = STM * S;
+    M_r = (0.5 * (M_r + M_r.transpose())).eval();
+    v.noalias() = S * nu;
+    h_r.noalias() = ST * nonlinear_effects(q, v);
   }
 
-  VecV nonlinear_effects(const VecQ& q, const VecV& v) {
-    return Eigen::Map<const VecV>(pin::nonLinearEffects(model, data, q, v).data());
-  }
-
-  void accel_v(const VecQ& q, const VecV& v, const Vec4& tau_total, Vec4& nu_dot, Mat4& M_r) {
-    M_r.noalias() = ST * (mass_matrix(q) * S);
-    Vec4 rhs = tau_total - ST * nonlinear_effects(q, v);
-    nu_dot = M_r.partialPivLu().solve(rhs);
-  }
-
-  // M_r (symmetrised) and h_r at (q, nu) (mm_pin.dynamics.reduced_dynamics): the law's model quantities.
-  void reduced_dynamics(const VecQ& q, const Vec4& nu, Mat4& M_r, Vec4& h_r) {
-    Mat4 MS = ST * mass_matrix(q) * S;
-    VecV v = S * nu;
-    M_r = 0.5 * (MS + MS.transpose());
-    h_r = ST * nonlinear_effects(q, v);
-  }
-
-  // Physical configuration (x, y, phi, theta_L, theta_R, theta_1, theta_2) to Pinocchio's.
-  VecQ q_to_pin(const std::array<double, 7>& q) const {
-    VecQ out;
-    out(iq_root) = q[0];
-    out(iq_root + 1) = q[1];
-    out(iq_root + 2) = std::cos(q[2]);
-    out(iq_root + 3) = std::sin(q[2]);
-    out(iq[0]) = std::cos(q[3]);
-    out(iq[0] + 1) = std::sin(q[3]);
-    out(iq[1]) = std::cos(q[4]);
-    out(iq[1] + 1) = std::sin(q[4]);
-    out(iq[2]) = q[5];
-    out(iq[3]) = q[6];
-    return out;
-  }
-
-  // Task position p (5,), Jacobian J (5, 4) and J_dot nu (5,) (mm_pin.dynamics.task_kinematics).
-  void task_kinematics(const VecQ& q, const Vec4& nu, double phi, Vec5& p, Mat54& J, Vec5& Jdot_nu) {
-    VecV v = S * nu;
-    pin::forwardKinematics(model, data, q, v, VecV::Zero());
+  // Task position, Jacobian J (n_task, n) and J_dot nu (mm_pin.model.dynamics.task_kinematics).
+  void task_kinematics(const Vec& q, const Vec& nu, const double* phys, Vec& p, Mat& J, Vec& Jdot_nu) {
+    v.noalias() = S * nu;
+    pin::forwardKinematics(model, data, q, v, Vec::Zero(nv));
     pin::computeJointJacobians(model, data);
-    pin::getFrameJacobian(model, data, fid_F, pin::LOCAL_WORLD_ALIGNED, JF);
-    pin::getFrameJacobian(model, data, fid_E, pin::LOCAL_WORLD_ALIGNED, JE);
-    J.topRows<2>().noalias() = JF.topRows<2>() * S;
-    J.row(2) = heading_row.transpose();
-    J.bottomRows<2>().noalias() = JE.topRows<2>() * S;
-    // Copies: linear() of the returned temporary would dangle.
-    const Eigen::Vector3d aF = pin::getFrameClassicalAcceleration(model, data, fid_F, pin::LOCAL_WORLD_ALIGNED).linear();
-    const Eigen::Vector3d aE = pin::getFrameClassicalAcceleration(model, data, fid_E, pin::LOCAL_WORLD_ALIGNED).linear();
-    const Eigen::Vector3d F = pin::updateFramePlacement(model, data, fid_F).translation();
-    const Eigen::Vector3d E = pin::updateFramePlacement(model, data, fid_E).translation();
-    p << F(0), F(1), phi, E(0), E(1);
-    Jdot_nu << aF(0), aF(1), 0.0, aE(0), aE(1);
+    J.setZero();
+    Jdot_nu.setZero();
+    for (std::size_t f = 0; f < frames.size(); ++f) {
+      const auto& r = frames[f];
+      pin::getFrameJacobian(model, data, r.fid, pin::LOCAL_WORLD_ALIGNED, J6[f]);
+      J.middleRows(r.row, r.count).noalias() = J6[f].middleRows(r.comp, r.count) * S;
+      // Copies: linear() of the returned temporary would dangle.
+      const Eigen::Vector3d a =
+          pin::getFrameClassicalAcceleration(model, data, r.fid, pin::LOCAL_WORLD_ALIGNED).linear();
+      for (int c = 0; c < r.count; ++c) Jdot_nu(r.row + c) = a(r.comp + c);
+    }
+    for (const auto& r : frames) {
+      const Eigen::Vector3d x = pin::updateFramePlacement(model, data, r.fid).translation();
+      for (int c = 0; c < r.count; ++c) p(r.row + c) = x(r.comp + c);
+    }
+    if (heading >= 0) {
+      J.row(heading) = heading_row.transpose();
+      p(heading) = phys[2];
+    }
+    for (const auto& r : posture) {
+      J(r[0], r[1]) = 1.0;
+      p(r[0]) = phys[r[2]];
+    }
   }
 };
 
-// The commutator-free RK4 step of mm_pin._fastpath.PlantKernel on a KinematicModel (the plant).
-void rk4_step(KinematicModel& km, double h, const VecQ& q, const Vec4& nu, const Vec4& a1, const Vec4& tau_mid,
-              const Vec4& tau_end, VecQ& q_new, Vec4& nu_new) {
-  const pin::Model& model = km.model;
-  const double hh = 0.5 * h;
-  const double c = h * h / 12.0;
-  Mat4 M_r;
-  VecV inc1 = (hh * km.S) * nu;  // h/2 S nu_1
-  VecQ q2, q3, q4, qa;
-  pin::integrate(model, q, inc1, q2);
-  Vec4 nu2 = nu + hh * a1;
-  VecV v2 = km.S * nu2;
-  Vec4 a2, a3, a4;
-  km.accel_v(q2, v2, tau_mid, a2, M_r);
+// ------------------------------------------------------------------------------------ plants
+// A plant the loop integrates (mm_pin/plants/base.py): its state, what the sensors read, its step.
+struct Plant {
+  virtual ~Plant() = default;
+  virtual RobotModel& robot() = 0;
+  // Begin at the physical q (nq) and nu (n) under the total torque tau_total, stepping by dt.
+  virtual void start(const double* q, const Vec& nu, const Vec& tau_total, double dt) = 0;
+  virtual const std::vector<double>& configuration() const = 0;
+  virtual const Vec& velocity() const = 0;
+  virtual const Vec& measured_acceleration() const = 0;
+  virtual void command(const Vec& tau_old, const Vec& tau_new) = 0;
+  // Step k: the acceleration to log (a_log) and the plant's signals at t; then move on unless `last`.
+  // d_mid, d_end: the disturbance at t + dt/2 and t + dt; tau_d: at t.
+  virtual void advance(const Vec& tau, const Vec& tau_d, const double* d_mid, const double* d_end, bool last,
+                       Vec& a_log) = 0;
+  virtual bool finite() const = 0;
+  virtual void settle(const Vec& total) = 0;
+  virtual int n_signals() const { return 0; }
+  virtual void signals(double* /*out*/) const {}
+};
 
-  pin::integrate(model, q, (hh * v2).eval(), q3);
-  Vec4 nu3 = nu + hh * a2;
-  VecV v3 = km.S * nu3;
-  km.accel_v(q3, v3, tau_mid, a3, M_r);
+// mm_pin.plants.rolling.RollingPlant: the commutator-free RK4 of mm_pin.plants.kernels.PlantKernel.
+struct RollingPlant : Plant {
+  std::shared_ptr<RobotModel> km;
+  double h = 0.0;
+  Vec q_pin, nu, nu_dot, a1, q_next, nu_next, total_mid, total_end;
+  Mat M_r;
+  bool commanded = false;
+  std::vector<double> phys;
+  // RK4 scratch
+  Vec inc1, v2, v3, v4, nu2, nu3, nu4, a2, a3, a4, q2, q3, q4, qa, w1, w2, dq, tmp_n;
+  Mat M_r_stage;
+  Eigen::PartialPivLU<Mat> lu;
 
-  pin::integrate(model, q2, (h * v3 - inc1).eval(), q4);  // h S (nu_3 - nu_1 / 2)
-  Vec4 nu4 = nu + h * a3;                                  // = nu_2 + h (a_3 - a_1 / 2)
-  VecV v4 = km.S * nu4;
-  km.accel_v(q4, v4, tau_end, a4, M_r);
+  explicit RollingPlant(std::shared_ptr<RobotModel> model) : km(std::move(model)) {
+    const int n = km->n, nv = km->nv, nqp = km->model.nq;
+    for (Vec* x : {&nu, &nu_dot, &a1, &nu_next, &total_mid, &total_end, &nu2, &nu3, &nu4, &a2, &a3, &a4, &tmp_n})
+      *x = Vec::Zero(n);
+    for (Vec* x : {&inc1, &v2, &v3, &v4, &w1, &w2, &dq}) *x = Vec::Zero(nv);
+    for (Vec* x : {&q_pin, &q_next, &q2, &q3, &q4, &qa}) *x = Vec::Zero(nqp);
+    M_r = Mat::Zero(n, n);
+    M_r_stage = Mat::Zero(n, n);
+    lu = Eigen::PartialPivLU<Mat>(n);
+    phys.assign(km->nq, 0.0);
+  }
 
-  // The two configuration increments and the velocity update of the Python kernel's K.
-  VecV w1 = inc1 + km.S * (c * (a1 + a2 - a3));
-  VecV w2 = inc1 + km.S * (c * (a1 + a2 + 3.0 * a3));
-  Vec4 w3 = (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
-  pin::integrate(model, q, w1, qa);
-  pin::integrate(model, qa, w2, q_new);
-  nu_new = nu + w3;
-}
+  RobotModel& robot() override { return *km; }
 
-// The slip plant of mm_pin/slip.py (SlipPlant.step): the platform a free planar body, the
-// wheel-ground forces a regularised Coulomb law on the dynamic normal loads of
-// mm_pin/loads.py (SupportLoads.normal_forces_full), one semi-implicit Euler step linearly
-// implicit in the friction. The same formulas in the same order; the plant's Pinocchio
-// model is the loop's KinematicModel, the loads' free-flyer model is built here.
-struct SlipPlantModel {
+  void start(const double* q, const Vec& nu0, const Vec& tau_total, double dt) override {
+    h = dt;
+    km->to_pin(q, q_pin);
+    std::copy(q, q + km->nq, phys.begin());
+    nu = nu0;
+    km->accel(q_pin, nu, tau_total, nu_dot, M_r);
+    commanded = false;
+  }
+
+  const std::vector<double>& configuration() const override { return phys; }
+  const Vec& velocity() const override { return nu; }
+  const Vec& measured_acceleration() const override { return nu_dot; }
+
+  void command(const Vec& tau_old, const Vec& tau_new) override {
+    tmp_n = tau_new - tau_old;
+    lu.compute(M_r);
+    a1 = nu_dot + lu.solve(tmp_n);
+    commanded = true;
+  }
+
+  void advance(const Vec& tau, const Vec& /*tau_d*/, const double* d_mid, const double* d_end, bool last,
+               Vec& a_log) override {
+    if (!commanded) a1 = nu_dot;
+    commanded = false;
+    a_log = a1;
+    if (last) return;
+    const int n = km->n;
+    total_mid = tau + Eigen::Map<const Vec>(d_mid, n);
+    total_end = tau + Eigen::Map<const Vec>(d_end, n);
+    rk4_step();
+  }
+
+  void rk4_step() {
+    const pin::Model& model = km->model;
+    const Mat& S = km->S;
+    const double hh = 0.5 * h;
+    const double c = h * h / 12.0;
+    inc1.noalias() = (hh * S) * nu;  // h/2 S nu_1
+    pin::integrate(model, q_pin, inc1, q2);
+    nu2 = nu + hh * a1;
+    v2.noalias() = S * nu2;
+    km->accel_v(q2, v2, total_mid, a2, M_r_stage);
+
+    dq = hh * v2;
+    pin::integrate(model, q_pin, dq, q3);
+    nu3 = nu + hh * a2;
+    v3.noalias() = S * nu3;
+    km->accel_v(q3, v3, total_mid, a3, M_r_stage);
+
+    dq = h * v3 - inc1;
+    pin::integrate(model, q2, dq, q4);  // h S (nu_3 - nu_1 / 2)
+    nu4 = nu + h * a3;                  // = nu_2 + h (a_3 - a_1 / 2)
+    v4.noalias() = S * nu4;
+    km->accel_v(q4, v4, total_end, a4, M_r_stage);
+
+    // The two configuration increments and the velocity update of the Python kernel's K.
+    tmp_n = c * (a1 + a2 - a3);
+    w1 = inc1;
+    w1.noalias() += S * tmp_n;
+    tmp_n = c * (a1 + a2 + 3.0 * a3);
+    w2 = inc1;
+    w2.noalias() += S * tmp_n;
+    pin::integrate(model, q_pin, w1, qa);
+    pin::integrate(model, qa, w2, q_next);
+    nu_next = nu + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+  }
+
+  bool finite() const override { return nu_next.allFinite() && q_next.allFinite(); }
+
+  void settle(const Vec& total) override {
+    q_pin.swap(q_next);
+    nu.swap(nu_next);
+    km->unwrap(q_pin, phys);
+    km->accel(q_pin, nu, total, nu_dot, M_r);
+  }
+};
+
+// mm_pin.plants.slip.SlipPlant: the platform a free planar body, the wheel-ground forces a
+// regularised Coulomb law on the dynamic normal loads of mm_pin/plants/loads.py
+// (SupportLoads.normal_forces_full), one semi-implicit Euler step linearly implicit in the
+// friction. The same formulas in the same order; the loads' free-flyer model is built here.
+struct SlipPlant : Plant {
+  std::shared_ptr<RobotModel> km;
   pin::Model ff;
   pin::Data ff_data;
-  Eigen::Matrix<double, 3, NV> A;  // slip velocities (lateral, long L, long R) from v, Pinocchio's order
-  Eigen::Matrix<double, NV, 3> AT;
-  MatS B;                              // actuators -> generalised forces, Pinocchio's order
-  std::array<int, NV> perm{};          // physical index -> Pinocchio index
-  Eigen::MatrixXd distribute;          // (n_contacts, 3): N from (sum N, sum x N, sum y N)
-  std::array<int, 4> ff_iq{}, ff_iv{};  // free-flyer q and v index of wheel L, wheel R, joint 1, joint 2
-  double r = 0.0, mu = 0.0, k = 0.0;
-  Eigen::VectorXd qf, vf, af;  // the loads' free-flyer state, reused from step to step
+  Eigen::Matrix<double, 3, Eigen::Dynamic> A;  // slip velocities (lateral, long L, long R) from v, Pinocchio's order
+  Mat AT, B;                                    // B: actuators -> generalised forces, Pinocchio's order
+  Mat distribute;                               // (n_contacts, 3): N from (sum N, sum x N, sum y N)
+  std::vector<int> ff_iq, ff_iv;                // free-flyer q and v index of each actuated joint
+  std::vector<char> ff_angle;                   // whether it is stored as (cos, sin) there
+  std::vector<Slot> act_slot;                   // its slot in the plant's Pinocchio q
+  std::vector<char> act_angle;
+  double r = 0.0, mu = 0.0, k = 0.0, h = 0.0;
+  Vec qf, vf, af;  // the loads' free-flyer state, reused from step to step
+  Vec q_pin, v_pin, a_pin, q_next, v_next, a_next, nu, a_meas, N, rhs, dv, dq;
+  Eigen::Vector3d s_now = Eigen::Vector3d::Zero(), vp_now = Eigen::Vector3d::Zero();
+  Mat lhs;
+  Eigen::PartialPivLU<Mat> lu;
+  std::vector<double> phys;
 
-  SlipPlantModel(const std::vector<py::tuple>& ff_joints, const RowArray& ff_armature, const RowArray& ff_gravity,
-                 const RowArray& A_pin, const RowArray& B_pin, const std::vector<int>& perm_,
-                 const RowArray& distribute_, const std::vector<int>& ff_iq_, const std::vector<int>& ff_iv_,
-                 double r_, double mu_, double k_) {
-    add_joints(ff, ff_joints);
-    if (ff.nq != NQ + 3 || ff.nv != NV + 3 || ff_armature.size() != ff.nv || ff_gravity.size() != 6)
-      throw std::invalid_argument("the loads' model must be the robot on a free-flyer (nq 13, nv 10)");
-    for (int i = 0; i < ff.nv; ++i) ff.armature(i) = ff_armature.data()[i];
-    ff.gravity = pin::Motion(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(ff_gravity.data()));
+  SlipPlant(std::shared_ptr<RobotModel> model, const std::vector<py::tuple>& ff_joints, const RowArray& ff_armature,
+            const RowArray& ff_gravity, const RowArray& A_pin, const RowArray& B_pin, const RowArray& distribute_,
+            const std::vector<int>& ff_iq_, const std::vector<int>& ff_iv_, const std::vector<bool>& ff_angle_,
+            double r_, double mu_, double k_)
+      : km(std::move(model)) {
+    build_model(ff, ff_joints, ff_armature, ff_gravity);
+    const int nv = km->nv, n = km->n;
+    if (ff.nv != nv + 3) throw std::invalid_argument("the loads' model must be the robot on a free-flyer (nv + 3)");
     ff_data = pin::Data(ff);
-    qf = Eigen::VectorXd::Zero(ff.nq);
-    vf = Eigen::VectorXd::Zero(ff.nv);
-    af = Eigen::VectorXd::Zero(ff.nv);
-    if (A_pin.ndim() != 2 || A_pin.shape(0) != 3 || A_pin.shape(1) != NV || B_pin.ndim() != 2 ||
-        B_pin.shape(0) != NV || B_pin.shape(1) != M || perm_.size() != NV || ff_iq_.size() != 4 ||
-        ff_iv_.size() != 4 || distribute_.ndim() != 2 || distribute_.shape(1) != 3)
-      throw std::invalid_argument("A (3, 7), B (7, 4), perm (7), distribute (n, 3), ff indices (4)");
-    A = Eigen::Map<const Eigen::Matrix<double, 3, NV, Eigen::RowMajor>>(A_pin.data());
+    qf = Vec::Zero(ff.nq);
+    vf = Vec::Zero(ff.nv);
+    af = Vec::Zero(ff.nv);
+    A = matrix_from(A_pin, 3, nv, "A_pin");
     AT = A.transpose();
-    B = Eigen::Map<const Eigen::Matrix<double, NV, M, Eigen::RowMajor>>(B_pin.data());
-    for (int i = 0; i < NV; ++i) perm[i] = perm_[i];
-    for (int i = 0; i < 4; ++i) {
-      ff_iq[i] = ff_iq_[i];
-      ff_iv[i] = ff_iv_[i];
-    }
-    distribute = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(
-        distribute_.data(), distribute_.shape(0), 3);
+    B = matrix_from(B_pin, nv, n, "B_pin");
+    if (distribute_.ndim() != 2 || distribute_.shape(1) != 3) throw std::invalid_argument("distribute is (n, 3)");
+    distribute = matrix_from(distribute_, static_cast<int>(distribute_.shape(0)), 3, "distribute");
+    if (static_cast<int>(ff_iq_.size()) != n || static_cast<int>(ff_iv_.size()) != n ||
+        static_cast<int>(ff_angle_.size()) != n)
+      throw std::invalid_argument("free-flyer indices: one per actuator");
+    ff_iq = ff_iq_;
+    ff_iv = ff_iv_;
+    ff_angle.assign(ff_angle_.begin(), ff_angle_.end());
+    // Each actuated joint's slot in the plant's q (physical index 3 + j).
+    act_slot.assign(n, Slot(-1, -1));
+    act_angle.assign(n, 0);
+    for (const auto& s : km->linear)
+      if (s.first >= 3) act_slot[s.first - 3] = s;
+    for (const auto& s : km->angles)
+      if (s.first >= 3) {
+        act_slot[s.first - 3] = s;
+        act_angle[s.first - 3] = 1;
+      }
     r = r_;
     mu = mu_;
     k = k_;
+    for (Vec* x : {&v_pin, &a_pin, &v_next, &a_next, &rhs, &dv, &dq}) *x = Vec::Zero(nv);
+    q_pin = Vec::Zero(km->model.nq);
+    q_next = Vec::Zero(km->model.nq);
+    nu = Vec::Zero(n);
+    a_meas = Vec::Zero(n);
+    N = Vec::Zero(distribute.rows());
+    lhs = Mat::Zero(nv, nv);
+    lu = Eigen::PartialPivLU<Mat>(nv);
+    phys.assign(km->nq, 0.0);
   }
 
+  RobotModel& robot() override { return *km; }
   int contacts() const { return static_cast<int>(distribute.rows()); }
+  int n_signals() const override { return 6 + contacts(); }
+
+  void signals(double* out) const override {
+    for (int i = 0; i < 3; ++i) {
+      out[i] = vp_now(i);
+      out[3 + i] = s_now(i);
+    }
+    for (int i = 0; i < contacts(); ++i) out[6 + i] = N(i);
+  }
 
   // SupportLoads.normal_forces_full at the plant state (Pinocchio's order) and acceleration a.
-  void normal_loads(const KinematicModel& km, const VecQ& q, const VecV& v, const VecV& a, Eigen::VectorXd& N) {
-    const int i = km.iq_root;
-    const double phi = std::atan2(q(i + 3), q(i + 2));
-    const double thL = std::atan2(q(km.iq[0] + 1), q(km.iq[0]));
-    const double thR = std::atan2(q(km.iq[1] + 1), q(km.iq[1]));
+  void normal_loads(const Vec& q, const Vec& v, const Vec& a) {
+    const auto& perm = km->v_perm;
+    const int ip = km->iq_root;
+    const double phi = std::atan2(q(ip + 3), q(ip + 2));
     // Every entry the rnea reads is set below but the free-flyer's roll, pitch, height and their rates, which stay 0.
-    qf(0) = q(i);
-    qf(1) = q(i + 1);
+    qf(0) = q(ip);
+    qf(1) = q(ip + 1);
     qf(5) = std::sin(0.5 * phi);
     qf(6) = std::cos(0.5 * phi);
-    qf(ff_iq[0]) = std::cos(thL);
-    qf(ff_iq[0] + 1) = std::sin(thL);
-    qf(ff_iq[1]) = std::cos(thR);
-    qf(ff_iq[1] + 1) = std::sin(thR);
-    qf(ff_iq[2]) = q(km.iq[2]);
-    qf(ff_iq[3]) = q(km.iq[3]);
     vf(0) = v(perm[0]);
     vf(1) = v(perm[1]);
     vf(5) = v(perm[2]);
     af(0) = a(perm[0]);
     af(1) = a(perm[1]);
     af(5) = a(perm[2]);
-    for (int j = 0; j < 4; ++j) {
+    for (int j = 0; j < km->n; ++j) {
+      const Slot& s = act_slot[j];
+      const double value = act_angle[j] ? std::atan2(q(s.second + 1), q(s.second)) : q(s.second);
+      if (ff_angle[j]) {
+        qf(ff_iq[j]) = std::cos(value);
+        qf(ff_iq[j] + 1) = std::sin(value);
+      } else {
+        qf(ff_iq[j]) = value;
+      }
       vf(ff_iv[j]) = v(perm[3 + j]);
       af(ff_iv[j]) = a(perm[3 + j]);
     }
-    const Eigen::VectorXd W = pin::rnea(ff, ff_data, qf, vf, af).head<6>();
+    const Eigen::Matrix<double, 6, 1> W = pin::rnea(ff, ff_data, qf, vf, af).head<6>();
     const Eigen::Vector3d resultant(W(2), -W(4) - r * W(0), W(3) - r * W(1));
-    N = distribute * resultant;
+    N.noalias() = distribute * resultant;
   }
 
   // SlipModel.wheel_force: the force (2,) at slip s (2,) and load N, and its Jacobian (2, 2).
-  void wheel_force(const Eigen::Vector2d& s, double N, Eigen::Vector2d& F, Eigen::Matrix2d& J) const {
-    if (N <= 0.0) {
+  void wheel_force(const Eigen::Vector2d& s, double load, Eigen::Vector2d& F, Eigen::Matrix2d& J) const {
+    if (load <= 0.0) {
       F.setZero();
       J.setZero();
       return;
     }
-    const double c = mu * N;
+    const double c = mu * load;
     const double eps = c / k;
     const double rho = std::sqrt(s.dot(s) + eps * eps);
     F = -c * s / rho;
     J = -c * (Eigen::Matrix2d::Identity() / rho - (s * s.transpose()) / std::pow(rho, 3.0));
   }
 
-  // One step from (q, v) under tau_total with the last step's acceleration a_prev: (q_next, v_next),
-  // the acceleration a, the slip s (3,) and the normal loads N at the step's start.
-  void step(KinematicModel& km, const VecQ& q, const VecV& v, const Vec4& tau_total, const VecV& a_prev, double dt,
-            VecQ& q_next, VecV& v_next, VecV& a, Eigen::Vector3d& s, Eigen::VectorXd& N) {
-    const Mat7& Mq = km.mass_matrix(q);
-    const VecV h = km.nonlinear_effects(q, v);
-    normal_loads(km, q, v, a_prev, N);
-    s = A * v;
+  void start(const double* q, const Vec& nu0, const Vec& /*tau_total*/, double dt) override {
+    h = dt;
+    km->to_pin(q, q_pin);
+    std::copy(q, q + km->nq, phys.begin());
+    v_pin.noalias() = km->S * nu0;  // a rolling start
+    a_pin.setZero();                // at rest acceleration
+    refresh();
+  }
+
+  void refresh() {
+    const auto& perm = km->v_perm;
+    for (int j = 0; j < km->n; ++j) {
+      nu(j) = v_pin(perm[3 + j]);
+      a_meas(j) = a_pin(perm[3 + j]);
+    }
+    for (int i = 0; i < 3; ++i) vp_now(i) = v_pin(perm[i]);
+  }
+
+  const std::vector<double>& configuration() const override { return phys; }
+  const Vec& velocity() const override { return nu; }
+  const Vec& measured_acceleration() const override { return a_meas; }
+  void command(const Vec& /*tau_old*/, const Vec& /*tau_new*/) override {}
+
+  // One step from (q, v) under tau + tau_d with the last step's acceleration: the next state,
+  // its acceleration, the slip at the start and the normal loads there (the last step too: its acceleration is logged).
+  void advance(const Vec& tau, const Vec& tau_d, const double* /*d_mid*/, const double* /*d_end*/, bool /*last*/,
+               Vec& a_log) override {
+    const Mat& Mq = km->mass_matrix(q_pin);
+    const Vec& hq = km->nonlinear_effects(q_pin, v_pin);
+    normal_loads(q_pin, v_pin, a_pin);
+    s_now.noalias() = A * v_pin;
     Eigen::Vector2d FL, FR;
     Eigen::Matrix2d JL, JR;
-    wheel_force(Eigen::Vector2d(s(1), s(0)), N(0), FL, JL);  // wheel L: (long, lat) = (s1, s0)
-    wheel_force(Eigen::Vector2d(s(2), s(0)), N(1), FR, JR);  // wheel R: (s2, s0)
+    wheel_force(Eigen::Vector2d(s_now(1), s_now(0)), N(0), FL, JL);  // wheel L: (long, lat) = (s1, s0)
+    wheel_force(Eigen::Vector2d(s_now(2), s_now(0)), N(1), FR, JR);  // wheel R: (s2, s0)
     const Eigen::Vector3d lam(FL(1) + FR(1), FL(0), FR(0));
     Eigen::Matrix3d D = Eigen::Matrix3d::Zero();
     D(0, 0) = JL(1, 1) + JR(1, 1);
@@ -416,30 +625,28 @@ struct SlipPlantModel {
     D(1, 1) = JL(0, 0);
     D(2, 0) = JR(0, 1);
     D(2, 2) = JR(0, 0);
-    const Mat7 lhs = Mq - dt * (AT * D * A);
-    const VecV rhs = dt * (B * tau_total - h + AT * lam);
-    const VecV dv = lhs.partialPivLu().solve(rhs);
-    v_next = v + dv;
-    pin::integrate(km.model, q, (v_next * dt).eval(), q_next);
-    a = dv / dt;
+    lhs = Mq - h * (AT * D * A);
+    rhs = h * (B * (tau + tau_d) - hq + AT * lam);
+    lu.compute(lhs);
+    dv = lu.solve(rhs);
+    v_next = v_pin + dv;
+    dq = v_next * h;
+    pin::integrate(km->model, q_pin, dq, q_next);
+    a_next = dv / h;
+    const auto& perm = km->v_perm;
+    for (int j = 0; j < km->n; ++j) a_log(j) = a_next(perm[3 + j]);
+  }
+
+  bool finite() const override { return v_next.allFinite() && q_next.allFinite(); }
+
+  void settle(const Vec& /*total*/) override {
+    q_pin.swap(q_next);
+    v_pin.swap(v_next);
+    a_pin.swap(a_next);
+    km->unwrap(q_pin, phys);
+    refresh();
   }
 };
-
-// The physical configuration after a step, continued by unwrapping (mm_pin._fastpath.PhysicalState).
-void unwrap_physical(const KinematicModel& km, const VecQ& q_pin, std::array<double, 7>& phys) {
-  const int ip = km.iq_root;
-  const double w0 = std::atan2(q_pin(ip + 3), q_pin(ip + 2));
-  const double wL = std::atan2(q_pin(km.iq[0] + 1), q_pin(km.iq[0]));
-  const double wR = std::atan2(q_pin(km.iq[1] + 1), q_pin(km.iq[1]));
-  const double p2 = phys[2], p3 = phys[3], p4 = phys[4];
-  phys[0] = q_pin(ip);
-  phys[1] = q_pin(ip + 1);
-  phys[2] = p2 + py_mod(w0 - p2 + PI, TWO_PI) - PI;
-  phys[3] = p3 + py_mod(wL - p3 + PI, TWO_PI) - PI;
-  phys[4] = p4 + py_mod(wR - p4 + PI, TWO_PI) - PI;
-  phys[5] = q_pin(km.iq[2]);
-  phys[6] = q_pin(km.iq[3]);
-}
 
 enum Status : int { COMPLETED = 0, BOUND = 1, TAU_NOT_FINITE = 2, STATE_NOT_FINITE = 3, LAW_BAD_OUTPUT = 4 };
 enum SensorKind : int { IDEAL = 0, ACTUATOR = 1 };
@@ -447,7 +654,9 @@ enum AccelKind : int { ACC_TRUE = 0, ACC_ACCELEROMETER = 1, ACC_ENCODER = 2 };
 
 // ActuatorSensors (mm_pin.sensors) over one run: current x Ktn x gear with noise, range and
 // quantisation; true, noisy or encoder-differenced acceleration; first-order filter; delay.
+// The delay line and the encoder's last three angles are rings sized once.
 struct ActuatorSensorModel {
+  int n = 0;
   double k = 1.0, alpha = 1.0, Ts = 1.0;
   double current_noise = 0.0, current_lsb = 0.0, current_range = -1.0;  // range < 0: none
   int accel_kind = ACC_TRUE;
@@ -457,39 +666,51 @@ struct ActuatorSensorModel {
   int z_per_sample = 0;
 
   bool have_filtered = false;
-  Vec4 f_tau, f_acc;
-  std::deque<std::array<Vec4, 2>> queue;
-  std::deque<Vec4> angles;
+  Vec f_tau, f_acc, current, tau, accel;
+  std::vector<Vec> ring_tau, ring_acc;  // the filtered values of the last extra_delay + 1 samples
+  int ring_size = 0, ring_next = 0;
+  std::vector<Vec> angles;  // the last three quantised angle vectors
+  int angle_count = 0;
 
-  void measure(std::int64_t sample, const std::array<double, 7>& q, const Vec4& tau_true, const Vec4& accel_true,
-               Vec4& tau_out, Vec4& accel_out) {
+  void size(int n_) {
+    n = n_;
+    for (Vec* x : {&f_tau, &f_acc, &current, &tau, &accel}) *x = Vec::Zero(n);
+    ring_tau.assign(extra_delay + 1, Vec::Zero(n));
+    ring_acc.assign(extra_delay + 1, Vec::Zero(n));
+    angles.assign(3, Vec::Zero(n));
+  }
+
+  void measure(std::int64_t sample, const std::vector<double>& q, const Vec& tau_true, const Vec& accel_true,
+               Vec& tau_out, Vec& accel_out) {
     const double* zs = z == nullptr ? nullptr : z + sample * z_per_sample;  // sample: index within the chunk
     int used = 0;
-    Vec4 current = tau_true / k;
+    current = tau_true / k;
     if (current_noise > 0.0) {
-      for (int i = 0; i < M; ++i) current(i) = current(i) + (0.0 + current_noise * zs[used + i]);
-      used += M;
+      for (int i = 0; i < n; ++i) current(i) = current(i) + (0.0 + current_noise * zs[used + i]);
+      used += n;
     }
     if (current_range >= 0.0) current = current.cwiseMax(-current_range).cwiseMin(current_range);
     if (current_lsb > 0.0) {
-      for (int i = 0; i < M; ++i) current(i) = std::nearbyint(current(i) / current_lsb) * current_lsb;
+      for (int i = 0; i < n; ++i) current(i) = std::nearbyint(current(i) / current_lsb) * current_lsb;
     }
-    Vec4 tau = k * current;
-    Vec4 accel;
+    tau = k * current;
     if (accel_kind == ACC_ENCODER) {
-      Vec4 quantised;
-      for (int i = 0; i < M; ++i) quantised(i) = std::nearbyint(q[3 + i] / encoder_step) * encoder_step;
-      angles.push_back(quantised);
-      if (angles.size() > 3) angles.pop_front();
-      if (angles.size() == 3) {
-        accel = (angles[2] - 2.0 * angles[1] + angles[0]) / std::pow(Ts, 2.0);
+      // The angles of the samples k - 2, k - 1, k in angles[(count - 3 + i) % 3].
+      Vec& quantised = angles[angle_count % 3];
+      for (int i = 0; i < n; ++i) quantised(i) = std::nearbyint(q[3 + i] / encoder_step) * encoder_step;
+      ++angle_count;
+      if (angle_count >= 3) {
+        const Vec& a0 = angles[(angle_count - 3) % 3];
+        const Vec& a1 = angles[(angle_count - 2) % 3];
+        const Vec& a2 = angles[(angle_count - 1) % 3];
+        accel = (a2 - 2.0 * a1 + a0) / std::pow(Ts, 2.0);
       } else {
         accel.setZero();
       }
     } else {
       accel = accel_true;
       if (accel_kind == ACC_ACCELEROMETER && accel_noise > 0.0) {
-        for (int i = 0; i < M; ++i) accel(i) = accel(i) + (0.0 + accel_noise * zs[used + i]);
+        for (int i = 0; i < n; ++i) accel(i) = accel(i) + (0.0 + accel_noise * zs[used + i]);
       }
     }
     if (!have_filtered) {
@@ -500,16 +721,20 @@ struct ActuatorSensorModel {
       f_tau = f_tau + alpha * (tau - f_tau);
       f_acc = f_acc + alpha * (accel - f_acc);
     }
-    queue.push_back({f_tau, f_acc});
-    while (static_cast<int>(queue.size()) > extra_delay + 1) queue.pop_front();
-    tau_out = queue.front()[0];
-    accel_out = queue.front()[1];
+    // The delay line: the value of extra_delay samples ago (the oldest held), or the first while it fills.
+    ring_tau[ring_next] = f_tau;
+    ring_acc[ring_next] = f_acc;
+    ring_next = (ring_next + 1) % (extra_delay + 1);
+    if (ring_size < extra_delay + 1) ++ring_size;
+    const int oldest = ring_size < extra_delay + 1 ? 0 : ring_next;
+    tau_out = ring_tau[oldest];
+    accel_out = ring_acc[oldest];
   }
 };
 
 // A log the loop writes into: it must be the caller's own float64, C-ordered, writeable
 // array (a converted copy would swallow the writes).
-double* data_of(py::array& a, std::int64_t rows, std::int64_t cols, const char* name) {
+double* data_of(py::array a, std::int64_t rows, std::int64_t cols, const char* name) {
   const bool ok = a.dtype().is(py::dtype::of<double>()) && (a.flags() & py::array::c_style) && a.writeable() &&
                   a.ndim() == (cols > 0 ? 2 : 1) && a.shape(0) >= rows && (cols == 0 || a.shape(1) == cols);
   if (!ok) throw std::invalid_argument(std::string(name) + " must be a writeable C-ordered float64 array of " +
@@ -517,24 +742,24 @@ double* data_of(py::array& a, std::int64_t rows, std::int64_t cols, const char* 
   return static_cast<double*>(a.mutable_data());
 }
 
-using OutArray = py::array_t<double, py::array::c_style>;
-using LogArray = py::array;
+double* entry(const py::dict& d, const char* key, std::int64_t rows, std::int64_t cols) {
+  if (!d.contains(key)) throw std::invalid_argument(std::string("missing array ") + key);
+  return data_of(d[key].cast<py::array>(), rows, cols, key);
+}
 
-// The law protocol's C ABI (mm_pin/controllers/_compile.py): returns 0, or 1 when the
-// step's outputs do not have the declared sizes.
+// The law protocol's C ABI (mm_pin/laws/compile.py): returns 0, or 1 when the step's
+// outputs do not have the declared sizes.
 using LawFn = std::int32_t (*)(double t, const double* y, const double* mq, const double* ref, const double* x,
                                std::int64_t n_x, const double* p, std::int64_t n_p, double* tau, double* x_next,
                                double* sig, std::int64_t n_sig);
 
-constexpr int Y_SIZE = 19, MQ_SIZE = 50, REF_SIZE = 15;
-
-// A law: a function pointer, or a Python callable step(t, y, mq, ref, x, p) -> (tau, x_next, sig)
-// that gets the same buffers as NumPy arrays (created once, refilled before each call).
+// A law: a function pointer, or a Python callable (the protocol's call on the flat buffers,
+// mm_pin.sim.native) that gets the same buffers as NumPy arrays (created once, refilled before each call).
 struct LawCall {
   LawFn fn = nullptr;
   py::object step;
   py::object y_arr, mq_arr, ref_arr, x_arr, p_arr;
-  std::int64_t n_x = 0, n_p = 0, n_sig = 0;
+  std::int64_t n_tau = 0, n_x = 0, n_p = 0, n_sig = 0;
 
   // Fills tau, x_next and sig; returns the status (COMPLETED or LAW_BAD_OUTPUT). Without the GIL.
   int call(double t, const double* y, const double* mq, const double* ref, const double* x, const double* p,
@@ -548,10 +773,10 @@ struct LawCall {
     const auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[0]);
     const auto b = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[1]);
     const auto c = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(out[2]);
-    if (!a || !b || !c || a.ndim() != 1 || b.ndim() != 1 || c.ndim() != 1 || a.size() != M || b.size() != n_x ||
+    if (!a || !b || !c || a.ndim() != 1 || b.ndim() != 1 || c.ndim() != 1 || a.size() != n_tau || b.size() != n_x ||
         c.size() != n_sig)
       return LAW_BAD_OUTPUT;
-    std::copy(a.data(), a.data() + M, tau);
+    std::copy(a.data(), a.data() + n_tau, tau);
     std::copy(b.data(), b.data() + n_x, x_next);
     std::copy(c.data(), c.data() + n_sig, sig);
     return COMPLETED;
@@ -569,17 +794,21 @@ double* buffer_of(const py::array& a, std::int64_t size, const char* name) {
 // (see Status). `callback` (None or callback(t, q, nu)) is called every `callback_every`
 // steps where the Python loop calls it; pending signals (Ctrl-C) are checked every 4096
 // steps. Either, or a Python law, may raise: the exception leaves the loop and reaches the
-// caller. `y_buf`, `mq_buf`, `ref_buf`, `x_buf` (the law's state, initial on entry, final
-// on return) and `p_buf` are the law's input buffers; `ctrl` computes its model quantities.
-py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& cfg, const py::object& callback,
-                   std::uintptr_t law_address, const py::object& law_step, const py::array& y_buf,
-                   const py::array& mq_buf, const py::array& ref_buf, const py::array& x_buf, const py::array& p_buf,
-                   LogArray t_log, const RowArray& q_pin0, const RowArray& q0, const RowArray& nu0, LogArray ref,
-                   LogArray d_mid, LogArray d_end, LogArray d_log, LogArray noise, const py::object& refill,
-                   LogArray q_log, LogArray nu_log, LogArray nu_dot_log, LogArray tau_log, LogArray tau_d_log,
-                   LogArray sig_log, LogArray x_log, LogArray tau_out, LogArray last_state, LogArray last_sig,
-                   const py::object& slip_plant, LogArray vp_log, LogArray slip_log, LogArray load_log) {
-  auto n = cfg["n"].cast<std::int64_t>();  // the last step is n - 1; refill may end the run earlier
+// caller.
+//
+// `law` holds the law's buffers y, mq, ref, x (the law's state, initial on entry, final on
+// return) and p, and its address or Python step; `ctrl` computes its model quantities.
+// `inputs` holds the sampled reference, disturbance (mid-step, end of step, at each step)
+// and sensor noise of one chunk, and `refill`; `logs` the arrays the run is logged into.
+py::tuple run_loop(Plant& plant, RobotModel& ctrl, const py::dict& cfg, const py::dict& law_buffers,
+                   const py::dict& inputs, const py::dict& logs, const py::object& callback) {
+  RobotModel& km = plant.robot();
+  const int nq = km.nq, n = km.n, n_task = ctrl.n_task;
+  if (ctrl.n != n || ctrl.nq != nq) throw std::invalid_argument("the law's model and the plant have other sizes");
+  const int y_size = nq + 3 * n;
+  const int mq_size = n_task * (2 + n) + n * (n + 1);
+  const int ref_size = 3 * n_task;
+  auto n_steps = cfg["n"].cast<std::int64_t>();  // the last step is n - 1; refill may end the run earlier
   const auto n_total = cfg["n_total"].cast<std::int64_t>();
   const auto chunk = cfg["chunk"].cast<std::int64_t>();
   const auto log_every = cfg["log_every"].cast<std::int64_t>();
@@ -588,36 +817,46 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
   const auto h = cfg["dt"].cast<double>();
   const auto nu_max = cfg["nu_max"].cast<double>();
   const auto check_limits = cfg["check_limits"].cast<bool>();
-  const auto limits = cfg["limits"].cast<std::array<double, 4>>();
-  // The drives (mm_pin/actuators.py, the same formula): effort, and a torque-speed line to the no-load speed.
+  const auto limits = cfg["limits"].cast<std::vector<double>>();  // (lo, hi) of each arm joint
+  // The drives (mm_pin/model/actuators.py, the same formula): effort, and a torque-speed line to the no-load speed.
   const auto clip_torque = cfg["clip_torque"].cast<bool>();
-  const auto effort = cfg["effort"].cast<std::array<double, 4>>();
-  const auto speed = cfg["speed"].cast<std::array<double, 4>>();
+  const auto effort = cfg["effort"].cast<std::vector<double>>();
+  const auto speed = cfg["speed"].cast<std::vector<double>>();
   const auto needs_kinematics = cfg["needs_kinematics"].cast<bool>();
   const auto needs_dynamics = cfg["needs_dynamics"].cast<bool>();
   const auto sensor_kind = cfg["sensors"].cast<int>();
   const auto callback_every = cfg["callback_every"].cast<std::int64_t>();
   const bool has_callback = !callback.is_none();
+  const py::object refill = inputs["refill"].cast<py::object>();
   if (callback_every < 1) throw std::invalid_argument("callback_every must be >= 1");
   if (chunk < 1 || chunk % ratio != 0 || log_every < 1) throw std::invalid_argument("bad chunk or log_every");
-  if (n_total < n || (chunk < n_total && refill.is_none())) throw std::invalid_argument("inputs need a refill");
+  if (n_total < n_steps || (chunk < n_total && refill.is_none())) throw std::invalid_argument("inputs need a refill");
+  if (static_cast<int>(effort.size()) != n || static_cast<int>(speed.size()) != n ||
+      static_cast<int>(limits.size()) != 2 * (nq - 5))
+    throw std::invalid_argument("effort and speed: one per actuator; limits: two per arm joint");
   const std::int64_t chunk_samples = chunk / ratio;
+  const int n_plant = plant.n_signals();
 
   LawCall law;
+  const py::array y_buf = law_buffers["y"].cast<py::array>(), mq_buf = law_buffers["mq"].cast<py::array>();
+  const py::array ref_buf = law_buffers["ref"].cast<py::array>(), x_buf = law_buffers["x"].cast<py::array>();
+  const py::array p_buf = law_buffers["p"].cast<py::array>();
+  law.n_tau = n;
   law.n_x = x_buf.ndim() == 1 ? x_buf.shape(0) : -1;
   law.n_p = p_buf.ndim() == 1 ? p_buf.shape(0) : -1;
-  law.n_sig = sig_log.ndim() == 2 ? sig_log.shape(1) : -1;
+  law.n_sig = law_buffers["n_sig"].cast<std::int64_t>();
   if (law.n_x < 0 || law.n_p < 0 || law.n_sig < 0) throw std::invalid_argument("bad law buffers");
-  double* Y = buffer_of(y_buf, Y_SIZE, "y_buf");
-  double* MQ = buffer_of(mq_buf, MQ_SIZE, "mq_buf");
-  double* REFB = buffer_of(ref_buf, REF_SIZE, "ref_buf");
-  double* X = buffer_of(x_buf, law.n_x, "x_buf");
-  const double* P = buffer_of(p_buf, law.n_p, "p_buf");
+  double* Y = buffer_of(y_buf, y_size, "y");
+  double* MQ = buffer_of(mq_buf, mq_size, "mq");
+  double* REFB = buffer_of(ref_buf, ref_size, "ref");
+  double* X = buffer_of(x_buf, law.n_x, "x");
+  const double* P = buffer_of(p_buf, law.n_p, "p");
+  const auto law_address = law_buffers["address"].cast<std::uintptr_t>();
   if (law_address != 0) {
     law.fn = reinterpret_cast<LawFn>(law_address);
   } else {
-    if (law_step.is_none()) throw std::invalid_argument("a law address or a Python step is needed");
-    law.step = law_step;
+    law.step = law_buffers["step"].cast<py::object>();
+    if (law.step.is_none()) throw std::invalid_argument("a law address or a Python step is needed");
     law.y_arr = y_buf;
     law.mq_arr = mq_buf;
     law.ref_arr = ref_buf;
@@ -638,89 +877,72 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
     sensors.encoder_step = cfg["encoder_step"].cast<double>();
     sensors.extra_delay = cfg["extra_delay"].cast<int>();
     sensors.z_per_sample = cfg["z_per_sample"].cast<int>();
-    if (sensors.z_per_sample > 0) sensors.z = data_of(noise, chunk_samples, sensors.z_per_sample, "noise");
+    if (sensors.z_per_sample > 0) sensors.z = entry(inputs, "noise", chunk_samples, sensors.z_per_sample);
+    sensors.size(n);
   } else if (sensor_kind != IDEAL) {
     throw std::invalid_argument("unknown sensor kind");
   }
 
   // Inputs of one chunk, indexed from its first step k0 (refill rewrites them in place).
-  const double* R = data_of(ref, chunk_samples, REF_SIZE, "ref");
-  const double* Dm = data_of(d_mid, chunk, 4, "d_mid");
-  const double* De = data_of(d_end, chunk, 4, "d_end");
-  const double* Dl = data_of(d_log, chunk + 1, 4, "d_log");
+  const double* R = entry(inputs, "ref", chunk_samples, ref_size);
+  const double* Dm = entry(inputs, "d_mid", chunk, n);
+  const double* De = entry(inputs, "d_end", chunk, n);
+  const double* Dl = entry(inputs, "d_log", chunk + 1, n);
   // Logs: row k / log_every for every log_every-th step, and row n_log - 1 for the last step.
-  double* TL = data_of(t_log, n_log, 0, "t_log");
-  double* Q = data_of(q_log, n_log, 7, "q_log");
-  double* NU = data_of(nu_log, n_log, 4, "nu_log");
-  double* NUD = data_of(nu_dot_log, n_log, 4, "nu_dot_log");
-  double* TAU = data_of(tau_log, n_log, 4, "tau_log");
-  double* TAUD = data_of(tau_d_log, n_log, 4, "tau_d_log");
-  double* SIG = law.n_sig > 0 ? data_of(sig_log, n_log, law.n_sig, "sig_log") : nullptr;
-  double* XLOG = law.n_x > 0 ? data_of(x_log, n_log, law.n_x, "x_log") : nullptr;
-  double* TAU_OUT = data_of(tau_out, 4, 0, "tau_out");
-  double* LAST_STATE = data_of(last_state, 11, 0, "last_state");  // (q, nu) of the step reached
-  double* LAST_SIG = law.n_sig > 0 ? data_of(last_sig, law.n_sig, 0, "last_sig") : nullptr;  // signals held last
-  if (q_pin0.size() != NQ || q0.size() != 7 || nu0.size() != M) throw std::invalid_argument("bad initial state");
-  // The slip plant (None: the rolling plant) and its own logs: platform velocity, slip, normal loads.
-  SlipPlantModel* slip = slip_plant.is_none() ? nullptr : slip_plant.cast<SlipPlantModel*>();
-  const int n_contacts = slip == nullptr ? 0 : slip->contacts();
-  double* VP = slip == nullptr ? nullptr : data_of(vp_log, n_log, 3, "vp_log");
-  double* SL = slip == nullptr ? nullptr : data_of(slip_log, n_log, 3, "slip_log");
-  double* NL = slip == nullptr ? nullptr : data_of(load_log, n_log, n_contacts, "load_log");
+  double* TL = entry(logs, "t", n_log, 0);
+  double* Q = entry(logs, "q", n_log, nq);
+  double* NU = entry(logs, "nu", n_log, n);
+  double* NUD = entry(logs, "nu_dot", n_log, n);
+  double* TAU = entry(logs, "tau", n_log, n);
+  double* TAUD = entry(logs, "tau_d", n_log, n);
+  double* SIG = law.n_sig > 0 ? entry(logs, "sig", n_log, law.n_sig) : nullptr;
+  double* XLOG = law.n_x > 0 ? entry(logs, "x", n_log, law.n_x) : nullptr;
+  double* PLOG = n_plant > 0 ? entry(logs, "plant", n_log, n_plant) : nullptr;
+  double* TAU_OUT = entry(logs, "bad_tau", n, 0);
+  double* LAST_STATE = entry(logs, "last_state", nq + n, 0);  // (q, nu) of the step reached
+  double* LAST_SIG = law.n_sig > 0 ? entry(logs, "last_sig", law.n_sig, 0) : nullptr;  // signals held last
+  const RowArray q0 = cfg["q0"].cast<RowArray>();
+  const RowArray nu0 = cfg["nu0"].cast<RowArray>();
+  if (q0.size() != nq || nu0.size() != n) throw std::invalid_argument("bad initial state");
 
-  VecQ q_pin;
-  for (int i = 0; i < NQ; ++i) q_pin(i) = q_pin0.data()[i];
-  std::array<double, 7> phys;
-  for (int i = 0; i < 7; ++i) phys[i] = q0.data()[i];
-  Vec4 nu;
-  for (int i = 0; i < M; ++i) nu(i) = nu0.data()[i];
-  std::fill(LAST_STATE, LAST_STATE + 11, 0.0);
-  std::fill(MQ, MQ + MQ_SIZE, std::numeric_limits<double>::quiet_NaN());
+  std::fill(LAST_STATE, LAST_STATE + nq + n, 0.0);
+  std::fill(MQ, MQ + mq_size, std::numeric_limits<double>::quiet_NaN());
 
   int status = COMPLETED;
-  std::int64_t stop = n - 1;
-  Vec4 out_tau = Vec4::Zero();
+  std::int64_t stop = n_steps - 1;
+  Vec out_tau = Vec::Zero(n);
   {
     py::gil_scoped_release release;
-    Vec4 tau = Vec4::Zero();
-    Vec4 tau_d = Eigen::Map<const Vec4>(Dl);
-    Vec4 nu_dot_before, a1, a_meas, tau_meas, new_tau;
-    Mat4 M_r_before;
-    // The slip plant's state is (q, v) with the last step's acceleration; it starts rolling, at rest acceleration.
-    VecV v_slip = plant.S * nu, a_slip = VecV::Zero(), v_next, a_next;
-    Eigen::Vector3d slip_now = Eigen::Vector3d::Zero();
-    Eigen::VectorXd loads_now = Eigen::VectorXd::Zero(n_contacts);
-    if (slip == nullptr) {
-      plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
-    } else {
-      nu_dot_before.setZero();
-    }
+    Vec tau = Vec::Zero(n), tau_d = Eigen::Map<const Vec>(Dl, n), total(n), a_log = Vec::Zero(n);
+    Vec a_meas(n), tau_meas(n), new_tau(n), nu_c(n);
+    Vec q_c = Vec::Zero(ctrl.model.nq);
+    total = tau + tau_d;
+    plant.start(q0.data(), Eigen::Map<const Vec>(nu0.data(), n), total, h);
     std::vector<double> x_next(static_cast<std::size_t>(law.n_x), 0.0), signals(static_cast<std::size_t>(law.n_sig), 0.0);
-    Vec5 p, Jdot_nu;
-    Mat54 J;
-    Mat4 Mc;
-    Vec4 hc;
-    VecQ q_next;
-    Vec4 nu_next;
+    Vec p(n_task), Jdot_nu(n_task), hc(n);
+    Mat J(n_task, n), Mc(n, n);
     std::int64_t k0 = 0;  // first step of the current input chunk
-    for (std::int64_t k = 0; k < n; ++k) {
+    for (std::int64_t k = 0; k < n_steps; ++k) {
       if (k > 0 && k % chunk == 0) {
         py::gil_scoped_acquire acquire;
-        n = std::min(n, refill(k).cast<std::int64_t>());
+        n_steps = std::min(n_steps, refill(k).cast<std::int64_t>());
         k0 = k;
       }
       const double t_k = static_cast<double>(k) * h;  // = numpy.arange(n) * dt, the Python loop's times
       const std::int64_t row = k % log_every == 0 ? k / log_every : (k == n_total - 1 ? n_log - 1 : -1);
-      for (int i = 0; i < 7; ++i) LAST_STATE[i] = phys[i];
-      for (int i = 0; i < M; ++i) LAST_STATE[7 + i] = nu(i);
+      const std::vector<double>& phys = plant.configuration();
+      const Vec& nu = plant.velocity();
+      std::copy(phys.begin(), phys.end(), LAST_STATE);
+      for (int i = 0; i < n; ++i) LAST_STATE[nq + i] = nu(i);
       if (row >= 0) {
         TL[row] = t_k;
-        for (int i = 0; i < 7; ++i) Q[row * 7 + i] = phys[i];
-        for (int i = 0; i < M; ++i) NU[row * 4 + i] = nu(i);
+        std::copy(phys.begin(), phys.end(), Q + row * nq);
+        for (int i = 0; i < n; ++i) NU[row * n + i] = nu(i);
       }
       bool out = (nu.array().abs() > nu_max).any();
-      if (check_limits && !(limits[0] <= phys[5] && phys[5] <= limits[1] && limits[2] <= phys[6] && phys[6] <= limits[3]))
-        out = true;
+      if (check_limits)
+        for (int j = 0; j < nq - 5; ++j)
+          if (!(limits[2 * j] <= phys[5 + j] && phys[5 + j] <= limits[2 * j + 1])) out = true;
       if (out) {
         status = BOUND;
         stop = k;
@@ -728,9 +950,9 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
       }
       if (has_callback && k % callback_every == 0) {
         py::gil_scoped_acquire acquire;
-        OutArray q_copy(7), nu_copy(4);
-        std::copy(LAST_STATE, LAST_STATE + 7, q_copy.mutable_data());
-        std::copy(LAST_STATE + 7, LAST_STATE + 11, nu_copy.mutable_data());
+        OutArray q_copy(nq), nu_copy(n);
+        std::copy(LAST_STATE, LAST_STATE + nq, q_copy.mutable_data());
+        std::copy(LAST_STATE + nq, LAST_STATE + nq + n, nu_copy.mutable_data());
         callback(t_k, q_copy, nu_copy);
       }
       if ((k & 4095) == 4095) {
@@ -741,36 +963,39 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
         const std::int64_t s = (k - k0) / ratio;  // the sample's row in this chunk's inputs
         // What the law reads: the measurement, its model quantities and the reference sample.
         if (sensor_kind == ACTUATOR) {
-          sensors.measure(s, phys, tau, nu_dot_before, tau_meas, a_meas);
+          sensors.measure(s, phys, tau, plant.measured_acceleration(), tau_meas, a_meas);
         } else {
           tau_meas = tau;
-          a_meas = nu_dot_before;
+          a_meas = plant.measured_acceleration();
         }
-        for (int i = 0; i < 7; ++i) Y[i] = phys[i];
-        for (int i = 0; i < M; ++i) {
-          Y[7 + i] = nu(i);
-          Y[11 + i] = a_meas(i);
-          Y[15 + i] = tau_meas(i);
+        std::copy(phys.begin(), phys.end(), Y);
+        for (int i = 0; i < n; ++i) {
+          Y[nq + i] = nu(i);
+          Y[nq + n + i] = a_meas(i);
+          Y[nq + 2 * n + i] = tau_meas(i);
         }
         if (needs_kinematics || needs_dynamics) {
-          const VecQ qc = ctrl.q_to_pin(phys);
+          ctrl.to_pin(phys.data(), q_c);
+          nu_c = nu;
           if (needs_kinematics) {
-            ctrl.task_kinematics(qc, nu, phys[2], p, J, Jdot_nu);
-            for (int i = 0; i < T; ++i) {
+            ctrl.task_kinematics(q_c, nu_c, phys.data(), p, J, Jdot_nu);
+            const int oJ = n_task, oA = n_task * (1 + n);
+            for (int i = 0; i < n_task; ++i) {
               MQ[i] = p(i);
-              MQ[25 + i] = Jdot_nu(i);
-              for (int j = 0; j < M; ++j) MQ[5 + i * M + j] = J(i, j);
+              MQ[oA + i] = Jdot_nu(i);
+              for (int j = 0; j < n; ++j) MQ[oJ + i * n + j] = J(i, j);
             }
           }
           if (needs_dynamics) {
-            ctrl.reduced_dynamics(qc, nu, Mc, hc);
-            for (int i = 0; i < M; ++i) {
-              MQ[46 + i] = hc(i);
-              for (int j = 0; j < M; ++j) MQ[30 + i * M + j] = Mc(i, j);
+            ctrl.reduced_dynamics(q_c, nu_c, Mc, hc);
+            const int oM = n_task * (2 + n), oH = oM + n * n;
+            for (int i = 0; i < n; ++i) {
+              MQ[oH + i] = hc(i);
+              for (int j = 0; j < n; ++j) MQ[oM + i * n + j] = Mc(i, j);
             }
           }
         }
-        std::copy(R + s * REF_SIZE, R + (s + 1) * REF_SIZE, REFB);
+        std::copy(R + s * ref_size, R + (s + 1) * ref_size, REFB);
         // The law (its outputs start as NaN: a compiled step that raised leaves them so).
         new_tau.setConstant(std::numeric_limits<double>::quiet_NaN());
         const int law_status = law.call(t_k, Y, MQ, REFB, X, P, new_tau.data(), x_next.data(), signals.data());
@@ -779,14 +1004,14 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
           stop = k;
           break;
         }
-        if (!all_finite(new_tau)) {
+        if (!new_tau.allFinite()) {
           status = TAU_NOT_FINITE;
           stop = k;
           out_tau = new_tau;
           break;
         }
         if (clip_torque) {
-          for (int i = 0; i < M; ++i) {
+          for (int i = 0; i < n; ++i) {
             const double w = nu(i) / speed[i];
             const double hi = effort[i] * std::min(1.0, std::max(-1.0, 1.0 - w));
             const double lo = -effort[i] * std::min(1.0, std::max(-1.0, 1.0 + w));
@@ -794,113 +1019,78 @@ py::tuple run_loop(KinematicModel& plant, KinematicModel& ctrl, const py::dict& 
           }
         }
         std::copy(x_next.begin(), x_next.end(), X);
-        if (slip == nullptr) a1 = nu_dot_before + M_r_before.partialPivLu().solve(new_tau - tau);
+        plant.command(tau, new_tau);
         tau = new_tau;
-      } else {
-        a1 = nu_dot_before;
       }
-      if (slip != nullptr) {  // the step is taken here (the last one too): its acceleration is logged
-        slip->step(plant, q_pin, v_slip, tau + tau_d, a_slip, h, q_next, v_next, a_next, slip_now, loads_now);
-        for (int i = 0; i < M; ++i) a1(i) = a_next(slip->perm[3 + i]);
-      }
+      const bool last = k == n_steps - 1;
+      plant.advance(tau, tau_d, Dm + (k - k0) * n, De + (k - k0) * n, last, a_log);
       if (row >= 0) {
-        for (int i = 0; i < M; ++i) {
-          TAU[row * 4 + i] = tau(i);
-          TAUD[row * 4 + i] = tau_d(i);
-          NUD[row * 4 + i] = a1(i);
+        for (int i = 0; i < n; ++i) {
+          TAU[row * n + i] = tau(i);
+          TAUD[row * n + i] = tau_d(i);
+          NUD[row * n + i] = a_log(i);
         }
         for (std::int64_t i = 0; i < law.n_sig; ++i) SIG[row * law.n_sig + i] = signals[i];
         for (std::int64_t i = 0; i < law.n_x; ++i) XLOG[row * law.n_x + i] = X[i];
-        if (slip != nullptr) {
-          for (int i = 0; i < 3; ++i) {
-            VP[row * 3 + i] = v_slip(slip->perm[i]);
-            SL[row * 3 + i] = slip_now(i);
-          }
-          for (int i = 0; i < n_contacts; ++i) NL[row * n_contacts + i] = loads_now(i);
-        }
+        if (n_plant > 0) plant.signals(PLOG + row * n_plant);
       }
       for (std::int64_t i = 0; i < law.n_sig; ++i) LAST_SIG[i] = signals[i];
-      if (k == n - 1) break;
-      if (slip != nullptr) {
-        tau_d = Eigen::Map<const Vec4>(Dl + (k + 1 - k0) * 4);
-        if (!all_finite(v_next) || !all_finite(q_next)) {
-          status = STATE_NOT_FINITE;
-          stop = k;
-          break;
-        }
-        q_pin = q_next;
-        v_slip = v_next;
-        a_slip = a_next;
-        for (int i = 0; i < M; ++i) {
-          nu(i) = v_slip(slip->perm[3 + i]);
-          nu_dot_before(i) = a_slip(slip->perm[3 + i]);
-        }
-        unwrap_physical(plant, q_pin, phys);
-        continue;
-      }
-      const Vec4 tau_mid = tau + Eigen::Map<const Vec4>(Dm + (k - k0) * 4);
-      const Vec4 tau_end = tau + Eigen::Map<const Vec4>(De + (k - k0) * 4);
-      rk4_step(plant, h, q_pin, nu, a1, tau_mid, tau_end, q_next, nu_next);
-      tau_d = Eigen::Map<const Vec4>(Dl + (k + 1 - k0) * 4);
-      if (!all_finite(nu_next) || !all_finite(q_next)) {
+      if (last) break;
+      tau_d = Eigen::Map<const Vec>(Dl + (k + 1 - k0) * n, n);
+      if (!plant.finite()) {
         status = STATE_NOT_FINITE;
         stop = k;
         break;
       }
-      q_pin = q_next;
-      nu = nu_next;
-      unwrap_physical(plant, q_pin, phys);
-      plant.accel(q_pin, nu, tau + tau_d, nu_dot_before, M_r_before);
+      total = tau + tau_d;
+      plant.settle(total);
     }
   }
-  for (int i = 0; i < M; ++i) TAU_OUT[i] = out_tau(i);
+  for (int i = 0; i < n; ++i) TAU_OUT[i] = out_tau(i);
   return py::make_tuple(status, stop);
 }
 
-// M (7, 7, symmetric), nle (7,) of a KinematicModel at (q, v): for the tests against Python's Pinocchio.
-py::tuple crba_nle(KinematicModel& km, const RowArray& q, const RowArray& v) {
-  if (q.size() != NQ || v.size() != NV) throw std::invalid_argument("q must be (10,) and v (7,)");
-  VecQ qq;
-  VecV vv;
-  for (int i = 0; i < NQ; ++i) qq(i) = q.data()[i];
-  for (int i = 0; i < NV; ++i) vv(i) = v.data()[i];
-  const Mat7& Mq = km.mass_matrix(qq);
-  OutArray Mo({NV, NV});
-  for (int i = 0; i < NV; ++i)
-    for (int j = 0; j < NV; ++j) Mo.mutable_at(i, j) = Mq(i, j);
-  const auto& h = pin::nonLinearEffects(km.model, km.data, qq, vv);
-  OutArray ho(NV);
-  for (int i = 0; i < NV; ++i) ho.mutable_at(i) = h(i);
+// M (nv, nv, symmetric), nle (nv,) of a RobotModel at Pinocchio's (q, v): for the tests against Python's Pinocchio.
+py::tuple crba_nle(RobotModel& km, const RowArray& q, const RowArray& v) {
+  if (q.size() != km.model.nq || v.size() != km.nv) throw std::invalid_argument("q must be (nq_pin,) and v (nv,)");
+  const Vec qq = Eigen::Map<const Vec>(q.data(), km.model.nq);
+  const Vec vv = Eigen::Map<const Vec>(v.data(), km.nv);
+  const Mat& Mq = km.mass_matrix(qq);
+  OutArray Mo({km.nv, km.nv});
+  for (int i = 0; i < km.nv; ++i)
+    for (int j = 0; j < km.nv; ++j) Mo.mutable_at(i, j) = Mq(i, j);
+  const Vec& h = km.nonlinear_effects(qq, vv);
+  OutArray ho(km.nv);
+  for (int i = 0; i < km.nv; ++i) ho.mutable_at(i) = h(i);
   return py::make_tuple(Mo, ho);
 }
 
-// Task position (5,), J (5, 4) and J_dot nu (5,) at physical q (7,) and nu (4,): for the tests.
-py::tuple task_kinematics(KinematicModel& km, const RowArray& q, const RowArray& nu) {
-  if (q.size() != 7 || nu.size() != M) throw std::invalid_argument("q must be (7,) and nu (4,)");
-  std::array<double, 7> phys;
-  for (int i = 0; i < 7; ++i) phys[i] = q.data()[i];
-  Vec4 n4 = Eigen::Map<const Vec4>(nu.data());
-  Vec5 p, Jdot_nu;
-  Mat54 J;
-  km.task_kinematics(km.q_to_pin(phys), n4, phys[2], p, J, Jdot_nu);
-  OutArray po(T), Jo({T, M}), ao(T);
-  for (int i = 0; i < T; ++i) {
+// Task position, J (n_task, n) and J_dot nu (n_task,) at physical q (nq,) and nu (n,): for the tests.
+py::tuple task_kinematics(RobotModel& km, const RowArray& q, const RowArray& nu) {
+  if (q.size() != km.nq || nu.size() != km.n) throw std::invalid_argument("q must be (nq,) and nu (n,)");
+  Vec q_pin = Vec::Zero(km.model.nq), p(km.n_task), Jdot_nu(km.n_task);
+  Mat J(km.n_task, km.n);
+  km.to_pin(q.data(), q_pin);
+  km.task_kinematics(q_pin, Eigen::Map<const Vec>(nu.data(), km.n), q.data(), p, J, Jdot_nu);
+  OutArray po(km.n_task), Jo({km.n_task, km.n}), ao(km.n_task);
+  for (int i = 0; i < km.n_task; ++i) {
     po.mutable_at(i) = p(i);
     ao.mutable_at(i) = Jdot_nu(i);
-    for (int j = 0; j < M; ++j) Jo.mutable_at(i, j) = J(i, j);
+    for (int j = 0; j < km.n; ++j) Jo.mutable_at(i, j) = J(i, j);
   }
   return py::make_tuple(po, Jo, ao);
 }
 
 // The floor of bench/bench_closed_loop.py called from C++: mean wall time in [s] of `calls`
 // repetitions of 4 x (crba + nonLinearEffects) + the task kinematics' Pinocchio calls at
-// (q, v). Pinocchio's own work per closed-loop step, without any call overhead.
-double floor_step_seconds(KinematicModel& km, const RowArray& q, const RowArray& v, int calls) {
-  if (q.size() != NQ || v.size() != NV || calls < 1) throw std::invalid_argument("q (10,), v (7,), calls >= 1");
-  const VecQ qq = Eigen::Map<const VecQ>(q.data());
-  const VecV vv = Eigen::Map<const VecV>(v.data());
-  const VecV zero = VecV::Zero();
-  Mat6x JF = Mat6x::Zero(6, NV), JE = Mat6x::Zero(6, NV);
+// Pinocchio's (q, v). Pinocchio's own work per closed-loop step, without any call overhead.
+double floor_step_seconds(RobotModel& km, const RowArray& q, const RowArray& v, int calls) {
+  if (q.size() != km.model.nq || v.size() != km.nv || calls < 1)
+    throw std::invalid_argument("q (nq_pin,), v (nv,), calls >= 1");
+  const Vec qq = Eigen::Map<const Vec>(q.data(), km.model.nq);
+  const Vec vv = Eigen::Map<const Vec>(v.data(), km.nv);
+  const Vec zero = Vec::Zero(km.nv);
+  Mat J6 = Mat::Zero(6, km.nv);
   double sink = 0.0;
   py::gil_scoped_release release;
   const auto start = std::chrono::steady_clock::now();
@@ -912,11 +1102,12 @@ double floor_step_seconds(KinematicModel& km, const RowArray& q, const RowArray&
     pin::forwardKinematics(km.model, km.data, qq, vv, zero);
     pin::computeJointJacobians(km.model, km.data, qq);
     pin::updateFramePlacements(km.model, km.data);
-    pin::getFrameJacobian(km.model, km.data, km.fid_F, pin::LOCAL_WORLD_ALIGNED, JF);
-    pin::getFrameJacobian(km.model, km.data, km.fid_E, pin::LOCAL_WORLD_ALIGNED, JE);
-    sink += pin::getFrameClassicalAcceleration(km.model, km.data, km.fid_F, pin::LOCAL_WORLD_ALIGNED).linear()(0);
-    sink += pin::getFrameClassicalAcceleration(km.model, km.data, km.fid_E, pin::LOCAL_WORLD_ALIGNED).linear()(0);
-    sink += km.data.M(0, 0) + km.data.nle(0) + JF(0, 0) + JE(0, 0);
+    for (const auto& r : km.frames) {
+      pin::getFrameJacobian(km.model, km.data, r.fid, pin::LOCAL_WORLD_ALIGNED, J6);
+      sink += pin::getFrameClassicalAcceleration(km.model, km.data, r.fid, pin::LOCAL_WORLD_ALIGNED).linear()(0);
+      sink += J6(0, 0);
+    }
+    sink += km.data.M(0, 0) + km.data.nle(0);
   }
   const auto stop = std::chrono::steady_clock::now();
   if (!std::isfinite(sink)) throw std::runtime_error("non-finite floor computation");
@@ -926,23 +1117,33 @@ double floor_step_seconds(KinematicModel& km, const RowArray& q, const RowArray&
 }  // namespace
 
 PYBIND11_MODULE(_closed_loop, m) {
-  m.doc() = "mm_pin's closed loop (plant RK4 + sensors + logging, any law of the law protocol) on Pinocchio's C++ algorithms";
+  m.doc() = "mm_pin's closed loop (any plant, any law of the law protocol, sensors, logs) on Pinocchio's C++ algorithms";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
-  py::class_<KinematicModel>(m, "KinematicModel")
-      .def(py::init<const std::vector<py::tuple>&, const py::tuple&, const py::tuple&, const RowArray&, int,
-                    const std::vector<int>&, const RowArray&, const RowArray&, const RowArray&>(),
-           py::arg("joints"), py::arg("frame_F"), py::arg("frame_E"), py::arg("S_pin"), py::arg("iq_root"),
-           py::arg("iq"), py::arg("heading_row"), py::arg("armature"), py::arg("gravity"));
+  py::class_<RobotModel, std::shared_ptr<RobotModel>>(m, "RobotModel")
+      .def(py::init<const std::vector<py::tuple>&, const RowArray&, const RowArray&, const std::vector<py::tuple>&,
+                    const RowArray&, const std::vector<Slot>&, const std::vector<Slot>&, const std::vector<int>&, int,
+                    const std::vector<std::array<int, 4>>&, int, const std::vector<std::array<int, 3>>&,
+                    const RowArray&>(),
+           py::arg("joints"), py::arg("armature"), py::arg("gravity"), py::arg("task_frames"), py::arg("S_pin"),
+           py::arg("linear"), py::arg("angles"), py::arg("v_perm"), py::arg("n_task"), py::arg("frame_rows"),
+           py::arg("heading"), py::arg("posture"), py::arg("heading_row"))
+      .def_readonly("nq", &RobotModel::nq)
+      .def_readonly("nv", &RobotModel::nv)
+      .def_readonly("n", &RobotModel::n)
+      .def_readonly("n_task", &RobotModel::n_task);
+  py::class_<Plant>(m, "Plant").def_property_readonly("n_signals", &Plant::n_signals);
+  py::class_<RollingPlant, Plant>(m, "RollingPlant").def(py::init<std::shared_ptr<RobotModel>>(), py::arg("model"));
+  py::class_<SlipPlant, Plant>(m, "SlipPlant")
+      .def(py::init<std::shared_ptr<RobotModel>, const std::vector<py::tuple>&, const RowArray&, const RowArray&,
+                    const RowArray&, const RowArray&, const RowArray&, const std::vector<int>&, const std::vector<int>&,
+                    const std::vector<bool>&, double, double, double>(),
+           py::arg("model"), py::arg("ff_joints"), py::arg("ff_armature"), py::arg("ff_gravity"), py::arg("A_pin"),
+           py::arg("B_pin"), py::arg("distribute"), py::arg("ff_iq"), py::arg("ff_iv"), py::arg("ff_angle"),
+           py::arg("r"), py::arg("mu"), py::arg("stiffness"))
+      .def_property_readonly("contacts", &SlipPlant::contacts);
   m.def("crba_nle", &crba_nle, py::arg("model"), py::arg("q"), py::arg("v"));
   m.def("task_kinematics", &task_kinematics, py::arg("model"), py::arg("q"), py::arg("nu"));
   m.def("floor_step_seconds", &floor_step_seconds, py::arg("model"), py::arg("q"), py::arg("v"), py::arg("calls"));
-  py::class_<SlipPlantModel>(m, "SlipPlantModel")
-      .def(py::init<const std::vector<py::tuple>&, const RowArray&, const RowArray&, const RowArray&, const RowArray&,
-                    const std::vector<int>&, const RowArray&, const std::vector<int>&, const std::vector<int>&, double,
-                    double, double>(),
-           py::arg("ff_joints"), py::arg("ff_armature"), py::arg("ff_gravity"), py::arg("A_pin"), py::arg("B_pin"),
-           py::arg("perm"), py::arg("distribute"), py::arg("ff_iq"), py::arg("ff_iv"), py::arg("r"), py::arg("mu"),
-           py::arg("stiffness"))
-      .def_property_readonly("contacts", &SlipPlantModel::contacts);
-  m.def("run_loop", &run_loop);
+  m.def("run_loop", &run_loop, py::arg("plant"), py::arg("law_model"), py::arg("config"), py::arg("law"),
+        py::arg("inputs"), py::arg("logs"), py::arg("callback"));
 }

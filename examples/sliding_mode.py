@@ -2,8 +2,10 @@
 
 Task-space sliding surface ``sigma = e_dot + lam e`` (e = p_ref - p), a resolved
 acceleration that drives it to zero with a boundary layer, and the computed-torque
-model: ``tau = M_r nu_dot_ref + h_r``. The same ``step`` runs compiled (numba) and as
-plain Python. Run it against RAC-PIAFC with
+model: ``tau = M_r nu_dot_ref + h_r``. The step reads named views (``y.nu``, ``mq.J``,
+``ref.position``, ``p.lam``) sized by the robot's layout, so the same source runs on the
+packaged two-joint arm and on any other robot; it runs compiled (numba) and as plain
+Python. Run it against RAC-PIAFC with
 ``mm-pin compare --controllers examples/sliding_mode.py:SlidingMode rac-piafc``.
 """
 
@@ -13,36 +15,33 @@ import mm_pin as mp
 
 
 def sliding_mode_step(t, y, mq, ref, x, p):
-    lam, k, phi, w = p[0:5], p[5:10], p[10], p[11:16]
-    J, nu = mp.task_jacobian(mq), y[7:11]
-    e = ref[0:5] - mp.task_position(mq)
-    e[2] = mp.wrap_angle(e[2])
-    e_dot = ref[5:10] - mp.matvec(J, nu)
-    s = e_dot + lam * e
-    a = ref[10:15] + lam * e_dot + k * np.tanh(s / phi)
-    nu_dot_ref = mp.weighted_resolution(J, w, a - mp.task_bias(mq))
-    tau = mp.matvec(mp.reduced_inertia(mq), nu_dot_ref) + mp.reduced_bias(mq)
+    J = mq.J
+    e = mp.task_error(mq, ref, p.angle)
+    e_dot = ref.velocity - mp.matvec(J, y.nu)
+    s = e_dot + p.lam * e
+    a = ref.acceleration + p.lam * e_dot + p.k * np.tanh(s / p.phi)
+    nu_dot_ref = mp.weighted_resolution(J, p.w, a - mq.Jdot_nu)
+    tau = mp.matvec(mq.M_r, nu_dot_ref) + mq.h_r
     return tau, x, np.concatenate((nu_dot_ref, s))
 
 
 class SlidingMode(mp.Law):
     name = "sliding-mode"
     needs = frozenset({"task_position", "J", "Jdot_nu", "M_r", "h_r"})
-    signal_sizes = {"nu_dot_ref": 4, "surface": 5}
+    parameters = {"lam": "task", "k": "task", "phi": 1, "w": "task", "angle": "task"}
+    signal_sizes = {"nu_dot_ref": "actuator", "surface": "task"}
     step = staticmethod(sliding_mode_step)
 
-    def __init__(
-        self,
-        robot,
-        reference,
-        gains=None,
-        Ts=None,
-        lam=(8.0, 8.0, 0.0, 8.0, 8.0),
-        k=(2.0, 2.0, 0.0, 2.0, 2.0),
-        phi=0.02,
-    ):
+    def __init__(self, robot, reference, gains=None, Ts=None, lam=8.0, k=2.0, phi=0.02):
         self.model, self.reference = robot, reference
-        self.lam, self.k, self.phi = np.asarray(lam, float), np.asarray(k, float), float(phi)
+        task = robot.layout.task
+        # The heading is left to the platform's nonholonomy: no surface of its own.
+        heading = np.array([r == "phi" for r in task.rows])
+        self.lam = np.where(heading, 0.0, lam)
+        self.k = np.where(heading, 0.0, k)
+        self.phi = float(phi)
+        self.w = mp.RACGains.for_task(task).weights(task)
+        self.angle = np.array(task.angles, dtype=float)
 
     def params(self):
-        return np.concatenate((self.lam, self.k, [self.phi], [1.0, 1.0, 1.0, 1.0, 1.0]))
+        return {"lam": self.lam, "k": self.k, "phi": self.phi, "w": self.w, "angle": self.angle}

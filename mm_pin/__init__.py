@@ -1,13 +1,14 @@
 """mm_pin: an exact Pinocchio model of a nonholonomic mobile manipulator and its control.
 
-``import mm_pin as mp`` gives what a script needs: the robot, the simulator and its
-result, the comparison, the control laws and their protocol (to write your own), the
-references, disturbances and sensors, and the stability analysis.
+``import mm_pin as mp`` gives what a script needs: the robot and its layout, the plants,
+the simulator and its result, the comparison, the control laws and their protocol (to
+write your own), the references, disturbances and sensors, and the stability analysis.
 """
 
-from mm_pin.disturbances import ConstantLoad, Disturbance, Impact, NoDisturbance, Vibration, with_payload
+from mm_pin.disturbances import ConstantLoad, Disturbance, Impact, NoDisturbance, Vibration
 from mm_pin.errors import MMPinError
 from mm_pin.experiments.compare import ComparisonTable, compare, run_one
+from mm_pin.experiments.margins import margins_table
 from mm_pin.experiments.scenarios import (
     CONTROLLERS,
     PAPER_GAINS,
@@ -15,8 +16,10 @@ from mm_pin.experiments.scenarios import (
     TUNED_GAINS,
     GainSet,
     Scenario,
+    default_gains,
     paper_initial_state,
     paper_reference,
+    task_reference,
 )
 from mm_pin.laws import (
     MODEL_QUANTITIES,
@@ -36,28 +39,28 @@ from mm_pin.laws import (
     jitable,
     matmul,
     matvec,
-    reduced_bias,
-    reduced_inertia,
     resolved_acceleration,
     saturate,
     solve_linear,
-    task_bias,
-    task_jacobian,
-    task_position,
+    task_error,
     weighted_resolution,
     wrap_angle,
 )
+from mm_pin.model.layout import ArmJoint, Layout, TaskSpec
+from mm_pin.model.payload import with_payload
 from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants.rolling import RollingPlant
+from mm_pin.plants.slip import SlipModel, SlipPlant
 from mm_pin.references import CircleReference, LineReference, PointToPointReference, TaskReference
 from mm_pin.sensors import ActuatorSensors, IdealSensors, Measurement, SensorSpec
-from mm_pin.sim.simulator import Bounds, SimResult, Simulator
+from mm_pin.sim.result import SimResult
+from mm_pin.sim.simulator import Bounds, Simulator
 from mm_pin.stability import (
     analyse,
     closed_loop,
     linear_plant,
     linearise,
     margins_along,
-    margins_table,
     operating_point,
 )
 
@@ -71,6 +74,7 @@ __all__ = [
     "RACPIAFC",
     "TUNED_GAINS",
     "ActuatorSensors",
+    "ArmJoint",
     "Bounds",
     "CircleReference",
     "ComparisonTable",
@@ -85,6 +89,7 @@ __all__ = [
     "Impact",
     "Law",
     "LawSpec",
+    "Layout",
     "LineReference",
     "MMPinError",
     "Measurement",
@@ -92,11 +97,15 @@ __all__ = [
     "NoDisturbance",
     "PointToPointReference",
     "RACGains",
+    "RollingPlant",
     "Scenario",
     "SensorSpec",
     "SimResult",
     "Simulator",
+    "SlipModel",
+    "SlipPlant",
     "TaskReference",
+    "TaskSpec",
     "Vibration",
     "ZeroTorque",
     "afc_estimate",
@@ -104,6 +113,7 @@ __all__ = [
     "analyse",
     "closed_loop",
     "compare",
+    "default_gains",
     "jitable",
     "linear_plant",
     "linearise",
@@ -114,15 +124,12 @@ __all__ = [
     "operating_point",
     "paper_initial_state",
     "paper_reference",
-    "reduced_bias",
-    "reduced_inertia",
     "resolved_acceleration",
     "run_one",
     "saturate",
     "solve_linear",
-    "task_bias",
-    "task_jacobian",
-    "task_position",
+    "task_error",
+    "task_reference",
     "weighted_resolution",
     "with_payload",
     "wrap_angle",

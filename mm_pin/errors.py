@@ -7,10 +7,7 @@ do not know this package. Messages name the bad value and what was expected.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:  # pragma: no cover
-    from mm_pin.sim.simulator import SimResult
+from typing import Any
 
 
 def one_line(exc: BaseException, limit: int = 2000) -> str:
@@ -63,11 +60,11 @@ class SimulationDivergedError(MMPinError, RuntimeError):
         Simulation time in [s] of the last finite, admissible state.
     reason : str
         What left its bound (for example ``"nu[wheel_left] = 1.2e+04 rad/s"``).
-    result : SimResult
+    result : SimResult (mm_pin.sim.result)
         The run up to and including the last admissible state.
     """
 
-    def __init__(self, message: str, *, t: float, reason: str, result: SimResult) -> None:
+    def __init__(self, message: str, *, t: float, reason: str, result: Any) -> None:
         super().__init__(message)
         self.t = t
         self.reason = reason
@@ -77,5 +74,5 @@ class SimulationDivergedError(MMPinError, RuntimeError):
         return (_rebuild_diverged, (str(self), self.t, self.reason, self.result))
 
 
-def _rebuild_diverged(message: str, t: float, reason: str, result: SimResult) -> SimulationDivergedError:
+def _rebuild_diverged(message: str, t: float, reason: str, result: Any) -> SimulationDivergedError:
     return SimulationDivergedError(message, t=t, reason=reason, result=result)

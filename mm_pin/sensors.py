@@ -30,14 +30,14 @@ class Measurement:
     ----------
     t : float
         Time in [s].
-    q : ndarray, shape (7,)
-        Physical configuration (x, y, phi, theta_L, theta_R, theta_1, theta_2), [m], [rad].
-    nu : ndarray, shape (4,)
+    q : ndarray, shape (nq,)
+        Physical configuration (x, y, phi, theta_L, theta_R, arm coordinates), [m], [rad].
+    nu : ndarray, shape (n,)
         Reduced velocity in [rad/s], actuator order.
-    nu_dot : ndarray, shape (4,)
+    nu_dot : ndarray, shape (n,)
         Reduced acceleration in [rad/s^2] just before ``t`` (produced by the torque held
         over the previous period).
-    tau : ndarray, shape (4,)
+    tau : ndarray, shape (n,)
         Actuator torque in [N m] applied just before ``t`` (what a current sensor reads).
     """
 
@@ -181,6 +181,11 @@ class ActuatorSensors(Sensors):
         self._alpha = 1.0 if cutoff is None else 1.0 - float(np.exp(-2.0 * np.pi * cutoff * self.Ts))
         self.reset()
 
+    @property
+    def alpha(self) -> float:
+        """The filter's coefficient per sample, ``1 - exp(-2 pi f_c Ts)`` (1: no filter)."""
+        return self._alpha
+
     def reset(self) -> None:
         spec = self.spec
         self._rng = np.random.default_rng(spec.seed)
@@ -189,7 +194,7 @@ class ActuatorSensors(Sensors):
         self._angles: deque[FloatArray] = deque(maxlen=3)
         # Fast path of measure() for noise-free, unquantised torque and the true acceleration
         # (the ideal spec, with or without filter and delay): the same arithmetic on one
-        # stacked vector (tau, nu_dot) of 8, scaled by (k, .., k, 1, .., 1) so that the torque
+        # stacked vector (tau, nu_dot) of 2n, scaled by (k, .., k, 1, .., 1) so that the torque
         # goes through k (tau / k) and the acceleration through (a / 1) 1 = a exactly.
         self._plain = (
             spec.current_noise_A <= 0
@@ -197,18 +202,18 @@ class ActuatorSensors(Sensors):
             and spec.current_range_A is None
             and spec.acceleration == "true"
         )
-        k = spec.Ktn * spec.gear_ratio
-        self._scale = np.array([k, k, k, k, 1.0, 1.0, 1.0, 1.0])
         self._alpha0 = np.array(self._alpha)
         self._state: FloatArray | None = None
+        self._scale: FloatArray | None = None  # (k, .., k, 1, .., 1): set at the first measurement (n actuators)
         self._delay_line: deque[FloatArray] = deque()
 
     def _raw(self, truth: Measurement) -> tuple[FloatArray, FloatArray]:
         spec = self.spec
         k = spec.Ktn * spec.gear_ratio
         current = truth.tau / k
+        n = truth.tau.shape[0]
         if spec.current_noise_A > 0:
-            current = current + self._rng.normal(0.0, spec.current_noise_A, 4)
+            current = current + self._rng.normal(0.0, spec.current_noise_A, n)
         if spec.current_range_A is not None:
             current = np.clip(current, -spec.current_range_A, spec.current_range_A)
         if spec.current_lsb_A > 0:
@@ -221,16 +226,19 @@ class ActuatorSensors(Sensors):
                 a2, a1, a0 = self._angles[0], self._angles[1], self._angles[2]
                 accel = (a0 - 2.0 * a1 + a2) / self.Ts**2
             else:
-                accel = np.zeros(4)
+                accel = np.zeros(n)
         else:
             accel = truth.nu_dot.copy()
             if spec.acceleration == "accelerometer" and spec.accel_noise > 0:
-                accel = accel + self._rng.normal(0.0, spec.accel_noise, 4)
+                accel = accel + self._rng.normal(0.0, spec.accel_noise, n)
         return tau, accel
 
     def measure(self, truth: Measurement) -> Measurement:
         if self._plain:
             scale = self._scale
+            if scale is None or scale.shape[0] != 2 * truth.tau.shape[0]:
+                n, k = truth.tau.shape[0], self.spec.Ktn * self.spec.gear_ratio
+                self._scale = scale = np.concatenate((np.full(n, k), np.ones(n)))
             raw = _concatenate((truth.tau, truth.nu_dot)) / scale * scale
             state = self._state
             self._state = state = raw if state is None else state + self._alpha0 * (raw - state)
@@ -241,7 +249,8 @@ class ActuatorSensors(Sensors):
                     line.popleft()
                 state = line[0]
             out = state.copy()
-            return Measurement(truth.t, truth.q, truth.nu, out[4:], out[:4])
+            n = truth.tau.shape[0]
+            return Measurement(truth.t, truth.q, truth.nu, out[n:], out[:n])
         tau, accel = self._raw(truth)
         if self._filtered is None:
             self._filtered = (tau, accel)

@@ -16,20 +16,21 @@ from mm_pin.model.actuators import ActuatorLimits
 
 
 def constant_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
-    return p[0:4].copy(), x, np.zeros(0)
+    return p.tau.copy(), x, np.zeros(0)
 
 
 class ConstantTorque(mp.Law):
     """Commands the same torque forever (a drive asked for more than it has)."""
 
     name = "constant"
+    parameters = {"tau": "actuator"}
     step = staticmethod(constant_step)
 
     def __init__(self, tau: list[float]) -> None:
         self.tau = np.asarray(tau, dtype=float)
 
-    def params(self) -> np.ndarray:
-        return self.tau
+    def params(self) -> dict[str, np.ndarray]:
+        return {"tau": self.tau}
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +52,11 @@ def test_the_bounds_are_the_dc_torque_speed_line() -> None:
 
 
 def test_bad_limits_name_the_value() -> None:
-    with pytest.raises(InvalidInputError, match=r"actuator effort = \(wheel_left 0"):
+    with pytest.raises(InvalidInputError, match=r"actuator effort\[0\] = 0, expected > 0"):
         ActuatorLimits([0.0, 1.0, 1.0, 1.0], [1.0] * 4)
+    names = ("wheel_left", "wheel_right", "arm_joint_1", "arm_joint_2")
+    with pytest.raises(InvalidInputError, match=r"actuator speed\[3\] \(arm_joint_2\) = nan, expected > 0"):
+        ActuatorLimits([1.0] * 4, [1.0, 1.0, 1.0, np.nan], names)
     with pytest.raises(InvalidInputError, match="actuator speed has 3 values, expected 4"):
         ActuatorLimits([1.0] * 4, [1.0] * 3)
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import mm_pin as mp
+from mm_pin.experiments.margins import margins_table
 from mm_pin.stability.along import margins_along
-from mm_pin.stability.margins import margins_table
 
 
 @pytest.fixture(scope="module")

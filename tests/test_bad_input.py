@@ -23,6 +23,7 @@ import pytest
 import mm_pin as mp
 from mm_pin import files as _files
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError
+from mm_pin.experiments import scenarios
 from mm_pin.model.robot import packaged_urdf_path
 from mm_pin.sim import native as _native_loop
 from mm_pin.sim.simulator import SimResult, Simulator, check_memory, run_bytes, urdf_sha256
@@ -35,20 +36,21 @@ import mm_pin as mp
 
 
 def nan_step(t, y, mq, ref, x, p):
-    return np.full(4, np.nan), x, np.zeros(0)
+    return np.full(y.tau.shape[0], np.nan), x, np.zeros(0)
 
 
 class NanLaw(mp.Law):
     """Returns NaN torques from the first sample on: the run stops before its first sample."""
 
     name = "nan-law"
+    parameters = {}
     step = staticmethod(nan_step)
 
     def __init__(self, robot, reference, gains=None, Ts=None):
         self.model, self.reference = robot, reference
 
     def params(self):
-        return np.zeros(0)
+        return {}
 '''
 
 
@@ -56,8 +58,8 @@ class NanLaw(mp.Law):
 @pytest.fixture(scope="module")
 def good_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     robot = mp.MobileManipulator.from_urdf()
-    q0, nu0 = mp.scenarios.paper_initial_state(robot)
-    law = mp.scenarios.resolve_law("rac-afc", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    q0, nu0 = scenarios.paper_initial_state(robot)
+    law = scenarios.resolve_law("rac-afc", robot, scenarios.paper_reference(), scenarios.TUNED_GAINS, 1e-3)
     result = Simulator(robot, dt=1e-3, Ts=1e-3).run(law, q0, nu0, 0.02)
     return result.save(tmp_path_factory.mktemp("good") / "good.npz")
 
@@ -224,8 +226,8 @@ def _deep_header(path: Path, good: Path) -> None:
 
 def _thinned_run(work: Path, good: Path) -> None:
     robot = mp.MobileManipulator.from_urdf()
-    q0, nu0 = mp.scenarios.paper_initial_state(robot)
-    law = mp.scenarios.resolve_law("rac-afc", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    q0, nu0 = scenarios.paper_initial_state(robot)
+    law = scenarios.resolve_law("rac-afc", robot, scenarios.paper_reference(), scenarios.TUNED_GAINS, 1e-3)
     Simulator(robot).run(law, q0, nu0, 0.05, log_every=10).save(work / "thin.npz")
 
 
@@ -592,8 +594,8 @@ def test_a_run_replays_its_own_robot_from_any_folder(tmp_path: Path, monkeypatch
     urdf = tmp_path / "mine.urdf"
     urdf.write_text(text)
     robot = mp.MobileManipulator.from_urdf(urdf)
-    q0, nu0 = mp.scenarios.paper_initial_state(robot)
-    law = mp.scenarios.resolve_law("rac", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    q0, nu0 = scenarios.paper_initial_state(robot)
+    law = scenarios.resolve_law("rac", robot, scenarios.paper_reference(), scenarios.TUNED_GAINS, 1e-3)
     path = Simulator(robot).run(law, q0, nu0, 0.01).save(tmp_path / "mine.npz")
     urdf.unlink()
     elsewhere = tmp_path / "elsewhere"
@@ -629,7 +631,7 @@ def test_an_operating_point_outside_the_joint_limits_is_refused() -> None:
     limits = '<limit lower="-2.9" upper="2.9" effort="62.5" velocity="3.0"/>'
     text = packaged_urdf_path().read_text().replace(limits, limits.replace('lower="-2.9"', 'lower="-0.5"'), 1)
     robot = mp.MobileManipulator.from_urdf_string(text)
-    law = mp.scenarios.resolve_law("rac", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    law = scenarios.resolve_law("rac", robot, scenarios.paper_reference(), scenarios.TUNED_GAINS, 1e-3)
     with pytest.raises(
         InvalidInputError, match=r"theta_1 = -?\d\.\d+ rad, outside arm_joint_1's limits \[-0.5000, 2.9000\]"
     ):
@@ -641,8 +643,8 @@ def test_memory_estimate_bounds_a_measured_run() -> None:
     import tracemalloc
 
     robot = mp.MobileManipulator.from_urdf()
-    q0, nu0 = mp.scenarios.paper_initial_state(robot)
-    law = mp.scenarios.resolve_law("rac-piafc", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    q0, nu0 = scenarios.paper_initial_state(robot)
+    law = scenarios.resolve_law("rac-piafc", robot, scenarios.paper_reference(), scenarios.TUNED_GAINS, 1e-3)
     sim = Simulator(robot)
     sim.run(law, q0, nu0, 0.01)  # compile and warm up outside the measurement
     tracemalloc.start()
@@ -651,7 +653,9 @@ def test_memory_estimate_bounds_a_measured_run() -> None:
     tracemalloc.stop()
     columns = sum(v.shape[1] for v in result.signals.values())
     native = result.metadata["backend"] == "native"
-    estimate = run_bytes(len(result), columns, native=native, chunk=_native_loop.input_chunk(len(result), 1))
+    estimate = run_bytes(
+        len(result), columns, robot.layout, native=native, chunk=_native_loop.input_chunk(len(result), 1)
+    )
     assert peak <= estimate <= 2 * peak, (peak, estimate)
 
 
@@ -671,8 +675,8 @@ def test_npz_header_claiming_more_than_it_holds_is_refused(good_run: Path, tmp_p
 def test_log_every_is_the_remedy_of_a_refused_run(monkeypatch: pytest.MonkeyPatch) -> None:
     """With 15 MB available, 30 s logged at every step is refused (about 30 MB) and every 100th fits."""
     robot = mp.MobileManipulator.from_urdf()
-    q0, nu0 = mp.scenarios.paper_initial_state(robot)
-    law = mp.scenarios.resolve_law("rac", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    q0, nu0 = scenarios.paper_initial_state(robot)
+    law = scenarios.resolve_law("rac", robot, scenarios.paper_reference(), scenarios.TUNED_GAINS, 1e-3)
     monkeypatch.setattr("mm_pin.sim.simulator.available_memory", lambda: 15 * 10**6)
     with pytest.raises(InvalidInputError, match=r"GB of memory.*--log-every N"):
         Simulator(robot).run(law, q0, nu0, 30.0)
@@ -717,8 +721,8 @@ def test_sigterm_during_a_run_saves_nothing_and_says_so(tmp_path: Path) -> None:
 
 def test_log_every_takes_any_integer_type_and_size() -> None:
     robot = mp.MobileManipulator.from_urdf()
-    q0, nu0 = mp.scenarios.paper_initial_state(robot)
-    law = mp.scenarios.resolve_law("rac", robot, mp.scenarios.paper_reference(), mp.scenarios.TUNED_GAINS, 1e-3)
+    q0, nu0 = scenarios.paper_initial_state(robot)
+    law = scenarios.resolve_law("rac", robot, scenarios.paper_reference(), scenarios.TUNED_GAINS, 1e-3)
     assert len(Simulator(robot).run(law, q0, nu0, 0.02, log_every=np.int64(5))) == 5
     assert len(Simulator(robot).run(law, q0, nu0, 0.02, log_every=2**63)) == 2  # the first and the last step
 
@@ -757,7 +761,8 @@ def test_a_zip_directory_claiming_more_than_deflate_can_give_is_refused(good_run
 
 def test_the_ground_grid_of_a_replay_far_from_the_origin_stays_small(good_run: Path) -> None:
     """A run that travels 1e9 m asked the viewer for 24 GB of grid lines; the grid now coarsens."""
-    from mm_pin.viz import meshcat as vz
+    from mm_pin import viz as vz
+    from mm_pin.viz.replays import MAX_GRID_LINES
 
     run = SimResult.load(good_run)
     q = run.q.copy()
@@ -768,7 +773,7 @@ def test_the_ground_grid_of_a_replay_far_from_the_origin_stays_small(good_run: P
     ground = next(v["object"] for k, v in viewer.window.scene().items() if k.endswith("/ground"))
     points = ground["object"]["geometries"][0]["data"]["attributes"]["position"]["array"]
     lines = len(points.data) // (4 * 6)  # float32, two 3-D points per line
-    assert 4 <= lines <= 4 * vz.MAX_GRID_LINES
+    assert 4 <= lines <= 4 * MAX_GRID_LINES
 
 
 def test_linearising_at_a_singular_configuration_says_so() -> None:
@@ -778,8 +783,6 @@ def test_linearising_at_a_singular_configuration_says_so() -> None:
     robot = mp.MobileManipulator.from_urdf()
     q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.3, 0.0])
     task = robot.task_position(q)
-    law = mp.scenarios.resolve_law(
-        "rac-afc", robot, PointToPointReference(task, task, 1.0), mp.scenarios.TUNED_GAINS, 1e-3
-    )
+    law = scenarios.resolve_law("rac-afc", robot, PointToPointReference(task, task, 1.0), scenarios.TUNED_GAINS, 1e-3)
     with pytest.raises(InvalidInputError, match="singular configuration"):
         mp.linearise(robot, law)

@@ -26,18 +26,24 @@ def _module(path: Path, body: str):  # type: ignore[no-untyped-def]
     return module
 
 
-def test_the_cache_key_changes_with_the_steps_file(tmp_path: Path) -> None:
+def test_the_cache_key_changes_with_the_steps_file_and_the_layout(tmp_path: Path, robot: mp.MobileManipulator) -> None:
     body = "def step(t, y, mq, ref, x, p):\n    return np.zeros(4), x, np.zeros(0)\n"
-    first = _compile._digest(_module(tmp_path / "law_a.py", body).step)
-    again = _compile._digest(_module(tmp_path / "law_a.py", body).step)
-    changed = _compile._digest(_module(tmp_path / "law_a.py", body + "# a change\n").step)
+    spec = _law(lambda *a: None).spec_for(robot.layout)
+    first = _compile._digest(_module(tmp_path / "law_a.py", body).step, spec)
+    again = _compile._digest(_module(tmp_path / "law_a.py", body).step, spec)
+    changed = _compile._digest(_module(tmp_path / "law_a.py", body + "# a change\n").step, spec)
     assert first == again and first != changed
+    other = mp.Layout((mp.ArmJoint("arm_joint_1"),), mp.TaskSpec.planar())
+    elsewhere = _compile._digest(_module(tmp_path / "law_a.py", body).step, _law(lambda *a: None).spec_for(other))
+    assert elsewhere != first
 
 
 def _law(step, jit=None, name="user-law"):  # type: ignore[no-untyped-def]
     class UserLaw(mp.Law):
-        def params(self) -> np.ndarray:
-            return np.zeros(0)
+        parameters: dict = {}
+
+        def params(self) -> dict:
+            return {}
 
     UserLaw.step = staticmethod(step)  # type: ignore[assignment]
     UserLaw.jit = jit
@@ -85,19 +91,20 @@ def test_an_exception_in_a_plain_step_reaches_the_caller(robot: mp.MobileManipul
 
 def gravity_free_hold_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
     """Declares M_r only, reads h_r too: the dynamic group comes whole, in every consumer."""
-    return mp.reduced_bias(mq) - p[0] * y[7:11] + 0.0 * mp.reduced_inertia(mq)[0], x, np.zeros(0)
+    return mq.h_r - p.gain * y.nu + 0.0 * mq.M_r[0], x, np.zeros(0)
 
 
 class HoldLaw(mp.Law):
     name = "hold"
     needs = frozenset({"M_r"})
+    parameters = {"gain": 1}
     step = staticmethod(gravity_free_hold_step)
 
     def __init__(self, robot: mp.MobileManipulator, reference: mp.TaskReference) -> None:
         self.model, self.reference = robot, reference
 
-    def params(self) -> np.ndarray:
-        return np.array([2.0])
+    def params(self) -> dict:
+        return {"gain": 2.0}
 
 
 def test_model_quantities_come_by_group_in_both_loops_and_the_linearisation(robot: mp.MobileManipulator) -> None:

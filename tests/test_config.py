@@ -148,7 +148,7 @@ TASKS = r"\(x_F, y_F, phi, x_E, y_E\)"
         ({"gains": {"IN": [0.3, 0.3, 0, 0.01]}}, r"\[gains\]\.IN\[2\] \(arm_joint_1\) = 0, expected > 0"),
         ({"gains": {"IN_I": [0, 0, 0, -1]}}, r"\[gains\]\.IN_I\[3\] \(arm_joint_2\) = -1, expected >= 0"),
         ({"gains": {"heading_weight": -1}}, r"\[gains\]\.heading_weight = -1, expected a finite number >= 0"),
-        ({"gains": {"base": "magic"}}, r"\[gains\]\.base = 'magic', expected one of 'paper', 'tuned'"),
+        ({"gains": {"base": "magic"}}, r"\[gains\]\.base = 'magic', expected one of 'default', 'paper', 'tuned'"),
         # scenario
         ({"scenario": {"duration": -1}}, r"\[scenario\]\.duration = -1, expected a finite number > 0"),
         ({"scenario": {"duration": 0}}, r"\[scenario\]\.duration = 0, expected a finite number > 0"),

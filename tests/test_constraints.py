@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_pin.model import constraints
+from mm_pin.model import contacts
 from mm_pin.model.robot import MobileManipulator
 
 from .conftest import random_states
@@ -16,7 +16,7 @@ def test_contact_points_do_not_move_under_admissible_velocities(which: str, requ
     robot = request.getfixturevalue(which)
     S = robot.constraint_basis()
     for q, _, _ in random_states(10, 50, robot):
-        Jc = constraints.contact_point_jacobian(robot, q)
+        Jc = contacts.contact_point_jacobian(robot, q)
         assert np.abs(Jc @ S).max() < 1e-14
         assert np.linalg.matrix_rank(Jc, tol=1e-10) == 3
 
@@ -29,7 +29,7 @@ def test_constraint_matrix_spans_pinocchio_contact_rows(which: str, request: pyt
     np.testing.assert_allclose(A @ S, 0.0, atol=1e-15)
     assert np.linalg.matrix_rank(S) == 4
     for q, _, _ in random_states(11, 20, robot):
-        Jc = constraints.contact_point_jacobian(robot, q)
+        Jc = contacts.contact_point_jacobian(robot, q)
         assert np.linalg.matrix_rank(np.vstack([A, Jc]), tol=1e-10) == 3
 
 
@@ -46,6 +46,6 @@ def test_wheel_axis_sign_reverses_forward_speed(robot: MobileManipulator, flippe
 
 def test_contact_points_lie_on_the_ground(robot: MobileManipulator) -> None:
     for q, _, _ in random_states(12, 5, robot):
-        points = constraints.contact_points_in_world(robot, q)
+        points = contacts.contact_points_in_world(robot, q)
         np.testing.assert_allclose(points[:, 2], -robot.geometry.r, atol=1e-14)
         np.testing.assert_allclose(np.linalg.norm(points[0, :2] - points[1, :2]), 2 * robot.geometry.b, atol=1e-12)

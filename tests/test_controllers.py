@@ -149,10 +149,12 @@ def test_paper_gains_diverge_and_are_reported_as_diverged(robot: MobileManipulat
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"Kp": [1, 2, 3], "Kd": [1] * 5}, r"Kp has shape \(3,\), expected \(5,\)"),
+        ({"Kp": [1, 2, 3], "Kd": [1] * 5}, r"Kd has shape \(5,\), expected \(3,\)"),
+        ({"Kp": [1] * 5, "Kd": [1] * 5, "rows": ("x_F", "y_F")}, r"Kp has shape \(5,\), expected \(2,\)"),
+        ({"Kp": [1, -1], "Kd": [1, 1], "rows": ("x_E", "theta_3")}, r"Kp\[1\] \(theta_3\) = -1, expected >= 0"),
         ({"Kp": [1, 2, -3, 4, 5], "Kd": [1] * 5}, r"Kp\[2\] \(phi\) = -3, expected >= 0"),
         ({"Kp": [1] * 5, "Kd": [1, np.nan, 1, 1, 1]}, r"Kd\[1\] \(y_F\) is nan"),
-        ({"Kp": [1] * 5, "Kd": [1] * 5, "heading_weight": -1}, r"heading_weight\[0\] \(phi\) = -1"),
+        ({"Kp": [1] * 5, "Kd": [1] * 5, "heading_weight": -1}, r"heading_weight = -1, expected a finite number >= 0"),
     ],
 )
 def test_bad_rac_gains_raise(kwargs: dict, match: str) -> None:

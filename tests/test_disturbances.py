@@ -67,7 +67,10 @@ def test_payload_adds_its_inertia_at_the_tip(robot: MobileManipulator) -> None:
 
 
 def test_bad_disturbance_parameters_raise(robot: MobileManipulator) -> None:
-    with pytest.raises(InvalidInputError, match=r"Vibration.amplitude has shape \(2,\)"):
+    with pytest.raises(
+        InvalidInputError,
+        match=r"Vibration's amplitude, omega and phase have 2, 4 and 4 values, expected one per actuator",
+    ):
         Vibration(amplitude=[1, 2])
     with pytest.raises(InvalidInputError, match=r"Impact.width = -0.1"):
         Impact(width=-0.1)

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import mm_pin as mp
-from mm_pin.plants.slip import SlipModel, simulate_slip
+from mm_pin.plants.slip import SlipModel, SlipPlant
 
 pytest.importorskip("pydrake", reason="drake is not installed (pip install drake): the skid cross-check")
 
@@ -48,15 +48,9 @@ SLIP_STIFFNESS = 1e5  # N s/m: the slip plant's default
 
 
 def _ours(robot: mp.MobileManipulator, tau: tuple[float, float]) -> mp.SimResult:
-    return simulate_slip(
-        robot,
-        ConstantTorque([*tau, 0.0, 0.0]),
-        np.zeros(7),
-        np.zeros(4),
-        DURATION,
-        model=SlipModel(stiffness=SLIP_STIFFNESS, mu=0.6),
-        dt=OURS_DT,
-        Ts=OURS_DT,
+    plant = SlipPlant(robot, SlipModel(stiffness=SLIP_STIFFNESS, mu=0.6))
+    return mp.Simulator(plant, dt=OURS_DT, Ts=OURS_DT).run(
+        ConstantTorque([*tau, 0.0, 0.0]), np.zeros(7), np.zeros(4), DURATION
     )
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mm_pin.model import constraints
+from mm_pin.model import contacts
 from mm_pin.model.robot import MobileManipulator
 
 from .conftest import random_states
@@ -25,8 +25,8 @@ def kkt_accelerations(robot: MobileManipulator, q, nu, tau):
     v = S @ nu
     M = robot.mass_matrix(q)
     h = robot.nonlinear_effects(q, v)
-    Jc = constraints.contact_point_jacobian(robot, q)
-    drift = constraints.contact_point_drift(robot, q, v)
+    Jc = contacts.contact_point_jacobian(robot, q)
+    drift = contacts.contact_point_drift(robot, q, v)
     B = np.zeros((7, 4))
     B[3:, :] = np.eye(4)
     K = np.block([[M, -Jc.T], [Jc, np.zeros((4, 4))]])

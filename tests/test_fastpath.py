@@ -1,10 +1,10 @@
-"""The simulator's fast plant path equals the straightforward one to 1e-12.
+"""The rolling plant's fast path equals the straightforward one to 1e-12.
 
 The reference here is written from the public API only: accelerations from
 :func:`mm_pin.model.dynamics.forward_dynamics` (what :meth:`MobileManipulator.forward_dynamics`
 evaluates, without the round trip through physical coordinates) and configuration updates
 by ``pinocchio.integrate`` with the commutator-free RK4 formulas of the
-:mod:`mm_pin.sim.simulator` docstring, written out literally. No timing is asserted here.
+:mod:`mm_pin.plants.rolling` docstring, written out literally. No timing is asserted here.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import pytest
 from mm_pin.laws.controller import FunctionController
 from mm_pin.model import dynamics
 from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants.kernels import PlantKernel
 from mm_pin.sim.simulator import Bounds, Simulator
 
 TOL = 1e-12
@@ -41,7 +42,7 @@ class Reference:
     def __init__(self, robot: MobileManipulator) -> None:
         self.model = robot.model
         self.data = robot.model.createData()
-        self.S = robot._S_pin
+        self.S = robot.S_pin
 
     def accel(self, q_pin: np.ndarray, nu: np.ndarray, tau_total: np.ndarray) -> np.ndarray:
         return dynamics.forward_dynamics(self.model, self.data, self.S, q_pin, nu, tau_total)
@@ -88,11 +89,31 @@ def reference(robot: MobileManipulator) -> Reference:
     return Reference(robot)
 
 
+def kernel(robot: MobileManipulator, dt: float = 1e-3) -> PlantKernel:
+    """The rolling plant's kernel on a data of its own."""
+    return PlantKernel(robot.model, robot.model.createData(), robot.S_pin, dt)
+
+
+def fast_step(
+    k: PlantKernel,
+    q_pin: np.ndarray,
+    nu: np.ndarray,
+    a1: np.ndarray,
+    tau: np.ndarray,
+    t: float,
+    disturbance: Callable[[float], np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's step with the stage torques as the rolling plant forms them."""
+    if disturbance is None:
+        return k.step(q_pin, nu, a1, tau, tau)
+    return k.step(q_pin, nu, a1, tau + disturbance(t + 0.5 * k.dt), tau + disturbance(t + k.dt))
+
+
 def test_fast_accel_equals_public_forward_dynamics(robot: MobileManipulator) -> None:
-    sim = Simulator(robot, dt=1e-3)
+    k = kernel(robot)
     worst_a = worst_M = 0.0
     for q, nu, tau in random_states(6, 50):
-        nu_dot, M_r = sim._accel(robot.q_to_pinocchio(q), nu, tau)
+        nu_dot, M_r = k.accel(robot.q_to_pinocchio(q), nu, tau)
         M_r_ref, _ = robot.reduced_dynamics(q, nu)
         worst_a = max(worst_a, float(np.abs(nu_dot - robot.forward_dynamics(q, nu, tau)).max()))
         worst_M = max(worst_M, float(np.abs(M_r - M_r_ref).max()))
@@ -106,17 +127,17 @@ def test_fast_step_run_equals_reference_step_run(
 ) -> None:
     """1 s at dt = 1 ms from the benchmark state and from three random ones."""
     dt, n_steps = 1e-3, 1000
-    sim = Simulator(robot, dt=dt)
+    k = kernel(robot, dt)
     starts = [(Q0, NU0, np.array([0.4, -0.3, 0.1, -0.05])), *random_states(7, 3)]
     for q0, nu0, tau in starts:
         q_fast = q_ref = robot.q_to_pinocchio(q0)
         nu_fast = nu_ref = nu0
         worst = 0.0
-        for k in range(n_steps):
-            t = k * dt
+        for i in range(n_steps):
+            t = i * dt
             tau_0 = tau if disturbance is None else tau + disturbance(t)
-            a1, _ = sim._accel(q_fast, nu_fast, tau_0)
-            q_fast, nu_fast = sim._step(q_fast, nu_fast, a1, tau, t, disturbance)
+            a1, _ = k.accel(q_fast, nu_fast, tau_0)
+            q_fast, nu_fast = fast_step(k, q_fast, nu_fast, a1, tau, t, disturbance)
             q_ref, nu_ref = reference.step(q_ref, nu_ref, tau, t, dt, disturbance)
             worst = max(worst, float(np.abs(q_fast - q_ref).max()), float(np.abs(nu_fast - nu_ref).max()))
         assert worst <= TOL, f"start q0={q0}, nu0={nu0}: max deviation {worst:.3g}"
@@ -141,12 +162,13 @@ def test_simulator_run_follows_reference_step(robot: MobileManipulator, referenc
 
 
 def test_changing_dt_after_first_use_is_honoured(robot: MobileManipulator, reference: Reference) -> None:
+    """A simulator whose dt changes between runs steps with the new dt (its plant's kernel is rebuilt)."""
     sim = Simulator(robot, dt=1e-3)
     q_pin, nu, tau = robot.q_to_pinocchio(Q0), NU0, np.array([0.1, 0.2, -0.1, 0.05])
     for dt in (1e-3, 2.5e-4):
         sim.dt = dt
-        a1, _ = sim._accel(q_pin, nu, tau)
-        q_fast, nu_fast = sim._step(q_pin, nu, a1, tau, 0.0, None)
+        res = sim.run(FunctionController(lambda t, y: tau), Q0, NU0, dt, backend="python")
+        q_fast, nu_fast = robot.q_to_pinocchio(res.q[-1]), res.nu[-1]
         q_ref, nu_ref = reference.step(q_pin, nu, tau, 0.0, dt)
         assert np.abs(q_fast - q_ref).max() <= TOL
         assert np.abs(nu_fast - nu_ref).max() <= TOL
@@ -160,12 +182,12 @@ def test_a_failed_lapack_solve_falls_back_to_numpy(robot: MobileManipulator, mon
         return a, np.zeros(4, dtype=np.int32), np.full_like(b, np.nan), 1
 
     monkeypatch.setattr(_fastpath, "dgesv", failing_dgesv)
-    sim = Simulator(robot, dt=1e-3)
     (q, nu, tau), *_ = random_states(8, 1)
-    nu_dot, _ = sim._accel(robot.q_to_pinocchio(q), nu, tau)
+    k = kernel(robot)
+    nu_dot, _ = k.accel(robot.q_to_pinocchio(q), nu, tau)
     assert np.abs(nu_dot - robot.forward_dynamics(q, nu, tau)).max() <= TOL
     q_pin = robot.q_to_pinocchio(q)
-    q_fast, nu_fast = sim._step(q_pin, nu, nu_dot, tau, 0.0, None)
+    q_fast, nu_fast = fast_step(k, q_pin, nu, nu_dot, tau, 0.0, None)
     q_ref, nu_ref = Reference(robot).step(q_pin, nu, tau, 0.0, 1e-3)
     assert np.abs(q_fast - q_ref).max() <= TOL
     assert np.abs(nu_fast - nu_ref).max() <= TOL
@@ -248,26 +270,29 @@ def test_closed_loop_rac_piafc_run_equals_the_straightforward_loop(robot: Mobile
     assert np.abs(res.tau - tau_ref).max() <= TOL * max(1.0, float(np.abs(tau_ref).max()))
 
 
-def test_task_kinematics_kernel_equals_the_robot_path_bitwise(robot: MobileManipulator) -> None:
-    """The controller's kernel converts q with math.cos/sin: the same doubles as np.cos/np.sin."""
-    from mm_pin.plants.kernels import TaskKinematicsKernel
+def test_the_loops_model_quantities_equal_the_robot_path_bitwise(robot: MobileManipulator) -> None:
+    """The Python loops' model-quantity kernel vs robot.task_kinematics / reduced_dynamics, bit for bit."""
+    from mm_pin.laws.protocol import DYNAMIC_QUANTITIES, KINEMATIC_QUANTITIES, ModelQuantitiesKernel, views
 
-    kernel = TaskKinematicsKernel(robot)
+    kernel = ModelQuantitiesKernel(robot)
+    layout = robot.layout
     rng = np.random.default_rng(9)
     for _ in range(300):
         q = np.concatenate([rng.uniform(-10, 10, 2), rng.uniform(-50, 50, 3), rng.uniform(-2.5, 2.5, 2)])
         nu = rng.uniform(-30, 30, 4)
-        for fast, slow in zip(kernel(q, nu), robot.task_kinematics(q, nu), strict=True):
+        y = np.concatenate([q, nu, np.zeros(8)])
+        mq = kernel(y, KINEMATIC_QUANTITIES | DYNAMIC_QUANTITIES)
+        _, m, _ = views(layout, y, mq, np.zeros(layout.ref_size))
+        p, J, J_dot_nu = robot.task_kinematics(q, nu)
+        M_r, h_r = robot.reduced_dynamics(q, nu)
+        for fast, slow in ((m.task_position, p), (m.J, J), (m.Jdot_nu, J_dot_nu), (m.M_r, M_r), (m.h_r, h_r)):
             assert fast.shape == slow.shape and np.array_equal(fast, slow)
-    # Anything but a float vector goes the validated way.
-    p, _, _ = kernel(list(Q0), NU0)
-    assert np.array_equal(p, robot.task_kinematics(Q0, NU0)[0])
 
 
 def test_task_kinematics_equals_the_straightforward_pinocchio_sequence(robot: MobileManipulator) -> None:
     """forwardKinematics + computeJointJacobians(q) + updateFramePlacements + frame Jacobians, written out."""
     model, data = robot.model, robot.model.createData()
-    S, lwa = robot._S_pin, pin.LOCAL_WORLD_ALIGNED
+    S, lwa = robot.S_pin, pin.LOCAL_WORLD_ALIGNED
     fid_F, fid_E = model.getFrameId("arm_joint_1"), model.getFrameId("tip")
     rng = np.random.default_rng(10)
     for _ in range(200):
@@ -283,26 +308,29 @@ def test_task_kinematics_equals_the_straightforward_pinocchio_sequence(robot: Mo
         a_E = pin.getFrameClassicalAcceleration(model, data, fid_E, lwa).linear
         F, E = data.oMf[fid_F].translation, data.oMf[fid_E].translation
         p, J, J_dot_nu = dynamics.task_kinematics(
-            robot.model, robot.model.createData(), S, q_pin, nu, fid_F, fid_E, S[2], q[2]
+            robot.model, robot.model.createData(), S, q_pin, nu, robot.task_plan, robot.heading_row, q
         )
         assert np.array_equal(p, [F[0], F[1], q[2], E[0], E[1]])
         assert np.array_equal(J, np.vstack([J_F, S[2], J_E]))
         assert np.array_equal(J_dot_nu, [a_F[0], a_F[1], 0.0, a_E[0], a_E[1]])
 
 
-def test_physical_state_equals_the_simulator_unwrap_bitwise(robot: MobileManipulator) -> None:
-    """PhysicalState (Python floats, one arctan2 call) vs _unwrap_update(prev, robot._q_from_pin(q_pin))."""
-    from mm_pin.plants.kernels import PhysicalState
-    from mm_pin.sim.simulator import _unwrap_update
-
+def test_unwrapped_angles_continue_the_previous_ones(robot: MobileManipulator) -> None:
+    """Coordinates.unwrap vs previous + the wrapped difference to Pinocchio's angle (complex exponentials)."""
+    coordinates = robot.coordinates
     rng = np.random.default_rng(11)
     q = np.concatenate([rng.uniform(-10, 10, 2), rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2.5, 2.5, 2)])
-    state, previous = PhysicalState(robot, q.tolist()), q.copy()
+    previous = q.tolist()
     for _ in range(2000):
-        q_next = previous + np.concatenate([rng.normal(0, 0.05, 2), rng.normal(0, 1.0, 3), rng.normal(0, 0.05, 2)])
-        q_pin = robot.q_to_pinocchio(q_next)
-        previous = _unwrap_update(previous, robot._q_from_pin(q_pin))
-        assert state.update(q_pin) == previous.tolist()
+        q_next = np.asarray(previous) + np.concatenate(
+            [rng.normal(0, 0.05, 2), rng.normal(0, 1.0, 3), rng.normal(0, 0.05, 2)]
+        )
+        out = coordinates.unwrap(previous, robot.q_to_pinocchio(q_next))
+        expected = q_next.copy()
+        for i in (2, 3, 4):  # heading and wheels: the step's angle continued from the previous value
+            expected[i] = previous[i] + np.angle(np.exp(1j * (q_next[i] - previous[i])))
+        assert np.abs(np.asarray(out) - expected).max() <= 1e-12
+        previous = out
 
 
 def test_fast_solve_equals_numpy_solve_and_raises_alike() -> None:

@@ -8,10 +8,12 @@ import pytest
 
 import mm_pin as mp
 from mm_pin.errors import InvalidInputError
+from mm_pin.experiments import scenarios
 from mm_pin.experiments.metrics import static_normal_forces
+from mm_pin.experiments.support import support_loads
 from mm_pin.model import dynamics
 from mm_pin.model.robot import packaged_urdf_path
-from mm_pin.plants.loads import SupportLoads, support_loads
+from mm_pin.plants.loads import SupportLoads
 
 G = 9.81
 WHEEL_IYY = 0.05  # URDF: each wheel's inertia about its axle
@@ -50,7 +52,7 @@ def _com(robot: mp.MobileManipulator, q: np.ndarray) -> tuple[float, np.ndarray]
     """Total mass and centre of mass in the platform frame (Pinocchio's centerOfMass)."""
     flat = np.concatenate([[0.0, 0.0, 0.0], q[3:]])
     return pin.computeTotalMass(robot.model), pin.centerOfMass(
-        robot.model, robot.model.createData(), robot._q_to_pin(flat)
+        robot.model, robot.model.createData(), robot.q_to_pinocchio(flat)
     )
 
 
@@ -72,7 +74,7 @@ def test_forward_acceleration_transfers_load_as_the_hand_calculation(one_caster:
     """N_caster = (m g x_c - m a h - 2 I_w a / r) / x_caster: arm COM ahead, inertial pitch, wheel spin-up."""
     robot = one_caster
     loads = SupportLoads(robot)
-    q, _ = mp.scenarios.paper_initial_state(robot)
+    q, _ = scenarios.paper_initial_state(robot)
     m, c = _com(robot, q)
     r = robot.geometry.r
     h = c[2] + r  # COM height above the ground
@@ -117,7 +119,14 @@ def test_the_weight_is_carried_and_the_tangential_forces_are_the_rolling_multipl
         nu_dot = robot.forward_dynamics(q, nu, tau)
         W = loads.wrench(q, nu, nu_dot)
         lateral, long_L, long_R = dynamics.constraint_forces(
-            robot.model, robot.model.createData(), robot._S_pin, robot._A_pin, robot._B_pin, robot._q_to_pin(q), nu, tau
+            robot.model,
+            robot.model.createData(),
+            robot.S_pin,
+            robot.A_pin,
+            robot.B_pin,
+            robot.q_to_pinocchio(q),
+            nu,
+            tau,
         )
         assert W[2] == pytest.approx(m * G, rel=1e-12)
         assert loads.normal_forces(q, nu, nu_dot).sum() == pytest.approx(m * G, rel=1e-12)
@@ -158,7 +167,7 @@ def test_the_papers_start_loses_the_caster_and_friction(robot: mp.MobileManipula
     """
     from mm_pin.experiments.scenarios import TUNED_GAINS, make_controller, paper_reference
 
-    q0, nu0 = mp.scenarios.paper_initial_state(robot)
+    q0, nu0 = scenarios.paper_initial_state(robot)
     law = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
     run = mp.Simulator(robot).run(law, q0, nu0, 1.0)
     history = support_loads(robot, run, stride=5)

@@ -80,18 +80,12 @@ def test_in_a_skid_mujoco_moves_by_coulomb_friction_on_its_own_larger_loads(robo
     shrinks (it is its contact model, not its step); the yaw scaled by the load ratio agrees to
     0.2 %, and closer at the finer step.
     """
-    from mm_pin.plants.slip import SlipModel, simulate_slip
+    from mm_pin.plants.slip import SlipModel, SlipPlant
 
     for tau in ((8.5, -8.5), (9.0, -9.0)):
-        ours = simulate_slip(
-            robot,
-            ConstantTorque([*tau, 0.0, 0.0]),
-            np.zeros(7),
-            np.zeros(4),
-            0.1,
-            model=SlipModel(1e5),
-            dt=1e-5,
-            Ts=1e-5,
+        plant = SlipPlant(robot, SlipModel(1e5))
+        ours = mp.Simulator(plant, dt=1e-5, Ts=1e-5).run(
+            ConstantTorque([*tau, 0.0, 0.0]), np.zeros(7), np.zeros(4), 0.1
         )
         assert np.abs(ours.signals["slip"][:, 1:]).max() > 0.15  # 250 times mu N / k: it skids
         yaw, load = ours.q[-1, 2], float(ours.signals["N"][:, :2].mean())

@@ -26,6 +26,7 @@ from mm_pin.errors import InvalidInputError
 from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller, paper_initial_state, paper_reference
 from mm_pin.laws import RAC, RACPIAFC, FunctionController
 from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants import compiled
 from mm_pin.references import CircleReference
 from mm_pin.sensors import ActuatorSensors, IdealSensors, SensorSpec
 from mm_pin.sim import native as _native_loop
@@ -42,13 +43,13 @@ def test_the_extension_is_built() -> None:
 @pytest.mark.parametrize("which", ["robot", "flipped_robot"])
 def test_rebuilt_model_gives_pinocchios_mass_matrix_and_nonlinear_effects(which: str, request: Any) -> None:
     robot: MobileManipulator = request.getfixturevalue(which)
-    model = _native_loop.kinematic_model(robot)
+    model = compiled.robot_model(robot)
     data = robot.model.createData()
     rng = np.random.default_rng(3)
     for q, _, _ in random_states(5, 40, robot):
         q_pin = robot.q_to_pinocchio(q)
-        v = rng.normal(size=7)
-        M, h = _native_loop._ext.crba_nle(model, q_pin, v)
+        v = rng.normal(size=robot.layout.nv)
+        M, h = compiled.extension.crba_nle(model, q_pin, v)
         M_py = pin.crba(robot.model, data, q_pin)
         h_py = pin.nonLinearEffects(robot.model, data, q_pin, v)
         assert np.abs(M - M_py).max() <= 1e-14 * max(1.0, float(np.abs(M_py).max()))
@@ -58,9 +59,9 @@ def test_rebuilt_model_gives_pinocchios_mass_matrix_and_nonlinear_effects(which:
 @pytest.mark.parametrize("which", ["robot", "flipped_robot"])
 def test_rebuilt_model_gives_the_robots_task_kinematics(which: str, request: Any) -> None:
     robot: MobileManipulator = request.getfixturevalue(which)
-    model = _native_loop.kinematic_model(robot)
+    model = compiled.robot_model(robot)
     for q, nu, _ in random_states(6, 40, robot):
-        p, J, J_dot_nu = _native_loop._ext.task_kinematics(model, q, nu)
+        p, J, J_dot_nu = compiled.extension.task_kinematics(model, q, nu)
         p_py, J_py, J_dot_nu_py = robot.task_kinematics(q, nu)
         assert np.abs(p - p_py).max() <= 1e-14 * max(1.0, float(np.abs(p_py).max()))
         assert np.abs(J - J_py).max() <= 1e-14
@@ -142,7 +143,7 @@ def test_native_run_with_saturation_and_anti_windup_equals_the_python_run(robot:
         res = Simulator(robot).run(
             controller, q0, nu0, 0.8, disturbance=Vibration.paper(), sensors=sensors, backend=backend
         )
-        sigmas[backend] = controller.state.copy()  # type: ignore[union-attr]
+        sigmas[backend] = controller.state_vector.copy()  # type: ignore[union-attr]
         return res
 
     python, native = _both(run)
@@ -283,7 +284,7 @@ def test_the_controller_is_left_as_the_python_loop_leaves_it(robot: MobileManipu
     for backend in ("python", "native"):
         controller = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
         Simulator(robot).run(controller, q0, nu0, 0.3, disturbance=Vibration.paper(), backend=backend)
-        left[backend] = (controller.signals(), controller.state)  # type: ignore[attr-defined]
+        left[backend] = (controller.signals(), controller.state_vector)  # type: ignore[attr-defined]
     (sig_py, sigma_py), (sig_nat, sigma_nat) = left["python"], left["native"]
     assert sig_py.keys() == sig_nat.keys()
     for name in sig_py:
@@ -379,15 +380,26 @@ def test_the_plants_armature_and_gravity_are_kept() -> None:
     assert np.abs(native.signals["Q_hat"] - flat.signals["Q_hat"]).max() > 1e-3
 
 
-def test_a_model_the_extension_cannot_rebuild_runs_in_python(robot: MobileManipulator) -> None:
+def test_a_prismatic_arm_joint_runs_compiled_as_in_python(robot: MobileManipulator) -> None:
+    """arm_joint_2 made prismatic along z: a spatial arm (the task holds z_E), rebuilt by the extension."""
+    from mm_pin.experiments.scenarios import GainSet, task_reference
+
     xml = robot.urdf_xml
     head, tail = xml.split('<joint name="arm_joint_2"', 1)
     prismatic = MobileManipulator.from_urdf_string(
         head + '<joint name="arm_joint_2"' + tail.replace('type="revolute"', 'type="prismatic"', 1)
     )
-    controller = make_controller("rac", prismatic, paper_reference(), TUNED_GAINS, 1e-3)
-    reason = _native_loop.unsupported(controller, IdealSensors(), prismatic)
-    assert "cannot be rebuilt" in reason and "JointModelP" in reason
+    assert [j.kind for j in prismatic.layout.arm] == ["revolute", "prismatic"]
+    assert "z_E" in prismatic.layout.task_names
+    q0, nu0 = paper_initial_state(prismatic)
+    gains = GainSet.for_robot(prismatic)
+
+    def run(backend: str) -> SimResult:
+        controller = make_controller("rac-afc", prismatic, task_reference(prismatic), gains, 1e-3)
+        return Simulator(prismatic).run(controller, q0, nu0, 0.3, backend=backend)
+
+    python, native = _both(run)
+    _assert_same_run(python, native)
 
 
 def test_computed_torque_on_a_mismatched_model_runs_compiled_on_its_own_model(robot: MobileManipulator) -> None:

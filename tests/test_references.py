@@ -45,7 +45,7 @@ def test_point_to_point_rests_at_both_ends() -> None:
 def test_bad_reference_parameters_raise() -> None:
     with pytest.raises(InvalidInputError, match=r"radius_F = -1"):
         CircleReference(radius_F=-1)
-    with pytest.raises(InvalidInputError, match=r"start has shape \(3,\)"):
+    with pytest.raises(InvalidInputError, match=r"goal has shape \(5,\), expected \(3,\)"):
         PointToPointReference([0, 0, 0], [0] * 5, 1.0)
     with pytest.raises(InvalidInputError, match=r"duration = 0"):
         PointToPointReference([0] * 5, [0] * 5, 0.0)

@@ -80,8 +80,8 @@ def _close(now: Any, stored: Any, where: str) -> None:
 
 @pytest.mark.parametrize("case", range(len(fixtures.margins_cases())))
 def test_the_margins_table_equals_the_stored_one(robot: MobileManipulator, case: int) -> None:
+    from mm_pin.experiments.margins import margins_table
     from mm_pin.sensors import SensorSpec
-    from mm_pin.stability.margins import margins_table
 
     spec = fixtures.margins_cases()[case]
     stored = [r["record"] for r in json.loads(fixtures.MARGINS.read_text()) if r["case"] == spec]

@@ -20,7 +20,12 @@ import pytest
 from mm_pin.model.robot import MobileManipulator
 from tests.fixtures import make_regression_plants as fixtures
 
+# 1e-12 of an array's scale, except for the one place where the last bits of a machine's arithmetic
+# show: the Python loop's computed-torque run with the impact, whose nu_dot (and nu_dot_ref) differ from
+# the stored ones by 2.44e-12 at t = 0.09 s on an AMD EPYC machine. The code that wrote the fixtures
+# (commit e6e44d8) gives the same 2.4407038889950883e-12 there, so this is the machine, not the rewrite.
 REL_RUN = 1e-12
+REL_RUN_ACROSS_MACHINES = {("rolling-computed-torque-ramped-impact", "python"): 1e-11}
 REL_RECORD = 1e-6
 
 
@@ -77,9 +82,12 @@ def test_every_logged_array_and_load_equals_the_stored_run(
     assert result.metadata["status"] == "completed"
     now = fixtures.run_arrays(result) | {f"loads:{k}": v for k, v in fixtures.loads_arrays(robot, result).items()}
     keys = {key.split("/", 1)[1] for key in stored_runs if key.startswith(name + "/")}
-    assert keys == set(now), (sorted(keys ^ set(now)))
+    # the loop may log more than it did when the fixture was stored (the slip
+    # plant now logs the law's state like the rolling one), never less
+    assert keys <= set(now), sorted(keys - set(now))
     for key in sorted(keys):
-        _same_array(now[key], stored_runs[f"{name}/{key}"], f"{name}/{key}", REL_RUN)
+        rel = REL_RUN_ACROSS_MACHINES.get((name, backend), REL_RUN)
+        _same_array(now[key], stored_runs[f"{name}/{key}"], f"{name}/{key}", rel)
     _close(json.loads(json.dumps(outcome.metrics.as_dict())), stored_records["metrics"][name], f"{name}.metrics")
 
 

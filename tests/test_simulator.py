@@ -9,7 +9,7 @@ import pytest
 
 from mm_pin.errors import InvalidInputError, ResultExistsError, ResultFileError, SimulationDivergedError
 from mm_pin.laws.controller import Controller, FunctionController, ZeroTorque
-from mm_pin.model import constraints
+from mm_pin.model import contacts
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import Measurement
 from mm_pin.sim.simulator import Bounds, SimResult, Simulator
@@ -42,7 +42,7 @@ def test_free_motion_keeps_rolling_without_slip(robot: MobileManipulator, free_r
     # And Pinocchio's contact points are at rest at sampled states.
     S = robot.constraint_basis()
     for q, nu in zip(free_run.q[::1000], free_run.nu[::1000], strict=True):
-        assert np.abs(constraints.contact_point_jacobian(robot, q) @ S @ nu).max() < 1e-12
+        assert np.abs(contacts.contact_point_jacobian(robot, q) @ S @ nu).max() < 1e-12
 
 
 def test_power_balance_under_constant_torque(robot: MobileManipulator) -> None:

@@ -8,12 +8,18 @@ import pytest
 import mm_pin as mp
 from mm_pin.errors import InvalidInputError
 from mm_pin.experiments.scenarios import TUNED_GAINS, Scenario, make_controller, paper_initial_state, scenario_reference
-from mm_pin.plants.slip import SlipModel, simulate_slip
+from mm_pin.plants.slip import SlipModel, SlipPlant
+from mm_pin.sim import native
 
 
 @pytest.fixture(scope="module")
 def robot() -> mp.MobileManipulator:
     return mp.MobileManipulator.from_urdf()
+
+
+def simulate_slip(robot, law, q0, nu0, duration, *, model=None, dt=1e-4, Ts=1e-3, actuators=None, **run):  # type: ignore[no-untyped-def]
+    """The one simulator on the slip plant (what ``simulate_slip`` was before the plants shared one loop)."""
+    return mp.Simulator(SlipPlant(robot, model), dt=dt, Ts=Ts, actuators=actuators).run(law, q0, nu0, duration, **run)
 
 
 def test_the_friction_law_is_linear_at_small_slip_and_saturates_at_mu_n() -> None:
@@ -105,7 +111,7 @@ def test_the_afc_loses_stability_on_a_compliant_tyre(robot: mp.MobileManipulator
     assert stiff.metadata["status"] == "completed"
 
 
-@pytest.mark.skipif(not mp._native_loop.available(), reason="the compiled loop is not built")
+@pytest.mark.skipif(not native.available(), reason="the compiled loop is not built")
 def test_the_compiled_slip_loop_runs_the_python_loop(robot: mp.MobileManipulator) -> None:
     """Both loops, one plant. Every log and signal agrees to round-off:
 
@@ -141,7 +147,7 @@ def test_the_compiled_slip_loop_runs_the_python_loop(robot: mp.MobileManipulator
                 actuators=ActuatorLimits.from_robot(robot),
                 backend=backend,
             )
-            assert law.state is not None and law.signals()  # the law is left as the run ended, by either loop
+            assert law.state_vector is not None and law.signals()  # the law is left as the run ended, by either loop
         python, native = runs["python"], runs["native"]
         assert (python.metadata["backend"], native.metadata["backend"]) == ("python", "native")
         for key in ("t", "q", "nu", "nu_dot", "tau", "tau_d"):
@@ -175,11 +181,11 @@ def test_the_compiled_slip_loop_runs_the_python_loop(robot: mp.MobileManipulator
     assert diverged[0].metadata["reason"] == diverged[1].metadata["reason"]
     assert len(diverged[0].t) == len(diverged[1].t) < 1000
     assert seen["python"] == seen["native"] and len(seen["python"]) > 5
-    with pytest.raises(InvalidInputError, match=r"backend 'native' cannot run this slip simulation: sensors"):
+    with pytest.raises(InvalidInputError, match=r"backend 'native' cannot run this simulation: sensors"):
         simulate_slip(robot, _ramped_law(robot), q0, nu0, 0.01, sensors=_OtherSensors(), backend="native")
     with pytest.raises(InvalidInputError, match=r"callback_every = 0, expected an integer >= 1"):
         simulate_slip(robot, _ramped_law(robot), q0, nu0, 0.01, callback_every=0)
-    with pytest.raises(InvalidInputError, match=r"built for Ts = 0.001 s but the slip plant samples at Ts = 0.002 s"):
+    with pytest.raises(InvalidInputError, match=r"built for Ts = 0.001 s but the simulator samples at Ts = 0.002 s"):
         simulate_slip(robot, _ramped_law(robot, "rac-piafc"), q0, nu0, 0.01, Ts=2e-3)
 
 
@@ -227,5 +233,5 @@ def test_a_slip_run_too_long_for_the_memory_is_refused_before_it_starts(
 ) -> None:  # type: ignore[no-untyped-def]
     monkeypatch.setattr("mm_pin.sim.simulator.available_memory", lambda: 10**8)
     q0, nu0 = paper_initial_state(robot)
-    with pytest.raises(InvalidInputError, match=r"a 1000 s slip run needs about .* GB of memory"):
+    with pytest.raises(InvalidInputError, match=r"a run of 1000 s at dt = 0.0001 s .* needs about .* GB of memory"):
         simulate_slip(robot, _ramped_law(robot, "rac"), q0, nu0, 1000.0)

@@ -11,6 +11,7 @@ import pytest
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.experiments.scenarios import TUNED_GAINS, paper_initial_state, paper_reference
 from mm_pin.laws import RACAFC, ComputedTorque, FunctionController, Law, afc_estimate, afc_torque
+from mm_pin.model.layout import ArmJoint, Layout
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import PointToPointReference
 from mm_pin.sensors import SensorSpec
@@ -102,53 +103,59 @@ def test_pinocchio_derivatives_match_finite_differences(robot: MobileManipulator
 
 
 # ------------------------------------------------------------------ known results on an inertia
+#: The packaged robot's layout (four actuators), for the bare inertias below.
+LAYOUT = Layout((ArmJoint("arm_joint_1"), ArmJoint("arm_joint_2")))
+
+
 def inertia_plant(M: np.ndarray, n_x: int = 0) -> LinearPlant:
     """A plant that is only the inertia M: nu_dot = M^-1 tau, nothing else (no robot, no RAC)."""
     A = np.zeros((9, 9))
     B = np.zeros((9, 4))
     B[5:9] = np.linalg.inv(M)
     point = OperatingPoint(np.zeros(9), np.zeros(4), 0.0, 0.0, 0.0, x=np.zeros(n_x))
-    return LinearPlant(A, B, M, point, None)
+    return LinearPlant(A, B, M, point, None, LAYOUT)
 
 
 def estimator_afc_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
-    """The AFC estimator alone (nu_dot_ref = 0), from the package's building blocks; p = IN (4)."""
-    Q_hat = afc_estimate(y, p[0:4])
-    return afc_torque(np.zeros(4), Q_hat, p[0:4], np.full(4, np.inf)), x, Q_hat
+    """The AFC estimator alone (nu_dot_ref = 0), from the package's building blocks."""
+    Q_hat = afc_estimate(y, p.IN)
+    return afc_torque(np.zeros_like(p.IN), Q_hat, p.IN, np.full_like(p.IN, np.inf)), x, Q_hat
 
 
 class EstimatorAFC(Law):
     """Eq. 19 with nu_dot_ref = 0: the AFC estimator loop on its own, as a user's law."""
 
     name = "afc-estimator"
-    signal_sizes = {"Q_hat": 4}
+    parameters = {"IN": "actuator"}
+    signal_sizes = {"Q_hat": "actuator"}
     step = staticmethod(estimator_afc_step)
 
     def __init__(self, IN) -> None:  # type: ignore[no-untyped-def]
         self.IN = np.asarray(IN, dtype=float)
 
-    def params(self) -> np.ndarray:
-        return self.IN
+    def params(self) -> dict:
+        return {"IN": self.IN}
 
 
 def estimator_piafc_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
-    """Eq. 21 with nu_dot_ref = 0; x = sigma; p = (IN_P (4), IN_I (4), Ts)."""
-    e = -y[11:15]
-    sigma = x + p[8] * e
-    return y[15:19] + p[0:4] * e + p[4:8] * sigma, sigma, sigma
+    """Eq. 21 with nu_dot_ref = 0; x = sigma."""
+    e = -y.nu_dot
+    sigma = x + p.Ts * e
+    return y.tau + p.IN_P * e + p.IN_I * sigma, sigma, sigma
 
 
 class EstimatorPIAFC(Law):
     name = "piafc-estimator"
-    state_names = ("s0", "s1", "s2", "s3")
-    signal_sizes = {"sigma": 4}
+    parameters = {"IN_P": "actuator", "IN_I": "actuator", "Ts": 1}
+    state = {"s": "actuator"}
+    signal_sizes = {"sigma": "actuator"}
     step = staticmethod(estimator_piafc_step)
 
     def __init__(self, IN_P, IN_I, Ts) -> None:  # type: ignore[no-untyped-def]
-        self.p = np.concatenate((IN_P, IN_I, [Ts]))
+        self.IN_P, self.IN_I, self.Ts = np.asarray(IN_P, float), np.asarray(IN_I, float), float(Ts)
 
-    def params(self) -> np.ndarray:
-        return self.p
+    def params(self) -> dict:
+        return {"IN_P": self.IN_P, "IN_I": self.IN_I, "Ts": self.Ts}
 
 
 def afc(robot: MobileManipulator, ref, IN) -> RACAFC:  # type: ignore[no-untyped-def]

@@ -18,7 +18,7 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from mm_pin.errors import URDFError
+from mm_pin.errors import InvalidInputError, URDFError
 from mm_pin.model import urdf_checks as _urdf_checks
 from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
 
@@ -229,11 +229,6 @@ ROTATED = [
         r"joint 'arm_joint_1' origin is rotated, rpy = \(3\.14159, 0, 0\)",
     ),
     (
-        "arm_joint_1 pitched 1e-6",
-        PACKAGED.replace('xyz="0.3 0 0.17" rpy="0 0 0"', 'xyz="0.3 0 0.17" rpy="0 1e-6 0"'),
-        r"joint 'arm_joint_1' origin is rotated, rpy = \(0, 1e-06, 0\)",
-    ),
-    (
         "arm_joint_2 yawed",
         PACKAGED.replace('xyz="0.4 0 0.035" rpy="0 0 0"', 'xyz="0.4 0 0.035" rpy="0 0 0.5"'),
         r"joint 'arm_joint_2' origin is rotated, rpy = \(0, 0, 0\.5\)",
@@ -243,11 +238,6 @@ ROTATED = [
         PACKAGED.replace('xyz="0.35 0 0" rpy="0 0 0"', 'xyz="0.35 0 0" rpy="0 0 0.3"'),
         r"joint 'tip_joint' origin is rotated",
     ),
-    (
-        "fixed mount yawed",
-        MOUNTED.replace('xyz="0.1 0 0.1" rpy="0 0 0"', 'xyz="0.1 0 0.1" rpy="0 0 1.5708"'),
-        r"joint 'arm_mount_joint' origin is rotated, rpy = \(0, 0, 1\.5708\)",
-    ),
 ]
 
 
@@ -255,6 +245,26 @@ ROTATED = [
 def test_rotated_arm_mount_is_refused(xml: str, match: str) -> None:
     with pytest.raises(URDFError, match=match + r".*closed-form kinematics assume .* unrotated"):
         MobileManipulator.from_urdf_string(xml)
+
+
+def test_a_mount_that_moves_f_off_the_x_axis_is_refused() -> None:
+    """A yawed fixed mount puts arm_joint_1 beside the platform's x axis (F off the axis: issue 21's mounts)."""
+    xml = MOUNTED.replace('xyz="0.1 0 0.1" rpy="0 0 0"', 'xyz="0.1 0 0.1" rpy="0 0 1.5708"')
+    with pytest.raises(URDFError, match=r"arm_joint_1 origin must lie on the x axis of base_link, got \(0\.0999"):
+        MobileManipulator.from_urdf_string(xml)
+
+
+def test_a_pitched_mount_makes_a_spatial_arm_without_the_closed_form_kinematics() -> None:
+    """Pitched by 1e-6 rad, the arm's axes are not vertical: it loads as a spatial arm (E in 3-D), exactly."""
+    xml = PACKAGED.replace('xyz="0.3 0 0.17" rpy="0 0 0"', 'xyz="0.3 0 0.17" rpy="0 1e-6 0"')
+    robot = MobileManipulator.from_urdf_string(xml)
+    assert not robot.geometry.planar
+    assert robot.layout.task_names[:6] == ("x_F", "y_F", "phi", "x_E", "y_E", "z_E")
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.4, -0.3])
+    flat = MobileManipulator.from_urdf().tip_3d(q)
+    assert np.abs(robot.tip_3d(q) - flat).max() < 1e-6  # the tilt moves E by about 1e-6 x its reach
+    with pytest.raises(InvalidInputError, match="configuration_from_task is the closed-form inverse kinematics"):
+        robot.configuration_from_task([0.3, 0.0], 0.0, [0.9, 0.2])
 
 
 def test_full_turn_is_the_identity_and_loads() -> None:

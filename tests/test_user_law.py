@@ -136,8 +136,8 @@ def _rotating(res: mp.SimResult, k: int, rate: float) -> np.ndarray:
 def _scaled_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
     from sliding_mode import sliding_mode_step
 
-    tau, x_next, sig = sliding_mode_step(t, y, mq, ref, x, p[:16])
-    tau[3] = tau[3] * p[16]
+    tau, x_next, sig = sliding_mode_step(t, y, mq, ref, x, p)
+    tau[3] = tau[3] * p.scale
     return tau, x_next, sig
 
 
@@ -145,6 +145,7 @@ class _ScaledJoint2(SlidingMode):
     """The sliding-mode law with joint 2's command scaled (what the gain interval describes)."""
 
     jit = False
+    parameters = {**SlidingMode.parameters, "scale": 1}
     step = staticmethod(_scaled_step)
 
     def __init__(self, robot, reference, scale):  # type: ignore[no-untyped-def]
@@ -152,7 +153,7 @@ class _ScaledJoint2(SlidingMode):
         self.scale = scale
 
     def params(self):  # type: ignore[no-untyped-def]
-        return np.concatenate((super().params(), [self.scale]))
+        return {**super().params(), "scale": self.scale}
 
 
 def test_compare_and_the_cli_take_the_users_law(robot: mp.MobileManipulator, law: SlidingMode, tmp_path: Path) -> None:
@@ -175,22 +176,23 @@ def test_compare_and_the_cli_take_the_users_law(robot: mp.MobileManipulator, law
 
 def filtered_afc_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
     """The README's RAC-AFC variant: Q_hat low-pass filtered (x = Q_f), from the built-in building blocks."""
-    nu_dot_ref, error = mp.resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
-    Q_f = x + p[23] * (mp.afc_estimate(y, p[15:19]) - x)
-    return mp.afc_torque(nu_dot_ref, Q_f, p[15:19], p[19:23]), Q_f, np.concatenate((nu_dot_ref, error, Q_f))
+    nu_dot_ref, error = mp.resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
+    Q_f = x + p.alpha * (mp.afc_estimate(y, p.IN) - x)
+    return mp.afc_torque(nu_dot_ref, Q_f, p.IN, p.limit), Q_f, np.concatenate((nu_dot_ref, error, Q_f))
 
 
 class FilteredAFC(mp.RACAFC):
     name = "rac-afc-filtered"
-    state_names = ("Qf_L", "Qf_R", "Qf_1", "Qf_2")
+    parameters = {**mp.RACAFC.parameters, "alpha": 1}
+    state = {"Qf": "actuator"}
     step = staticmethod(filtered_afc_step)
 
     def __init__(self, *args, alpha: float = 1.0, **kwargs) -> None:  # type: ignore[no-untyped-def]
         super().__init__(*args, **kwargs)
         self.alpha = alpha
 
-    def params(self) -> np.ndarray:
-        return np.concatenate((super().params(), [self.alpha]))
+    def params(self) -> dict:
+        return {**super().params(), "alpha": self.alpha}
 
 
 def test_a_subclass_changing_one_step_of_rac_afc_keeps_the_compiled_loop(robot: mp.MobileManipulator) -> None:
@@ -207,4 +209,4 @@ def test_a_subclass_changing_one_step_of_rac_afc_keeps_the_compiled_loop(robot: 
     assert res.signals["law_state"].shape == (len(res), 4)
     assert np.abs(res.tau - base.tau).max() > 1e-3
     model = mp.linearise(robot, FilteredAFC(robot, ref, g.rac, g.IN, alpha=0.5))
-    assert "Qf_L" in model.state_names and model.is_stable()
+    assert "Qf_wheel_left" in model.state_names and model.is_stable()

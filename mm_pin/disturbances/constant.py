@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin.disturbances.base import Disturbance
-from mm_pin.model.robot import ACTUATOR_NAMES
-from mm_pin.validation import FloatArray, as_vector
+from mm_pin.disturbances.base import Disturbance, carried, per_actuator
+from mm_pin.model.layout import Layout
+from mm_pin.validation import FloatArray
 
 
 @dataclass(frozen=True)
@@ -18,7 +18,7 @@ class ConstantLoad(Disturbance):
 
     Attributes
     ----------
-    torque : ndarray, shape (4,)
+    torque : ndarray, shape (n,)
         In [N m], actuator order.
     t_on : float
         Onset time in [s].
@@ -29,10 +29,19 @@ class ConstantLoad(Disturbance):
     name: str = "constant"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "torque", as_vector(self.torque, 4, "ConstantLoad.torque", ACTUATOR_NAMES))
+        object.__setattr__(self, "torque", per_actuator(self.torque, "ConstantLoad.torque"))
+
+    @property
+    def size(self) -> int:
+        return int(self.torque.size)
+
+    def for_layout(self, layout: Layout) -> ConstantLoad:
+        if self.size == layout.n:
+            return self
+        return ConstantLoad(carried(self.torque, layout, "ConstantLoad.torque"), self.t_on, self.name)
 
     def __call__(self, t: float) -> FloatArray:
-        return self.torque.copy() if t >= self.t_on else np.zeros(4)
+        return self.torque.copy() if t >= self.t_on else np.zeros(self.torque.size)
 
     def samples(self, t: ArrayLike) -> FloatArray:
         if type(self).__call__ is not ConstantLoad.__call__:  # a subclass's own __call__ decides

@@ -7,9 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin.disturbances.base import Disturbance, from_paper_order
-from mm_pin.model.robot import ACTUATOR_NAMES
-from mm_pin.validation import FloatArray, as_positive, as_vector
+from mm_pin.disturbances.base import Disturbance, carried, from_paper_order, per_actuator
+from mm_pin.errors import InvalidInputError
+from mm_pin.model.layout import Layout
+from mm_pin.validation import FloatArray, as_positive
 
 
 @dataclass(frozen=True)
@@ -18,9 +19,9 @@ class Impact(Disturbance):
 
     Attributes
     ----------
-    amplitude : ndarray, shape (4,)
+    amplitude : ndarray, shape (n,)
         Pulse height A in [N m], actuator order.
-    start : ndarray, shape (4,)
+    start : ndarray, shape (n,)
         Onset time of each actuator's pulse in [s].
     width : float
         Duration of each half of the pulse in [s].
@@ -32,9 +33,24 @@ class Impact(Disturbance):
     name: str = "impact"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", as_vector(self.amplitude, 4, "Impact.amplitude", ACTUATOR_NAMES))
-        object.__setattr__(self, "start", as_vector(self.start, 4, "Impact.start", ACTUATOR_NAMES))
+        object.__setattr__(self, "amplitude", per_actuator(self.amplitude, "Impact.amplitude"))
+        object.__setattr__(self, "start", per_actuator(self.start, "Impact.start"))
         object.__setattr__(self, "width", as_positive(self.width, "Impact.width"))
+        if self.amplitude.size != self.start.size:
+            raise InvalidInputError(
+                f"Impact's amplitude and start have {self.amplitude.size} and {self.start.size} values, "
+                "expected one per actuator each"
+            )
+
+    @property
+    def size(self) -> int:
+        return int(self.amplitude.size)
+
+    def for_layout(self, layout: Layout) -> Impact:
+        if self.size == layout.n:
+            return self
+        amplitude = carried(self.amplitude, layout, "Impact.amplitude")
+        return Impact(amplitude, carried(self.start, layout, "Impact.start"), self.width, self.name)
 
     @classmethod
     def paper(cls) -> Impact:

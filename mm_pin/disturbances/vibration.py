@@ -7,8 +7,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin.disturbances.base import Disturbance, from_paper_order
-from mm_pin.model.robot import ACTUATOR_NAMES
+from mm_pin.disturbances.base import Disturbance, carried, from_paper_order, per_actuator
+from mm_pin.errors import InvalidInputError
+from mm_pin.model.layout import Layout
 from mm_pin.validation import FloatArray, as_vector
 
 
@@ -18,11 +19,11 @@ class Vibration(Disturbance):
 
     Attributes
     ----------
-    amplitude : ndarray, shape (4,)
+    amplitude : ndarray, shape (n,)
         In [N m] (signed: a negative amplitude is the paper's "opposite sign").
-    omega : ndarray, shape (4,)
+    omega : ndarray, shape (n,)
         Angular frequencies in [rad/s].
-    phase : ndarray, shape (4,)
+    phase : ndarray, shape (n,)
         Phases in [rad].
     """
 
@@ -33,7 +34,27 @@ class Vibration(Disturbance):
 
     def __post_init__(self) -> None:
         for attr in ("amplitude", "omega", "phase"):
-            object.__setattr__(self, attr, as_vector(getattr(self, attr), 4, f"Vibration.{attr}", ACTUATOR_NAMES))
+            object.__setattr__(self, attr, per_actuator(getattr(self, attr), f"Vibration.{attr}"))
+        sizes = {self.amplitude.size, self.omega.size, self.phase.size}
+        if len(sizes) != 1:
+            raise InvalidInputError(
+                f"Vibration's amplitude, omega and phase have {self.amplitude.size}, {self.omega.size} and "
+                f"{self.phase.size} values, expected one per actuator each"
+            )
+
+    @property
+    def size(self) -> int:
+        return int(self.amplitude.size)
+
+    def for_layout(self, layout: Layout) -> Vibration:
+        if self.size == layout.n:
+            return self
+        return Vibration(
+            carried(self.amplitude, layout, "Vibration.amplitude"),
+            carried(self.omega, layout, "Vibration.omega"),
+            carried(self.phase, layout, "Vibration.phase"),
+            self.name,
+        )
 
     @classmethod
     def paper(cls, phase_shift: FloatArray | None = None) -> Vibration:
@@ -42,12 +63,13 @@ class Vibration(Disturbance):
         Joint 1: 0.3 sin(20 t); joint 2: -0.3 sin(18 t + 0.5); wheel L: 2 sin(14 t);
         wheel R: -2 sin(14 t + 0.5) (frequencies in rad/s: 3.18, 2.86, 2.23 Hz).
         ``phase_shift`` (4,), actuator order, adds to the phases (for Monte Carlo).
+        Another robot's layout takes it by kind (:meth:`for_layout`).
         """
         amplitude = from_paper_order([0.3, -0.3, 2.0, -2.0], "amplitude")
         omega = from_paper_order([20.0, 18.0, 14.0, 14.0], "omega")
         phase = from_paper_order([0.0, 0.5, 0.0, 0.5], "phase")
         if phase_shift is not None:
-            phase = phase + as_vector(phase_shift, 4, "phase_shift", ACTUATOR_NAMES)
+            phase = phase + as_vector(phase_shift, 4, "phase_shift")
         return cls(amplitude, omega, phase)
 
     def __call__(self, t: float) -> FloatArray:

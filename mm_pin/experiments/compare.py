@@ -7,28 +7,30 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from mm_pin.disturbances import with_payload
 from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.experiments.metrics import RunMetrics, compute_metrics
 from mm_pin.experiments.scenarios import (
     PAPER_SCENARIOS,
-    TUNED_GAINS,
     GainSet,
     LawChoice,
     Scenario,
+    default_gains,
     paper_initial_state,
-    paper_reference,
     resolve_law,
     scenario_reference,
+    task_reference,
 )
 from mm_pin.files import refuse_existing
-from mm_pin.laws.protocol import Law
 from mm_pin.model.actuators import ActuatorLimits
+from mm_pin.model.payload import with_payload
 from mm_pin.model.robot import MobileManipulator
-from mm_pin.plants.slip import SlipModel, simulate_slip
+from mm_pin.plants.base import Plant
+from mm_pin.plants.rolling import RollingPlant
+from mm_pin.plants.slip import SlipModel, SlipPlant
 from mm_pin.references import TaskReference
 from mm_pin.sensors import ActuatorSensors
-from mm_pin.sim.simulator import SimResult, Simulator, StepCallback
+from mm_pin.sim.result import SimResult
+from mm_pin.sim.simulator import Simulator, StepCallback
 
 
 def _millimetres(x: float) -> str:
@@ -107,7 +109,7 @@ def run_one(
     controller: LawChoice,
     scenario: Scenario,
     *,
-    gains: GainSet = TUNED_GAINS,
+    gains: GainSet | None = None,
     reference: TaskReference | None = None,
     callback: StepCallback | None = None,
     callback_every: int = 1,
@@ -118,7 +120,8 @@ def run_one(
 
     ``controller`` is a name of :data:`mm_pin.experiments.scenarios.CONTROLLERS`, ``"file.py:Name"`` or
     ``"module:Name"``, or a factory ``(robot, reference, gains, Ts) -> Law`` (all built with
-    ``gains`` on ``robot``), or a Law or Controller instance, used as it is. A diverging run is not an error
+    ``gains`` on ``robot``; default :func:`~mm_pin.experiments.scenarios.default_gains`), or a
+    Law or Controller instance, used as it is. A diverging run is not an error
     here: its metrics say ``diverged`` and carry NaN errors, and its partial result is
     kept. ``callback`` / ``callback_every`` (live viewers, progress bars), ``backend``
     (the compiled or the Python loop) and ``log_every`` (thinned logs for long runs; the
@@ -126,11 +129,14 @@ def run_one(
     The reference defaults to the scenario's (:func:`mm_pin.experiments.scenarios.scenario_reference`).
     With ``scenario.limits`` the plant's drives clip the torque to the URDF's effort and
     torque-speed line (:mod:`mm_pin.model.actuators`), and the built-in laws saturate at the
-    effort (``gains.torque_limit``).
+    effort (``gains.torque_limit``). The scenario's disturbance is carried to the robot's
+    actuators by kind (:meth:`mm_pin.disturbances.Disturbance.for_layout`).
     """
     reference = scenario_reference(robot, scenario) if reference is None else reference
-    plant = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
-    actuators = ActuatorLimits.from_robot(plant) if scenario.limits else None
+    gains = default_gains(robot) if gains is None else gains
+    gains.check(robot.layout)
+    plant_robot = with_payload(robot, scenario.payload_kg) if scenario.payload_kg > 0 else robot
+    actuators = ActuatorLimits.from_robot(plant_robot) if scenario.limits else None
     gains = scenario_gains(gains, robot, scenario)
     controller = resolve_law(controller, robot, reference, gains, scenario.Ts)
     q0, nu0 = paper_initial_state(robot)
@@ -142,47 +148,30 @@ def run_one(
         "limits": scenario.limits,
     }
     sensors = ActuatorSensors(scenario.sensors, scenario.Ts)
+    plant: Plant = (
+        SlipPlant(plant_robot, SlipModel(stiffness=scenario.slip_stiffness))
+        if scenario.plant == "slip"
+        else RollingPlant(plant_robot)
+    )
     try:
-        if scenario.plant == "slip":
-            if not isinstance(controller, Law):
-                raise InvalidInputError(f"the slip plant runs laws of the law protocol, not {controller.name!r}")
-            result = simulate_slip(
-                plant,
-                controller,
-                q0,
-                nu0,
-                scenario.duration,
-                model=SlipModel(stiffness=scenario.slip_stiffness),
-                dt=scenario.dt,
-                Ts=scenario.Ts,
-                disturbance=scenario.disturbance,
-                sensors=sensors,
-                actuators=actuators,
-                metadata=metadata,
-                callback=callback,
-                callback_every=callback_every,
-                backend=backend,
-                log_every=log_every,
-            )
-        else:
-            sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)
-            result = sim.run(
-                controller,
-                q0,
-                nu0,
-                scenario.duration,
-                disturbance=scenario.disturbance,
-                sensors=sensors,
-                metadata=metadata,
-                callback=callback,
-                callback_every=callback_every,
-                backend=backend,
-                log_every=log_every,
-            )
+        sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)
+        result = sim.run(
+            controller,
+            q0,
+            nu0,
+            scenario.duration,
+            disturbance=scenario.disturbance.for_layout(robot.layout),
+            sensors=sensors,
+            metadata=metadata,
+            callback=callback,
+            callback_every=callback_every,
+            backend=backend,
+            log_every=log_every,
+        )
     except SimulationDivergedError as exc:
         result = exc.result
     metrics = compute_metrics(
-        plant, result, reference, controller=controller.name, disturbance=scenario.name, settle=scenario.settle
+        plant_robot, result, reference, controller=controller.name, disturbance=scenario.name, settle=scenario.settle
     )
     return RunOutcome(metrics, result)
 
@@ -192,7 +181,7 @@ def compare(
     scenarios: Sequence[Scenario | str] = ("none", "vibration", "impact"),
     *,
     robot: MobileManipulator | None = None,
-    gains: GainSet = TUNED_GAINS,
+    gains: GainSet | None = None,
     out_dir: str | Path | None = None,
     overwrite: bool = False,
     callback: StepCallback | None = None,
@@ -210,8 +199,8 @@ def compare(
         Scenarios, or names of :data:`mm_pin.experiments.scenarios.PAPER_SCENARIOS`.
     robot : MobileManipulator, optional
         The robot (default: the packaged one).
-    gains : GainSet
-        Gains for the RAC family (default: tuned for this robot).
+    gains : GainSet, optional
+        Gains for the RAC family (default: :func:`~mm_pin.experiments.scenarios.default_gains`).
     out_dir : path, optional
         Save every run there as ``<controller>_<scenario>.npz``.
     overwrite : bool
@@ -222,8 +211,10 @@ def compare(
         then controller by controller, each from ``t = 0``.
     """
     robot = MobileManipulator.from_urdf() if robot is None else robot
+    gains = default_gains(robot) if gains is None else gains
+    gains.check(robot.layout)
     # Build every law first: a bad name fails before any run, naming itself.
-    built = [resolve_law(c, robot, paper_reference(), gains, PAPER_SCENARIOS["none"].Ts) for c in controllers]
+    built = [resolve_law(c, robot, task_reference(robot), gains, PAPER_SCENARIOS["none"].Ts) for c in controllers]
     labels = [law.name for law in built]
     if len(set(labels)) != len(labels):
         raise InvalidInputError(f"controllers {labels} do not have distinct names; rename one (law.name = ...)")

@@ -12,12 +12,12 @@ Example (every key shown)::
     urdf = "my_robot.urdf"     # relative to this file's folder; default: the packaged robot
 
     [gains]
-    base = "tuned"             # start from "tuned" or "paper", then override single gains
-    # task order x_F, y_F, phi, x_E, y_E
+    base = "tuned"             # "tuned", "paper" or "default" (tuned here, GainSet.for_robot elsewhere), then override
+    # task order (the robot's task rows): x_F, y_F, phi, x_E, y_E for the packaged robot
     Kp = [450.0, 450.0, 0.004, 325.0, 325.0]     # 1/s^2, >= 0
     Kd = [320.0, 320.0, 0.001, 260.0, 260.0]     # 1/s, >= 0
     heading_weight = 1.0                          # >= 0
-    # actuator order wheel L, wheel R, joint 1, joint 2
+    # actuator order (the robot's actuators): wheel L, wheel R, joint 1, joint 2 for the packaged robot
     IN = [0.3, 0.3, 0.08, 0.01]                   # kg m^2, > 0 (RAC, RAC-AFC)
     IN_P = [0.3, 0.3, 0.08, 0.01]                 # kg m^2, > 0 (RAC-PIAFC)
     IN_I = [0.01, 0.01, 0.03, 0.03]               # kg m^2/s, >= 0 (RAC-PIAFC)
@@ -56,10 +56,22 @@ from typing import Any
 import numpy as np
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.experiments.scenarios import GAIN_SETS, PAPER_SCENARIOS, PLANTS, STARTS, GainSet, Scenario
+from mm_pin.experiments.scenarios import (
+    GAIN_SETS,
+    PAPER_SCENARIOS,
+    PLANTS,
+    STARTS,
+    GainSet,
+    Scenario,
+    default_gains,
+)
 from mm_pin.laws import RACGains
-from mm_pin.model.robot import ACTUATOR_NAMES, TASK_NAMES
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
+
+#: The gain set names: the packaged robot's two, and the default for any robot (:func:`default_gains`:
+#: the tuned set on the packaged robot, :meth:`GainSet.for_robot` on another).
+GAIN_SET_NAMES: tuple[str, ...] = (*GAIN_SETS, "default")
 
 __all__ = ["SENSOR_PRESETS", "RunConfig", "load_config", "parse_config"]
 
@@ -98,7 +110,10 @@ class RunConfig:
     urdf : Path or None
         ``[robot].urdf``, resolved against the file's folder.
     gains : GainSet or None
-        ``[gains]`` applied on its ``base`` set (None without a ``[gains]`` table).
+        ``[gains]`` applied on its ``base`` set (None without a ``[gains]`` table), for the
+        robot the file names (the packaged one without ``[robot]``).
+    gains_table : mapping or None
+        The ``[gains]`` table as written (to size it anew for another robot).
     disturbances : tuple of str or None
         ``[scenario].disturbance``, one or several names of ``PAPER_SCENARIOS``.
     duration, dt, Ts, payload_kg, settle : float or None
@@ -120,6 +135,7 @@ class RunConfig:
     source: Path | None = None
     urdf: Path | None = None
     gains: GainSet | None = None
+    gains_table: Mapping[str, Any] | None = None
     disturbances: tuple[str, ...] | None = None
     duration: float | None = None
     dt: float | None = None
@@ -133,13 +149,24 @@ class RunConfig:
     plant: str | None = None
     slip_stiffness: float | None = None
 
-    def gain_set(self, name: str | None = None) -> GainSet:
-        """The gains to use: the named set when given (command line), else the file's, else tuned."""
+    def gain_set(self, name: str | None = None, robot: MobileManipulator | None = None) -> GainSet:
+        """The gains to use: the named set when given (command line), else the file's, else the default.
+
+        ``robot`` (default: the packaged one) sizes them: ``"default"`` and no ``[gains]``
+        table give :func:`~mm_pin.experiments.scenarios.default_gains`, and the file's
+        table is applied anew when the robot is another than the file's.
+        """
         if name is not None:
-            if name not in GAIN_SETS:
-                raise InvalidInputError(f"unknown gain set {name!r}; choose from {sorted(GAIN_SETS)}")
+            if name not in GAIN_SET_NAMES:
+                raise InvalidInputError(f"unknown gain set {name!r}; choose from {sorted(GAIN_SET_NAMES)}")
+            if name == "default":
+                return default_gains(robot if robot is not None else MobileManipulator.from_urdf())
             return GAIN_SETS[name]
-        return GAIN_SETS["tuned"] if self.gains is None else self.gains
+        if self.gains_table is None or self.gains is None:
+            return GAIN_SETS["tuned"] if robot is None else default_gains(robot)
+        if robot is not None and not self.gains.fits(robot.layout):
+            return _gain_set(self.gains_table, self.source, robot)
+        return self.gains
 
     def disturbance_names(self, names: Sequence[str] | None = None, default: Sequence[str] = ("none",)) -> list[str]:
         """The disturbances to run: ``names`` (command line), else the file's, else ``default``."""
@@ -320,8 +347,11 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
             f"config key [scenario].settle = {values['settle']:g} s must be shorter than "
             f"[scenario].duration = {values['duration']:g} s"
         )
-    gain_set = None if gains is None else _gain_set(gains, src)
-    return RunConfig(source=src, urdf=urdf, gains=gain_set, **values)
+    gain_set = None
+    if gains is not None:
+        robot = MobileManipulator.from_urdf(urdf)  # the file's robot (the packaged one without [robot]) sizes it
+        gain_set = _gain_set(gains, src, robot)
+    return RunConfig(source=src, urdf=urdf, gains=gain_set, gains_table=gains, **values)
 
 
 def _choice(value: object, key: str, choices: tuple[str, ...]) -> str:
@@ -388,26 +418,31 @@ def _vector(value: Any, key: str, labels: tuple[str, ...], *, positive: bool) ->
     return np.array(value, dtype=np.float64)
 
 
-def _gain_set(table: Mapping[str, Any], source: Path | None) -> GainSet:
+def _gain_set(table: Mapping[str, Any], source: Path | None, robot: MobileManipulator) -> GainSet:
+    layout = robot.layout
     base_name = table.get("base", "tuned")
-    if base_name not in GAIN_SETS:
-        choices = ", ".join(repr(n) for n in sorted(GAIN_SETS))
+    if base_name not in GAIN_SET_NAMES:
+        choices = ", ".join(repr(n) for n in sorted(GAIN_SET_NAMES))
         raise InvalidInputError(f"config key [gains].base = {_show(base_name)}, expected one of {choices}")
-    base = GAIN_SETS[base_name]
-    Kp = _vector(table["Kp"], "[gains].Kp", TASK_NAMES, positive=False) if "Kp" in table else base.rac.Kp
-    Kd = _vector(table["Kd"], "[gains].Kd", TASK_NAMES, positive=False) if "Kd" in table else base.rac.Kd
+    base = default_gains(robot) if base_name == "default" else GAIN_SETS[base_name]
+    tasks, actuators = layout.task_names, layout.actuator_names
+    Kp = _vector(table["Kp"], "[gains].Kp", tasks, positive=False) if "Kp" in table else base.rac.Kp
+    Kd = _vector(table["Kd"], "[gains].Kd", tasks, positive=False) if "Kd" in table else base.rac.Kd
     weight = base.rac.heading_weight
     if "heading_weight" in table:
         weight = _number(table["heading_weight"], "[gains].heading_weight", allow_zero=True)
     diagonals = {}
     for key, positive in (("IN", True), ("IN_P", True), ("IN_I", False)):
         if key in table:
-            diagonals[key] = _vector(table[key], f"[gains].{key}", ACTUATOR_NAMES, positive=positive)
+            diagonals[key] = _vector(table[key], f"[gains].{key}", actuators, positive=positive)
         else:
             diagonals[key] = getattr(base, key)
     changed = set(table) - {"base"}
     name = base.name if not changed else f"{base.name}+{source.name if source is not None else 'config'}"
     try:
-        return GainSet(rac=RACGains(Kp=Kp, Kd=Kd, heading_weight=weight), name=name, **diagonals)
-    except InvalidInputError as exc:  # pragma: no cover - the checks above are stricter
+        rac = RACGains(Kp=Kp, Kd=Kd, heading_weight=weight, posture_weight=base.rac.posture_weight, rows=tasks)
+        gains = GainSet(rac=rac, name=name, **diagonals)
+        gains.check(layout)
+    except InvalidInputError as exc:  # a base of another robot's sizes (the checks above are stricter otherwise)
         raise InvalidInputError(f"config table [gains]: {exc}") from exc
+    return gains

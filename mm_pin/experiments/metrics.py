@@ -1,11 +1,12 @@
 """Metrics of a run: track errors of E and F, energy, peak torque, support loads, friction, saturation.
 
-All errors are Euclidean distances in the world plane, in [m]. Means, RMS and maxima
+All errors are Euclidean distances in the world, in [m] (in the plane, and in 3-D for the
+end effector of a spatial arm, whose task holds ``z_E``). Means, RMS and maxima
 are taken after a settling window (``settle`` seconds, default 5 s) so that the initial
 transient (the paper starts the tip 0.14 m from its reference) does not dominate; the
 window is stated in every table.
 
-Whether a real robot could make the run (:mod:`mm_pin.plants.loads`): the normal force at every
+Whether a real robot could make the run (:mod:`mm_pin.experiments.support`): the normal force at every
 ground contact from the 3-D Newton-Euler equations at the run's motion (load transfer
 included), the tip-over margin of the centre of pressure, and each wheel's friction use
 ``sqrt(F_long^2 + F_lat^2) / (mu N)`` with those dynamic loads; the run is *valid* while
@@ -20,10 +21,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mm_pin.errors import InvalidInputError
+from mm_pin.experiments.support import support_loads
 from mm_pin.model.robot import MobileManipulator
-from mm_pin.plants.loads import SupportLoads, support_loads
+from mm_pin.plants.loads import SupportLoads
 from mm_pin.references.base import TaskReference
-from mm_pin.sim.simulator import SimResult
+from mm_pin.sim.result import SimResult
 from mm_pin.validation import FloatArray, as_positive
 
 GRAVITY = 9.81
@@ -55,19 +57,23 @@ def track_errors(robot: MobileManipulator, result: SimResult, reference: TaskRef
     """Track errors of a run against its reference, every ``stride`` samples."""
     if stride < 1:
         raise InvalidInputError(f"stride = {stride}, expected an integer >= 1")
+    task = robot.layout.task
     t = result.t[::stride]
     q = result.q[::stride]
     ref = reference.path(t)
-    pos = robot.task_positions(q) if len(q) else np.zeros((0, 5))
-    tip = np.linalg.norm(pos[:, 3:5] - ref[:, 3:5], axis=1)
-    F = np.linalg.norm(pos[:, 0:2] - ref[:, 0:2], axis=1)
-    heading = (ref[:, 2] - pos[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    pos = robot.task_positions(q) if len(q) else np.zeros((0, task.size))
+    E = [task.index(r) for r in ("x_E", "y_E", "z_E") if r in task.rows]
+    F_rows = [task.index("x_F"), task.index("y_F")]
+    phi = task.index("phi")
+    tip = np.linalg.norm(pos[:, E] - ref[:, E], axis=1)
+    F = np.linalg.norm(pos[:, F_rows] - ref[:, F_rows], axis=1)
+    heading = (ref[:, phi] - pos[:, phi] + np.pi) % (2 * np.pi) - np.pi
     return TrackErrors(t, tip, F, heading)
 
 
 def static_normal_forces(robot: MobileManipulator, q: FloatArray) -> FloatArray:
     """Normal loads at rest in [N] at ``q``, one per contact (:class:`mm_pin.plants.loads.SupportLoads`)."""
-    zero = np.zeros(4)
+    zero = np.zeros(robot.layout.n)
     return SupportLoads(robot).normal_forces(robot.check_q(q), zero, zero)
 
 
@@ -80,9 +86,9 @@ def friction_ratio(robot: MobileManipulator, result: SimResult, mu: float = 0.6,
 
 
 def saturation_time(robot: MobileManipulator, result: SimResult) -> FloatArray:
-    """Per actuator, the time in [s] its torque is at or beyond the URDF ``effort`` limit, shape (4,)."""
+    """Per actuator, the time in [s] its torque is at or beyond the URDF ``effort`` limit, shape (n,)."""
     if len(result) < 2:
-        return np.zeros(4)
+        return np.zeros(robot.layout.n)
     at_limit = np.abs(result.tau) >= robot.effort_limits * (1.0 - 1e-9)
     dt = np.diff(result.t)
     return (at_limit[:-1] * dt[:, None]).sum(axis=0)

@@ -1,6 +1,14 @@
 """The paper's experiments as data: task, initial state, gains, disturbances, sensors.
 
-Gain sets (actuator order wheel L, wheel R, joint 1, joint 2 for IN, IN_P, IN_I):
+On the packaged robot these are the paper's (section 4-5). On another robot (any layout,
+:mod:`mm_pin.model.layout`) the same experiments are carried over by kind: F starts at the
+paper's (10, 0) with its heading and the arm at a home posture (:func:`paper_initial_state`);
+the task is the paper's circle seen from that start (:func:`scenario_reference`); the
+gains are the paper's per kind of task row and an IN from the robot's own inertia
+(:meth:`GainSet.for_robot`); the disturbances are carried by kind
+(:meth:`mm_pin.disturbances.Disturbance.for_layout`).
+
+Gain sets of the packaged robot (actuator order wheel L, wheel R, joint 1, joint 2 for IN, IN_P, IN_I):
 
 * ``PAPER_GAINS``: section 5, converted once from the paper's order (j1, j2, wL, wR):
   IN = (2.4, 2.4, 0.0925, 0.0925), IN_P = (2.4, 2.4, 0.125, 0.125),
@@ -28,11 +36,12 @@ from typing import Any
 
 import numpy as np
 
-from mm_pin.disturbances import Disturbance, Impact, NoDisturbance, Vibration, from_paper_order
-from mm_pin.errors import InvalidInputError
+from mm_pin.disturbances import Disturbance, Impact, NoDisturbance, Vibration, carried, from_paper_order
+from mm_pin.errors import InvalidGainsError, InvalidInputError
 from mm_pin.laws import RAC, RACAFC, RACPIAFC, ComputedTorque, Controller, DecentralisedPD, RACGains
 from mm_pin.laws.rac import check_gain_vector
-from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.model.layout import Layout
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references import CircleReference, TaskReference
 from mm_pin.references.ramped import RampedReference
 from mm_pin.sensors import SensorSpec
@@ -46,14 +55,14 @@ class GainSet:
     Attributes
     ----------
     rac : RACGains
-        Task-space PD gains.
-    IN : ndarray, shape (4,)
+        Task-space PD gains, one per task row.
+    IN : ndarray, shape (n,)
         Fixed inertia of RAC and RAC-AFC in [kg m^2].
-    IN_P, IN_I : ndarray, shape (4,)
+    IN_P, IN_I : ndarray, shape (n,)
         PIAFC proportional [kg m^2] and integral [kg m^2/s] gains.
     name : str
         Label.
-    torque_limit : ndarray, shape (4,), or None
+    torque_limit : ndarray, shape (n,), or None
         Where the built-in laws clip their command in [N m] (their saturation, with
         conditional integration for PIAFC); :func:`mm_pin.experiments.compare.run_one` sets it to the
         drives' effort when the scenario has actuator limits. None: unclipped.
@@ -67,9 +76,54 @@ class GainSet:
     torque_limit: FloatArray | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "IN", check_gain_vector(self.IN, 4, "IN", ACTUATOR_NAMES, positive=True))
-        object.__setattr__(self, "IN_P", check_gain_vector(self.IN_P, 4, "IN_P", ACTUATOR_NAMES, positive=True))
-        object.__setattr__(self, "IN_I", check_gain_vector(self.IN_I, 4, "IN_I", ACTUATOR_NAMES))
+        object.__setattr__(self, "IN", check_gain_vector(self.IN, None, "IN", positive=True))
+        n = self.IN.size
+        object.__setattr__(self, "IN_P", check_gain_vector(self.IN_P, n, "IN_P", positive=True))
+        object.__setattr__(self, "IN_I", check_gain_vector(self.IN_I, n, "IN_I"))
+
+    def fits(self, layout: Layout) -> bool:
+        """Whether the gains have the layout's sizes (one IN per actuator, one RAC gain per task row)."""
+        return self.IN.size == layout.n and self.rac.Kp.size == layout.n_task
+
+    def check(self, layout: Layout) -> None:
+        """Refuse gains of other sizes than ``layout``'s, saying how to get some."""
+        if not self.fits(layout):
+            raise InvalidGainsError(
+                f"gain set {self.name!r} has {self.IN.size} IN values and {self.rac.Kp.size} RAC gains, expected "
+                f"{layout.n} ({', '.join(layout.actuator_names)}) and {layout.n_task} "
+                f"({', '.join(layout.task_names)}); GainSet.for_robot(robot) gives gains for any robot"
+            )
+
+    @classmethod
+    def for_robot(
+        cls, robot: MobileManipulator, q: FloatArray | None = None, name: str = "default", Ts: float = 1e-3
+    ) -> GainSet:
+        """Gains for any robot: the paper's RAC gains by kind of task row, and IN from the robot's own inertia.
+
+        IN is the diagonal closest to ``M_r(q)`` in the estimator's sense (``q`` default
+        :func:`paper_initial_state`): the least ``gamma`` with ``(1 - gamma) M_r <= IN <=
+        (1 + gamma) M_r``, every eigenvalue of ``M_r^-1 IN`` kept below the RAC-AFC loop's
+        ceiling at the E rows' Kd and ``Ts`` (:func:`mm_pin.design.programs.design_inertia`,
+        :func:`~mm_pin.design.programs.full_loop_ceiling`; one semidefinite program, a
+        fraction of a second). It holds at that configuration only; the design certified
+        over the joint box is :func:`mm_pin.design.afc_inertia`. IN_P = IN, and IN_I =
+        0.1/s x IN (the tuned set's ratio at the wheels, 0.03 / 0.3): the PIAFC loop's
+        integral then stays far below its limit ``Ts IN_I / J < (IN_P / J)^2``
+        (:func:`mm_pin.design.piafc_inertia`'s docstring).
+
+        On the packaged robot this gives IN = (0.29, 0.32, 0.082, 0.013) kg m^2 where the tuned set
+        has (0.3, 0.3, 0.08, 0.01); :func:`default_gains` keeps the tuned set there.
+        """
+        from mm_pin.design.afc_inertia import design_inertia, full_loop_ceiling
+
+        layout = robot.layout
+        q = paper_initial_state(robot)[0] if q is None else robot.check_q(q)
+        M_r, _ = robot.reduced_dynamics(q, np.zeros(layout.n))
+        rac = RACGains.for_task(layout.task)
+        e_rows = [i for i, row in enumerate(layout.task_names) if row.endswith("_E")]
+        Kd = float(np.max(rac.Kd[e_rows])) if e_rows else float(np.max(rac.Kd))
+        IN, _ = design_inertia([M_r], [M_r], ceiling=full_loop_ceiling(Kd, Ts))
+        return cls(rac=rac, IN=IN, IN_P=IN.copy(), IN_I=0.1 * IN, name=name)
 
 
 PAPER_GAINS = GainSet(
@@ -91,6 +145,11 @@ TUNED_GAINS = GainSet(
 GAIN_SETS = {"paper": PAPER_GAINS, "tuned": TUNED_GAINS}
 
 
+def default_gains(robot: MobileManipulator) -> GainSet:
+    """``TUNED_GAINS`` where they fit the robot's layout (the packaged robot's sizes), else ``GainSet.for_robot``."""
+    return TUNED_GAINS if TUNED_GAINS.fits(robot.layout) else GainSet.for_robot(robot)
+
+
 def paper_reference() -> CircleReference:
     """The paper's task (section 4)."""
     return CircleReference.paper()
@@ -103,21 +162,57 @@ STARTS: tuple[str, ...] = ("paper", "ramped")
 PLANTS: tuple[str, ...] = ("rolling", "slip")
 
 
-def scenario_reference(robot: MobileManipulator, scenario: Scenario) -> TaskReference:
-    """The task reference of ``scenario`` for ``robot`` (its ``start`` and ``ramp_time``)."""
-    if scenario.start == "paper":
+def task_reference(robot: MobileManipulator) -> TaskReference:
+    """The paper's task for ``robot``: the paper's circle, or (another robot) the circle seen from its start.
+
+    On a robot whose arm reaches the paper's tip (:func:`paper_initial_state`), the
+    paper's own reference; otherwise the task rotating rigidly about the circle's centre
+    at the paper's rate from the robot's start (:meth:`CircleReference.through`): F on the
+    paper's circle, the heading turning from the start's, E on the circle through its start
+    position and every other row held.
+    """
+    if _paper_start(robot) is not None:
         return paper_reference()
     q0, _ = paper_initial_state(robot)
-    return RampedReference(paper_reference(), robot.task_position(q0), scenario.ramp_time)
+    return CircleReference.through(robot.layout.task_names, robot.task_position(q0), rate=paper_reference().rate)
+
+
+def scenario_reference(robot: MobileManipulator, scenario: Scenario) -> TaskReference:
+    """The task reference of ``scenario`` for ``robot`` (its ``start`` and ``ramp_time``)."""
+    base = task_reference(robot)
+    if scenario.start == "paper":
+        return base
+    q0, _ = paper_initial_state(robot)
+    return RampedReference(base, robot.task_position(q0), scenario.ramp_time)
+
+
+#: F's start (x, y) [m] and heading [rad] in the paper, and its tip's start.
+PAPER_F: tuple[float, float] = (10.0, 0.0)
+PAPER_HEADING = np.pi / 2.4
+PAPER_TIP: tuple[float, float] = (10.55, 0.35)
+
+
+def _paper_start(robot: MobileManipulator) -> FloatArray | None:
+    """The paper's start for a planar two-link arm that reaches the paper's tip, else None."""
+    if robot.layout.task_names != CircleReference().rows or len(robot.geometry.links) != 2:
+        return None
+    try:
+        return robot.configuration_from_task(list(PAPER_F), PAPER_HEADING, list(PAPER_TIP), elbow=1)
+    except InvalidInputError:
+        return None
 
 
 def paper_initial_state(robot: MobileManipulator) -> tuple[FloatArray, FloatArray]:
     """F at (10, 0), heading pi/2.4, tip at (10.55, 0.35), at rest (the paper's start).
 
-    The elbow branch theta_2 > 0 is taken (the paper does not say).
+    The elbow branch theta_2 > 0 is taken (the paper does not say). On a robot whose arm
+    is not a planar two-link chain that reaches that tip, F and the heading are the
+    paper's and the arm is at its home posture (:meth:`MobileManipulator.home_configuration`).
     """
-    q0 = robot.configuration_from_task([10.0, 0.0], np.pi / 2.4, [10.55, 0.35], elbow=1)
-    return q0, np.zeros(4)
+    q0 = _paper_start(robot)
+    if q0 is None:
+        q0 = robot.home_configuration(PAPER_F, PAPER_HEADING)
+    return q0, np.zeros(robot.layout.n)
 
 
 @dataclass(frozen=True)
@@ -202,10 +297,43 @@ CONTROLLERS: dict[str, ControllerFactory] = {
     "computed-torque-120": lambda robot, ref, g, Ts: _named(
         ComputedTorque(robot, ref, g.rac, 1.2, torque_limit=g.torque_limit), "computed-torque-120"
     ),
-    "pd": lambda robot, ref, g, Ts: DecentralisedPD(robot, ref, Kp=[2, 2, 0.0, 2, 2], Kv=[5.0, 5.0, 2.0, 0.5]),
+    "pd": lambda robot, ref, g, Ts: DecentralisedPD(
+        robot, ref, Kp=pd_task_gains(robot), Kv=pd_velocity_gains(robot, Ts)
+    ),
 }
 
-#: The laws whose margins ``mm-pin margins`` and :func:`mm_pin.stability.margins_table` report by default.
+
+def pd_task_gains(robot: MobileManipulator) -> FloatArray:
+    """The decentralised PD's task gains [1/s]: 2 on the points' rows and posture rows, 0 on the heading."""
+    return np.array([0.0 if r == "phi" else 2.0 for r in robot.layout.task_names])
+
+
+#: The PD's sampled velocity loop is kept this far from its stability limit (2): the largest
+#: ``Ts lambda(M_r^-1 Kv)`` allowed at the start, and each actuator's ``Ts (M_r^-1)_ii Kv_i``.
+PD_LOOP_BOUND, PD_ACTUATOR_BOUND = 0.1, 0.05
+
+
+def pd_velocity_gains(robot: MobileManipulator, Ts: float = 1e-3) -> FloatArray:
+    """The decentralised PD's velocity gains [N m s/rad]: 5 at the wheels, 2 at the first arm joint, 0.5 beyond.
+
+    Capped where the robot's inertias are too small for them at the sampling period ``Ts``
+    [s]: ``Kv`` drives ``nu`` through ``M_r^-1``, and the sampled loop is unstable once
+    ``Ts lambda_max(M_r^-1 Kv)`` reaches 2. At the start configuration
+    (:func:`paper_initial_state`) each actuator's ``Ts (M_r^-1)_ii Kv_i`` is held to
+    :data:`PD_ACTUATOR_BOUND` and then the whole loop's to :data:`PD_LOOP_BOUND`. The
+    packaged robot's are 0.013-0.037 and 0.053 (1 ms): its gains are the uncapped ones.
+    A light distal link (a spatial arm's wrist) gets a smaller gain instead of a loop
+    that diverges in a few samples.
+    """
+    Kv = carried([5.0, 5.0, 2.0, 0.5], robot.layout)
+    q0, _ = paper_initial_state(robot)
+    M_inv = np.linalg.inv(robot.reduced_dynamics(q0, np.zeros(robot.layout.n))[0])
+    Kv = np.minimum(Kv, PD_ACTUATOR_BOUND / (Ts * np.diag(M_inv)))
+    top = float(np.max(np.linalg.eigvals(M_inv @ np.diag(Kv)).real)) * Ts
+    return Kv * min(1.0, PD_LOOP_BOUND / top)
+
+
+#: The laws whose margins ``mm-pin margins`` and :func:`mm_pin.experiments.margins.margins_table` report by default.
 MARGIN_LAWS: tuple[str, ...] = ("rac", "rac-afc", "rac-piafc", "computed-torque")
 
 #: What names a law: a name of :data:`CONTROLLERS`, ``"path/to/file.py:Name"``, ``"package.module:Name"``,

@@ -40,6 +40,7 @@ import math
 import multiprocessing
 import os
 import pickle
+import re
 import sys
 import threading
 import time
@@ -536,11 +537,13 @@ def _run_dask(
 # --------------------------------------------------------------------------- a ready template
 _LOCAL = threading.local()  # per thread: Dask's threaded workers must not share a robot's Pinocchio data
 
-#: Parameters :func:`simulate_point` understands, with their defaults.
+#: Parameters :func:`simulate_point` understands, with their defaults (and, for a robot of more arm
+#: joints, ``IN_joint<k>``, ``IN_joint<k>_scale`` and ``phase_joint<k>`` for each of its joints k).
 POINT_DEFAULTS: dict[str, Any] = {
+    "urdf": None,
     "controller": "rac-piafc",
     "disturbance": "vibration",
-    "gains": "tuned",
+    "gains": None,
     "duration": 15.0,
     "settle": 5.0,
     "dt": 1e-3,
@@ -561,13 +564,20 @@ POINT_DEFAULTS: dict[str, Any] = {
 }
 
 
-def _robot() -> Any:
+def _robot(urdf: str | None = None) -> Any:
+    """The robot of a URDF file (the packaged one for None), loaded once per thread and path."""
     from mm_pin.model.robot import MobileManipulator
 
-    robot = getattr(_LOCAL, "robot", None)
+    robots = getattr(_LOCAL, "robots", None)
+    if robots is None:
+        robots = _LOCAL.robots = {}
+    robot = robots.get(urdf)
     if robot is None:
-        robot = _LOCAL.robot = MobileManipulator.from_urdf()
+        robot = robots[urdf] = MobileManipulator.from_urdf(urdf)
     return robot
+
+
+_JOINT_KEY = re.compile(r"(IN_joint(\d+)(_scale)?|phase_joint(\d+))$")
 
 
 def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
@@ -575,19 +585,23 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
 
     Parameters (all optional; :data:`POINT_DEFAULTS`):
 
+    * ``urdf``: the robot's URDF file (default: the packaged robot);
     * ``controller``: a name of :data:`mm_pin.experiments.scenarios.CONTROLLERS` (``"rac-piafc"``), or a
       user's law as ``"path/to/file.py:Name"`` or ``"package.module:Name"``;
-    * ``disturbance``: ``"none"``, ``"vibration"`` or ``"impact"`` (the paper's);
-    * ``gains``: base gain set, ``"tuned"`` or ``"paper"``;
+    * ``disturbance``: ``"none"``, ``"vibration"`` or ``"impact"`` (the paper's, carried by kind to
+      another robot's actuators);
+    * ``gains``: base gain set, ``"tuned"``, ``"paper"`` or ``"default"`` (default: the tuned ones
+      where they fit the robot, :meth:`GainSet.for_robot` otherwise);
     * ``duration``, ``settle``, ``dt``, ``Ts`` in [s];
-    * ``IN_wheel``, ``IN_joint1``, ``IN_joint2``: the fixed inertia of an actuator group
-      in [kg m^2] (both wheels share ``IN_wheel``), replacing the base's IN and IN_P;
-      ``IN_<group>_scale``: a factor on it instead;
+    * ``IN_wheel``, ``IN_joint1``, ``IN_joint2``, ...: the fixed inertia of an actuator group
+      in [kg m^2] (both wheels share ``IN_wheel``; one key per arm joint), replacing the
+      base's IN and IN_P; ``IN_<group>_scale``: a factor on it instead;
     * ``payload_kg``: mass at the tip of the plant (the controllers keep the nominal model);
     * ``inertia_error``: relative error e of the controller's inertia, ``(1 + e)`` times
       IN and IN_P for the RAC family and ``inertia_scale = 1 + e`` for computed torque
       (every inertia of its model wrong by e);
-    * ``phase_<actuator>``: phase shift in [rad] of the vibration on that actuator;
+    * ``phase_wheel_left``, ``phase_wheel_right``, ``phase_joint<k>``: phase shift in [rad] of the
+      vibration on that actuator;
     * ``limits``: the drives' limits (default True, :mod:`mm_pin.model.actuators`); False for the
       paper's unlimited runs (stability studies compared with linear models use that).
 
@@ -598,36 +612,55 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
     """
     from mm_pin.disturbances import Impact, NoDisturbance, Vibration
     from mm_pin.experiments.compare import run_one, scenario_gains
-    from mm_pin.experiments.scenarios import GAIN_SETS, GainSet, Scenario, make_controller, paper_reference
+    from mm_pin.experiments.config import GAIN_SET_NAMES
+    from mm_pin.experiments.scenarios import (
+        GAIN_SETS,
+        GainSet,
+        Scenario,
+        default_gains,
+        make_controller,
+        task_reference,
+    )
     from mm_pin.laws import ComputedTorque, Controller
 
-    unknown = sorted(set(params) - set(POINT_DEFAULTS))
+    unknown = sorted(k for k in set(params) - set(POINT_DEFAULTS) if not _JOINT_KEY.match(k))
     if unknown:
         raise InvalidInputError(f"simulate_point: unknown parameter(s) {unknown}; known: {sorted(POINT_DEFAULTS)}")
     p = {**POINT_DEFAULTS, **params}
-    if p["gains"] not in GAIN_SETS:
-        raise InvalidInputError(f"simulate_point: gains = {p['gains']!r}, choose from {sorted(GAIN_SETS)}")
-    base: GainSet = GAIN_SETS[p["gains"]]
+    robot = _robot(p["urdf"])
+    layout = robot.layout
+    joints = [f"joint{k + 1}" for k in range(layout.n_arm)]
+    beyond = sorted(k for k in params if _JOINT_KEY.match(k) and k.split("_")[1] not in joints)
+    if beyond:
+        raise InvalidInputError(f"simulate_point: parameter(s) {beyond} name arm joints the robot lacks ({joints})")
+    if p["gains"] is not None and p["gains"] not in GAIN_SET_NAMES:
+        raise InvalidInputError(f"simulate_point: gains = {p['gains']!r}, choose from {sorted(GAIN_SET_NAMES)}")
+    if p["gains"] is None:
+        base: GainSet = default_gains(robot)
+    else:
+        base = GainSet.for_robot(robot) if p["gains"] == "default" else GAIN_SETS[p["gains"]]
+    base.check(layout)
     error = float(p["inertia_error"])
     if not error > -1.0:
         raise InvalidInputError(f"simulate_point: inertia_error = {error}, expected > -1")
-    scale = np.ones(4)
+    scale = np.ones(layout.n)
     IN, IN_P = np.array(base.IN, dtype=float), np.array(base.IN_P, dtype=float)
-    for group, idx in (("wheel", [0, 1]), ("joint1", [2]), ("joint2", [3])):
-        absolute = p[f"IN_{group}"]
+    groups = [("wheel", [0, 1])] + [(name, [2 + k]) for k, name in enumerate(joints)]
+    for group, idx in groups:
+        absolute = p.get(f"IN_{group}")
         if absolute is not None:
             IN[idx] = IN_P[idx] = float(absolute)
-        scale[idx] = float(p[f"IN_{group}_scale"])
+        scale[idx] = float(p.get(f"IN_{group}_scale", 1.0))
     scale = scale * (1.0 + error)
     gains = GainSet(rac=base.rac, IN=IN * scale, IN_P=IN_P * scale, IN_I=base.IN_I, name=f"{base.name} (sweep)")
     if not isinstance(p["limits"], bool | np.bool_):
         raise InvalidInputError(f"simulate_point: limits = {p['limits']!r}, expected True or False")
+    phases = [float(p.get(f"phase_{a}", 0.0)) for a in ("wheel_left", "wheel_right", *joints)]
+    vibration = Vibration.paper().for_layout(layout)
     disturbances = {
-        "none": NoDisturbance(),
-        "vibration": Vibration.paper(
-            phase_shift=np.array([float(p[f"phase_{a}"]) for a in ("wheel_left", "wheel_right", "joint1", "joint2")])
-        ),
-        "impact": Impact.paper(),
+        "none": NoDisturbance(layout.n),
+        "vibration": Vibration(vibration.amplitude, vibration.omega, vibration.phase + np.array(phases)),
+        "impact": Impact.paper().for_layout(layout),
     }
     if p["disturbance"] not in disturbances:
         raise InvalidInputError(
@@ -643,9 +676,8 @@ def simulate_point(params: Mapping[str, Any], seed: int = 0) -> dict[str, Any]:
         settle=float(p["settle"]),
         limits=bool(p["limits"]),
     )
-    robot = _robot()
     gains = scenario_gains(gains, robot, scenario)
-    reference = paper_reference()
+    reference = task_reference(robot)
     name = str(p["controller"])
     controller: Controller
     if name in ("computed-torque", "computed-torque-120") and error != 0.0:

@@ -1,30 +1,17 @@
 """Control laws: one protocol (:class:`Law`), one family member per file.
 
 The package's five laws are written through the same public extension point a user has:
-a pure ``step`` on flat arrays plus declarations (:mod:`mm_pin.laws.protocol`). The
-older interface, :class:`Controller` with ``compute(t, y)``, keeps working (on the Python
-loop).
+a pure ``step`` on named views of flat arrays, sized by the robot's layout, plus
+declarations (:mod:`mm_pin.laws.protocol`). The older interface, :class:`Controller` with
+``compute(t, y)``, keeps working (on the Python loop).
 """
 
 from mm_pin.laws.afc import RACAFC, RACPIAFC, afc_estimate, afc_torque
 from mm_pin.laws.computed_torque import ComputedTorque
 from mm_pin.laws.controller import Controller, FunctionController, ZeroTorque
+from mm_pin.laws.linalg import jitable, matmul, matvec, solve_linear, wrap_angle
 from mm_pin.laws.pd import DecentralisedPD
-from mm_pin.laws.protocol import (
-    MODEL_QUANTITIES,
-    Law,
-    LawSpec,
-    jitable,
-    matmul,
-    matvec,
-    reduced_bias,
-    reduced_inertia,
-    solve_linear,
-    task_bias,
-    task_jacobian,
-    task_position,
-    wrap_angle,
-)
+from mm_pin.laws.protocol import MODEL_QUANTITIES, Law, LawSpec
 from mm_pin.laws.rac import (
     RAC,
     RACGains,
@@ -32,6 +19,7 @@ from mm_pin.laws.rac import (
     ResolvedAcceleration,
     resolved_acceleration,
     saturate,
+    task_error,
     weighted_resolution,
 )
 
@@ -55,14 +43,10 @@ __all__ = [
     "jitable",
     "matmul",
     "matvec",
-    "reduced_bias",
-    "reduced_inertia",
     "resolved_acceleration",
     "saturate",
     "solve_linear",
-    "task_bias",
-    "task_jacobian",
-    "task_position",
+    "task_error",
     "weighted_resolution",
     "wrap_angle",
 ]

@@ -40,28 +40,22 @@ one of them (a filtered estimate, say) reuses the rest.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin.laws.protocol import jitable
-from mm_pin.laws.rac import (
-    RAC,
-    RACGains,
-    RACLaw,
-    check_gain_vector,
-    limit_vector,
-    resolved_acceleration,
-    saturate,
-)
-from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.laws.linalg import jitable
+from mm_pin.laws.rac import RAC, RACGains, RACLaw, check_gain_vector, resolved_acceleration, saturate
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.validation import FloatArray
 
 
 @jitable
-def afc_estimate(y: FloatArray, IN: FloatArray) -> FloatArray:
-    """``Q_hat = tau_m - IN a_m`` (4,) in [N m] (eq. 18b), from the measurement ``y``."""
-    return y[15:19] - IN * y[11:15]
+def afc_estimate(y: Any, IN: FloatArray) -> FloatArray:
+    """``Q_hat = tau_m - IN a_m`` (n,) in [N m] (eq. 18b), from the measurement view ``y``."""
+    return y.tau - IN * y.nu_dot
 
 
 @jitable
@@ -71,41 +65,39 @@ def afc_torque(nu_dot_ref: FloatArray, Q_hat: FloatArray, IN: FloatArray, limit:
 
 
 def rac_afc_step(
-    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+    t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """RAC-AFC; p = (Kp (5), Kd (5), w (5), IN (4), torque limit (4))."""
-    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
-    IN = p[15:19]
-    Q_hat = afc_estimate(y, IN)
-    tau = afc_torque(nu_dot_ref, Q_hat, IN, p[19:23])
+    """RAC-AFC (eqs. 18-19)."""
+    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
+    Q_hat = afc_estimate(y, p.IN)
+    tau = afc_torque(nu_dot_ref, Q_hat, p.IN, p.limit)
     return tau, x, np.concatenate((nu_dot_ref, error, Q_hat))
 
 
 def rac_piafc_step(
-    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+    t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """RAC-PIAFC (eq. 21); x = sigma (4); p = (Kp, Kd, w (5 each), IN_P, IN_I, limit (4 each), Ts)."""
-    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
-    IN_P, IN_I, limit, Ts = p[15:19], p[19:23], p[23:27], p[27]
-    tau_m, a_m = y[15:19], y[11:15]
+    """RAC-PIAFC (eq. 21); x = sigma (n)."""
+    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
+    tau_m, a_m = y.tau, y.nu_dot
     e = nu_dot_ref - a_m
-    sigma = x + Ts * e
-    command = tau_m + IN_P * e + IN_I * sigma
-    tau = saturate(command, limit)
+    sigma = x + p.Ts * e
+    command = tau_m + p.IN_P * e + p.IN_I * sigma
+    tau = saturate(command, p.limit)
     pushing = (command != tau) & (np.sign(e) == np.sign(command))
     sigma = np.where(pushing, x, sigma)
-    return tau, sigma, np.concatenate((nu_dot_ref, error, tau_m - IN_P * a_m, sigma))
+    return tau, sigma, np.concatenate((nu_dot_ref, error, tau_m - p.IN_P * a_m, sigma))
 
 
 class RACAFC(RAC):
     """RAC with active force control, ``tau = IN nu_dot_ref + tau_m - IN a_m``.
 
     Parameters are those of :class:`~mm_pin.laws.rac.RAC` (and so are its parameter
-    vector and names); ``IN`` (4,) is the fixed inertia estimate in [kg m^2], actuator order.
+    blocks); ``IN`` (n,) is the fixed inertia estimate in [kg m^2], actuator order.
     """
 
     name = "rac-afc"
-    signal_sizes = {"nu_dot_ref": 4, "task_error": 5, "Q_hat": 4}
+    signal_sizes = {"nu_dot_ref": "actuator", "task_error": "task", "Q_hat": "actuator"}
     step = staticmethod(rac_afc_step)
 
 
@@ -116,17 +108,18 @@ class RACPIAFC(RACLaw):
     ----------
     robot, reference, gains, torque_limit
         As for :class:`~mm_pin.laws.rac.RAC`.
-    IN_P : array_like, shape (4,)
+    IN_P : array_like, shape (n,)
         Proportional inertia estimate in [kg m^2], actuator order.
-    IN_I : array_like, shape (4,)
+    IN_I : array_like, shape (n,)
         Integral gain in [kg m^2/s], actuator order (>= 0).
     Ts : float
         Control period in [s] (the integration step of the estimator).
     """
 
     name = "rac-piafc"
-    state_names = tuple(f"sigma_{a}" for a in ACTUATOR_NAMES)
-    signal_sizes = {"nu_dot_ref": 4, "task_error": 5, "Q_hat": 4, "integral": 4}
+    parameters = {**RACLaw.parameters, "IN_P": "actuator", "IN_I": "actuator", "Ts": 1}
+    state = {"sigma": "actuator"}
+    signal_sizes = {"nu_dot_ref": "actuator", "task_error": "task", "Q_hat": "actuator", "integral": "actuator"}
     step = staticmethod(rac_piafc_step)
 
     def __init__(
@@ -140,8 +133,8 @@ class RACPIAFC(RACLaw):
         torque_limit: ArrayLike | None = None,
     ) -> None:
         super().__init__(robot, reference, gains, torque_limit)
-        self.IN_P = check_gain_vector(IN_P, 4, "IN_P", ACTUATOR_NAMES, positive=True)
-        self.IN_I = check_gain_vector(IN_I, 4, "IN_I", ACTUATOR_NAMES)
+        self.IN_P = self._actuator_vector(IN_P, "IN_P", positive=True)
+        self.IN_I = self._actuator_vector(IN_I, "IN_I", positive=False)
         self.Ts = float(check_gain_vector([Ts], 1, "Ts", ("Ts",), positive=True)[0])
 
     @property
@@ -152,12 +145,5 @@ class RACPIAFC(RACLaw):
     def control_period(self) -> float | None:
         return self.Ts
 
-    def params(self) -> FloatArray:
-        return np.concatenate([*self._rac_params(), self.IN_P, self.IN_I, limit_vector(self.torque_limit), [self.Ts]])
-
-    def param_names(self) -> tuple[str, ...]:
-        return (
-            *self._rac_param_names(),
-            *(f"{k}_{a}" for k in ("IN_P", "IN_I", "limit") for a in ACTUATOR_NAMES),
-            "Ts",
-        )
+    def params(self) -> dict[str, Any]:
+        return {**self._rac_params(), "IN_P": self.IN_P, "IN_I": self.IN_I, "Ts": self.Ts}

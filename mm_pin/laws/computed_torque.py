@@ -2,7 +2,7 @@
 
 The model-based baseline. With the plant's own model and no disturbance the task error
 obeys ``e_ddot + Kd e_dot + Kp e = 0`` exactly (up to sampling). A mismatched model is
-obtained by passing another robot (e.g. :func:`mm_pin.disturbances.with_payload`) or an
+obtained by passing another robot (e.g. :func:`mm_pin.model.payload.with_payload`) or an
 ``inertia_scale`` != 1 (the model's M_r and h_r scaled by that factor, i.e. every mass
 and inertia wrong by the same percentage). M_r and h_r come to the step as model
 quantities of the law's own model, computed by the loop.
@@ -10,22 +10,25 @@ quantities of the law's own model, computed by the loop.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin.laws.protocol import DYNAMIC_QUANTITIES, KINEMATIC_QUANTITIES, matvec, reduced_bias, reduced_inertia
-from mm_pin.laws.rac import RACGains, RACLaw, limit_vector, resolved_acceleration, saturate
-from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.laws.linalg import matvec
+from mm_pin.laws.protocol import DYNAMIC_QUANTITIES, KINEMATIC_QUANTITIES
+from mm_pin.laws.rac import RACGains, RACLaw, resolved_acceleration, saturate
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.validation import FloatArray, as_positive
 
 
 def computed_torque_step(
-    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+    t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``tau = s (M_r nu_dot_ref + h_r)``; p = (Kp, Kd, w (5 each), limit (4), inertia scale s)."""
-    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
-    tau = saturate(p[19] * (matvec(reduced_inertia(mq), nu_dot_ref) + reduced_bias(mq)), p[15:19])
+    """``tau = s (M_r nu_dot_ref + h_r)`` with s the model's inertia scale."""
+    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
+    tau = saturate(p.inertia_scale * (matvec(mq.M_r, nu_dot_ref) + mq.h_r), p.limit)
     return tau, x, np.concatenate((nu_dot_ref, error))
 
 
@@ -42,12 +45,13 @@ class ComputedTorque(RACLaw):
         Gains of the outer RAC loop that gives ``nu_dot_ref``.
     inertia_scale : float, optional
         Factor applied to the model's M_r and h_r (1.2 = 20 % too heavy).
-    torque_limit : array_like, shape (4,), optional
+    torque_limit : array_like, shape (n,), optional
         Saturation in [N m].
     """
 
     name = "computed-torque"
     needs = KINEMATIC_QUANTITIES | DYNAMIC_QUANTITIES
+    parameters = {**RACLaw.parameters, "inertia_scale": 1}
     step = staticmethod(computed_torque_step)
 
     def __init__(
@@ -61,8 +65,5 @@ class ComputedTorque(RACLaw):
         super().__init__(model, reference, gains, torque_limit)
         self.inertia_scale = as_positive(inertia_scale, "inertia_scale")
 
-    def params(self) -> FloatArray:
-        return np.concatenate([*self._rac_params(), limit_vector(self.torque_limit), [self.inertia_scale]])
-
-    def param_names(self) -> tuple[str, ...]:
-        return (*self._rac_param_names(), *(f"limit_{a}" for a in ACTUATOR_NAMES), "inertia_scale")
+    def params(self) -> dict[str, Any]:
+        return {**self._rac_params(), "inertia_scale": self.inertia_scale}

@@ -32,7 +32,7 @@ class Controller(ABC):
 
     @abstractmethod
     def compute(self, t: float, y: Measurement) -> FloatArray:
-        """Torques (4,) in [N m], actuator order, to apply from ``t`` until the next call.
+        """Torques (n,) in [N m], actuator order, to apply from ``t`` until the next call.
 
         Parameters
         ----------
@@ -53,7 +53,7 @@ class FunctionController(Controller):
     Parameters
     ----------
     fn : callable
-        Called as ``fn(t, y)`` with the time in [s] and a Measurement; returns (4,) in [N m].
+        Called as ``fn(t, y)`` with the time in [s] and a Measurement; returns (n,) in [N m].
     name : str, optional
         Identifier for tables.
     """
@@ -72,4 +72,4 @@ class ZeroTorque(Controller):
     name = "zero"
 
     def compute(self, t: float, y: Measurement) -> FloatArray:
-        return np.zeros(4)
+        return np.zeros_like(y.nu)

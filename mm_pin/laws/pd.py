@@ -8,24 +8,23 @@ proportional task gain makes it a PD on position). No model and no acceleration 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin.laws.protocol import Law, task_jacobian, task_position, wrap_angle
-from mm_pin.laws.rac import check_gain_vector, weighted_resolution
-from mm_pin.model.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
+from mm_pin.laws.protocol import Law, check_reference
+from mm_pin.laws.rac import check_gain_vector, task_error, task_weights, weighted_resolution
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.validation import FloatArray
 
 
-def pd_step(
-    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Resolved rate + velocity loop; p = (Kp (5), w (5), Kv (4))."""
-    error = ref[0:5] - task_position(mq)
-    error[2] = wrap_angle(error[2])
-    nu_cmd = weighted_resolution(task_jacobian(mq), p[5:10], ref[5:10] + p[0:5] * error)
-    return p[10:14] * (nu_cmd - y[7:11]), x, np.concatenate((nu_cmd, error))
+def pd_step(t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Resolved rate + velocity loop."""
+    error = task_error(mq, ref, p.angle)
+    nu_cmd = weighted_resolution(mq.J, p.w, ref.velocity + p.Kp * error)
+    return p.Kv * (nu_cmd - y.nu), x, np.concatenate((nu_cmd, error))
 
 
 class DecentralisedPD(Law):
@@ -37,17 +36,20 @@ class DecentralisedPD(Law):
         Kinematic model.
     reference : TaskReference
         Task reference.
-    Kp : array_like, shape (5,)
+    Kp : array_like, shape (n_task,)
         Task-space position gains in [1/s].
-    Kv : array_like, shape (4,)
+    Kv : array_like, shape (n,)
         Actuator velocity gains in [N m s/rad].
     heading_weight : float, optional
         Weight of the heading row in the resolution.
+    posture_weight : float, optional
+        Weight of posture rows in the resolution.
     """
 
     name = "pd"
     needs = frozenset({"task_position", "J"})
-    signal_sizes = {"nu_cmd": 4, "task_error": 5}
+    parameters = {"Kp": "task", "w": "task", "angle": "task", "Kv": "actuator"}
+    signal_sizes = {"nu_cmd": "actuator", "task_error": "task"}
     step = staticmethod(pd_step)
 
     def __init__(
@@ -57,18 +59,19 @@ class DecentralisedPD(Law):
         Kp: ArrayLike,
         Kv: ArrayLike,
         heading_weight: float = 1e-3,
+        posture_weight: float = 1e-3,
     ) -> None:
+        layout = robot.layout
+        check_reference(reference, layout, self.name)
         self.model = robot
         self.robot = robot
         self.reference = reference
-        self.Kp = check_gain_vector(Kp, 5, "Kp", TASK_NAMES)
-        self.Kv = check_gain_vector(Kv, 4, "Kv", ACTUATOR_NAMES, positive=True)
-        w = float(check_gain_vector([heading_weight], 1, "heading_weight", ("phi",))[0])
-        self._w = np.array([1.0, 1.0, w, 1.0, 1.0])
+        self.Kp = check_gain_vector(Kp, layout.n_task, "Kp", layout.task_names)
+        self.Kv = check_gain_vector(Kv, layout.n, "Kv", layout.actuator_names, positive=True)
+        w = check_gain_vector([heading_weight, posture_weight], 2, "weights", ("heading", "posture"))
+        self._w = task_weights(layout.task, float(w[0]), float(w[1]))
         self.reset()
 
-    def params(self) -> FloatArray:
-        return np.concatenate([self.Kp, self._w, self.Kv])
-
-    def param_names(self) -> tuple[str, ...]:
-        return (*(f"Kp_{n}" for n in TASK_NAMES), *(f"w_{n}" for n in TASK_NAMES), *(f"Kv_{a}" for a in ACTUATOR_NAMES))
+    def params(self) -> dict[str, Any]:
+        angle = np.array(self.robot.layout.task.angles, dtype=np.float64)
+        return {"Kp": self.Kp, "w": self._w, "angle": angle, "Kv": self.Kv}

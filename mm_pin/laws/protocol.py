@@ -1,64 +1,72 @@
 """The control-law protocol: one definition that both loops run and the stability analysis linearises.
 
-A law is a *pure step* on flat float64 arrays, plus what it declares about itself::
+A law is a *pure step* on named views of flat float64 arrays, plus what it declares about
+itself, its sizes given in terms of the robot's :class:`~mm_pin.model.layout.Layout`::
 
     tau, x_next, sig = step(t, y, mq, ref, x, p)
 
-===========  ==========  ===============================================================
-argument     shape       content
-===========  ==========  ===============================================================
-``t``        float       time of the control sample in [s]
-``y``        (19,)       what the sensors report: ``q`` (7) ``[Y_Q]``, ``nu`` (4) ``[Y_NU]``,
-                         the acceleration ``nu_dot`` (4) ``[Y_NU_DOT]`` and the torque
-                         ``tau`` (4) ``[Y_TAU]`` of the previous period (physical order,
-                         actuator order; see :class:`mm_pin.sensors.Measurement`)
-``mq``       (50,)       model quantities at ``(y.q, y.nu)`` on the law's model: the task
-                         position (5) ``[MQ_P]``, the task Jacobian J (5 x 4, row-major)
-                         ``[MQ_J]``, ``J_dot nu`` (5) ``[MQ_JDOT_NU]``, ``M_r`` (4 x 4,
-                         row-major) ``[MQ_M_R]`` and ``h_r`` (4) ``[MQ_H_R]``. They come by
-                         group: the kinematic one (position, J, J_dot nu) and the dynamic one
-                         (M_r, h_r) are computed when :attr:`Law.needs` declares any of their
-                         members; the rest is NaN.
-``ref``      (15,)       the task reference at ``t``: position (5), velocity (5),
-                         acceleration (5), task order (x_F, y_F, phi, x_E, y_E)
-``x``        (n_x,)      the law's own state (:attr:`Law.state_names`)
-``p``        (n_p,)      its parameters (:meth:`Law.params`)
-===========  ==========  ===============================================================
+=========  =========================================================================
+argument   content (n actuators, n_task task rows, nq configuration coordinates)
+=========  =========================================================================
+``t``      time of the control sample in [s]
+``y``      what the sensors report: ``y.q`` (nq), ``y.nu`` (n), the acceleration
+           ``y.nu_dot`` (n) and the torque ``y.tau`` (n) of the previous period
+           (physical order, actuator order; see :class:`mm_pin.sensors.Measurement`)
+``mq``     model quantities at ``(y.q, y.nu)`` on the law's model: ``mq.task_position``
+           (n_task), the task Jacobian ``mq.J`` (n_task, n), ``mq.Jdot_nu`` (n_task),
+           ``mq.M_r`` (n, n) and ``mq.h_r`` (n). They come by group: the kinematic
+           one (position, J, J_dot nu) and the dynamic one (M_r, h_r) are computed when
+           :attr:`Law.needs` declares any of their members; the rest is NaN.
+``ref``    the task reference at ``t``: ``ref.position``, ``ref.velocity``,
+           ``ref.acceleration`` (n_task each), rows :attr:`Layout.task_names`
+``x``      the law's own state (n_x,), flat, in :attr:`Law.state` order
+``p``      its parameters, one view per declared block: ``p.Kp``, ``p.IN``, ...; a block
+           declared of size 1 is a float
+=========  =========================================================================
 
-It returns the torque (4,) in [N m] to hold until the next sample, the next state
-(n_x,) and the signals to log (n_sig,), concatenated in :attr:`Law.signal_sizes` order.
+It returns the torque (n,) in [N m] to hold until the next sample, the next state (n_x,)
+and the signals to log (n_sig,), concatenated in :attr:`Law.signal_sizes` order.
+
+Sizes are declared by kind (:meth:`Layout.size_of`): ``"actuator"`` (n), ``"task"``
+(n_task), ``"joint"`` (the arm's joints), ``"wheel"`` (2), or a number. The same source
+then runs on the packaged two-joint arm and on a seven-joint one.
 
 ``step`` is a module-level function using NumPy only (no dataclasses, dicts or Python
 objects; gains in ``p``, never in globals or closures), so that the same source runs:
 
 * as plain Python: the loops call it at each control sample (any Python is allowed if
   the law sets ``jit = False``);
-* compiled by numba (:mod:`mm_pin.laws.compile`): the compiled loop calls it
-  through a C function pointer without the GIL.
+* compiled by numba (:mod:`mm_pin.laws.compile`): once per (law, layout), with the views'
+  offsets baked in; the compiled loop calls it through a C function pointer without the GIL.
 
 Helpers a step calls from another module must be made callable from numba with
-:func:`jitable` (the accessors below are). The law object itself (:class:`Law`) holds
-what is not arithmetic: its reference, its model, its parameters and its initial state.
-The loops and the linearisation know this protocol only, never a law's class.
+:func:`~mm_pin.laws.linalg.jitable`. The law object itself (:class:`Law`) holds what is not
+arithmetic: its reference, its model, its parameters and its initial state. The loops
+and the linearisation know this protocol only, never a law's class.
 
 A :class:`Law` is also a :class:`~mm_pin.laws.controller.Controller`: ``compute(t, y)``
 runs the step on Python-side model quantities and keeps the state on the instance, for
 code written against the older interface.
+
+The flat protocol of mm_pin 0.1 (``y`` of 19 values read by offsets, ``p`` a flat vector,
+the packaged robot's sizes written into the step) is refused with the changes to make
+(:func:`check_protocol`).
 """
 
 from __future__ import annotations
 
-import math
 from abc import abstractmethod
+from collections import namedtuple
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from mm_pin.errors import InvalidInputError
 from mm_pin.laws.controller import Controller
-from mm_pin.plants.kernels import solve as _fast_solve
+from mm_pin.model import dynamics
+from mm_pin.model.layout import Layout
 from mm_pin.sensors import Measurement
 from mm_pin.validation import FloatArray, as_vector
 
@@ -66,196 +74,48 @@ if TYPE_CHECKING:  # pragma: no cover
     from mm_pin.model.robot import MobileManipulator
     from mm_pin.references.base import TaskReference
 
-#: Layout of the measurement ``y`` (19,).
-Y_Q, Y_NU, Y_NU_DOT, Y_TAU = slice(0, 7), slice(7, 11), slice(11, 15), slice(15, 19)
-Y_SIZE = 19
-#: Layout of the model quantities ``mq`` (50,).
-MQ_P, MQ_J, MQ_JDOT_NU, MQ_M_R, MQ_H_R = slice(0, 5), slice(5, 25), slice(25, 30), slice(30, 46), slice(46, 50)
-MQ_SIZE = 50
-#: Layout of the reference sample ``ref`` (15,).
-REF_POSITION, REF_VELOCITY, REF_ACCELERATION = slice(0, 5), slice(5, 10), slice(10, 15)
-REF_SIZE = 15
 #: What a law may declare in :attr:`Law.needs`.
 MODEL_QUANTITIES: tuple[str, ...] = ("task_position", "J", "Jdot_nu", "M_r", "h_r")
 #: The two groups in which the loops compute them (one call to Pinocchio's kinematics, one to its dynamics).
 KINEMATIC_QUANTITIES: frozenset[str] = frozenset({"task_position", "J", "Jdot_nu"})
 DYNAMIC_QUANTITIES: frozenset[str] = frozenset({"M_r", "h_r"})
+#: The views' fields, in the order of the flat arrays.
+Y_FIELDS: tuple[str, ...] = ("q", "nu", "nu_dot", "tau")
+MQ_FIELDS: tuple[str, ...] = MODEL_QUANTITIES
+REF_FIELDS: tuple[str, ...] = ("position", "velocity", "acceleration")
+#: Signal names the simulator itself logs: a law may not declare them.
+RESERVED_SIGNALS: frozenset[str] = frozenset({"law_state", "v_platform", "slip", "N"})
 
 #: ``step(t, y, mq, ref, x, p) -> (tau, x_next, sig)``.
 StepFunction = Callable[..., tuple[FloatArray, FloatArray, FloatArray]]
+#: A declared size: a number, or a kind of :meth:`Layout.size_of` (``"actuator"``, ``"task"``, ...).
+Size = int | str
 
-F = TypeVar("F", bound=Callable[..., Any])
-_JITABLE: list[Callable[..., Any]] = []
-
-
-def jitable(fn: F) -> F:
-    """Mark a helper that law steps call, so that numba can compile it into them.
-
-    It stays a plain Python function when called from Python; numba registers it
-    (``numba.extending.register_jitable``) the first time a law is compiled.
-    """
-    _JITABLE.append(fn)
-    return fn
-
-
-def jitable_helpers() -> tuple[Callable[..., Any], ...]:
-    """Every helper marked with :func:`jitable` so far."""
-    return tuple(_JITABLE)
-
-
-_COMPILED_FORMS: list[tuple[Callable[..., Any], Callable[..., Any]]] = []
-
-
-def compiled_form(numba_impl: Callable[..., Any]) -> Callable[[F], F]:
-    """Give a small linear-algebra primitive the loops numba compiles instead of its NumPy call.
-
-    For 4 x 4 and 5 x 4 operands NumPy's and numba's BLAS/LAPACK calls cost far more than
-    their arithmetic (numba: about 0.2 us per ``dot``, 0.4 us per ``solve``); the same
-    mathematics as plain loops costs some 20 ns. Only these primitives have two forms,
-    never a law: in plain Python the NumPy/LAPACK call runs, in a compiled step the loops
-    (the two agree to round-off, as the tests of the laws check on whole runs).
-    """
-
-    def decorate(fn: F) -> F:
-        _COMPILED_FORMS.append((fn, numba_impl))
-        return fn
-
-    return decorate
-
-
-def compiled_forms() -> tuple[tuple[Callable[..., Any], Callable[..., Any]], ...]:
-    """The (primitive, its numba form) pairs of :func:`compiled_form`."""
-    return tuple(_COMPILED_FORMS)
-
-
-def _matvec_loops(A: FloatArray, b: FloatArray) -> FloatArray:
-    out = np.empty(A.shape[0])
-    for i in range(A.shape[0]):
-        acc = 0.0
-        for j in range(A.shape[1]):
-            acc += A[i, j] * b[j]
-        out[i] = acc
-    return out
-
-
-def _matmul_loops(A: FloatArray, b: FloatArray) -> FloatArray:
-    out = np.empty((A.shape[0], b.shape[1]))
-    for i in range(A.shape[0]):
-        for j in range(b.shape[1]):
-            acc = 0.0
-            for k in range(A.shape[1]):
-                acc += A[i, k] * b[k, j]
-            out[i, j] = acc
-    return out
-
-
-def _solve_loops(A: FloatArray, b: FloatArray) -> FloatArray:
-    """Gaussian elimination with partial pivoting (LAPACK's dgetf2 order); NaN when singular."""
-    n = A.shape[0]
-    M = np.empty((n, n))
-    x = np.empty(n)
-    for i in range(n):
-        x[i] = b[i]
-        for j in range(n):
-            M[i, j] = A[i, j]
-    for k in range(n):
-        p = k
-        big = abs(M[k, k])
-        for i in range(k + 1, n):
-            if abs(M[i, k]) > big:
-                big = abs(M[i, k])
-                p = i
-        if big == 0.0 or big != big:
-            return np.full(n, np.nan)
-        if p != k:
-            for j in range(n):
-                M[k, j], M[p, j] = M[p, j], M[k, j]
-            x[k], x[p] = x[p], x[k]
-        for i in range(k + 1, n):
-            f = M[i, k] / M[k, k]
-            for j in range(k + 1, n):
-                M[i, j] -= f * M[k, j]
-            x[i] -= f * x[k]
-    for i in range(n - 1, -1, -1):
-        acc = x[i]
-        for j in range(i + 1, n):
-            acc -= M[i, j] * x[j]
-        x[i] = acc / M[i, i]
-    return x
-
-
-@compiled_form(_matvec_loops)
-def matvec(A: FloatArray, b: FloatArray) -> FloatArray:
-    """``A b`` for a small matrix and a vector (NumPy's ``dot``; plain loops when compiled)."""
-    return A.dot(b)
-
-
-@compiled_form(_matmul_loops)
-def matmul(A: FloatArray, b: FloatArray) -> FloatArray:
-    """``A b`` for small matrices (NumPy's ``dot``; plain loops when compiled)."""
-    return A.dot(b)
-
-
-@compiled_form(_solve_loops)
-def solve_linear(A: FloatArray, b: FloatArray) -> FloatArray:
-    """``A^-1 b`` for a small square system: LAPACK's LU with partial pivoting (``dgesv``).
-
-    Compiled, the same elimination as loops; a singular matrix gives NaN there (the loop
-    then stops the run as diverged) and raises ``LinAlgError`` in plain Python.
-    """
-    return _fast_solve(A, b)
-
-
-# ----------------------------------------------------------------------------- accessors
-@jitable
-def task_position(mq: FloatArray) -> FloatArray:
-    """Task position p (5,) = (x_F, y_F, phi, x_E, y_E) in [m], [rad]."""
-    return mq[0:5]
-
-
-@jitable
-def task_jacobian(mq: FloatArray) -> FloatArray:
-    """Task Jacobian J (5, 4): ``p_dot = J nu``."""
-    return mq[5:25].reshape((5, 4))
-
-
-@jitable
-def task_bias(mq: FloatArray) -> FloatArray:
-    """``J_dot nu`` (5,): ``p_ddot = J nu_dot + J_dot nu``."""
-    return mq[25:30]
-
-
-@jitable
-def reduced_inertia(mq: FloatArray) -> FloatArray:
-    """``M_r`` (4, 4) in [kg m^2], symmetric."""
-    return mq[30:46].reshape((4, 4))
-
-
-@jitable
-def reduced_bias(mq: FloatArray) -> FloatArray:
-    """``h_r`` (4,) in [N m]: Coriolis and centrifugal terms of the reduced dynamics."""
-    return mq[46:50]
-
-
-@jitable
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped to [-pi, pi) (Python's float modulo, as numba compiles it)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+Measured = namedtuple("Measured", ["q", "nu", "nu_dot", "tau"])
+ModelQuantities = namedtuple("ModelQuantities", ["task_position", "J", "Jdot_nu", "M_r", "h_r"])
+TaskTarget = namedtuple("TaskTarget", ["position", "velocity", "acceleration"])
+assert (Measured._fields, ModelQuantities._fields, TaskTarget._fields) == (Y_FIELDS, MQ_FIELDS, REF_FIELDS)
 
 
 # ----------------------------------------------------------------------------- spec
 @dataclass(frozen=True)
 class LawSpec:
-    """What a law declares: the loops and the linearisation read this, never the class.
+    """What a law declares, resolved on a layout: the loops and the linearisation read this, never the class.
 
     Attributes
     ----------
     name : str
         Identifier in tables, results and on the command line.
+    layout : Layout
+        The robot layout the sizes are resolved on.
     state_names : tuple of str
         Names of the state vector's entries (n_x).
+    params : mapping of str to int
+        The parameter blocks and their sizes, in the order of the flat vector ``p``.
     param_names : tuple of str
-        Names of the parameter vector's entries (n_p).
+        Names of ``p``'s entries.
+    scalars : frozenset of str
+        The blocks declared of size 1: passed to the step as floats.
     signals : mapping of str to int
         Logged signals and their sizes, in the order ``step`` concatenates them.
     needs : frozenset of str
@@ -272,8 +132,11 @@ class LawSpec:
     """
 
     name: str
+    layout: Layout
     state_names: tuple[str, ...]
+    params: Mapping[str, int]
     param_names: tuple[str, ...]
+    scalars: frozenset[str] = frozenset()
     signals: Mapping[str, int] = field(default_factory=dict)
     needs: frozenset[str] = frozenset()
     Ts: float | None = None
@@ -289,12 +152,27 @@ class LawSpec:
                 raise InvalidInputError(
                     f"law {self.name!r}: signal {key!r} has size {size!r}, expected an integer >= 1"
                 )
+        reserved = sorted(set(self.signals) & RESERVED_SIGNALS)
+        if reserved:
+            raise InvalidInputError(
+                f"law {self.name!r} declares the signal(s) {reserved}, which the simulator logs itself; rename them"
+            )
         object.__setattr__(self, "signals", dict(self.signals))
+        object.__setattr__(self, "params", dict(self.params))
         object.__setattr__(self, "needs", frozenset(self.needs))
+
+    @property
+    def n_tau(self) -> int:
+        """Size of the torque: one per actuator."""
+        return self.layout.n
 
     @property
     def n_state(self) -> int:
         return len(self.state_names)
+
+    @property
+    def n_params(self) -> int:
+        return sum(self.params.values())
 
     @property
     def n_signals(self) -> int:
@@ -307,6 +185,41 @@ class LawSpec:
     @property
     def needs_dynamics(self) -> bool:
         return bool(self.needs & DYNAMIC_QUANTITIES)
+
+    def param_slices(self) -> dict[str, slice]:
+        """Each block's slice of the flat ``p``."""
+        out, start = {}, 0
+        for name, size in self.params.items():
+            out[name] = slice(start, start + size)
+            start += size
+        return out
+
+    @property
+    def digest(self) -> str:
+        """What the compiled adapter depends on besides the step's code: the layout and the blocks' sizes."""
+        blocks = ",".join(f"{k}:{v}{'s' if k in self.scalars else ''}" for k, v in self.params.items())
+        return f"{self.layout.digest}|{blocks}|x{self.n_state}|sig{self.n_signals}"
+
+
+def _resolve(layout: Layout, sizes: Mapping[str, Size], what: str, law: str) -> dict[str, int]:
+    out = {}
+    for key, size in sizes.items():
+        try:
+            out[key] = layout.size_of(size)
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"law {law!r}: {what} {key!r}: {exc}") from None
+    return out
+
+
+def _labelled(layout: Layout, sizes: Mapping[str, Size]) -> tuple[str, ...]:
+    """``block_label`` for each entry (the block's name alone for a block of size 1)."""
+    names: list[str] = []
+    for key, size in sizes.items():
+        if size == 1:
+            names.append(key)
+        else:
+            names.extend(f"{key}_{label}" for label in layout.labels_of(size))
+    return tuple(names)
 
 
 # ----------------------------------------------------------------------------- the law object
@@ -321,7 +234,14 @@ class Law(Controller):
     ----------
     name : str
         Identifier (``"rac-afc"``); an instance may rename itself.
-    state_names, signal_sizes, needs, smooth, jit
+    parameters : mapping of str to size
+        The parameter blocks, in order, each sized by kind or number (:data:`Size`):
+        ``{"Kp": "task", "IN": "actuator", "Ts": 1}``.
+    state : mapping of str to size
+        The state's blocks, in order (default none): ``{"sigma": "actuator"}``.
+    signal_sizes : mapping of str to size
+        The logged signals, in the order ``step`` concatenates them.
+    needs, smooth, jit
         See :class:`LawSpec`.
     step : staticmethod
         The pure step (see the module docstring).
@@ -329,12 +249,14 @@ class Law(Controller):
         Sampled at every control instant into ``ref`` (zeros when None).
     model : MobileManipulator or None
         The robot whose model quantities the step gets (required when it needs any):
-        the plant's nominal robot, or a mismatched one.
+        the plant's nominal robot, or a mismatched one of the same layout. Its layout
+        sizes the law; a law without a model is sized by the plant it runs on.
     """
 
     name: str = "law"
-    state_names: ClassVar[tuple[str, ...]] = ()
-    signal_sizes: ClassVar[Mapping[str, int]] = {}
+    parameters: ClassVar[Mapping[str, Size] | None] = None
+    state: ClassVar[Mapping[str, Size]] = {}
+    signal_sizes: ClassVar[Mapping[str, Size]] = {}
     needs: ClassVar[frozenset[str]] = frozenset()
     smooth: ClassVar[bool] = True
     jit: ClassVar[bool | None] = None
@@ -343,16 +265,14 @@ class Law(Controller):
     model: MobileManipulator | None = None
 
     @abstractmethod
-    def params(self) -> FloatArray:
-        """The parameter vector p (n_p,), read at the start of each run (so later changes count)."""
+    def params(self) -> Mapping[str, Any]:
+        """The parameter blocks ``{name: value}`` (sizes as declared), read at the start of each run."""
 
-    def param_names(self) -> tuple[str, ...]:
-        """Names of the parameter vector's entries."""
-        return tuple(f"p{i}" for i in range(np.size(self.params())))
-
-    def initial_state(self, t0: float, y0: FloatArray, mq0: FloatArray, ref0: FloatArray) -> FloatArray:
-        """The state x (n_x,) at the start of a run, from the true first sample (default: zeros)."""
-        return np.zeros(len(self.state_names))
+    def initial_state(self, t0: float, y0: Any, mq0: Any, ref0: Any) -> FloatArray:
+        """The state x (n_x,) at the start of a run, from the true first sample's views (default: zeros)."""
+        n, n_task = len(y0.nu), len(ref0.position)
+        kinds = {"actuator": n, "task": n_task, "joint": n - 2, "wheel": 2}
+        return np.zeros(sum(kinds[v] if isinstance(v, str) else v for v in type(self).state.values()))
 
     def is_smooth(self) -> bool:
         """False when this instance's step has kinks that can be active (default: :attr:`smooth`)."""
@@ -363,18 +283,64 @@ class Law(Controller):
         return None
 
     @property
-    def spec(self) -> LawSpec:
-        """The law's declarations (:class:`LawSpec`)."""
+    def layout(self) -> Layout | None:
+        """The layout of the law's model (None without a model: the plant's sizes it)."""
+        return None if self.model is None else self.model.layout
+
+    def spec_for(self, layout: Layout) -> LawSpec:
+        """The law's declarations resolved on ``layout``.
+
+        Raises
+        ------
+        InvalidInputError
+            The law is written against the flat protocol of mm_pin 0.1, its model's layout
+            is not ``layout``, or a declaration is malformed.
+        """
+        check_protocol(self)
+        own = self.layout
+        if own is not None and own != layout:
+            raise InvalidInputError(
+                f"law {self.name!r} has a model of {own.describe()}, but runs on a robot of {layout.describe()}"
+            )
+        cls = type(self)
+        assert cls.parameters is not None
+        params = _resolve(layout, cls.parameters, "parameter block", self.name)
+        _resolve(layout, cls.state, "state block", self.name)
+        signals = _resolve(layout, cls.signal_sizes, "signal", self.name)
         return LawSpec(
             name=self.name,
-            state_names=tuple(self.state_names),
-            param_names=self.param_names(),
-            signals=dict(self.signal_sizes),
-            needs=frozenset(self.needs),
+            layout=layout,
+            state_names=_labelled(layout, cls.state),
+            params=params,
+            param_names=_labelled(layout, cls.parameters),
+            scalars=frozenset(k for k, v in cls.parameters.items() if v == 1),
+            signals=signals,
+            needs=frozenset(cls.needs),
             Ts=self.control_period(),
             smooth=self.is_smooth(),
-            jit=self.jit,
+            jit=cls.jit,
         )
+
+    @property
+    def spec(self) -> LawSpec:
+        """The law's declarations on its model's layout (:meth:`spec_for`).
+
+        Raises
+        ------
+        InvalidInputError
+            The law has no model: its sizes are known only on a plant (``spec_for(robot.layout)``).
+        """
+        layout = self.layout
+        if layout is None:
+            raise InvalidInputError(
+                f"law {self.name!r} has no model, so its sizes are known only on a robot: "
+                "use law.spec_for(robot.layout), or set law.model = robot"
+            )
+        return self.spec_for(layout)
+
+    def param_vector(self, spec: LawSpec) -> FloatArray:
+        """The flat parameter vector p (n_p,) of :meth:`params`, block by block, checked against ``spec``."""
+        return flat_params(self, spec)
 
     # ------------------------------------------------------------------ the Controller interface
     def reset(self) -> None:
@@ -388,7 +354,7 @@ class Law(Controller):
         x = getattr(self, "_x", None)
         if x is None:
             x = first_state(self, spec, t, yy)
-        tau, x_next, sig = call_step(self, spec, t, yy, x, self.params())
+        tau, x_next, sig = call_step(self, spec, t, yy, x, flat_params(self, spec))
         self._x = x_next
         self._last_signals = split_signals(spec, sig)
         return tau
@@ -396,8 +362,13 @@ class Law(Controller):
     def signals(self) -> Mapping[str, FloatArray]:
         return getattr(self, "_last_signals", {})
 
+    def keep(self, x: FloatArray, signals: Mapping[str, FloatArray]) -> None:
+        """Keep the state (n_x,) and the signals a loop ended with: :meth:`compute` continues from them."""
+        self._x = np.array(x, dtype=np.float64)
+        self._last_signals = {key: np.array(value) for key, value in signals.items()}
+
     @property
-    def state(self) -> FloatArray | None:
+    def state_vector(self) -> FloatArray | None:
         """The state after the last :meth:`compute` (or a run), or None before any."""
         return getattr(self, "_x", None)
 
@@ -416,43 +387,164 @@ def is_law(obj: object) -> bool:
     )
 
 
-# ----------------------------------------------------------------------------- Python-side helpers
-def measurement_vector(y: Measurement) -> FloatArray:
-    """The measurement as the step's ``y`` (19,)."""
-    out = np.empty(Y_SIZE)
-    out[Y_Q] = y.q
-    out[Y_NU] = y.nu
-    out[Y_NU_DOT] = y.nu_dot
-    out[Y_TAU] = y.tau
+def check_protocol(law: Law) -> None:
+    """Refuse a law written against the flat protocol of mm_pin 0.1, saying what to change.
+
+    That protocol had ``y`` (19,), ``mq`` (50,), ``ref`` (15,) and a flat ``p`` read by
+    offsets in the step (``y[7:11]``, ``p[0:5]``), ``state_names`` and integer signal
+    sizes: the packaged robot's sizes written into the law.
+    """
+    cls = type(law)
+    if cls.parameters is not None:
+        return
+    raise InvalidInputError(
+        f"law {law.name!r} ({cls.__name__}) is written against the flat protocol of mm_pin 0.1, which fixed the "
+        "packaged robot's sizes; declare its parameter blocks by kind (parameters = {'Kp': 'task', 'IN': "
+        "'actuator', 'Ts': 1}), its state and signals the same way (state = {'sigma': 'actuator'}, "
+        "signal_sizes = {'nu_dot_ref': 'actuator'}), return them from params() as a dict, and read the named "
+        "views in its step (y.nu, y.tau, mq.J, mq.M_r, ref.position, p.Kp) instead of offsets; see "
+        "examples/sliding_mode.py"
+    )
+
+
+# ----------------------------------------------------------------------------- flat arrays and their views
+def flat_params(law: Law, spec: LawSpec) -> FloatArray:
+    """The flat ``p`` (n_p,) of ``law.params()``: a mapping by block, or a flat vector of n_p values."""
+    values = law.params()
+    if not isinstance(values, Mapping):
+        return _block(values, spec.n_params, f"parameters of law {spec.name!r}")
+    unknown = sorted(set(values) - set(spec.params))
+    missing = [k for k in spec.params if k not in values]
+    if unknown or missing:
+        raise InvalidInputError(
+            f"law {spec.name!r}: params() gives blocks {sorted(values)}, expected {list(spec.params)}"
+            + (f" (unknown {unknown})" if unknown else "")
+            + (f" (missing {missing})" if missing else "")
+        )
+    out = np.empty(spec.n_params)
+    for key, sl in spec.param_slices().items():
+        out[sl] = _block(values[key], sl.stop - sl.start, f"law {spec.name!r} parameter {key!r}")
     return out
 
 
-def model_quantities(robot: MobileManipulator | None, y: FloatArray, needs: frozenset[str]) -> FloatArray:
-    """``mq`` (50,) at ``(y.q, y.nu)`` on ``robot``: the groups ``needs`` touches (the rest NaN)."""
-    mq = np.full(MQ_SIZE, np.nan)
-    if not needs:
+def _block(value: Any, size: int, name: str) -> FloatArray:
+    """A parameter block as float64 of ``size`` values (infinite values are meaningful: no limit)."""
+    try:
+        array = np.array(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} = {value!r}, expected numbers") from exc
+    if array.size != size:
+        raise InvalidInputError(f"{name} has {array.size} values, expected {size}")
+    return array
+
+
+def param_view(spec: LawSpec, p: FloatArray) -> Any:
+    """The parameters' named view: one field per block (a float for a block of size 1)."""
+    cls = _params_class(tuple(spec.params))
+    slices = spec.param_slices()
+    return cls(*(float(p[sl.start]) if k in spec.scalars else p[sl] for k, sl in slices.items()))
+
+
+def _params_class(fields: tuple[str, ...]) -> Any:
+    cls = _PARAMS_CLASSES.get(fields)
+    if cls is None:
+        cls = _PARAMS_CLASSES[fields] = namedtuple("Parameters", fields)
+    return cls
+
+
+#: One namedtuple class per tuple of block names (a pure function of its key: it never goes stale).
+_PARAMS_CLASSES: dict[tuple[str, ...], Any] = {}
+
+
+def views(layout: Layout, y: FloatArray, mq: FloatArray, ref: FloatArray) -> tuple[Any, Any, Any]:
+    """The named views of the flat ``y``, ``mq`` and ``ref`` (views into them, not copies)."""
+    yv = Measured(*(y[layout.y_slice(k)] for k in Y_FIELDS))
+    shapes = layout.mq_shapes
+    mqv = ModelQuantities(*(mq[layout.mq_slice(k)].reshape(shapes[k]) for k in MQ_FIELDS))
+    refv = TaskTarget(*(ref[layout.ref_slice(k)] for k in REF_FIELDS))
+    return yv, mqv, refv
+
+
+def measurement_vector(y: Measurement) -> FloatArray:
+    """The measurement as the flat ``y`` (nq + 3 n,)."""
+    return np.concatenate((y.q, y.nu, y.nu_dot, y.tau)).astype(np.float64, copy=False)
+
+
+class ModelQuantitiesKernel:
+    """``mq`` at ``(q, nu)`` on one robot, from Pinocchio with a data of its own (the Python loops' path).
+
+    The arithmetic of :meth:`MobileManipulator.task_kinematics` and
+    :meth:`~MobileManipulator.reduced_dynamics`, without their input checks.
+    """
+
+    def __init__(self, robot: MobileManipulator) -> None:
+        self.robot = robot
+        self.layout = robot.layout
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._S_pin = robot.S_pin
+        self._plan = robot.task_plan
+        self._heading = robot.heading_row
+        self._coordinates = robot.coordinates
+
+    def __call__(self, y: FloatArray, needs: frozenset[str]) -> FloatArray:
+        layout = self.layout
+        mq = np.full(layout.mq_size, np.nan)
+        if not needs:
+            return mq
+        q, nu = y[layout.y_slice("q")], y[layout.y_slice("nu")]
+        q_pin = self._coordinates.to_pin(q)
+        if needs & KINEMATIC_QUANTITIES:
+            p, J, J_dot_nu = dynamics.task_kinematics(
+                self._model, self._data, self._S_pin, q_pin, nu, self._plan, self._heading, q
+            )
+            mq[layout.mq_slice("task_position")] = p
+            mq[layout.mq_slice("J")] = J.ravel()
+            mq[layout.mq_slice("Jdot_nu")] = J_dot_nu
+        if needs & DYNAMIC_QUANTITIES:
+            M_r, h_r = dynamics.reduced_dynamics(self._model, self._data, self._S_pin, q_pin, nu)
+            mq[layout.mq_slice("M_r")] = M_r.ravel()
+            mq[layout.mq_slice("h_r")] = h_r
         return mq
+
+
+def model_quantities(
+    robot: MobileManipulator | None, y: FloatArray, needs: frozenset[str], layout: Layout
+) -> FloatArray:
+    """``mq`` (mq_size,) at ``(y.q, y.nu)`` on ``robot``: the groups ``needs`` touches (the rest NaN)."""
+    if not needs:
+        return np.full(layout.mq_size, np.nan)
     if robot is None:
         raise InvalidInputError(f"the law needs {sorted(needs)} but has no model (set its .model to a robot)")
-    q, nu = y[Y_Q], y[Y_NU]
-    if needs & KINEMATIC_QUANTITIES:
-        p, J, J_dot_nu = robot.task_kinematics(q, nu)
-        mq[MQ_P] = p
-        mq[MQ_J] = J.ravel()
-        mq[MQ_JDOT_NU] = J_dot_nu
-    if needs & DYNAMIC_QUANTITIES:
-        M_r, h_r = robot.reduced_dynamics(q, nu)
-        mq[MQ_M_R] = M_r.ravel()
-        mq[MQ_H_R] = h_r
-    return mq
+    return ModelQuantitiesKernel(robot)(y, needs)
 
 
-def reference_sample(reference: TaskReference | None, t: float) -> FloatArray:
-    """``ref`` (15,) at ``t`` (zeros without a reference)."""
+def reference_sample(reference: TaskReference | None, t: float, layout: Layout) -> FloatArray:
+    """``ref`` (3 n_task,) at ``t`` (zeros without a reference)."""
     if reference is None:
-        return np.zeros(REF_SIZE)
+        return np.zeros(layout.ref_size)
     s = reference.sample(t)
     return np.concatenate((s.position, s.velocity, s.acceleration))
+
+
+def check_reference(reference: TaskReference | None, layout: Layout, name: str) -> None:
+    """Refuse a reference whose rows are not the layout's task rows."""
+    if reference is None:
+        return
+    rows = reference.rows
+    if rows is None:
+        size = np.size(reference.sample(0.0).position)
+        if size != layout.n_task:
+            raise InvalidInputError(
+                f"law {name!r}: its reference gives {size} task rows, expected {layout.n_task} "
+                f"({', '.join(layout.task_names)})"
+            )
+        return
+    if tuple(rows) != layout.task_names:
+        raise InvalidInputError(
+            f"law {name!r}: its reference gives the task rows ({', '.join(rows)}), expected "
+            f"({', '.join(layout.task_names)})"
+        )
 
 
 def split_signals(spec: LawSpec, sig: FloatArray) -> dict[str, FloatArray]:
@@ -473,23 +565,26 @@ def call_step(
     x: FloatArray,
     p: FloatArray,
     *,
-    model: MobileManipulator | None = None,
     mq: FloatArray | None = None,
+    kernel: ModelQuantitiesKernel | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The law's step at one sample, called from Python, with its outputs checked.
+    """The law's step at one sample, called from Python on the flat arrays, with its outputs checked.
 
-    The model quantities are computed on ``model`` (default: the law's own) unless ``mq``
-    is given; the reference is sampled at ``t``. This is how the Python loop, the
-    linearisation and :meth:`Law.compute` call a law.
+    The model quantities are computed with ``kernel`` (default: on the law's own model)
+    unless ``mq`` is given; the reference is sampled at ``t``. This is how the Python loop,
+    the linearisation and :meth:`Law.compute` call a law.
 
     Raises
     ------
     InvalidInputError
         The step does not return ``(tau, x_next, sig)`` of the declared sizes.
     """
+    layout = spec.layout
     if mq is None:
-        mq = model_quantities(law.model if model is None else model, y, spec.needs)
-    out = type(law).step(float(t), y, mq, reference_sample(law.reference, t), x, p)
+        mq = kernel(y, spec.needs) if kernel is not None else model_quantities(law.model, y, spec.needs, layout)
+    ref = reference_sample(law.reference, t, layout)
+    yv, mqv, refv = views(layout, y, mq, ref)
+    out = type(law).step(float(t), yv, mqv, refv, x, param_view(spec, p))
     if not isinstance(out, tuple) or len(out) != 3:  # as the compiled loop
         raise InvalidInputError(f"law {spec.name!r} returned {type(out).__name__}, expected (tau, x_next, sig)")
     return check_outputs(spec, *out)
@@ -501,20 +596,25 @@ def first_state(
     t: float,
     y: FloatArray,
     *,
-    model: MobileManipulator | None = None,
     mq: FloatArray | None = None,
+    kernel: ModelQuantitiesKernel | None = None,
 ) -> FloatArray:
     """The law's :meth:`~Law.initial_state` at the sample ``y``, checked to be its declared size."""
+    layout = spec.layout
     if mq is None:
-        mq = model_quantities(law.model if model is None else model, y, spec.needs)
-    x = law.initial_state(t, y, mq, reference_sample(law.reference, t))
+        mq = kernel(y, spec.needs) if kernel is not None else model_quantities(law.model, y, spec.needs, layout)
+    if type(law).initial_state is Law.initial_state:
+        return np.zeros(spec.n_state)
+    ref = reference_sample(law.reference, t, layout)
+    yv, mqv, refv = views(layout, y, mq, ref)
+    x = law.initial_state(t, yv, mqv, refv)
     return as_vector(x, spec.n_state, f"initial state of law {spec.name!r}", spec.state_names)
 
 
 def check_outputs(spec: LawSpec, tau: Any, x_next: Any, sig: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The step's outputs as float arrays of the declared sizes, or an error naming the law."""
     out = []
-    for what, value, size in (("tau", tau, 4), ("x_next", x_next, spec.n_state), ("sig", sig, spec.n_signals)):
+    for what, value, size in (("tau", tau, spec.n_tau), ("x_next", x_next, spec.n_state), ("sig", sig, spec.n_signals)):
         try:
             array = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError) as exc:

@@ -1,7 +1,7 @@
 """Resolved acceleration control (paper, eqs. 12-16), and "RAC only".
 
-For each task coordinate ``p in (x_F, y_F, phi, x_E, y_E)`` the RAC forms the commanded
-task acceleration
+For each task row ``p`` (the paper's ``(x_F, y_F, phi, x_E, y_E)``, or another robot's
+task: :class:`mm_pin.model.layout.TaskSpec`) the RAC forms the commanded task acceleration
 
     a_p = p_ddot_ref + Kd_p (p_dot_ref - p_dot) + Kp_p (p_ref - p)        (eqs. 12-16)
 
@@ -10,12 +10,15 @@ and resolves it into actuator accelerations through the task Jacobian (``p_dot =
 
     nu_dot_ref = argmin || W^(1/2) (J nu_dot + J_dot nu - a) ||^2.
 
-Five tasks, four actuators: the heading is not independent of F's motion (the platform
-is nonholonomic; F's velocity fixes the two wheel rates, and with them omega). The paper
-leaves this implicit; here the heading enters the weighted least squares with weight
-``heading_weight`` (W = diag(1, 1, w, 1, 1)) and the paper's very small heading gains
+Five tasks, four actuators on the packaged robot: the heading is not independent of F's
+motion (the platform is nonholonomic; F's velocity fixes the two wheel rates, and with
+them omega). The paper leaves this implicit; here the heading enters the weighted least
+squares with weight ``heading_weight`` and the paper's very small heading gains
 (Kp = 0.004, Kd = 0.001), so that it biases the solution only slightly. The tip rows are
-met exactly by the arm joints away from arm singularities.
+met exactly by the arm joints away from arm singularities. An arm with more joints than
+E has coordinates adds its coordinates as posture rows, weighted ``posture_weight``
+(small): they pick, among the resolutions that meet the task, the one that keeps the arm
+near its posture reference.
 
 "RAC only" (paper, section 3.1, "directly connected to the actuators") applies
 ``tau = IN nu_dot_ref``, a fixed diagonal inertia times the resolved acceleration, with
@@ -29,102 +32,171 @@ protocol (:mod:`mm_pin.laws.protocol`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin.errors import InvalidGainsError
+from mm_pin.laws.linalg import jitable, matmul, matvec, solve_linear, wrap_angle
 from mm_pin.laws.protocol import (
     KINEMATIC_QUANTITIES,
     Law,
-    jitable,
-    matmul,
-    matvec,
+    ModelQuantitiesKernel,
+    check_reference,
     measurement_vector,
-    model_quantities,
     reference_sample,
-    solve_linear,
-    task_bias,
-    task_jacobian,
-    task_position,
-    wrap_angle,
+    views,
 )
-from mm_pin.model.robot import ACTUATOR_NAMES, TASK_NAMES, MobileManipulator
+from mm_pin.model.layout import Layout, TaskSpec
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.sensors import Measurement
 from mm_pin.validation import FloatArray, as_vector
 
+#: The paper's task rows (x_F, y_F, phi, x_E, y_E).
+PAPER_ROWS: tuple[str, ...] = TaskSpec.planar().rows
+#: The paper's RAC gains per kind of task row (section 5): (Kp [1/s^2], Kd [1/s]).
+PAPER_ROW_GAINS: dict[str, tuple[float, float]] = {"F": (450.0, 320.0), "phi": (0.004, 0.001), "E": (325.0, 260.0)}
+#: Gains of a posture row (an arm coordinate held as a task row): slow, critically damped.
+POSTURE_GAINS: tuple[float, float] = (4.0, 4.0)
+
 
 def check_gain_vector(
-    value: ArrayLike, size: int, name: str, labels: tuple[str, ...], *, positive: bool = False
+    value: ArrayLike, size: int | None, name: str, labels: tuple[str, ...] | None = None, *, positive: bool = False
 ) -> FloatArray:
-    """Validate a diagonal gain: shape (size,), finite, >= 0 (> 0 with ``positive``)."""
+    """Validate a diagonal gain: shape (size,) (any length >= 1 for None), finite, >= 0 (> 0 with ``positive``)."""
+    if size is None:
+        size = int(np.size(value)) if np.ndim(value) == 1 and np.size(value) >= 1 else -1
+        if size < 1:
+            raise InvalidGainsError(f"{name} has shape {np.shape(value)}, expected a vector of one value per entry")
     array = as_vector(value, size, name, labels, error=InvalidGainsError)
     bad = array <= 0 if positive else array < 0
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         expected = "> 0" if positive else ">= 0"
-        raise InvalidGainsError(f"{name}[{i}] ({labels[i]}) = {array[i]:g}, expected {expected}")
+        label = f" ({labels[i]})" if labels is not None else ""
+        raise InvalidGainsError(f"{name}[{i}]{label} = {array[i]:g}, expected {expected}")
     array.setflags(write=False)
     return array
 
 
+def _row_kind(row: str) -> str:
+    return "F" if row.endswith("_F") else ("phi" if row == "phi" else ("E" if row.endswith("_E") else "posture"))
+
+
+def task_weights(task: TaskSpec, heading_weight: float, posture_weight: float) -> FloatArray:
+    """W's diagonal (n_task,): 1 for points, ``heading_weight`` for phi, ``posture_weight`` for posture rows."""
+    by_kind = {"phi": heading_weight, "posture": posture_weight}
+    return np.array([by_kind.get(_row_kind(r), 1.0) for r in task.rows])
+
+
 @dataclass(frozen=True)
 class RACGains:
-    """Gains of the resolved acceleration control, task order (x_F, y_F, phi, x_E, y_E).
+    """Gains of the resolved acceleration control, one per task row (the paper's order (x_F, y_F, phi, x_E, y_E)).
 
     Attributes
     ----------
-    Kp : ndarray, shape (5,)
+    Kp : ndarray, shape (n_task,)
         Proportional gains in [1/s^2].
-    Kd : ndarray, shape (5,)
+    Kd : ndarray, shape (n_task,)
         Derivative gains in [1/s].
     heading_weight : float
         Weight of the heading row in the least-squares resolution (>= 0; 0 ignores it).
+    posture_weight : float
+        Weight of posture rows (arm coordinates held as task rows), >= 0.
+    rows : tuple of str, optional
+        The task rows the gains are for (:attr:`mm_pin.model.layout.Layout.task_names`):
+        checked against a robot's task, and named in messages. Without it, five gains
+        are named as the paper's rows in messages and any task of their size takes them.
     """
 
     Kp: FloatArray
     Kd: FloatArray
     heading_weight: float = 1.0
+    posture_weight: float = 1e-3
+    rows: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "Kp", check_gain_vector(self.Kp, 5, "Kp", TASK_NAMES))
-        object.__setattr__(self, "Kd", check_gain_vector(self.Kd, 5, "Kd", TASK_NAMES))
-        w = check_gain_vector([self.heading_weight], 1, "heading_weight", ("phi",))
-        object.__setattr__(self, "heading_weight", float(w[0]))
+        rows = None if self.rows is None else tuple(str(r) for r in self.rows)
+        object.__setattr__(self, "rows", rows)
+        size = None if rows is None else len(rows)
+        labels = rows
+        if labels is None and np.ndim(self.Kp) == 1 and np.size(self.Kp) == len(PAPER_ROWS):
+            labels = PAPER_ROWS
+        object.__setattr__(self, "Kp", check_gain_vector(self.Kp, size, "Kp", labels))
+        object.__setattr__(self, "Kd", check_gain_vector(self.Kd, self.Kp.size, "Kd", labels))
+        for name in ("heading_weight", "posture_weight"):
+            value = getattr(self, name)
+            try:
+                w = float(value)
+            except (TypeError, ValueError):
+                w = float("nan")
+            if not (np.isfinite(w) and w >= 0):
+                raise InvalidGainsError(f"{name} = {value!r}, expected a finite number >= 0")
+            object.__setattr__(self, name, w)
 
     @classmethod
     def paper(cls) -> RACGains:
         """Section 5: Kp = diag(450, 450, 0.004, 325, 325), Kd = diag(320, 320, 0.001, 260, 260)."""
         return cls(Kp=np.array([450.0, 450.0, 0.004, 325.0, 325.0]), Kd=np.array([320.0, 320.0, 0.001, 260.0, 260.0]))
 
-    def weights(self) -> FloatArray:
-        """W's diagonal (5,): (1, 1, heading_weight, 1, 1)."""
-        return np.array([1.0, 1.0, self.heading_weight, 1.0, 1.0])
+    @classmethod
+    def for_task(cls, task: TaskSpec) -> RACGains:
+        """The paper's gains carried to any task by the kind of each row (F, heading, E; posture rows slow)."""
+        gains = [PAPER_ROW_GAINS.get(_row_kind(r), POSTURE_GAINS) for r in task.rows]
+        return cls(Kp=np.array([g[0] for g in gains]), Kd=np.array([g[1] for g in gains]), rows=task.rows)
+
+    def weights(self, task: TaskSpec | None = None) -> FloatArray:
+        """W's diagonal (n_task,): 1 for points, ``heading_weight`` for phi, ``posture_weight`` for posture rows."""
+        return task_weights(TaskSpec.planar() if task is None else task, self.heading_weight, self.posture_weight)
+
+    def check(self, layout: Layout) -> None:
+        """Refuse gains for another task than ``layout``'s (other rows, or another size)."""
+        if self.rows is not None and self.rows != layout.task_names:
+            raise InvalidGainsError(
+                f"the gains are for the task rows ({', '.join(self.rows)}), the robot's are "
+                f"({', '.join(layout.task_names)}); RACGains.for_task(robot.layout.task) gives the paper's gains for it"
+            )
+        if self.Kp.size != layout.n_task:
+            raise InvalidGainsError(
+                f"Kp and Kd have {self.Kp.size} values, expected {layout.n_task} ({', '.join(layout.task_names)}); "
+                "RACGains.for_task(robot.layout.task) gives the paper's gains for any task"
+            )
 
 
 # ----------------------------------------------------------------------------- the arithmetic, once
 @jitable
 def weighted_resolution(J: FloatArray, w: FloatArray, b: FloatArray) -> FloatArray:
-    """``argmin || W^(1/2) (J x - b) ||^2`` (4,) by the normal equations ``J^T W J x = J^T W b``."""
+    """``argmin || W^(1/2) (J x - b) ||^2`` (n,) by the normal equations ``J^T W J x = J^T W b``."""
     JW = J.T * w
     return solve_linear(matmul(JW, J), matvec(JW, b))
 
 
 @jitable
-def resolved_acceleration(
-    y: FloatArray, mq: FloatArray, ref: FloatArray, Kp: FloatArray, Kd: FloatArray, w: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """``nu_dot_ref`` (4,) in [rad/s^2] and the task error ``p_ref - p`` (5,) of eqs. 12-16.
+def task_error(mq: Any, ref: Any, angle: FloatArray) -> FloatArray:
+    """``p_ref - p`` (n_task,), its angle rows wrapped to [-pi, pi) (``angle``: 1 on those rows)."""
+    error = ref.position - mq.task_position
+    for i in range(error.shape[0]):
+        if angle[i] != 0.0:
+            error[i] = wrap_angle(error[i])
+    return error
 
-    ``y``, ``mq`` and ``ref`` as in the law protocol (needs task_position, J, Jdot_nu);
-    ``Kp``, ``Kd`` (5,) the task gains, ``w`` (5,) the diagonal of W.
+
+@jitable
+def resolved_acceleration(
+    y: Any, mq: Any, ref: Any, Kp: FloatArray, Kd: FloatArray, w: FloatArray, angle: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``nu_dot_ref`` (n,) in [rad/s^2] and the task error ``p_ref - p`` (n_task,) of eqs. 12-16.
+
+    ``y``, ``mq`` and ``ref`` are the law protocol's views (needs task_position, J,
+    Jdot_nu); ``Kp``, ``Kd`` (n_task,) the task gains, ``w`` (n_task,) the diagonal of W,
+    ``angle`` (n_task,) 1 on the rows whose error wraps.
     """
-    J = task_jacobian(mq)
-    error = ref[0:5] - task_position(mq)
-    error[2] = wrap_angle(error[2])
-    a = ref[10:15] + Kd * (ref[5:10] - matvec(J, y[7:11])) + Kp * error
-    return weighted_resolution(J, w, a - task_bias(mq)), error
+    J = mq.J
+    error = task_error(mq, ref, angle)
+    a = ref.acceleration + Kd * (ref.velocity - matvec(J, y.nu)) + Kp * error
+    return weighted_resolution(J, w, a - mq.Jdot_nu), error
 
 
 @jitable
@@ -133,18 +205,16 @@ def saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
     return np.minimum(np.maximum(tau, -limit), limit)
 
 
-def rac_step(
-    t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """RAC only: ``tau = IN nu_dot_ref``; p = (Kp (5), Kd (5), w (5), IN (4), torque limit (4))."""
-    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p[0:5], p[5:10], p[10:15])
-    tau = saturate(p[15:19] * nu_dot_ref, p[19:23])
+def rac_step(t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """RAC only: ``tau = IN nu_dot_ref``, clipped to the torque limit."""
+    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
+    tau = saturate(p.IN * nu_dot_ref, p.limit)
     return tau, x, np.concatenate((nu_dot_ref, error))
 
 
-def limit_vector(torque_limit: FloatArray | None) -> FloatArray:
-    """The torque limit as a parameter block (4,): infinite where there is none."""
-    return np.full(4, np.inf) if torque_limit is None else np.asarray(torque_limit, dtype=np.float64)
+def limit_vector(torque_limit: FloatArray | None, n: int) -> FloatArray:
+    """The torque limit as a parameter block (n,): infinite where there is none."""
+    return np.full(n, np.inf) if torque_limit is None else np.asarray(torque_limit, dtype=np.float64)
 
 
 class ResolvedAcceleration:
@@ -160,20 +230,25 @@ class ResolvedAcceleration:
     reference : TaskReference
         The task reference.
     gains : RACGains
-        PD gains and heading weight.
+        PD gains and weights.
     """
 
     def __init__(self, robot: MobileManipulator, reference: TaskReference, gains: RACGains) -> None:
+        gains.check(robot.layout)
         self.robot = robot
         self.reference = reference
         self.gains = gains
+        self._kernel = ModelQuantitiesKernel(robot)
 
     def __call__(self, t: float, y: Measurement) -> tuple[FloatArray, FloatArray]:
-        """``nu_dot_ref`` (4,) in [rad/s^2] and the task error ``p_ref - p`` (5,)."""
+        """``nu_dot_ref`` (n,) in [rad/s^2] and the task error ``p_ref - p`` (n_task,)."""
+        layout = self.robot.layout
         yy = measurement_vector(y)
-        mq = model_quantities(self.robot, yy, KINEMATIC_QUANTITIES)
+        mq = self._kernel(yy, KINEMATIC_QUANTITIES)
+        yv, mqv, refv = views(layout, yy, mq, reference_sample(self.reference, t, layout))
         g = self.gains
-        return resolved_acceleration(yy, mq, reference_sample(self.reference, t), g.Kp, g.Kd, g.weights())
+        angle = np.array(layout.task.angles, dtype=np.float64)
+        return resolved_acceleration(yv, mqv, refv, g.Kp, g.Kd, g.weights(layout.task), angle)
 
 
 class RACLaw(Law):
@@ -184,15 +259,16 @@ class RACLaw(Law):
     robot : MobileManipulator
         The controller's model (kinematics, and dynamics for computed torque).
     reference : TaskReference
-        Task reference.
+        Task reference (its rows are the robot's task rows).
     gains : RACGains
-        RAC gains.
-    torque_limit : array_like, shape (4,), optional
+        RAC gains, one per task row.
+    torque_limit : array_like, shape (n,), optional
         Saturation |tau_i| <= limit_i in [N m].
     """
 
     needs = KINEMATIC_QUANTITIES
-    signal_sizes = {"nu_dot_ref": 4, "task_error": 5}
+    parameters = {"Kp": "task", "Kd": "task", "w": "task", "angle": "task", "limit": "actuator"}
+    signal_sizes = {"nu_dot_ref": "actuator", "task_error": "task"}
 
     def __init__(
         self,
@@ -201,13 +277,16 @@ class RACLaw(Law):
         gains: RACGains,
         torque_limit: ArrayLike | None = None,
     ) -> None:
+        layout = robot.layout
+        gains.check(layout)
+        check_reference(reference, layout, self.name)
         self.model = robot
         self.reference = reference
         self.gains = gains
         self.torque_limit = (
             None
             if torque_limit is None
-            else check_gain_vector(torque_limit, 4, "torque_limit", ACTUATOR_NAMES, positive=True)
+            else check_gain_vector(torque_limit, layout.n, "torque_limit", layout.actuator_names, positive=True)
         )
         self.reset()
 
@@ -217,12 +296,19 @@ class RACLaw(Law):
         assert self.model is not None
         return self.model
 
-    def _rac_params(self) -> list[FloatArray]:
-        g = self.gains
-        return [g.Kp, g.Kd, g.weights()]
+    def _actuator_vector(self, value: ArrayLike, name: str, *, positive: bool) -> FloatArray:
+        layout = self.robot.layout
+        return check_gain_vector(value, layout.n, name, layout.actuator_names, positive=positive)
 
-    def _rac_param_names(self) -> list[str]:
-        return [f"{k}_{n}" for k in ("Kp", "Kd", "w") for n in TASK_NAMES]
+    def _rac_params(self) -> dict[str, FloatArray]:
+        g, task = self.gains, self.robot.layout.task
+        return {
+            "Kp": g.Kp,
+            "Kd": g.Kd,
+            "w": g.weights(task),
+            "angle": np.array(task.angles, dtype=np.float64),
+            "limit": limit_vector(self.torque_limit, self.robot.layout.n),
+        }
 
     def is_smooth(self) -> bool:
         return self.torque_limit is None
@@ -239,13 +325,15 @@ class RAC(RACLaw):
         Task reference.
     gains : RACGains
         RAC gains.
-    IN : array_like, shape (4,)
-        Diagonal inertia in [kg m^2], actuator order (wheel L, wheel R, joint 1, joint 2).
-    torque_limit : array_like, shape (4,), optional
+    IN : array_like, shape (n,)
+        Diagonal inertia in [kg m^2], actuator order (for the packaged robot wheel L,
+        wheel R, joint 1, joint 2).
+    torque_limit : array_like, shape (n,), optional
         Saturation |tau_i| <= limit_i in [N m].
     """
 
     name = "rac"
+    parameters = {**RACLaw.parameters, "IN": "actuator"}
     step = staticmethod(rac_step)
 
     def __init__(
@@ -257,10 +345,7 @@ class RAC(RACLaw):
         torque_limit: ArrayLike | None = None,
     ) -> None:
         super().__init__(robot, reference, gains, torque_limit)
-        self.IN = check_gain_vector(IN, 4, "IN", ACTUATOR_NAMES, positive=True)
+        self.IN = self._actuator_vector(IN, "IN", positive=True)
 
-    def params(self) -> FloatArray:
-        return np.concatenate([*self._rac_params(), self.IN, limit_vector(self.torque_limit)])
-
-    def param_names(self) -> tuple[str, ...]:
-        return (*self._rac_param_names(), *(f"IN_{a}" for a in ACTUATOR_NAMES), *(f"limit_{a}" for a in ACTUATOR_NAMES))
+    def params(self) -> dict[str, FloatArray]:
+        return {**self._rac_params(), "IN": self.IN}

@@ -35,9 +35,11 @@ def with_payload(robot: MobileManipulator, mass: float, radius: float = 0.03) ->
     mass = as_positive(mass, "payload mass", allow_zero=True)
     radius = as_positive(radius, "payload radius", allow_zero=True)
     urdf = yourdfpy.URDF.load(io.BytesIO(robot.urdf_xml.encode()), build_scene_graph=False, load_meshes=False)
-    link = urdf.link_map.get("tip")
+    link = urdf.link_map.get(robot.end_effector)
     if link is None or link.inertial is None:
-        raise URDFError(f"{robot.source}: the tip link needs an <inertial> to add a payload")
+        raise URDFError(
+            f"{robot.source}: the end effector's link {robot.end_effector!r} needs an <inertial> to add a payload"
+        )
     inertial = link.inertial
     m0 = float(inertial.mass)
     c0 = np.asarray(inertial.origin)[:3, 3] if inertial.origin is not None else np.zeros(3)
@@ -56,7 +58,7 @@ def with_payload(robot: MobileManipulator, mass: float, radius: float = 0.03) ->
     xml = urdf.write_xml_string()
     if isinstance(xml, bytes):
         xml = xml.decode("utf-8")
-    return MobileManipulator.from_urdf_string(xml, source=f"{robot.source} + {mass:g} kg payload at the tip")
+    return robot.variant(xml, source=f"{robot.source} + {mass:g} kg payload at the tip")
 
 
 def with_inertia_scale(robot: MobileManipulator, scale: float) -> MobileManipulator:
@@ -76,4 +78,4 @@ def with_inertia_scale(robot: MobileManipulator, scale: float) -> MobileManipula
     xml = urdf.write_xml_string()
     if isinstance(xml, bytes):
         xml = xml.decode("utf-8")
-    return MobileManipulator.from_urdf_string(xml, source=f"{robot.source} x {scale:g} inertia")
+    return robot.variant(xml, source=f"{robot.source} x {scale:g} inertia")

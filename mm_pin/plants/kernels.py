@@ -1,10 +1,10 @@
-"""The simulator's hot path: reduced forward dynamics and one commutator-free RK4 step.
+"""The rolling plant's hot path: reduced forward dynamics and one commutator-free RK4 step.
 
-Private to :mod:`mm_pin.sim.simulator`. The arithmetic is that of the straightforward path
-(:func:`mm_pin.model.dynamics.forward_dynamics` and the formulas in the simulator's module
-docstring); only the number of NumPy/LAPACK calls is cut, because on a model this small
-(nv = 7, four actuators) their per-call overhead, not their flops, is the cost. The
-results agree with the straightforward path to round-off (``tests/test_fastpath.py``
+Used by :mod:`mm_pin.plants.rolling`. The arithmetic is that of the straightforward path
+(:func:`mm_pin.model.dynamics.forward_dynamics` and the formulas in the rolling plant's
+module docstring); only the number of NumPy/LAPACK calls is cut, because on a model this
+small (the packaged robot: nv = 7, four actuators) their per-call overhead, not their
+flops, is the cost. The results agree with the straightforward path to round-off (``tests/test_fastpath.py``
 checks 1e-12). What is done, and why (``.notes/bench.md`` has the numbers):
 
 * ``M_r = S^T (M S)`` and ``S^T h`` as plain ``ndarray.dot`` products with a contiguous
@@ -25,51 +25,24 @@ checks 1e-12). What is done, and why (``.notes/bench.md`` has the numbers):
   constant matrix; and step sizes are 0-d arrays, which NumPy multiplies faster than
   Python floats.
 
-The kernel keeps a snapshot of S and of the step; :class:`mm_pin.sim.simulator.Simulator`
-rebuilds it when its model, data, basis or dt is replaced.
-
-The closed loop's other hot paths (``.notes/sweep.md`` has the numbers) live here too:
-
-* :class:`TaskKinematicsKernel`, what the RAC law evaluates every sample:
-  ``robot._task_kinematics(q, nu)`` with the physical-to-Pinocchio conversion of ``q``
-  done on Python floats (``math.cos``/``math.sin`` return the same doubles as NumPy's
-  scalar ``cos``/``sin``, checked in ``tests/test_fastpath.py``);
-* :class:`PhysicalState`, the simulator's ``_unwrap_update(previous, robot._q_from_pin(q_pin))``
-  on Python floats: the three ``arctan2`` are one NumPy call on a 3-vector (NumPy's
-  ``arctan2`` on arrays equals its scalar form, while ``math.atan2`` does not, to the
-  last bit, on this platform), the unwrapping is the same float arithmetic (Python's
-  ``%`` on floats is NumPy's ``remainder``: ``fmod`` and the same sign correction);
-* :func:`solve`, ``numpy.linalg.solve`` for a small square system through LAPACK's
-  ``dgesv`` (with the same fallback as above).
+The kernel keeps a snapshot of S and of the step; the rolling plant rebuilds it when its
+step changes. :func:`solve` is ``numpy.linalg.solve`` for a small square system through
+LAPACK's ``dgesv`` (with the same fallback as above).
 """
 
 from __future__ import annotations
-
-import math
-from operator import itemgetter
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
-from mm_pin.model import dynamics
 from mm_pin.validation import FloatArray
-
-if TYPE_CHECKING:  # pragma: no cover
-    from mm_pin.model.robot import MobileManipulator
 
 _crba = pin.crba
 _nle = pin.nonLinearEffects
 _integrate = pin.integrate
 _concatenate = np.concatenate
 _solve = np.linalg.solve
-_arctan2 = np.arctan2
-_array = np.array
-_cos = math.cos
-_sin = math.sin
-_pi = math.pi
-_two_pi = 2.0 * math.pi
 
 
 def solve(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -189,95 +162,3 @@ class PlantKernel:
         w = self._K.dot(_concatenate((nu, a1, a2, a3, a4)))
         q_new = _integrate(model, _integrate(model, q_pin, w[:nv]), w[nv : 2 * nv])
         return q_new, nu + w[2 * nv :]
-
-
-class TaskKinematicsKernel:
-    """``robot._task_kinematics(q, nu)`` (task position, J, J_dot nu) with a cheaper ``q`` conversion.
-
-    The arithmetic is :func:`mm_pin.model.dynamics.task_kinematics` on the configuration that
-    ``robot._q_to_pin(q)`` builds; the cos/sin pairs are computed on Python floats.
-    Inputs that are not float arrays go through ``robot._task_kinematics`` unchanged.
-    """
-
-    __slots__ = ("_S_pin", "_data", "_fid_E", "_fid_F", "_heading_row", "_model", "_pick", "_robot")
-
-    def __init__(self, robot: MobileManipulator) -> None:
-        self._robot = robot
-        self._model = robot._model
-        self._data = robot._data
-        self._S_pin = robot._S_pin
-        self._fid_F = robot._fid_F
-        self._fid_E = robot._fid_E
-        self._heading_row = robot._S[2]
-        i = robot._iq_root
-        iL, iR, i1, i2 = robot._iq
-        # Position in q_pin of each entry of the list (x, y, cos phi, sin phi, cos L, sin L,
-        # cos R, sin R, theta_1, theta_2) that __call__ builds.
-        slots = (i, i + 1, i + 2, i + 3, iL, iL + 1, iR, iR + 1, i1, i2)
-        order = [0] * 10
-        for k, slot in enumerate(slots):
-            order[slot] = k
-        self._pick = itemgetter(*order)
-
-    def matches(self, robot: MobileManipulator) -> bool:
-        """True when this kernel was built for ``robot``."""
-        return self._robot is robot
-
-    def __call__(self, q: FloatArray, nu: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Task position (5,), J (5, 4), J_dot nu (5,) at physical ``q`` (7,) and ``nu`` (4,)."""
-        try:
-            x, y, phi, tL, tR, t1, t2 = q.tolist()
-            values = (x, y, _cos(phi), _sin(phi), _cos(tL), _sin(tL), _cos(tR), _sin(tR), t1, t2)
-        except (AttributeError, TypeError, ValueError):  # not a float vector of 7: the validated path
-            return self._robot._task_kinematics(q, nu)
-        q_pin = _array(self._pick(values), dtype=np.float64)
-        return dynamics.task_kinematics(
-            self._model, self._data, self._S_pin, q_pin, nu, self._fid_F, self._fid_E, self._heading_row, phi
-        )
-
-
-class PhysicalState:
-    """The simulator's physical configuration, continued from Pinocchio's by angle unwrapping.
-
-    ``update(q_pin)`` returns, as a list of 7 floats, what
-    ``_unwrap_update(previous, robot._q_from_pin(q_pin))`` returns in
-    :mod:`mm_pin.sim.simulator`, and keeps it as the next ``previous``.
-
-    Parameters
-    ----------
-    robot : MobileManipulator
-        Gives the layout of Pinocchio's configuration vector.
-    q : list of float
-        The initial physical configuration (7 values).
-    """
-
-    __slots__ = ("_cos_idx", "_idx", "_sin_idx", "values")
-
-    def __init__(self, robot: MobileManipulator, q: list[float]) -> None:
-        i = robot._iq_root
-        iL, iR, i1, i2 = robot._iq
-        self._idx = (i, i + 1, i1, i2)
-        self._sin_idx = np.array([i + 3, iL + 1, iR + 1])
-        self._cos_idx = np.array([i + 2, iL, iR])
-        self.values = list(q)
-
-    def update(self, q_pin: FloatArray, qp: list[float] | None = None) -> list[float]:
-        """The new physical configuration (list of 7 floats) after ``q_pin`` (``qp``: its ``tolist()``)."""
-        wrapped = _arctan2(q_pin.take(self._sin_idx), q_pin.take(self._cos_idx)).tolist()
-        if qp is None:
-            qp = q_pin.tolist()
-        i, j, i1, i2 = self._idx
-        prev = self.values
-        pi, two_pi = _pi, _two_pi
-        p2, p3, p4 = prev[2], prev[3], prev[4]
-        out = [
-            qp[i],
-            qp[j],
-            p2 + (wrapped[0] - p2 + pi) % two_pi - pi,
-            p3 + (wrapped[1] - p3 + pi) % two_pi - pi,
-            p4 + (wrapped[2] - p4 + pi) % two_pi - pi,
-            qp[i1],
-            qp[i2],
-        ]
-        self.values = out
-        return out

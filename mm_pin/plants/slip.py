@@ -27,24 +27,20 @@ is stable for any stiffness, and the configuration moves with the new velocity o
 planar joint's group (``pin.integrate``). It is first order in dt, where the rolling
 plant's RK4 is fourth: compare the two at a step small enough for the question asked.
 
-**The loop** samples the law every ``Ts`` (a multiple of ``dt``) and holds its torque, as
-:class:`mm_pin.sim.simulator.Simulator` does; the law sees what a robot's sensors see: the
-configuration, the actuator speeds ``nu = (wheel L, wheel R, joint 1, joint 2)``, their
-acceleration (over the last plant step) and the torque. Every law runs on it unchanged.
+**The loop** is the one simulator's (:class:`mm_pin.sim.simulator.Simulator` with
+``plant=SlipPlant(...)``): it samples the law every ``Ts`` (a multiple of ``dt``) and
+holds its torque; the law sees what a robot's sensors see: the configuration, the
+actuator speeds ``nu`` (wheels, then the arm joints), their acceleration (over the last
+plant step) and the torque. Every law runs on it unchanged. The disturbance is held over
+each plant step at its value at the step's start.
 
-**Two loops, one plant.** The compiled closed loop of the rolling plant
-(``csrc/closed_loop.cpp``, :mod:`mm_pin.sim.native`) runs the slip plant too: the same
-sampling, sensors, law calls, drive limits and logs, with this module's step (``SlipPlant.step``,
-the same formulas in C++) in place of RK4. It is the default wherever it applies
-(``backend="auto"``: laws of the law protocol, ideal or actuator sensors): 4.0 us per step
-against the Python loop's 116 (``python bench/bench_slip.py``, RAC-PIAFC). The Python loop below is its reference
-(``tests/test_slip.py`` compares the two) and the fallback where the extension is not built.
+**Its compiled twin** is the same step in C++ (``csrc/closed_loop.cpp``), run by the same
+compiled loop as the rolling plant's; ``tests/test_slip.py`` compares the two step for step.
 """
 
 from __future__ import annotations
 
 import math
-import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -53,26 +49,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from mm_pin.errors import InvalidInputError, SimulationDivergedError
-from mm_pin.laws.protocol import Law, call_step, first_state, measurement_vector, split_signals
-from mm_pin.model.actuators import ActuatorLimits
-from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.errors import InvalidInputError
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants import compiled
+from mm_pin.plants.base import DisturbanceFn, Plant
 from mm_pin.plants.loads import SupportLoads
-from mm_pin.sensors import IdealSensors, Measurement, Sensors
-from mm_pin.sim import native as _native_loop
-from mm_pin.sim.simulator import (
-    Bounds,
-    SimResult,
-    _check_state,
-    _checked,
-    check_memory,
-    native_stop,
-    run_bytes,
-    run_metadata,
-)
-from mm_pin.validation import FloatArray, as_positive, as_vector
+from mm_pin.validation import FloatArray, as_positive
 
-__all__ = ["MAX_DT", "SlipModel", "SlipPlant", "simulate_slip"]
+__all__ = ["MAX_DT", "SlipModel", "SlipPlant"]
 
 #: The largest plant step of the slip plant in [s]. At 1 ms, RAC on the paper's start made the
 #: wheel torque alternate +/-57.6 N m every sample; at 0.1 ms it is 0.22 N m, steady.
@@ -110,30 +94,59 @@ class SlipModel:
         return force, jac
 
 
-class SlipPlant:
-    """The slip plant of one robot: forces and one semi-implicit step (module docstring)."""
+class SlipPlant(Plant):
+    """The slip plant of one robot: forces and one semi-implicit step (module docstring).
 
-    def __init__(self, robot: MobileManipulator, model: SlipModel, stiffness: ArrayLike | None = None) -> None:
-        self.robot = robot
-        self.model = model
+    Parameters
+    ----------
+    robot : MobileManipulator
+        The robot.
+    model : SlipModel, optional
+        The friction law (default ``SlipModel()``).
+    stiffness : array_like, optional
+        The support loads' relative contact stiffness (:class:`mm_pin.plants.loads.SupportLoads`).
+    """
+
+    name = "slip"
+
+    def __init__(self, robot: MobileManipulator, model: SlipModel | None = None, stiffness: ArrayLike | None = None):
+        super().__init__(robot)
+        self.model = SlipModel() if model is None else model
         self.loads = SupportLoads(robot, stiffness)
         self._data = robot.model.createData()
-        self._perm = robot._v_perm  # physical index -> Pinocchio index
-        self._A = robot._A_pin  # (3, 7): slip velocities (lateral, long L, long R) from v in Pinocchio's order
-        self._B = robot._B_pin  # (7, 4)
+        self._perm = robot.v_perm  # physical index -> Pinocchio index
+        self._A = robot.A_pin  # (3, nv): slip velocities (lateral, long L, long R) from v in Pinocchio's order
+        self._B = robot.B_pin  # (nv, n)
 
+    def check_dt(self, dt: float) -> None:
+        if dt > MAX_DT:
+            raise InvalidInputError(
+                f"dt = {dt:g} s is too coarse for the slip plant: at 1 ms the wheel's own mode under the "
+                f"sampled laws chatters at the torque limit (a step artefact); use dt <= {MAX_DT:g} s"
+            )
+
+    def signal_sizes(self) -> Mapping[str, int]:
+        return {"v_platform": 3, "slip": 3, "N": len(self.loads.contacts)}
+
+    def metadata(self) -> dict[str, Any]:
+        return {
+            "plant": "slip",
+            "slip_stiffness": self.model.stiffness,
+            "mu": self.model.mu,
+            "contacts": list(self.loads.contacts),
+        }
+
+    # ------------------------------------------------------------------ the physics
     def physical(
-        self, q_pin: FloatArray, v_pin: FloatArray, before: FloatArray | None = None
-    ) -> tuple[FloatArray, FloatArray]:
-        """Physical q (7,) and v (7,) of Pinocchio's ``q_pin``, ``v_pin``.
+        self, q_pin: FloatArray, v_pin: FloatArray, before: list[float] | None = None
+    ) -> tuple[list[float], FloatArray]:
+        """Physical q (nq, a list) and v (nv,) of Pinocchio's ``q_pin``, ``v_pin``.
 
-        With ``before`` (the previous physical q), the heading and the wheel angles continue
-        from it instead of wrapping to (-pi, pi], as the rolling plant's logs do.
+        With ``before`` (the previous physical q), the angles continue from it instead of
+        wrapping to (-pi, pi], as the rolling plant's logs do.
         """
-        q = self.robot._q_from_pin(q_pin)
-        if before is not None:
-            for i in (2, 3, 4):
-                q[i] = before[i] + (q[i] - before[i] + np.pi) % (2 * np.pi) - np.pi
+        coordinates = self.robot.coordinates
+        q = coordinates.unwrap(before, q_pin) if before is not None else coordinates.from_pin(q_pin).tolist()
         return q, v_pin[self._perm]
 
     def ground_forces(self, s: FloatArray, N: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -173,232 +186,55 @@ class SlipPlant:
         q_next = pin.integrate(model, q_pin, v_next * dt)
         return q_next, v_next, dv / dt, s, N
 
+    # ------------------------------------------------------------------ the Plant interface
+    def start(self, q: FloatArray, nu: FloatArray, tau: FloatArray, tau_d: FloatArray, dt: float) -> None:
+        robot = self.robot
+        self._dt = dt
+        self._q_pin = robot.coordinates.to_pin(q)
+        self._v_pin = robot.S_pin @ nu  # a rolling start
+        self._a_pin = np.zeros(robot.layout.nv)  # at rest acceleration
+        self._q = q.tolist()
+        self._v = self._v_pin[self._perm]
 
-def simulate_slip(
-    robot: MobileManipulator,
-    law: Law,
-    q0: ArrayLike,
-    nu0: ArrayLike,
-    duration: float,
-    *,
-    model: SlipModel | None = None,
-    dt: float = 1e-4,
-    Ts: float = 1e-3,
-    disturbance: Any = None,
-    sensors: Sensors | None = None,
-    actuators: ActuatorLimits | None = None,
-    bounds: Bounds | None = None,
-    metadata: Mapping[str, Any] | None = None,
-    raise_on_divergence: bool = True,
-    support_stiffness: ArrayLike | None = None,
-    callback: Any = None,
-    callback_every: int = 1,
-    backend: str = "auto",
-    log_every: int = 1,
-) -> SimResult:
-    """Simulate ``law`` on the slip plant from a rolling start ``(q0, nu0)`` (zero slip) for ``duration`` s.
+    def configuration(self) -> list[float]:
+        return self._q
 
-    Returns a :class:`~mm_pin.sim.simulator.SimResult` like the rolling plant's (``nu`` the
-    actuator speeds), with the signals ``v_platform`` (3: v_x, v_y, omega), ``slip``
-    (3: lateral, longitudinal L and R, [m/s]) and ``N`` (the normal loads) besides the law's.
-    ``metadata["plant"] == "slip"``. ``support_stiffness`` is the loads' distribution model
-    (:class:`mm_pin.plants.loads.SupportLoads`; default equal). ``callback(t, q, nu)`` is called every
-    ``callback_every`` plant steps, as by :meth:`mm_pin.sim.simulator.Simulator.run`.
-    ``backend`` chooses the loop as there (module docstring): ``"auto"`` the compiled loop where it
-    applies, ``"native"`` it or an error saying why not, ``"python"`` the reference loop;
-    ``metadata["backend"]`` says which ran. ``log_every`` keeps every N-th step and the last,
-    as :meth:`mm_pin.sim.simulator.Simulator.run` does (a long run at 0.1 ms logs 10^4 rows a second).
-    """
-    model = SlipModel() if model is None else model
-    dt = as_positive(dt, "dt")
-    if dt > MAX_DT:
-        raise InvalidInputError(
-            f"dt = {dt:g} s is too coarse for the slip plant: at 1 ms the wheel's own mode under the "
-            f"sampled laws chatters at the torque limit (a step artefact); use dt <= {MAX_DT:g} s"
+    def velocity(self) -> FloatArray:
+        return self._v[3:]
+
+    def measured_acceleration(self) -> FloatArray:
+        return self._a_pin[self._perm][3:]
+
+    def advance(
+        self, tau: FloatArray, tau_d: FloatArray, t: float, disturbance: DisturbanceFn | None, last: bool
+    ) -> tuple[FloatArray, Mapping[str, FloatArray]]:
+        q_next, v_next, a_next, slip, N = self.step(self._q_pin, self._v_pin, tau + tau_d, self._a_pin, self._dt)
+        self._next = (q_next, v_next, a_next)
+        return a_next[self._perm][3:], {"v_platform": self._v[0:3], "slip": slip, "N": N}
+
+    def finite(self) -> bool:
+        q_next, v_next, _ = self._next
+        return bool(np.isfinite(q_next).all() and np.isfinite(v_next).all())
+
+    def settle(self, total: FloatArray) -> None:
+        self._q_pin, self._v_pin, self._a_pin = self._next
+        self._q, self._v = self.physical(self._q_pin, self._v_pin, self._q)
+
+    def native(self) -> Any:
+        robot, loads, ff = self.robot, self.loads, self.loads.free_flyer
+        model = compiled.robot_model(robot)  # raises when the extension is not built
+        return compiled.extension.SlipPlant(
+            model,
+            compiled.joint_tuples(ff),
+            np.asarray(ff.armature, dtype=np.float64),
+            np.asarray(ff.gravity.vector, dtype=np.float64),
+            np.ascontiguousarray(robot.A_pin),
+            np.ascontiguousarray(robot.B_pin),
+            np.ascontiguousarray(loads.distribution),
+            list(loads.ff_q),
+            list(loads.ff_v),
+            list(loads.ff_angle),
+            float(robot.geometry.r),
+            float(self.model.mu),
+            float(self.model.stiffness),
         )
-    Ts = as_positive(Ts, "Ts")
-    ratio = Ts / dt
-    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-        raise InvalidInputError(f"Ts = {Ts} s must be an integer multiple of dt = {dt} s")
-    ratio = round(ratio)
-    duration = as_positive(duration, "duration")
-    if not isinstance(law, Law):
-        raise InvalidInputError(f"the slip plant runs laws of the law protocol (mm_pin.Law), got {type(law).__name__}")
-    if law.spec.Ts is not None and abs(law.spec.Ts - Ts) > 1e-12 * Ts:
-        raise InvalidInputError(
-            f"law {law.spec.name!r} is built for Ts = {law.spec.Ts:g} s but the slip plant samples at Ts = {Ts:g} s"
-        )
-    if isinstance(callback_every, bool) or not isinstance(callback_every, int) or callback_every < 1:
-        raise InvalidInputError(f"callback_every = {callback_every!r}, expected an integer >= 1")
-    if backend not in _native_loop.BACKENDS:
-        raise InvalidInputError(f"backend = {backend!r}, expected one of {', '.join(_native_loop.BACKENDS)}")
-    q = robot.check_q(q0)
-    nu = as_vector(nu0, 4, "nu0", ACTUATOR_NAMES)
-    sensors = IdealSensors() if sensors is None else sensors
-    bounds = Bounds() if bounds is None else bounds
-    plant = SlipPlant(robot, model, support_stiffness)
-    plan = _native_loop.Plan("the Python loop was asked for")
-    if backend != "python":
-        plan = _native_loop.plan(law, sensors, robot)
-    if backend == "native" and plan.models is None:
-        raise InvalidInputError(f"backend 'native' cannot run this slip simulation: {plan.reason}")
-    spec = law.spec
-    law_model = law.model if law.model is not None else robot
-    p = np.array(law.params(), dtype=np.float64).ravel()
-    n = round(duration / dt) + 1
-    try:
-        every = operator.index(log_every) if not isinstance(log_every, bool) else 0
-    except TypeError:
-        every = 0
-    if every < 1:
-        raise InvalidInputError(f"log_every = {log_every!r}, expected an integer >= 1 (1 logs every step)")
-    log_every = min(every, n)
-    n_log = _native_loop.log_rows(n, log_every)
-    native = plan.models is not None
-    check_memory(
-        run_bytes(
-            n_log,
-            spec.n_signals + 6 + len(plant.loads.contacts),
-            native=native,
-            chunk=_native_loop.input_chunk(n, ratio),
-            ratio=ratio,
-        ),
-        f"a {duration:g} s slip run",
-    )
-    law.reset()
-    sensors.reset()
-    q_pin = robot._q_to_pin(q)
-    v_pin = robot._S_pin @ nu  # a rolling start
-    limits = robot.arm_joint_limits if bounds.joint_limits else None
-    problem = _check_state(q, nu, bounds.nu_max, limits)
-    if problem:
-        raise InvalidInputError(f"initial state is not admissible: {problem}")
-    x = first_state(
-        law, spec, 0.0, measurement_vector(Measurement(0.0, q, nu, np.zeros(4), np.zeros(4))), model=law_model
-    )
-    status, reason, last = "completed", "", n - 1
-    sig_log: dict[str, FloatArray]
-    # Rows: every log_every-th step and the last (mm_pin.sim.native.log_rows), as the rolling plant's.
-    t_log = np.zeros(n_log)
-    logs = {
-        key: np.zeros((n_log, size)) for key, size in (("q", 7), ("nu", 4), ("nu_dot", 4), ("tau", 4), ("tau_d", 4))
-    }
-    if plan.models is not None:
-        tau_d0 = np.zeros(4) if disturbance is None else _checked(disturbance(0.0), 0.0)
-        outcome = _native_loop.run(
-            plan.models,
-            law,
-            sensors,
-            disturbance,
-            q_pin0=q_pin,
-            q0=q,
-            nu0=nu,
-            x0=x,
-            n=n,
-            dt=dt,
-            ratio=ratio,
-            nu_max=bounds.nu_max,
-            limits=limits,
-            tau_d0=tau_d0,
-            checked=_checked,
-            actuators=actuators,
-            logs=(t_log, logs["q"], logs["nu"], logs["nu_dot"], logs["tau"], logs["tau_d"]),
-            log_every=log_every,
-            callback=callback,
-            callback_every=callback_every,
-            slip=_native_loop.slip_model(plant),
-        )
-        status, reason, last = native_stop(outcome, law, dt, bounds.nu_max, limits)
-        extra = dict(outcome.plant_signals)
-        sig_log = dict(outcome.signals) if last >= 0 else {}
-    else:
-        extra = {
-            "v_platform": np.zeros((n_log, 3)),
-            "slip": np.zeros((n_log, 3)),
-            "N": np.zeros((n_log, len(plant.loads.contacts))),
-        }
-        sig_log = {}
-        tau = np.zeros(4)
-        a_pin = np.zeros(7)
-        signals: dict[str, Any] = {}
-        q_phys = q.copy()
-        for k in range(n):
-            t = k * dt
-            if k > 0:  # the first row is the initial state as given, as in the compiled loop
-                q_phys, v_phys = plant.physical(q_pin, v_pin, q_phys)
-            else:
-                v_phys = v_pin[plant._perm]
-            nu = v_phys[3:7]
-            if not (np.all(np.isfinite(q_phys)) and np.all(np.isfinite(v_phys))):
-                status, reason, last = "diverged", f"state became non-finite after t = {(k - 1) * dt:.6g} s", k - 1
-                break
-            problem = _check_state(q_phys, nu, bounds.nu_max, limits)
-            if problem:
-                status, reason, last = "diverged", problem, k - 1
-                break
-            if callback is not None and k % callback_every == 0:
-                callback(t, q_phys.copy(), nu.copy())
-            if k % ratio == 0:
-                truth = Measurement(t, q_phys, nu.copy(), a_pin[plant._perm][3:7], tau.copy())
-                y = measurement_vector(sensors.measure(truth))
-                new_tau, x, sig = call_step(law, spec, t, y, x, p, model=law_model)
-                new_tau = np.asarray(new_tau, dtype=np.float64)
-                if not np.all(np.isfinite(new_tau)):
-                    status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
-                    break
-                tau = new_tau if actuators is None else actuators.apply(new_tau, nu)
-                signals = split_signals(spec, sig)
-                if k == 0:
-                    sig_log = {key: np.zeros((n_log, np.size(val))) for key, val in signals.items()}
-            tau_d = np.zeros(4) if disturbance is None else _checked(disturbance(t), t)
-            q_next, v_next, a_pin, slip, N = plant.step(q_pin, v_pin, tau + tau_d, a_pin, dt)
-            row = k // log_every if k % log_every == 0 else (n_log - 1 if k == n - 1 else -1)
-            if row >= 0:
-                t_log[row] = t
-                for key, value in (
-                    ("q", q_phys),
-                    ("nu", nu),
-                    ("nu_dot", a_pin[plant._perm][3:7]),
-                    ("tau", tau),
-                    ("tau_d", tau_d),
-                ):
-                    logs[key][row] = value
-                extra["v_platform"][row], extra["slip"][row], extra["N"][row] = v_phys[0:3], slip, N
-                for key, array in sig_log.items():
-                    array[row] = np.ravel(signals.get(key, np.nan))
-            q_pin, v_pin = q_next, v_next
-        law._x = np.array(x)
-        law._last_signals = {key: np.array(value) for key, value in signals.items()}
-    keep = slice(0, _native_loop.rows_through(last, n, log_every))
-    meta = run_metadata(law.name, robot, dt, Ts, duration, status, reason, disturbance, sensors, actuators)
-    meta.update(
-        {
-            "plant": "slip",
-            "log_every": log_every,
-            "backend": "native" if native else "python",
-            "law_mode": outcome.mode if native else "python",
-            "slip_stiffness": model.stiffness,
-            "mu": model.mu,
-            "contacts": list(plant.loads.contacts),
-            **dict(metadata or {}),
-        }
-    )
-    result = SimResult(
-        t=t_log[keep],
-        q=logs["q"][keep],
-        nu=logs["nu"][keep],
-        nu_dot=logs["nu_dot"][keep],
-        tau=logs["tau"][keep],
-        tau_d=logs["tau_d"][keep],
-        signals={**{k: a[keep] for k, a in sig_log.items()}, **{k: a[keep] for k, a in extra.items()}},
-        metadata=meta,
-        robot_urdf=robot.urdf_xml,
-    )
-    if status == "diverged" and raise_on_divergence:
-        raise SimulationDivergedError(
-            f"simulation with controller {law.name!r} on the slip plant diverged: {reason}",
-            t=max(last, 0) * dt,
-            reason=reason,
-            result=result,
-        )
-    return result

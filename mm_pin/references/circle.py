@@ -25,8 +25,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.references.base import TaskReference, TaskSample
-from mm_pin.validation import FloatArray, as_positive
+from mm_pin.references.base import PLANAR_ROWS, TaskReference, TaskSample, assemble
+from mm_pin.validation import FloatArray, as_positive, as_vector
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,11 @@ class CircleReference(TaskReference):
         The tip's polar angle at t = 0 in [rad].
     heading0 : float
         Heading reference at t = 0 in [rad]; the heading reference is ``heading0 + rate t``.
+    task_rows : tuple of str
+        The task's rows (default the paper's five); rows other than those (``z_E``,
+        posture rows) are held at ``held``, in their order.
+    held : tuple of float
+        Values of the held rows.
     """
 
     radius_F: float = 10.0
@@ -56,6 +61,8 @@ class CircleReference(TaskReference):
     phase_E: float = float(np.arctan2(0.35, 10.41))
     heading0: float = np.pi / 2.4
     name: str = "circle"
+    task_rows: tuple[str, ...] = PLANAR_ROWS
+    held: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         as_positive(self.radius_F, "radius_F")
@@ -64,6 +71,43 @@ class CircleReference(TaskReference):
             value = getattr(self, field_name)
             if not np.isfinite(value):
                 raise InvalidInputError(f"CircleReference.{field_name} = {value!r}, expected a finite number")
+        rows = tuple(self.task_rows)
+        missing = [r for r in PLANAR_ROWS if r not in rows]
+        if missing:
+            raise InvalidInputError(f"CircleReference.task_rows {list(rows)} lack {missing}")
+        extra = len(rows) - len(PLANAR_ROWS)
+        held = tuple(float(v) for v in as_vector(list(self.held), extra, "CircleReference.held"))
+        object.__setattr__(self, "task_rows", rows)
+        object.__setattr__(self, "held", held)
+
+    @property
+    def rows(self) -> tuple[str, ...]:
+        return self.task_rows
+
+    @classmethod
+    def through(
+        cls, rows: tuple[str, ...], start: ArrayLike, rate: float = 0.02, name: str = "circle"
+    ) -> CircleReference:
+        """The task rotating rigidly about the origin at ``rate`` from the task position ``start``.
+
+        F and E move on circles about the origin through their positions in ``start``, the
+        heading turns at ``rate`` from its value there, and every other row is held: for
+        any robot, the paper's task seen from its own start (the paper's tip circle is the
+        one through (10.41, 0.35)).
+        """
+        p0 = as_vector(start, len(rows), "start", rows)
+        at = {r: float(v) for r, v in zip(rows, p0, strict=True)}
+        return cls(
+            radius_F=float(np.hypot(at["x_F"], at["y_F"])),
+            rate=rate,
+            phase_F=float(np.arctan2(at["y_F"], at["x_F"])),
+            radius_E=float(np.hypot(at["x_E"], at["y_E"])),
+            phase_E=float(np.arctan2(at["y_E"], at["x_E"])),
+            heading0=at["phi"],
+            name=name,
+            task_rows=tuple(rows),
+            held=tuple(at[r] for r in rows if r not in PLANAR_ROWS),
+        )
 
     @classmethod
     def paper(cls) -> CircleReference:
@@ -78,7 +122,12 @@ class CircleReference(TaskReference):
         position = np.array([RF * cF, RF * sF, self.heading0 + w * t, RE * cE, RE * sE])
         velocity = np.array([-RF * w * sF, RF * w * cF, w, -RE * w * sE, RE * w * cE])
         acceleration = np.array([-RF * w * w * cF, -RF * w * w * sF, 0.0, -RE * w * w * cE, -RE * w * w * sE])
-        return TaskSample(position, velocity, acceleration)
+        rows, held = self.task_rows, np.array(self.held)
+        return TaskSample(
+            assemble(rows, position, held),
+            assemble(rows, velocity, held, True),
+            assemble(rows, acceleration, held, True),
+        )
 
     def samples(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         # sample()'s expressions, evaluated in the same order on arrays.
@@ -93,12 +142,17 @@ class CircleReference(TaskReference):
         velocity = np.column_stack([-RF * w * sF, RF * w * cF, np.full_like(t, w), -RE * w * sE, RE * w * cE])
         zero = np.zeros_like(t)
         acceleration = np.column_stack([-RF * w * w * cF, -RF * w * w * sF, zero, -RE * w * w * cE, -RE * w * w * sE])
-        return position, velocity, acceleration
+        rows, held = self.task_rows, np.array(self.held)
+        return (
+            assemble(rows, position, held),
+            assemble(rows, velocity, held, True),
+            assemble(rows, acceleration, held, True),
+        )
 
     def path(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=float)
         aF, aE = self.phase_F + self.rate * t, self.phase_E + self.rate * t
-        return np.column_stack(
+        planar = np.column_stack(
             [
                 self.radius_F * np.cos(aF),
                 self.radius_F * np.sin(aF),
@@ -107,3 +161,4 @@ class CircleReference(TaskReference):
                 self.radius_E * np.sin(aE),
             ]
         )
+        return assemble(self.task_rows, planar, np.array(self.held))

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mm_pin.model.robot import TASK_NAMES
-from mm_pin.references.base import TaskReference, TaskSample
+import numpy as np
+
+from mm_pin.errors import InvalidInputError
+from mm_pin.references.base import PLANAR_ROWS, TaskReference, TaskSample
 from mm_pin.validation import FloatArray, as_positive, as_vector
 
 
@@ -20,21 +22,35 @@ class PointToPointReference(TaskReference):
 
     Attributes
     ----------
-    start, goal : ndarray, shape (5,)
-        Task (x_F, y_F, phi, x_E, y_E) at the ends, [m] and [rad].
+    start, goal : ndarray, shape (n_task,)
+        Task at the ends, [m] and [rad].
     duration : float
         Time of the move in [s].
+    task_rows : tuple of str, optional
+        The task's rows (default: the paper's five when start has five values, else any).
     """
 
     start: FloatArray
     goal: FloatArray
     duration: float
     name: str = "point-to-point"
+    task_rows: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", as_vector(self.start, 5, "start", TASK_NAMES))
-        object.__setattr__(self, "goal", as_vector(self.goal, 5, "goal", TASK_NAMES))
+        size = len(self.task_rows) if self.task_rows else int(np.size(self.start))
+        if size < 1:
+            raise InvalidInputError("start has no values, expected one per task row")
+        labels = self.task_rows or (PLANAR_ROWS if size == len(PLANAR_ROWS) else None)
+        object.__setattr__(self, "start", as_vector(self.start, size, "start", labels))
+        object.__setattr__(self, "goal", as_vector(self.goal, size, "goal", labels))
         object.__setattr__(self, "duration", as_positive(self.duration, "duration"))
+        object.__setattr__(self, "task_rows", None if self.task_rows is None else tuple(self.task_rows))
+
+    @property
+    def rows(self) -> tuple[str, ...] | None:
+        if self.task_rows is not None:
+            return self.task_rows
+        return PLANAR_ROWS if self.start.size == len(PLANAR_ROWS) else None
 
     def sample(self, t: float) -> TaskSample:
         T = self.duration

@@ -44,8 +44,8 @@ class RampedReference(TaskReference):
     ----------
     base : TaskReference
         The task to blend into (the paper's circle).
-    start : array_like, shape (5,)
-        The task position (x_F, y_F, phi, x_E, y_E) of the robot's initial state, [m], [rad].
+    start : array_like, shape (n_task,)
+        The task position of the robot's initial state (the base's rows), [m], [rad].
     ramp_time : float
         T in [s], > 0.
     """
@@ -54,9 +54,14 @@ class RampedReference(TaskReference):
 
     def __init__(self, base: TaskReference, start: ArrayLike, ramp_time: float) -> None:
         self.base = base
-        self.start = as_vector(start, 5, "start")
+        at_zero = base.sample(0.0).position
+        self.start = as_vector(start, np.size(at_zero), "start", base.rows)
         self.ramp_time = as_positive(ramp_time, "ramp_time")
-        self._offset = self.start - base.sample(0.0).position
+        self._offset = self.start - at_zero
+
+    @property
+    def rows(self) -> tuple[str, ...] | None:
+        return self.base.rows
 
     def _time(self, t: float) -> tuple[float, float, float]:
         """``tau(t)``, ``tau'`` and ``tau''`` of the base's time."""

@@ -15,7 +15,7 @@ from mm_pin.stability.linearise import (
     linear_plant,
     operating_point,
 )
-from mm_pin.stability.margins import StabilityReport, analyse, margins_table
+from mm_pin.stability.margins import StabilityReport, analyse, margins_markdown
 
 
 def linearise(
@@ -48,6 +48,6 @@ __all__ = [
     "linear_plant",
     "linearise",
     "margins_along",
-    "margins_table",
+    "margins_markdown",
     "operating_point",
 ]

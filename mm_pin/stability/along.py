@@ -22,12 +22,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.laws.protocol import Law, first_state, is_law
+from mm_pin.laws.protocol import Law, ModelQuantitiesKernel, first_state, is_law
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.circle import CircleReference
 from mm_pin.references.line import LineReference
 from mm_pin.sensors import SensorSpec
-from mm_pin.sim.simulator import SimResult
+from mm_pin.sim.result import SimResult
 from mm_pin.stability.linearise import OperatingPoint, closed_loop, frame_motion, linear_plant, moving_state
 from mm_pin.stability.margins import analyse
 from mm_pin.validation import as_positive
@@ -81,15 +81,17 @@ def point_of_run(run: SimResult, k: int, law: Law, robot: MobileManipulator, rat
     rate, velocity = frame_motion(ref, t) if isinstance(ref, (CircleReference, LineReference)) else (0.0, (0.0, 0.0))
     q, nu = run.q[k], run.nu[k]
     tau = run.tau[k]
-    tau_before = run.tau[k - 1] if k > 0 else np.zeros(4)
+    tau_before = run.tau[k - 1] if k > 0 else np.zeros(robot.layout.n)
     a_m = robot.forward_dynamics(q, nu, tau_before + run.tau_d[k])
-    n_x = law.spec.n_state
+    spec = law.spec_for(robot.layout)
+    n_x = spec.n_state
     # The state the law reads at sample k is the one it left at the previous sample (its initial state at 0).
     if n_x and k >= ratio and "law_state" in run.signals:
         x = run.signals["law_state"][k - ratio]
     elif n_x:
         y0 = np.concatenate((q, nu, a_m, tau_before))
-        x = first_state(law, law.spec, t, y0, model=law.model if law.model is not None else robot)
+        kernel = ModelQuantitiesKernel(law.model if law.model is not None else robot)
+        x = first_state(law, spec, t, y0, kernel=kernel)
     else:
         x = np.zeros(0)
     return OperatingPoint(
@@ -99,7 +101,7 @@ def point_of_run(run: SimResult, k: int, law: Law, robot: MobileManipulator, rat
         t0=t,
         residual=float("nan"),
         x=np.asarray(x, dtype=float),
-        law=law.spec.name,
+        law=spec.name,
         velocity=velocity,
         a_m=a_m,
         tau_m=np.asarray(tau_before, dtype=float),

@@ -1,9 +1,11 @@
 """Linear models of the sampled closed loop: plant + any control law + sensors, about an operating point.
 
 State of the plant, in a frame that rotates with the reference at its angular rate
-``rate`` (zero at rest):
+``rate`` (zero at rest), sized by the robot's layout (n actuators, n_arm = n - 2 arm joints):
 
-    s = (x_r, y_r, phi_r, theta_1, theta_2, nu_L, nu_R, nu_1, nu_2)
+    s = (x_r, y_r, phi_r, arm coordinates (n_arm), nu (n))        (2 n + 1 states)
+
+for the packaged robot ``(x_r, y_r, phi_r, theta_1, theta_2, nu_L, nu_R, nu_1, nu_2)``,
 
 where ``(x_r, y_r) = R(-rate t) (x, y)`` is G in the rotating frame and
 ``phi_r = phi - rate t``. On the paper's circle the reference is a relative equilibrium:
@@ -50,18 +52,16 @@ from mm_pin.laws.protocol import (
     DYNAMIC_QUANTITIES,
     KINEMATIC_QUANTITIES,
     MODEL_QUANTITIES,
-    MQ_H_R,
-    MQ_J,
-    MQ_JDOT_NU,
-    MQ_M_R,
-    MQ_P,
     Law,
+    LawSpec,
+    ModelQuantitiesKernel,
     call_step,
     first_state,
+    flat_params,
     is_law,
-    model_quantities,
 )
-from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.model.layout import Layout
+from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.references.circle import CircleReference
 from mm_pin.references.line import LineReference
@@ -69,8 +69,24 @@ from mm_pin.sensors import SensorSpec
 from mm_pin.stability.poles import POLE_TOL, count_poles, structural
 from mm_pin.validation import FloatArray, as_positive
 
-#: Names of the linear model's plant states.
-STATE_NAMES: tuple[str, ...] = ("x_r", "y_r", "phi_r", "theta_1", "theta_2", "nu_L", "nu_R", "nu_1", "nu_2")
+
+def state_names(layout: Layout) -> tuple[str, ...]:
+    """Names of the linear model's plant states: ``x_r, y_r, phi_r``, the arm coordinates, ``nu_L, nu_R, nu_1, ...``."""
+    return (
+        "x_r",
+        "y_r",
+        "phi_r",
+        *layout.arm_coordinates,
+        "nu_L",
+        "nu_R",
+        *(f"nu_{i + 1}" for i in range(layout.n_arm)),
+    )
+
+
+def n_states(layout: Layout) -> int:
+    """Size of the linear model's plant state: 3 + n_arm + n."""
+    return 3 + layout.n_arm + layout.n
+
 
 _FD_STEP = 1e-6
 
@@ -81,12 +97,12 @@ class PlantJacobians:
 
     Attributes
     ----------
-    dq : ndarray, shape (4, 7)
+    dq : ndarray, shape (n, nv)
         With respect to the configuration, in the tangent space of Pinocchio's
         configuration, physical order (platform body-frame displacement, then joints).
-    dnu : ndarray, shape (4, 4)
+    dnu : ndarray, shape (n, n)
         With respect to nu.
-    dtau : ndarray, shape (4, 4)
+    dtau : ndarray, shape (n, n)
         With respect to tau: ``M_r^-1``.
     """
 
@@ -106,13 +122,13 @@ def plant_jacobians(robot: MobileManipulator, q: FloatArray, nu: FloatArray, tau
     tau = robot.check_nu(tau, "tau")
     model = robot.model
     data = model.createData()
-    S_pin = robot._S_pin
-    q_pin = robot._q_to_pin(q)
+    S_pin = robot.S_pin
+    q_pin = robot.q_to_pinocchio(q)
     nu_dot = robot.forward_dynamics(q, nu, tau)
     dtau_dq, dtau_dv, M = pin.computeRNEADerivatives(model, data, q_pin, S_pin @ nu, S_pin @ nu_dot)
     M_r = S_pin.T @ M @ S_pin
     M_r_inv = np.linalg.inv(0.5 * (M_r + M_r.T))
-    perm = robot._v_perm
+    perm = robot.v_perm
     dq = -M_r_inv @ (S_pin.T @ np.asarray(dtau_dq))[:, perm]
     dnu = -M_r_inv @ S_pin.T @ np.asarray(dtau_dv) @ S_pin
     return PlantJacobians(dq=dq, dnu=dnu, dtau=M_r_inv)
@@ -124,9 +140,9 @@ class OperatingPoint:
 
     Attributes
     ----------
-    s : ndarray, shape (9,)
-        Plant state in the rotating frame at ``t0`` (``STATE_NAMES``).
-    tau : ndarray, shape (4,)
+    s : ndarray, shape (2 n + 1,)
+        Plant state in the rotating frame at ``t0`` (:func:`state_names`).
+    tau : ndarray, shape (n,)
         Equilibrium torque in [N m] (``h_r`` of the steady motion).
     rate : float
         Angular rate of the rotating frame in [rad/s] (0 at rest).
@@ -140,7 +156,7 @@ class OperatingPoint:
         Name of the law whose equilibrium this is.
     velocity : tuple of float
         Velocity in [m/s] of the translating frame (a straight line at constant speed).
-    a_m, tau_m : ndarray, shape (4,), optional
+    a_m, tau_m : ndarray, shape (n,), optional
         What the sensors read there (default: 0 and ``tau``, as at an equilibrium); a
         frozen-time point along a run (:func:`mm_pin.stability.margins_along`) sets them.
     wheels : tuple of float
@@ -160,12 +176,12 @@ class OperatingPoint:
     wheels: tuple[float, float] = (0.0, 0.0)
 
     def world(self, s: FloatArray, t: float | None = None) -> tuple[FloatArray, FloatArray]:
-        """Physical q (7,) and nu (4,) of the moving-frame state ``s`` at ``t`` (default ``t0``)."""
+        """Physical q (nq,) and nu (n,) of the moving-frame state ``s`` at ``t`` (default ``t0``)."""
         return world_state(s, self.rate, self.t0 if t is None else t, self.velocity, self.wheels)
 
     def measured(self) -> tuple[FloatArray, FloatArray]:
         """The measured acceleration and torque at the point: (0, tau) at an equilibrium."""
-        a_m = np.zeros(4) if self.a_m is None else np.asarray(self.a_m, dtype=float)
+        a_m = np.zeros(self.tau.size) if self.a_m is None else np.asarray(self.a_m, dtype=float)
         tau_m = np.asarray(self.tau if self.tau_m is None else self.tau_m, dtype=float)
         return a_m, tau_m
 
@@ -211,24 +227,27 @@ def world_state(
     velocity: tuple[float, float] = (0.0, 0.0),
     wheels: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[FloatArray, FloatArray]:
-    """Physical q (7,) and nu (4,) of the moving-frame state ``s`` at time ``t``.
+    """Physical q (nq,) and nu (n,) of the moving-frame state ``s`` (2 n + 1,) at time ``t``.
 
     The frame rotates about the origin at ``rate`` and translates at ``velocity``:
     ``(x, y) = R(rate t) (x_r, y_r) + velocity t``, ``phi = phi_r + rate t``.
     """
+    n = (len(s) - 1) // 2
+    n_arm = n - 2
     c, sn = np.cos(rate * t), np.sin(rate * t)
     x = c * s[0] - sn * s[1] + velocity[0] * t
     y = sn * s[0] + c * s[1] + velocity[1] * t
-    return np.array([x, y, s[2] + rate * t, wheels[0], wheels[1], s[3], s[4]]), np.array(s[5:9])
+    q = np.array([x, y, s[2] + rate * t, wheels[0], wheels[1], *s[3 : 3 + n_arm]])
+    return q, np.array(s[3 + n_arm :])
 
 
 def moving_state(
     q: FloatArray, nu: FloatArray, rate: float, t: float, velocity: tuple[float, float] = (0.0, 0.0)
 ) -> FloatArray:
-    """The moving-frame state s (9,) of physical ``q``, ``nu`` at time ``t`` (inverse of :func:`world_state`)."""
+    """The moving-frame state s (2 n + 1,) of physical ``q``, ``nu`` at time ``t`` (inverse of :func:`world_state`)."""
     c, sn = np.cos(-rate * t), np.sin(-rate * t)
     x, y = q[0] - velocity[0] * t, q[1] - velocity[1] * t
-    return np.array([c * x - sn * y, sn * x + c * y, q[2] - rate * t, q[5], q[6], *nu])
+    return np.array([c * x - sn * y, sn * x + c * y, q[2] - rate * t, *q[5:], *nu])
 
 
 _ALL_QUANTITIES = frozenset(MODEL_QUANTITIES)
@@ -244,57 +263,74 @@ class LinearPlant:
     Attributes
     ----------
     A, B : ndarray
-        Continuous plant ``s_dot = A s + B tau`` (9 x 9, 9 x 4).
-    F_s : ndarray, shape (4, 9)
+        Continuous plant ``s_dot = A s + B tau`` (ns x ns, ns x n; ns = 2 n + 1).
+    F_s : ndarray, shape (n, ns)
         Acceleration ``nu_dot = F_s s + M_r^-1 tau`` (rows of A).
-    M_r_inv : ndarray, shape (4, 4)
+    M_r_inv : ndarray, shape (n, n)
         ``M_r^-1`` at the operating point.
-    M_r : ndarray, shape (4, 4)
+    M_r : ndarray, shape (n, n)
         The reduced inertia at the operating point.
     point : OperatingPoint
         Where the linearisation was made.
     robot : MobileManipulator or None
         The plant (None for a bare inertia, whose laws then may need no model quantities).
+    layout : Layout
+        The sizes and names (the robot's, or given for a bare inertia).
     """
 
     def __init__(
-        self, A: FloatArray, B: FloatArray, M_r: FloatArray, point: OperatingPoint, robot: MobileManipulator | None
+        self,
+        A: FloatArray,
+        B: FloatArray,
+        M_r: FloatArray,
+        point: OperatingPoint,
+        robot: MobileManipulator | None,
+        layout: Layout | None = None,
     ) -> None:
+        if layout is None:
+            if robot is None:
+                raise InvalidInputError("a LinearPlant without a robot needs its layout (the sizes and names)")
+            layout = robot.layout
+        self.layout = layout
+        nu_rows = slice(3 + layout.n_arm, 3 + layout.n_arm + layout.n)
         self.A, self.B = A, B
-        self.F_s = A[5:9]
+        self.F_s = A[nu_rows]
         self.M_r = M_r
-        self.M_r_inv = B[5:9]
+        self.M_r_inv = B[nu_rows]
         self.point = point
         self.robot = robot
         self._mq: dict[tuple[int, int, int], FloatArray] = {}
-        self._models: dict[int, MobileManipulator] = {}  # keeps the models whose ids key _mq alive
+        self._kernels: dict[int, ModelQuantitiesKernel] = {}  # keeps the models whose ids key _mq alive
 
     def continuous(self) -> control.StateSpace:
         """The continuous plant as a named ``control.StateSpace``: inputs tau_*, outputs s and nu_dot."""
-        C = np.vstack([np.eye(9), self.F_s])
-        D = np.vstack([np.zeros((9, 4)), self.M_r_inv])
+        layout = self.layout
+        ns, n = n_states(layout), layout.n
+        names = list(state_names(layout))
+        C = np.vstack([np.eye(ns), self.F_s])
+        D = np.vstack([np.zeros((ns, n)), self.M_r_inv])
         return control.ss(
             self.A,
             self.B,
             C,
             D,
-            states=list(STATE_NAMES),
-            inputs=[f"tau_{a}" for a in ACTUATOR_NAMES],
-            outputs=[*STATE_NAMES, *(f"nu_dot_{a}" for a in ACTUATOR_NAMES)],
+            states=names,
+            inputs=[f"tau_{a}" for a in layout.actuator_names],
+            outputs=[*names, *(f"nu_dot_{a}" for a in layout.actuator_names)],
             name="plant",
         )
 
     def model_quantities_at(self, model: MobileManipulator | None, i: int, sign: int, s: FloatArray) -> FloatArray:
         """All model quantities of ``model`` at the perturbed state ``s`` (keyed by (i, sign)), kept."""
         if model is None:  # a law that needs no model quantities
-            return np.full(50, np.nan)
-        self._models.setdefault(id(model), model)
+            return np.full(self.layout.mq_size, np.nan)
+        kernel = self._kernels.setdefault(id(model), ModelQuantitiesKernel(model))
         key = (id(model), i, sign)
         mq = self._mq.get(key)
         if mq is None:
             q, nu = self.point.world(s)
-            y = np.concatenate((q, nu, np.zeros(8)))
-            mq = self._mq[key] = model_quantities(model, y, _ALL_QUANTITIES)
+            y = np.concatenate((q, nu, np.zeros(2 * self.layout.n)))
+            mq = self._mq[key] = kernel(y, _ALL_QUANTITIES)
         return mq
 
 
@@ -305,32 +341,37 @@ def _step_size(value: float) -> float:
 def _kinematic_rates(
     robot: MobileManipulator, s: FloatArray, rate: float, velocity: tuple[float, float] = (0.0, 0.0)
 ) -> FloatArray:
-    S = robot._S
-    vx, omega = S[0] @ s[5:9], S[2] @ s[5:9]
+    """The time derivative of the moving-frame pose and arm coordinates: the rows of the plant state before nu."""
+    layout = robot.layout
+    S = robot.constraint_basis()
+    nu = s[3 + layout.n_arm :]
+    vx, omega = S[0] @ nu, S[2] @ nu
     return np.array(
         [
             np.cos(s[2]) * vx + rate * s[1] - velocity[0],
             np.sin(s[2]) * vx - rate * s[0] - velocity[1],
             omega - rate,
-            s[7],
-            s[8],
+            *nu[2:],
         ]
     )
 
 
-def _masked(mq: FloatArray, needs: frozenset[str]) -> FloatArray:
+def _masked(mq: FloatArray, needs: frozenset[str], layout: Layout) -> FloatArray:
     """``mq`` as the loops hand it: the kinematic group (position, J, J_dot nu) and the dynamic group
     (M_r, h_r) are computed when any of their members is declared, the rest is NaN."""
     out = mq.copy()
     if not needs & KINEMATIC_QUANTITIES:
-        out[MQ_P] = out[MQ_J] = out[MQ_JDOT_NU] = np.nan
+        for key in ("task_position", "J", "Jdot_nu"):
+            out[layout.mq_slice(key)] = np.nan
     if not needs & DYNAMIC_QUANTITIES:
-        out[MQ_M_R] = out[MQ_H_R] = np.nan
+        for key in ("M_r", "h_r"):
+            out[layout.mq_slice(key)] = np.nan
     return out
 
 
 def _law_call(
     law: Law,
+    spec: LawSpec,
     t: float,
     q: FloatArray,
     nu: FloatArray,
@@ -341,10 +382,9 @@ def _law_call(
     p: FloatArray,
 ) -> FloatArray:
     """(tau, x_next) of the law's step at one input, concatenated."""
-    spec = law.spec
     y = np.concatenate((q, nu, a_m, tau_m))
     try:
-        tau, x_next, _ = call_step(law, spec, t, y, np.array(x), p, mq=_masked(mq, spec.needs))
+        tau, x_next, _ = call_step(law, spec, t, y, np.array(x), p, mq=_masked(mq, spec.needs, spec.layout))
     except np.linalg.LinAlgError as exc:
         raise InvalidInputError(
             f"law {spec.name!r} cannot be evaluated at q = {np.array2string(q, precision=4)} ({exc}): "
@@ -378,9 +418,10 @@ def operating_point(
         The control law (any law of the protocol).
     t0 : float
         Time at which the rotating frame is expressed.
-    guess : ndarray, shape (9,), optional
+    guess : ndarray, shape (2 n + 1,), optional
         Start of the solve (default: the reference's configuration with the arm
-        reaching the tip reference and nu from the task velocities).
+        reaching the tip reference, by the closed-form inverse kinematics of a planar
+        two-link arm or from the arm's home posture otherwise, and nu from the task velocities).
     elbow : {1, -1}
         The arm's branch of that default start (the sign of theta_2): a tip reference is
         reached by two arm configurations, and the solve stays on the branch it starts on.
@@ -397,34 +438,41 @@ def operating_point(
     reference = law.reference if reference is None else reference
     rate, velocity = frame_motion(reference, t0)
     moving = rate != 0.0 or velocity != (0.0, 0.0)
-    spec = law.spec
-    model = law.model if law.model is not None else robot
-    p = np.array(law.params(), dtype=np.float64)
+    layout = robot.layout
+    spec = law.spec_for(layout)
+    kernel = ModelQuantitiesKernel(law.model if law.model is not None else robot)
+    p = flat_params(law, spec)
     if reference is None:
         raise InvalidInputError(f"law {spec.name!r} has no reference: pass one to operating_point")
     ref = reference.sample(t0)
+    ns, n = n_states(layout), layout.n
+    task = layout.task
     if guess is None:
-        heading = ref.position[2]
+        heading = ref.position[task.index("phi")]
+        F = ref.position[[task.index("x_F"), task.index("y_F")]]
+        E = ref.position[[task.index("x_E"), task.index("y_E")]]
         if rate != 0.0:  # heading set by F's velocity (the paper's heading reference is not realisable)
-            speed = np.linalg.norm(ref.velocity[:2])
-            heading = np.arctan2(ref.velocity[1], ref.velocity[0]) - np.arctan(robot.geometry.d * rate / speed)
-        q_guess = robot.configuration_from_task(ref.position[:2], heading, ref.position[3:5], elbow=elbow)
-        J, _ = robot.task_jacobian(q_guess, np.zeros(4))
-        nu_guess = np.linalg.lstsq(J[[0, 1, 3, 4]], ref.velocity[[0, 1, 3, 4]], rcond=None)[0]
+            v_F = ref.velocity[[task.index("x_F"), task.index("y_F")]]
+            speed = np.linalg.norm(v_F)
+            heading = np.arctan2(v_F[1], v_F[0]) - np.arctan(robot.geometry.d * rate / speed)
+        q_guess = _configuration_guess(robot, F, heading, E, elbow)
+        J, _ = robot.task_jacobian(q_guess, np.zeros(n))
+        rows = [i for i, r in enumerate(task.rows) if r != "phi"]
+        nu_guess = np.linalg.lstsq(J[rows], ref.velocity[rows], rcond=None)[0]
         guess = moving_state(q_guess, np.asarray(nu_guess, dtype=np.float64), rate, t0, velocity)
     n_x = spec.n_state
-    zeros = np.zeros(4)
+    zeros = np.zeros(n)
 
     def output(z: FloatArray, t: float) -> tuple[FloatArray, FloatArray]:
-        q, nu = world_state(z[:9], rate, t, velocity)
+        q, nu = world_state(z[:ns], rate, t, velocity)
         _, h_r = robot.reduced_dynamics(q, nu)
         y = np.concatenate((q, nu, zeros, h_r))
-        mq = model_quantities(model, y, spec.needs)
-        return _law_call(law, t, q, nu, zeros, h_r, mq, z[9:], p), h_r
+        mq = kernel(y, spec.needs)
+        return _law_call(law, spec, t, q, nu, zeros, h_r, mq, z[ns:], p), h_r
 
     def equations(z: FloatArray) -> FloatArray:
         out, h_r = output(z, t0)
-        return np.concatenate([_kinematic_rates(robot, z[:9], rate, velocity), out[:4] - h_r, out[4:] - z[9:]])
+        return np.concatenate([_kinematic_rates(robot, z[:ns], rate, velocity), out[:n] - h_r, out[n:] - z[ns:]])
 
     z0 = np.concatenate((np.asarray(guess, dtype=float), np.zeros(n_x)))
     if not moving:  # at rest the heading is free (a continuum of equilibria): the nearest one
@@ -453,11 +501,23 @@ def operating_point(
                 f"law {spec.name!r} is not invariant under the reference's rotation (e.g. unequal gains within the "
                 "x/y pairs): no time-invariant model in the rotating frame describes it; use margins_along on a run"
             )
-    q, nu = world_state(z[:9], rate, t0, velocity)
+    q, nu = world_state(z[:ns], rate, t0, velocity)
     _, h_r = robot.reduced_dynamics(q, nu)
     return OperatingPoint(
-        s=z[:9], tau=h_r, rate=rate, t0=float(t0), residual=residual, x=z[9:], law=spec.name, velocity=velocity
+        s=z[:ns], tau=h_r, rate=rate, t0=float(t0), residual=residual, x=z[ns:], law=spec.name, velocity=velocity
     )
+
+
+def _configuration_guess(
+    robot: MobileManipulator, F: FloatArray, heading: float, E: FloatArray, elbow: int
+) -> FloatArray:
+    """F at ``F`` with ``heading``, the arm reaching ``E`` (closed form) or at its home posture (any other arm)."""
+    try:
+        return robot.configuration_from_task(F, heading, E, elbow=elbow)
+    except InvalidInputError:
+        if len(robot.geometry.links) == 2:
+            raise  # a planar two-link arm out of reach: say so
+    return robot.home_configuration(F, heading)
 
 
 def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: object) -> LinearPlant:
@@ -467,21 +527,27 @@ def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: obje
     if not isinstance(point, OperatingPoint):
         raise InvalidInputError(f"point = {point!r}, expected an OperatingPoint (from operating_point)")
     rate, s0 = point.rate, point.s
+    layout = robot.layout
+    n, n_arm, ns = layout.n, layout.n_arm, n_states(layout)
+    if s0.shape != (ns,):
+        raise InvalidInputError(f"the operating point has {s0.size} states, expected {ns} for {layout.describe()}")
     q, nu = point.world(s0)
     check_joint_limits(robot, q, f"the operating point of {point.law!r}")
     jac = plant_jacobians(robot, q, nu, point.tau)
-    S = robot._S
-    vx = S[0] @ s0[5:9]
-    A = np.zeros((9, 9))
-    B = np.zeros((9, 4))
+    S = robot.constraint_basis()
+    arm, vel = slice(3, 3 + n_arm), slice(3 + n_arm, ns)
+    vx = S[0] @ s0[vel]
+    A = np.zeros((ns, ns))
+    B = np.zeros((ns, n))
     c, sn = np.cos(s0[2]), np.sin(s0[2])
-    A[0, 1], A[0, 2], A[0, 5:9] = rate, -sn * vx, c * S[0]
-    A[1, 0], A[1, 2], A[1, 5:9] = -rate, c * vx, sn * S[0]
-    A[2, 5:9] = S[2]
-    A[3, 7] = A[4, 8] = 1.0
-    A[5:9, 3:5] = jac.dq[:, 5:7]
-    A[5:9, 5:9] = jac.dnu
-    B[5:9] = jac.dtau
+    A[0, 1], A[0, 2], A[0, vel] = rate, -sn * vx, c * S[0]
+    A[1, 0], A[1, 2], A[1, vel] = -rate, c * vx, sn * S[0]
+    A[2, vel] = S[2]
+    for j in range(n_arm):
+        A[3 + j, 3 + n_arm + 2 + j] = 1.0
+    A[vel, arm] = jac.dq[:, 5 : 5 + n_arm]
+    A[vel, vel] = jac.dnu
+    B[vel] = jac.dtau
     if not (np.isfinite(A).all() and np.isfinite(B).all()):
         raise InvalidInputError(
             f"the plant linearised at the operating point (q = {np.array2string(q, precision=4)}, "
@@ -502,11 +568,14 @@ def check_joint_limits(robot: MobileManipulator, q: FloatArray, what: str) -> No
 
     A linearisation there describes a configuration the robot cannot take.
     """
-    for j, (angle, (lo, hi)) in enumerate(zip(q[5:7], robot.arm_joint_limits, strict=True)):
+    layout = robot.layout
+    names = layout.arm_coordinates
+    for j, (angle, (lo, hi)) in enumerate(zip(q[layout.arm_q], robot.arm_joint_limits, strict=True)):
         if not lo - JOINT_LIMIT_TOL <= angle <= hi + JOINT_LIMIT_TOL:  # the equilibrium solve's round-off
+            unit = "rad" if layout.arm[j].kind == "revolute" else "m"
             raise InvalidInputError(
-                f"{what} has theta_{j + 1} = {angle:.4f} rad, outside arm_joint_{j + 1}'s limits "
-                f"[{lo:.4f}, {hi:.4f}] rad in the URDF; a linear model there is not one of the robot"
+                f"{what} has {names[j]} = {angle:.4f} {unit}, outside {layout.arm[j].name}'s limits "
+                f"[{lo:.4f}, {hi:.4f}] {unit} in the URDF; a linear model there is not one of the robot"
             )
 
 
@@ -517,8 +586,8 @@ class LawJacobians:
     Attributes
     ----------
     D_s, D_a, D_t, D_x : ndarray
-        Torque rows: with respect to the plant state s (4 x 9), the measured acceleration
-        (4 x 4), the measured torque (4 x 4) and the law state (4 x n_x).
+        Torque rows: with respect to the plant state s (n x ns), the measured acceleration
+        (n x n), the measured torque (n x n) and the law state (n x n_x).
     E_s, E_a, E_t, E_x : ndarray
         The same for the next law state (n_x rows).
     """
@@ -556,10 +625,11 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
     """
     law = _as_law(law)
     point = plant.point
-    spec = law.spec
-    n_x = spec.n_state
+    layout = plant.layout
+    spec = law.spec_for(layout)
+    n_x, n, ns = spec.n_state, layout.n, n_states(layout)
     model = (law.model if law.model is not None else plant.robot) if spec.needs else None
-    p = np.array(law.params(), dtype=np.float64)
+    p = flat_params(law, spec)
     t0, s0 = point.t0, point.s
     a0, tm0 = point.measured()
     q0, nu0 = point.world(s0)
@@ -568,7 +638,7 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
     if x0.shape != (n_x,) or (point.law and point.law != spec.name):
         # a point made for another law (maps over laws): this law's own initial state there
         y0 = np.concatenate((q0, nu0, a0, tm0))
-        x0 = first_state(law, spec, t0, y0, mq=_masked(mq0, spec.needs))
+        x0 = first_state(law, spec, t0, y0, mq=_masked(mq0, spec.needs, layout))
 
     def at(i: int, sign: int, s: FloatArray, a: FloatArray, tm: FloatArray, x: FloatArray) -> FloatArray:
         if i >= 0:
@@ -576,12 +646,12 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
             mq = plant.model_quantities_at(model, i, sign, s)
         else:
             q, nu, mq = q0, nu0, mq0
-        return _law_call(law, t0, q, nu, a, tm, mq, x, p)
+        return _law_call(law, spec, t0, q, nu, a, tm, mq, x, p)
 
     columns = []
-    for i in range(9):
+    for i in range(ns):
         h = _step_size(s0[i])
-        ds = np.zeros(9)
+        ds = np.zeros(ns)
         ds[i] = h
         columns.append((at(i, 1, s0 + ds, a0, tm0, x0) - at(i, -1, s0 - ds, a0, tm0, x0)) / (2 * h))
     for block, value in (("a", a0), ("t", tm0), ("x", x0)):
@@ -597,24 +667,26 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
                 / (2 * h)
             )
     # The wheel angles: the rotating-frame model leaves them out, so the law must not use them.
+    kernel = ModelQuantitiesKernel(model) if model is not None else None
     for j in (3, 4):
-        dq = np.zeros(7)
+        dq = np.zeros(layout.nq)
         dq[j] = _FD_STEP
         y_terms = []
         for sign in (1.0, -1.0):
             q = q0 + sign * dq
             y = np.concatenate((q, nu0, a0, tm0))
-            mq = model_quantities(model, y, _ALL_QUANTITIES) if model is not None else np.full(50, np.nan)
-            y_terms.append(_law_call(law, t0, q, nu0, a0, tm0, mq, x0, p))
+            mq = kernel(y, _ALL_QUANTITIES) if kernel is not None else np.full(layout.mq_size, np.nan)
+            y_terms.append(_law_call(law, spec, t0, q, nu0, a0, tm0, mq, x0, p))
         slope = np.abs(y_terms[0] - y_terms[1]).max() / (2 * _FD_STEP)
         if slope > 1e-6 * max(1.0, float(np.abs(y_terms[0]).max())):
             raise InvalidInputError(
                 f"law {spec.name!r} depends on the wheel angle {('theta_L', 'theta_R')[j - 3]} "
                 f"(d/d theta = {slope:.3g}): the rotating-frame linear model leaves the wheel angles out"
             )
-    D = np.array(columns).T  # (4 + n_x, 9 + 8 + n_x)
-    rows_t, rows_x = slice(0, 4), slice(4, 4 + n_x)
-    c_s, c_a, c_t, c_x = slice(0, 9), slice(9, 13), slice(13, 17), slice(17, 17 + n_x)
+    D = np.array(columns).T  # (n + n_x, ns + 2 n + n_x)
+    rows_t, rows_x = slice(0, n), slice(n, n + n_x)
+    c_s, c_a, c_t = slice(0, ns), slice(ns, ns + n), slice(ns + n, ns + 2 * n)
+    c_x = slice(ns + 2 * n, ns + 2 * n + n_x)
     return LawJacobians(
         D[rows_t, c_s],
         D[rows_t, c_a],
@@ -729,7 +801,10 @@ def closed_loop(
         Not a law of the protocol, bad or conflicting Ts, or ``sensors.acceleration == "encoder"``.
     """
     law = _as_law(law)
-    spec = law.spec
+    layout = plant.layout
+    spec = law.spec_for(layout)
+    n, ns = layout.n, n_states(layout)
+    actuators = layout.actuator_names
     if Ts is None:
         Ts = spec.Ts if spec.Ts is not None else 1e-3
     Ts = as_positive(Ts, "Ts")
@@ -752,7 +827,7 @@ def closed_loop(
     D = sensors.extra_delay_samples
     with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # an overflow is reported below, in a sentence
-        discrete = control.sample_system(control.ss(plant.A, plant.B, np.eye(9), np.zeros((9, 4))), Ts, method="zoh")
+        discrete = control.sample_system(control.ss(plant.A, plant.B, np.eye(ns), np.zeros((ns, n))), Ts, method="zoh")
     Phi, Gam = np.asarray(discrete.A), np.asarray(discrete.B)
     if not (np.isfinite(Phi).all() and np.isfinite(Gam).all()):
         fastest = float(np.max(np.abs(np.linalg.eigvals(plant.A)), initial=0.0))
@@ -770,22 +845,22 @@ def closed_loop(
     F_s, M_inv = plant.F_s, plant.M_r_inv
     n_x = spec.n_state
 
-    # State X = [s (9), u_prev (4), f_tau (4), f_a (4), delay line tau (4 D), delay line a (4 D), law state (n_x)].
-    names = [*STATE_NAMES, *(f"u_prev_{a}" for a in ACTUATOR_NAMES)]
-    names += [f"f_tau_{a}" for a in ACTUATOR_NAMES] + [f"f_a_{a}" for a in ACTUATOR_NAMES]
-    names += [f"delay{j}_tau_{a}" for j in range(D) for a in ACTUATOR_NAMES]
-    names += [f"delay{j}_a_{a}" for j in range(D) for a in ACTUATOR_NAMES]
+    # State X = [s (ns), u_prev (n), f_tau (n), f_a (n), delay line tau (n D), delay line a (n D), law state (n_x)].
+    names = [*state_names(layout), *(f"u_prev_{a}" for a in actuators)]
+    names += [f"f_tau_{a}" for a in actuators] + [f"f_a_{a}" for a in actuators]
+    names += [f"delay{j}_tau_{a}" for j in range(D) for a in actuators]
+    names += [f"delay{j}_a_{a}" for j in range(D) for a in actuators]
     names += list(spec.state_names)
-    n = len(names)
-    i_s, i_up, i_ft, i_fa = slice(0, 9), slice(9, 13), slice(13, 17), slice(17, 21)
-    i_dt, i_da = slice(21, 21 + 4 * D), slice(21 + 4 * D, 21 + 8 * D)
-    i_x = slice(21 + 8 * D, n)
+    size = len(names)
+    i_s, i_up, i_ft, i_fa = slice(0, ns), slice(ns, ns + n), slice(ns + n, ns + 2 * n), slice(ns + 2 * n, ns + 3 * n)
+    i_dt, i_da = slice(ns + 3 * n, ns + 3 * n + n * D), slice(ns + 3 * n + n * D, ns + 3 * n + 2 * n * D)
+    i_x = slice(ns + 3 * n + 2 * n * D, size)
 
     def step(X: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         s, up, x = X[i_s], X[i_up], X[i_x]
         f_tau = X[i_ft] + alpha * (up - X[i_ft])
         f_a = X[i_fa] + alpha * (F_s @ s + M_inv @ up - X[i_fa])
-        line_t, line_a = X[i_dt].reshape(D, 4), X[i_da].reshape(D, 4)
+        line_t, line_a = X[i_dt].reshape(D, n), X[i_da].reshape(D, n)
         tau_m, a_m = (line_t[0], line_a[0]) if D else (f_tau, f_a)
         new_line_t = np.vstack([line_t[1:], f_tau]) if D else line_t
         new_line_a = np.vstack([line_a[1:], f_a]) if D else line_a
@@ -795,25 +870,25 @@ def closed_loop(
         return X_next, cmd
 
     # The update is linear: read off its matrices column by column (exact).
-    A = np.zeros((n, n))
-    C = np.zeros((4, n))
-    for j in range(n):
-        X = np.zeros(n)
+    A = np.zeros((size, size))
+    C = np.zeros((n, size))
+    for j in range(size):
+        X = np.zeros(size)
         X[j] = 1.0
-        A[:, j], C[:, j] = step(X, np.zeros(4))
-    B = np.zeros((n, 4))
-    for j in range(4):
-        u = np.zeros(4)
+        A[:, j], C[:, j] = step(X, np.zeros(n))
+    B = np.zeros((size, n))
+    for j in range(n):
+        u = np.zeros(n)
         u[j] = 1.0
-        B[:, j], cmd = step(np.zeros(n), u)
+        B[:, j], cmd = step(np.zeros(size), u)
         if np.any(cmd != 0.0):  # pragma: no cover - structural: the command uses u_(k-1) only
             raise MMPinError("the control law has a direct feedthrough of the current torque")
     # Drop the filter memory without a filter (alpha = 1 overwrites it): it changes no pole but zeros.
     unused = list(range(i_ft.start, i_fa.stop)) if alpha == 1.0 else []
     if unused:
-        if np.abs(A[np.ix_([i for i in range(n) if i not in unused], unused)]).max(initial=0.0) > 0:
+        if np.abs(A[np.ix_([i for i in range(size) if i not in unused], unused)]).max(initial=0.0) > 0:
             raise MMPinError("internal error: a dropped state is used")  # pragma: no cover
-        keep = [i for i in range(n) if i not in unused]
+        keep = [i for i in range(size) if i not in unused]
         A, B, C = A[np.ix_(keep, keep)], B[keep], C[:, keep]
         names = [names[i] for i in keep]
     del n_x
@@ -821,11 +896,11 @@ def closed_loop(
         A,
         B,
         -C,
-        np.zeros((4, 4)),
+        np.zeros((n, n)),
         dt=Ts,
         states=names,
-        inputs=[f"u_{a}" for a in ACTUATOR_NAMES],
-        outputs=[f"-tau_cmd_{a}" for a in ACTUATOR_NAMES],
+        inputs=[f"u_{a}" for a in actuators],
+        outputs=[f"-tau_cmd_{a}" for a in actuators],
         name=f"L_{spec.name}",
     )
     return ClosedLoopModel(spec.name, Ts, A + B @ C, open_loop, tuple(names), plant, spec.smooth)
@@ -842,7 +917,7 @@ def stability_boundary(
 ) -> float:
     """The scale c in (lo, hi) where the closed loop with the law ``law_at(c)`` loses stability.
 
-    Bisection on :meth:`ClosedLoopModel.is_stable`; ``lo`` must be stable and ``hi`` unstable.
+    Bisection on the growth radius's crossing of 1; ``lo`` must be stable and ``hi`` unstable.
 
     Raises
     ------
@@ -850,8 +925,8 @@ def stability_boundary(
         ``lo`` is unstable or ``hi`` stable.
     """
 
-    def stable(c: float) -> bool:
-        return closed_loop(plant, law_at(c), Ts, sensors).is_stable()
+    def stable(c: float) -> bool:  # the boundary is where a pole crosses |z| = 1 itself
+        return closed_loop(plant, law_at(c), Ts, sensors).growth_radius() < 1.0
 
     if not stable(lo) or stable(hi):
         raise InvalidInputError(f"the boundary is not bracketed by [{lo}, {hi}] (need stable at lo, unstable at hi)")

@@ -93,7 +93,8 @@ def stability_map(
             spec = None if sensors_at is None else sensors_at(float(x), float(y))
 
             def stable_at(k: float, x: float = float(x), y: float = float(y), spec: SensorSpec | None = spec) -> bool:
-                return closed_loop(plant, law_at(x, y, k), Ts=Ts, sensors=spec).is_stable()
+                # the margin's edge is where a pole crosses |z| = 1 itself
+                return closed_loop(plant, law_at(x, y, k), Ts=Ts, sensors=spec).growth_radius() < 1.0
 
             values[i, j] = closed_loop(plant, law_at(float(x), float(y), 1.0), Ts=Ts, sensors=spec).growth_radius()
             margin[i, j] = _scale_margin(stable_at, k_max)

@@ -1,8 +1,8 @@
 """Poles, loop-at-a-time margins, disk margins and sensitivity peaks of a sampled closed loop.
 
 Thin on python-control: ``stability_margins`` (on the frequency response over a dense
-grid up to Nyquist) on each loop broken at one actuator input with the other three
-closed, ``disk_margins`` on the 4x4 loop at the plant input, and the peaks of
+grid up to Nyquist) on each loop broken at one actuator input with the others
+closed, ``disk_margins`` on the n x n loop at the plant input, and the peaks of
 ``S = (I + L)^-1`` and ``T = I - S`` from the frequency response up to the Nyquist
 frequency. Delay margins are ``phase margin / gain crossover frequency``, minimised over
 all gain crossovers; the gain interval of each loop comes from the closed-loop poles.
@@ -18,13 +18,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from mm_pin.errors import InvalidInputError
-from mm_pin.experiments.scenarios import GainSet, LawChoice
-from mm_pin.laws.protocol import Law, is_law
-from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
-from mm_pin.references.base import TaskReference
-from mm_pin.sensors import SensorSpec
-from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point
+from mm_pin.stability.linearise import ClosedLoopModel
 from mm_pin.stability.poles import count_poles, structural
 from mm_pin.validation import FloatArray
 
@@ -141,7 +135,7 @@ def loop_at(model: ClosedLoopModel, i: int) -> control.StateSpace:
     """SISO loop broken at actuator ``i``'s input, the other loops closed."""
     L = model.open_loop
     A, B, C = np.asarray(L.A), np.asarray(L.B), np.asarray(L.C)
-    others = [j for j in range(4) if j != i]
+    others = [j for j in range(B.shape[1]) if j != i]
     A_i = A - B[:, others] @ C[others]  # close u_j = -(-tau_cmd_j): u = -L u for j != i
     return control.ss(A_i, B[:, [i]], C[[i]], np.zeros((1, 1)), dt=model.Ts)
 
@@ -153,7 +147,7 @@ def gain_interval(model: ClosedLoopModel, i: int, k_max: float = 1e3, tol: float
     """
     L = model.open_loop
     A, B, C = np.asarray(L.A), np.asarray(L.B), np.asarray(L.C)
-    others = [j for j in range(4) if j != i]
+    others = [j for j in range(B.shape[1]) if j != i]
     A_i = A - B[:, others] @ C[others]
 
     # The edges are where a pole crosses the unit circle: found by bisection on |z| < 1 itself
@@ -228,7 +222,7 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
     magnitude = np.abs(rates)
     damping = np.where(magnitude > 1e-12, real / np.where(magnitude > 0, magnitude, 1.0), 1.0)
     loops = []
-    for i, name in enumerate(ACTUATOR_NAMES):
+    for i, name in enumerate(model.plant.layout.actuator_names):
         loop = loop_at(model, i)
         response_i = control.frequency_response(loop, omega)
         # Margins from the frequency response on the dense grid: python-control's default
@@ -256,8 +250,8 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
         )
     dm, dgm, dpm = control.disk_margins(model.open_loop, omega)
     response = control.frequency_response(model.open_loop, omega)
-    L_jw = np.moveaxis(np.asarray(response.frdata), -1, 0)  # (n_omega, 4, 4)
-    eye = np.eye(4)
+    L_jw = np.moveaxis(np.asarray(response.frdata), -1, 0)  # (n_omega, n, n)
+    eye = np.eye(L_jw.shape[1])
     S_peak = T_peak = 0.0
     for Lw in L_jw:
         S = np.linalg.inv(eye + Lw)
@@ -281,75 +275,6 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
         sensitivity_peak=S_peak,
         complementary_peak=T_peak,
     )
-
-
-def margins_table(
-    robot: MobileManipulator,
-    laws: Sequence[LawChoice] | None = None,
-    gain_sets: Sequence[GainSet] = (),
-    *,
-    Ts: float = 1e-3,
-    sensors: SensorSpec | None = None,
-    reference: TaskReference | None = None,
-    at: str = "circle",
-) -> list[dict[str, object]]:
-    """One record per law x gain set: stability, poles, every margin (JSON-ready).
-
-    ``laws`` are names (:data:`mm_pin.experiments.scenarios.CONTROLLERS`, ``file.py:Name``,
-    ``module:Name``), factories ``(robot, reference, gains, Ts) -> Law`` or Law instances
-    (used as they are, once, whatever ``gain_sets``); default
-    :data:`mm_pin.experiments.scenarios.MARGIN_LAWS`. Linearised at the law's (relative) equilibrium:
-    ``at="circle"`` on the paper's circle (the steady run), ``at="start"`` at the paper's
-    start configuration held at rest (the arm configuration of the start transient, whose
-    reduced inertia is more coupled). An explicit ``reference`` overrides ``at``. A loop
-    that is not stable (unstable, or marginal: a pole within ``POLE_TOL`` of the unit
-    circle) gets its verdict and growth radius, and no margins.
-    """
-    from mm_pin.experiments.scenarios import (
-        MARGIN_LAWS,
-        PAPER_GAINS,
-        TUNED_GAINS,
-        paper_initial_state,
-        paper_reference,
-        resolve_law,
-    )
-    from mm_pin.references import PointToPointReference
-
-    if reference is None:
-        if at == "circle":
-            reference = paper_reference()
-        elif at == "start":
-            task = robot.task_position(paper_initial_state(robot)[0])
-            reference = PointToPointReference(task, task, 1.0, name="paper start, at rest")
-        else:
-            raise InvalidInputError(f"at = {at!r}, expected 'circle' or 'start'")
-    gain_sets = tuple(gain_sets) or (PAPER_GAINS, TUNED_GAINS)
-    records: list[dict[str, object]] = []
-    for choice in MARGIN_LAWS if laws is None else laws:
-        own = is_law(choice)
-        for gains in gain_sets[:1] if own else gain_sets:
-            law = resolve_law(choice, robot, reference, gains, Ts)
-            if not is_law(law):
-                raise InvalidInputError(
-                    f"controller {law.name!r} is written against Controller.compute: its state is hidden, so it "
-                    "cannot be linearised; write it as a Law (declare the state)"
-                )
-            assert isinstance(law, Law)
-            point = operating_point(robot, reference, law)
-            model = closed_loop(linear_plant(robot, point), law, Ts, sensors)
-            if model.is_stable():
-                record = analyse(model).as_dict()
-            else:
-                record = {
-                    "law": model.law,
-                    "stable": False,
-                    "verdict": model.verdict(),
-                    "spectral_radius": model.growth_radius(),
-                }
-            record["gains"] = "own" if own else gains.name
-            record["at"] = reference.name
-            records.append(record)
-    return records
 
 
 def margins_markdown(records: Sequence[dict[str, object]]) -> str:

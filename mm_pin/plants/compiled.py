@@ -1,0 +1,114 @@
+"""The plants' compiled twins: the robot and each plant rebuilt in the extension ``mm_pin._closed_loop``.
+
+The extension (``csrc/closed_loop.cpp``) rebuilds a robot's Pinocchio model joint by joint
+from the Python model's own numbers (:func:`joint_tuples`), with its task frames, its
+constraint basis, the map of its coordinates and its task plan (:func:`robot_model`), all
+sized by the robot's layout; each plant builds its twin on it (``Plant.native``). It is
+optional: :func:`available` says whether it was built.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.validation import FloatArray
+
+try:
+    from mm_pin import _closed_loop as extension  # type: ignore[attr-defined]
+
+    IMPORT_ERROR = ""
+except ImportError as exc:  # pragma: no cover - depends on the build
+    extension = None
+    IMPORT_ERROR = f"the extension mm_pin._closed_loop is not built ({exc})"
+
+
+def available() -> bool:
+    """True when the compiled loop is built and importable."""
+    return extension is not None
+
+
+def joint_tuples(model: pin.Model) -> list[tuple[Any, ...]]:
+    """Every joint of ``model`` as the extension rebuilds it: (kind, parent, placement, mass, lever, inertia, axis)."""
+    neutral = pin.neutral(model)
+    joints = []
+    for i in range(1, model.njoints):
+        joint = model.joints[i]
+        kind = joint.shortname()
+        axis = np.zeros(3)
+        if "Unaligned" in kind:  # the axis is the motion subspace's angular (or, prismatic, linear) part
+            jdata = joint.createData()
+            joint.calc(jdata, neutral[joint.idx_q : joint.idx_q + joint.nq])
+            S = np.asarray(jdata.S).reshape(6, -1)[:, 0]
+            axis = np.array(S[0:3] if "Prismatic" in kind else S[3:6], dtype=np.float64)
+        Y = model.inertias[i]
+        joints.append(
+            (
+                kind,
+                int(model.parents[i]),
+                np.asarray(model.jointPlacements[i].homogeneous),
+                float(Y.mass),
+                np.asarray(Y.lever),
+                np.asarray(Y.inertia),
+                axis,
+            )
+        )
+    return joints
+
+
+def robot_model(robot: MobileManipulator) -> Any:
+    """The extension's copy of ``robot``: the same joints, placements, inertias, task frames and coordinates.
+
+    Raises
+    ------
+    ValueError
+        The extension is not built, or a joint type it does not rebuild.
+    """
+    if extension is None:
+        raise ValueError(IMPORT_ERROR)
+    model = robot.model
+    fid_F, fid_E = robot.task_frames
+    frames = [
+        (int(model.frames[f].parentJoint), np.asarray(model.frames[f].placement.homogeneous)) for f in (fid_F, fid_E)
+    ]
+    plan = robot.task_plan
+    which = {fid_F: 0, fid_E: 1}
+    coordinates = robot.coordinates
+    return extension.RobotModel(
+        joint_tuples(model),
+        np.asarray(model.armature, dtype=np.float64),
+        np.asarray(model.gravity.vector, dtype=np.float64),
+        frames,
+        np.ascontiguousarray(robot.S_pin),
+        [tuple(int(i) for i in s) for s in coordinates.linear],
+        [tuple(int(i) for i in s) for s in coordinates.angles],
+        [int(i) for i in coordinates.v_perm],
+        int(plan.n_task),
+        [(which[fid], int(row), int(comp), int(count)) for fid, row, comp, count in plan.frames],
+        -1 if plan.heading is None else int(plan.heading),
+        [tuple(int(i) for i in p) for p in plan.posture],
+        robot.heading_row,
+    )
+
+
+def floor_step_seconds(robot: MobileManipulator, q: FloatArray, nu: FloatArray, calls: int) -> float:
+    """The Pinocchio floor of one closed-loop step, timed in C++: mean wall time in [s] over ``calls``.
+
+    Four ``crba`` + ``nonLinearEffects`` pairs (the RK4 stages) and the task kinematics
+    (forward kinematics, joint Jacobians, frame placements, and each task frame's Jacobian
+    and classical acceleration) at the physical configuration ``q`` (nq,) and reduced
+    velocity ``nu`` (n,): Pinocchio's own work per step, without any call overhead (what
+    ``bench/`` compares a loop's step with).
+
+    Raises
+    ------
+    ValueError
+        The extension is not built.
+    """
+    model = robot_model(robot)
+    q_pin = robot.coordinates.to_pin(np.asarray(q, dtype=np.float64))
+    v = robot.S_pin @ np.asarray(nu, dtype=np.float64)
+    return float(extension.floor_step_seconds(model, q_pin, v, int(calls)))

@@ -1,0 +1,96 @@
+"""The rolling plant: the constraint projected out, the reduced dynamics integrated by a commutator-free RK4.
+
+The plant state is ``(q, nu)``: the configuration on its manifold (Pinocchio's
+representation, SE(2) for the platform and circles for the wheels) and the reduced
+velocity. It is integrated with the fourth-order *commutator-free* Runge-Kutta method of
+Celledoni, Marthinsen and Owren (2003), which is classical RK4 on the velocity and takes
+every configuration update through ``pinocchio.integrate`` (the exponential map), so q
+stays on the manifold and the method keeps order 4 on the non-commutative SE(2):
+
+    Y2 = Y ⊕ h/2 F1,  Y3 = Y ⊕ h/2 F2,  Y4 = Y2 ⊕ h (F3 - F1/2),
+    Y' = Y ⊕ h/12 (3 F1 + 2 F2 + 2 F3 - F4) ⊕ h/12 (-F1 + 2 F2 + 2 F3 + 3 F4),
+
+with ``F = (S nu, nu_dot)``. On the velocity (a vector space) these reduce to the
+textbook RK4 weights 1/6, 1/3, 1/3, 1/6. The torque is held over the step; the
+disturbance ``tau_d(t)`` is evaluated at every stage time (the middle two share t + h/2).
+The first stage's acceleration is known at the step's start: ``nu_dot`` under the torque
+held before, corrected by ``M_r^-1 (tau_new - tau_old)`` when the law changes it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants import compiled
+from mm_pin.plants.base import DisturbanceFn, Plant
+from mm_pin.plants.kernels import PlantKernel, solve
+from mm_pin.validation import FloatArray
+
+
+class RollingPlant(Plant):
+    """The rolling plant of one robot (module docstring): exact while friction suffices."""
+
+    name = "rolling"
+
+    def __init__(self, robot: MobileManipulator) -> None:
+        super().__init__(robot)
+        self._data = robot.model.createData()
+        self._kernel: PlantKernel | None = None
+        self._empty: Mapping[str, FloatArray] = {}
+
+    def start(self, q: FloatArray, nu: FloatArray, tau: FloatArray, tau_d: FloatArray, dt: float) -> None:
+        robot = self.robot
+        kernel = self._kernel
+        if kernel is None or kernel.dt != dt:
+            kernel = self._kernel = PlantKernel(robot.model, self._data, robot.S_pin, dt)
+        self._accel, self._step = kernel.accel, kernel.step
+        self._coordinates = robot.coordinates
+        self._q_pin = robot.coordinates.to_pin(q)
+        self._q = q.tolist()
+        self._nu = np.array(nu, dtype=np.float64)
+        self._dt = dt
+        self._nu_dot, self._M_r = self._accel(self._q_pin, self._nu, tau + tau_d)
+        self._a1: FloatArray | None = None
+
+    def configuration(self) -> list[float]:
+        return self._q
+
+    def velocity(self) -> FloatArray:
+        return self._nu
+
+    def measured_acceleration(self) -> FloatArray:
+        return self._nu_dot
+
+    def command(self, tau_old: FloatArray, tau_new: FloatArray) -> None:
+        self._a1 = self._nu_dot + solve(self._M_r, tau_new - tau_old)
+
+    def advance(
+        self, tau: FloatArray, tau_d: FloatArray, t: float, disturbance: DisturbanceFn | None, last: bool
+    ) -> tuple[FloatArray, Mapping[str, FloatArray]]:
+        a1 = self._nu_dot if self._a1 is None else self._a1
+        self._a1 = None
+        if not last:
+            h = self._dt
+            if disturbance is None:
+                self._next = self._step(self._q_pin, self._nu, a1, tau, tau)
+            else:
+                d_mid = disturbance(t + 0.5 * h)
+                d_end = disturbance(t + h)
+                self._next = self._step(self._q_pin, self._nu, a1, tau + d_mid, tau + d_end)
+        return a1, self._empty
+
+    def finite(self) -> bool:
+        q_pin, nu = self._next
+        return bool(np.isfinite(nu).all() and np.isfinite(q_pin).all())
+
+    def settle(self, total: FloatArray) -> None:
+        self._q_pin, self._nu = self._next
+        self._q = self._coordinates.unwrap(self._q, self._q_pin)
+        self._nu_dot, self._M_r = self._accel(self._q_pin, self._nu, total)
+
+    def native(self) -> Any:
+        return compiled.extension.RollingPlant(compiled.robot_model(self.robot))  # robot_model raises without it
