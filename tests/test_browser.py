@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from mm_pin import viz as vz
 from mm_pin.laws.controller import FunctionController, ZeroTorque
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.sim.simulator import SimResult, Simulator
-from mm_pin.viz import meshcat as vz
 
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.2])
 NU0 = np.array([2.0, 1.5, 0.2, -0.2])

@@ -323,7 +323,7 @@ def test_live_session_on_an_offline_viewer(robot: Any, short_scenario: Any) -> N
     from mm_pin.cli import LiveSession
     from mm_pin.experiments.compare import run_one
     from mm_pin.experiments.scenarios import paper_initial_state
-    from mm_pin.viz.meshcat import create_viewer
+    from mm_pin.viz import create_viewer
 
     viewer = create_viewer(offline=True)
     q0 = paper_initial_state(robot)[0]
@@ -344,7 +344,7 @@ def test_live_session_stops_streaming_when_the_server_stops_answering(
 
     from mm_pin.cli import LiveSession
     from mm_pin.experiments.scenarios import paper_initial_state
-    from mm_pin.viz.meshcat import create_viewer
+    from mm_pin.viz import create_viewer
 
     session = LiveSession(
         robot, short_scenario, paper_initial_state(robot)[0], wait=False, viewer=create_viewer(offline=True)

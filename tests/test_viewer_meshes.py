@@ -1,4 +1,4 @@
-"""URDF mesh visuals in the meshcat viewer (mm_pin.viz.meshcat.RobotVisual).
+"""URDF mesh visuals in the meshcat viewer (mm_pin.viz.visual.RobotVisual).
 
 Each test writes a variant of the packaged URDF whose link ``arm_link_1`` is drawn with
 a mesh (a binary STL tetrahedron written here) and loads it into an offline viewer, with
@@ -21,9 +21,10 @@ from pathlib import Path
 
 import pytest
 
+from mm_pin import viz as vz
 from mm_pin.errors import URDFError
 from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
-from mm_pin.viz import meshcat as vz
+from mm_pin.viz.viewer import meshcat
 
 MESH_LINK = "arm_link_1"
 MESH_NODE = f"/meshcat/mm_pin/robot/visuals/{MESH_LINK}_0"  # Pinocchio names it <link>_<index>
@@ -73,7 +74,7 @@ def elsewhere(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return cwd
 
 
-def drawn_mesh(viewer: vz.meshcat.Visualizer) -> tuple[str, bytes]:
+def drawn_mesh(viewer: meshcat.Visualizer) -> tuple[str, bytes]:
     """(format, file bytes) of the mesh meshcat holds for arm_link_1's visual."""
     command = viewer.window.scene()[MESH_NODE]["object"]
     (geometry,) = command["object"]["geometries"]

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.viz import meshcat as vz
+from mm_pin.viz import viewer as vz
 
 pytestmark = pytest.mark.skipif(
     not sys.platform.startswith("linux") or not Path("/proc/net/tcp").exists(),
@@ -136,7 +136,7 @@ def test_server_stops_with_the_interpreter(ending: str) -> None:
     """At a normal exit atexit stops it; when no exit handler runs, it stops itself."""
     script = (
         "import os, sys\n"
-        "from mm_pin.viz.meshcat import create_viewer\n"
+        "from mm_pin.viz.viewer import create_viewer\n"
         "viewer = create_viewer()\n"
         "print('pid', viewer.window.server_proc.pid, flush=True)\n"
         f"{ending}\n"

@@ -1,4 +1,4 @@
-"""Meshcat replays, HTML export and live view (mm_pin.viz.meshcat), without a browser.
+"""Meshcat replays, HTML export and live view (mm_pin.viz), without a browser.
 
 Everything runs on offline viewers (no server, no socket) except one test that checks,
 on meshcat's real server started on 127.0.0.1, that the offline viewer records the same
@@ -18,13 +18,12 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
+from mm_pin import viz as vz
 from mm_pin.errors import InvalidInputError, MMPinError, ResultExistsError
 from mm_pin.laws.controller import FunctionController, ZeroTorque
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.sim.simulator import SimResult, Simulator
-from mm_pin.viz import meshcat as vz
-
-meshcat = vz.meshcat  # the meshcat package, imported by mm_pin.viz.meshcat without its import-time warning
+from mm_pin.viz.viewer import meshcat  # the meshcat package, imported there without its import-time warning
 
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.2])
 NU0 = np.array([2.0, 1.5, 0.2, -0.2])

@@ -19,9 +19,11 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from mm_pin.experiments.metrics import TrackErrors
-from mm_pin.model.robot import ACTUATOR_NAMES, MobileManipulator
+from mm_pin.experiments.support import load_history
+from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants.loads import SupportLoads
 from mm_pin.references.base import TaskReference
-from mm_pin.sim.simulator import SimResult
+from mm_pin.sim.result import SimResult
 
 if TYPE_CHECKING:
     from mm_pin.stability.along import MarginsAt  # pragma: no cover
@@ -60,14 +62,16 @@ def path_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], referen
     fig, ax = plt.subplots(figsize=(6, 6))
     t = next(iter(runs.values())).t
     ref = reference.path(t[::20])
-    ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1, label="F reference")
-    ax.plot(ref[:, 3], ref[:, 4], "k:", lw=1, label="tip reference")
+    task = robot.layout.task
+    F, E = [task.index("x_F"), task.index("y_F")], [task.index("x_E"), task.index("y_E")]
+    ax.plot(ref[:, F[0]], ref[:, F[1]], "k--", lw=1, label="F reference")
+    ax.plot(ref[:, E[0]], ref[:, E[1]], "k:", lw=1, label="tip reference")
     for label, run in runs.items():
         q = run.q[::20]
-        F = np.array([robot.point_F(qi) for qi in q])
-        E = np.array([robot.tip(qi) for qi in q])
-        ax.plot(F[:, 0], F[:, 1], lw=1.2, label=f"F, {label}")
-        ax.plot(E[:, 0], E[:, 1], lw=1.2, label=f"tip, {label}")
+        F_path = np.array([robot.point_F(qi) for qi in q])
+        E_path = np.array([robot.tip(qi) for qi in q])
+        ax.plot(F_path[:, 0], F_path[:, 1], lw=1.2, label=f"F, {label}")
+        ax.plot(E_path[:, 0], E_path[:, 1], lw=1.2, label=f"tip, {label}")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -78,16 +82,25 @@ def path_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], referen
     return fig
 
 
-def _per_actuator_figure(t: np.ndarray, series: Mapping[str, tuple[np.ndarray, str]], title: str) -> Figure:
-    """Four stacked panels, one per actuator; ``series`` maps a label to ((N, 4) data, line style)."""
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    for i, ax in enumerate(axes):
+def _actuators(run: SimResult) -> list[str]:
+    """The run's actuator names (its metadata's, or their indices)."""
+    names = run.metadata.get("actuator_names")
+    n = run.nu.shape[1]
+    return list(names) if isinstance(names, list) and len(names) == n else [f"actuator {i}" for i in range(n)]
+
+
+def _per_actuator_figure(
+    t: np.ndarray, series: Mapping[str, tuple[np.ndarray, str]], title: str, names: Sequence[str]
+) -> Figure:
+    """Stacked panels, one per actuator; ``series`` maps a label to ((N, n) data, line style)."""
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2 * len(names)), sharex=True, squeeze=False)
+    for i, ax in enumerate(axes[:, 0]):
         for label, (data, style) in series.items():
             ax.plot(t, data[:, i], lw=1, ls=style, label=label)
-        ax.set_ylabel(f"{ACTUATOR_NAMES[i]} [N m]")
+        ax.set_ylabel(f"{names[i]} [N m]")
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(title)
     fig.tight_layout()
     return fig
@@ -95,14 +108,15 @@ def _per_actuator_figure(t: np.ndarray, series: Mapping[str, tuple[np.ndarray, s
 
 def torque_figure(run: SimResult, title: str = "Actuator torques") -> Figure:
     """Actuator torques and disturbance torques over time."""
-    return _per_actuator_figure(run.t, {"tau": (run.tau, "-"), "tau_d": (run.tau_d, "-")}, title)
+    return _per_actuator_figure(run.t, {"tau": (run.tau, "-"), "tau_d": (run.tau_d, "-")}, title, _actuators(run))
 
 
 def afc_estimate_figure(run: SimResult, title: str = "AFC estimate against the disturbance") -> Figure:
     """The AFC's Q_hat against -tau_d (what it must cancel), per actuator."""
     if "Q_hat" not in run.signals:
         raise KeyError("the run has no 'Q_hat' signal (not an AFC run)")
-    return _per_actuator_figure(run.t, {"Q_hat": (run.signals["Q_hat"], "-"), "-tau_d": (-run.tau_d, "--")}, title)
+    series = {"Q_hat": (run.signals["Q_hat"], "-"), "-tau_d": (-run.tau_d, "--")}
+    return _per_actuator_figure(run.t, series, title, _actuators(run))
 
 
 def stability_map_figure(stability_map: StabilityMap, marks: Mapping[str, tuple[float, float]] | None = None) -> Figure:
@@ -154,7 +168,9 @@ def loop_figure(loop: control.StateSpace, omega: np.ndarray, title: str) -> Figu
     return fig
 
 
-def margins_along_figure(rows: Sequence[MarginsAt], title: str = "Margins along the run") -> Figure:
+def margins_along_figure(
+    rows: Sequence[MarginsAt], title: str = "Margins along the run", names: Sequence[str] | None = None
+) -> Figure:
     """Disk margin, max|z| and the critical loop against time (:func:`mm_pin.stability.along.margins_along`)."""
     t = np.array([r.t for r in rows])
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
@@ -163,7 +179,7 @@ def margins_along_figure(rows: Sequence[MarginsAt], title: str = "Margins along 
     axes[1].plot(t, [r.spectral_radius for r in rows], "o-")
     axes[1].axhline(1.0, color="r", lw=0.8)
     axes[1].set_ylabel("max |z|")
-    names = list(ACTUATOR_NAMES)
+    names = list(names) if names is not None else sorted({r.critical_loop for r in rows if r.critical_loop})
     axes[2].plot(t, [names.index(r.critical_loop) if r.critical_loop in names else np.nan for r in rows], "s")
     axes[2].set_yticks(range(len(names)), names)
     axes[2].set_ylabel("critical loop")
@@ -179,12 +195,10 @@ def loads_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], title:
     Left the first 0.2 s (the paper's start lives there), right the whole run; grey where a
     run is not valid (a contact unloaded or a wheel beyond friction), for the first run.
     """
-    from mm_pin.plants.loads import SupportLoads
-
     fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex="col", gridspec_kw={"width_ratios": [1, 2]})
     rows = (("least normal load [N]", "N"), ("friction use |F_t| / (mu N)", "use"), ("tip-over margin [m]", "tip"))
     for i, (name, run) in enumerate(runs.items()):
-        history = SupportLoads(robot).history(run, mu=mu, stride=1 if len(run) < 2000 else 2)
+        history = load_history(SupportLoads(robot), run, mu=mu, stride=1 if len(run) < 2000 else 2)
         series = {"N": history.N.min(axis=1), "use": history.friction_use.max(axis=1), "tip": history.tip_margin}
         for col, window in enumerate((history.t <= 0.2, np.ones_like(history.t, dtype=bool))):
             for row, (_, key) in enumerate(rows):

@@ -13,7 +13,7 @@ module runs meshcat's own :class:`~meshcat.servers.zmqserver.ZMQWebSocketBridge`
 
 Run it as ``python -m mm_pin.viz.server [--web-host HOST]``; like meshcat's launcher it
 prints ``zmq_url=tcp://127.0.0.1:PORT`` and ``web_url=http://HOST:PORT/static/`` on two
-lines, then serves until interrupted. :func:`mm_pin.viz.meshcat.create_viewer` starts it
+lines, then serves until interrupted. :func:`mm_pin.viz.viewer.create_viewer` starts it
 as a subprocess and reads those two lines.
 """
 

@@ -1,0 +1,7 @@
+"""``python -m mm_pin.cli ...``: the ``mm-pin`` command."""
+
+import sys
+
+from mm_pin.cli import main
+
+sys.exit(main())
