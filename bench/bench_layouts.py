@@ -1,0 +1,129 @@
+"""The compiled closed-loop step on arms of 2, 3, 4 and 7 joints, each against its robot's own Pinocchio floor.
+
+A plain script, not a test: nothing here is asserted. For each robot (the packaged one,
+and the packaged base carrying a generated arm, :mod:`mm_pin.model.generated`), each
+built-in law and the sliding-mode example run 3 s of their task (``task_reference``: the
+paper's circle where the arm reaches the paper's start, else the circle through the
+robot's start) under the paper's vibration carried to the robot's actuators, with ideal
+ActuatorSensors at dt = Ts = 1 ms, on the compiled loop; the best of ``--repeats`` runs on
+the process's CPU clock, after a warm-up run (numba's compilation is not timed), in
+microseconds per simulated millisecond (one step per ms).
+
+The floor is Pinocchio's own work per closed-loop step timed in C++
+(:func:`mm_pin.plants.compiled.floor_step_seconds`: four ``crba`` + ``nonLinearEffects``
+pairs and the task kinematics, at that robot's start), so the ratio says what the loop
+and the law add on top of the physics, robot by robot.
+
+    python bench/bench_layouts.py [--json bench/results/layouts-DATE.json] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "examples"))
+
+from _protocol import environment, render, write_json  # noqa: E402
+from sliding_mode import SlidingMode  # noqa: E402
+
+import mm_pin as mp  # noqa: E402
+from mm_pin.experiments.scenarios import CONTROLLERS, default_gains, make_controller, paper_initial_state  # noqa: E402
+from mm_pin.model.generated import ArmLink, generated_robot, planar_arm, spatial_arm  # noqa: E402
+from mm_pin.plants import compiled  # noqa: E402
+
+#: The laws timed on every robot (CONTROLLERS' names; computed-torque-120 is computed torque again).
+LAWS = ("rac", "rac-afc", "rac-piafc", "computed-torque", "pd")
+
+
+def seven_joint_arm() -> list[ArmLink]:
+    """Yaw, pitch, yaw, pitch, yaw, pitch, yaw: a 7-joint spatial arm of the Panda's pattern, sizes rounded."""
+    axes = ("yaw", "pitch", "yaw", "pitch", "yaw", "pitch", "yaw")
+    lengths = (0.05, 0.3, 0.05, 0.3, 0.05, 0.1, 0.05)
+    masses = (0.6, 0.5, 0.4, 0.4, 0.3, 0.2, 0.1)
+    return [
+        ArmLink(a, length, mass, rise=0.05 if k == 1 else 0.0, lower=-2.8, upper=2.8)
+        for k, (a, length, mass) in enumerate(zip(axes, lengths, masses, strict=True))
+    ]
+
+
+def robots() -> dict[str, mp.MobileManipulator]:
+    return {
+        "packaged (2 joints)": mp.MobileManipulator.from_urdf(),
+        "planar 3 joints": generated_robot(planar_arm(3)),
+        "planar 4 joints": generated_robot(planar_arm(4)),
+        "spatial 4 joints": generated_robot(spatial_arm()),
+        "spatial 7 joints": generated_robot(seven_joint_arm()),
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, default=None, help="also write the numbers as JSON here")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per law (default 5)")
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (default 3)")
+    args = parser.parse_args()
+    if not compiled.available():
+        print(f"the compiled loop is not built: {compiled.IMPORT_ERROR}", file=sys.stderr)
+        return 1
+    report: dict[str, dict[str, object]] = {}
+    rows: list[tuple[str, str]] = []
+    for label, robot in robots().items():
+        layout = robot.layout
+        reference = mp.task_reference(robot)
+        gains = default_gains(robot)
+        q0, nu0 = paper_initial_state(robot)
+        disturbance = mp.Vibration.paper().for_layout(layout)
+        floor = min(compiled.floor_step_seconds(robot, q0, nu0, 2000) for _ in range(50)) * 1e6
+        laws = {name: make_controller(name, robot, reference, gains, 1e-3) for name in LAWS}
+        assert set(LAWS) <= set(CONTROLLERS)
+        laws["sliding-mode (example)"] = SlidingMode(robot, reference, gains, 1e-3)
+        sim = mp.Simulator(robot)
+        per_ms: dict[str, float] = {}
+        status: dict[str, str] = {}
+        for name, law in laws.items():
+            sim.run(law, q0, nu0, 0.05, raise_on_divergence=False)  # compile and warm up
+            best = float("inf")
+            for _ in range(args.repeats):
+                sensors = mp.ActuatorSensors(mp.SensorSpec.ideal(), 1e-3)
+                t0 = time.process_time()
+                res = sim.run(
+                    law, q0, nu0, args.duration, disturbance=disturbance, sensors=sensors, raise_on_divergence=False
+                )
+                best = min(best, time.process_time() - t0)
+            steps = len(res) - 1
+            per_ms[name] = 1e6 * best / max(steps, 1)
+            status[name] = f"{res.metadata['backend']} loop, law {res.metadata['law_mode']}, {res.metadata['status']}"
+        report[label] = {
+            "n_arm": layout.n_arm,
+            "n": layout.n,
+            "n_task": layout.n_task,
+            "task": list(layout.task_names),
+            "pinocchio_floor_us": floor,
+            "us_per_step": per_ms,
+            "ratio_to_floor": {k: v / floor for k, v in per_ms.items()},
+            "status": status,
+        }
+        rows.append((f"{label}: n = {layout.n}, n_task = {layout.n_task}", f"floor {floor:6.2f} µs"))
+        for name, value in per_ms.items():
+            rows.append((f"  {name}", f"{value:7.2f} µs/step  {value / floor:5.2f}x floor  ({status[name]})"))
+    print(render(rows))
+    write_json(
+        args.json,
+        {
+            **environment(),
+            "duration_s": args.duration,
+            "repeats": args.repeats,
+            "clock": "process CPU time",
+            "robots": report,
+        },
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
