@@ -8,9 +8,10 @@ import pytest
 import mm_pin as mp
 from mm_pin.design import InfeasibleDesignError, afc_inertia, design_inertia, estimator_radius, mass_matrix_model
 from mm_pin.disturbances import with_inertia_scale, with_payload
+from mm_pin.experiments import scenarios
 
 TUNED_IN = [0.3, 0.3, 0.08, 0.01]
-TUNED_GAINS = mp.scenarios.TUNED_GAINS
+TUNED_GAINS = scenarios.TUNED_GAINS
 
 
 @pytest.fixture(scope="module")
@@ -210,7 +211,7 @@ def test_the_full_loop_ceiling_matches_the_full_linear_model(robot: mp.MobileMan
     from mm_pin.references import PointToPointReference
     from mm_pin.stability.linearise import linear_plant, operating_point, stability_boundary
 
-    q0, _ = mp.scenarios.paper_initial_state(robot)
+    q0, _ = scenarios.paper_initial_state(robot)
     task = robot.task_position(q0)
     hold = PointToPointReference(task, task, 1.0)
     rac = dataclasses.replace(TUNED_GAINS.rac, Kd=np.asarray(TUNED_GAINS.rac.Kd) * kd_scale)
@@ -501,3 +502,42 @@ def test_the_elbow_branch_of_the_linearisation_is_chosen(robot: mp.MobileManipul
     point = operating_point(robot, None, law, elbow=-1)
     np.testing.assert_allclose(point.s[3:5], [-2.175, -1.3], atol=1e-9)
     assert np.isfinite(linearise(robot, law, elbow=-1).growth_radius())
+
+
+@pytest.fixture(scope="module")
+def three_joint_design():  # type: ignore[no-untyped-def]
+    from mm_pin.model.generated import generated_robot, planar_arm
+
+    arm = generated_robot(planar_arm(3))
+    return arm, afc_inertia(arm)  # branch and bound: the default beyond two joints
+
+
+def test_branch_and_bound_certifies_a_three_joint_arm_at_random_plants_from_pinocchio(three_joint_design) -> None:  # type: ignore[no-untyped-def]
+    """rho(I - M_r^-1 IN) <= gamma at random configurations of a 3-joint arm, at the set's extremes."""
+    arm, design = three_joint_design
+    assert design.method == "branch-and-bound"
+    assert design.joint_names == tuple(j.name for j in arm.layout.arm)
+    rng = np.random.default_rng(5)
+    box = np.array(arm.arm_joint_limits)
+    n = arm.layout.n
+    loaded_arm = with_payload(arm, 2.0)
+    worst = 0.0
+    for theta in [*rng.uniform(box[:, 0], box[:, 1], size=(150, 3)), *(box[np.arange(3), c] for c in np.ndindex(2, 2, 2))]:
+        q = np.zeros(arm.layout.nq)
+        q[arm.layout.arm_q] = theta
+        nominal = arm.reduced_dynamics(q, np.zeros(n))[0]
+        payload = loaded_arm.reduced_dynamics(q, np.zeros(n))[0] - nominal
+        for scale, carried in ((0.8, 0.0), (1.2, 1.0), (0.8, 1.0), (1.2, 0.0)):  # the set's extreme plants
+            worst = max(worst, estimator_radius(scale * nominal + carried * payload, design.IN))
+    assert worst <= design.gamma + 1e-9
+    assert design.gamma < 1.0
+    # fewer cells than a default grid (25 corners per joint) would have, each one verified
+    assert design.cells < 24**3
+
+
+def test_branch_and_bound_is_no_worse_than_the_grid_on_the_packaged_robot(robot: mp.MobileManipulator, design) -> None:  # type: ignore[no-untyped-def]
+    """Both certify the whole box; refining only where the design binds loses less to the cells' margins."""
+    adaptive = afc_inertia(robot, method="branch-and-bound")
+    assert adaptive.method == "branch-and-bound"
+    assert adaptive.gamma <= design.gamma + 1e-9
+    assert adaptive.sdp_points < design.sdp_points  # a small active set of corners, not all 33^2
