@@ -2,12 +2,14 @@
 
 A plain script, not a test: nothing here is asserted. For each robot (the packaged one,
 and the packaged base carrying a generated arm, :mod:`mm_pin.model.generated`), each
-built-in law and the sliding-mode example run 3 s of their task (``task_reference``: the
-paper's circle where the arm reaches the paper's start, else the circle through the
-robot's start) under the paper's vibration carried to the robot's actuators, with ideal
-ActuatorSensors at dt = Ts = 1 ms, on the compiled loop; the best of ``--repeats`` runs on
-the process's CPU clock, after a warm-up run (numba's compilation is not timed), in
-microseconds per simulated millisecond (one step per ms).
+built-in law and the sliding-mode example hold the robot's start for 3 s under the paper's
+vibration carried to the robot's actuators, with ideal ActuatorSensors at dt = Ts = 1 ms,
+on the compiled loop; the best of ``--repeats`` runs on the process's CPU clock, after a
+warm-up run (numba's compilation is not timed), in microseconds per simulated millisecond
+(one step per ms). A law that does not hold the start under the vibration (the default
+gains of a generated arm are not tuned: RAC, with no disturbance estimate, leaves a small
+tip link at 100 rad/s) is timed without the disturbance; one that diverges even then is
+reported as diverged, with no time (a run that stops early times its fixed costs only).
 
 The floor is Pinocchio's own work per closed-loop step timed in C++
 (:func:`mm_pin.plants.compiled.floor_step_seconds`: four ``crba`` + ``nonLinearEffects``
@@ -35,6 +37,7 @@ import mm_pin as mp  # noqa: E402
 from mm_pin.experiments.scenarios import CONTROLLERS, default_gains, make_controller, paper_initial_state  # noqa: E402
 from mm_pin.model.generated import ArmLink, generated_robot, planar_arm, spatial_arm  # noqa: E402
 from mm_pin.plants import compiled  # noqa: E402
+from mm_pin.references import PointToPointReference  # noqa: E402
 
 #: The laws timed on every robot (CONTROLLERS' names; computed-torque-120 is computed torque again).
 LAWS = ("rac", "rac-afc", "rac-piafc", "computed-torque", "pd")
@@ -74,30 +77,40 @@ def main() -> int:
     rows: list[tuple[str, str]] = []
     for label, robot in robots().items():
         layout = robot.layout
-        reference = mp.task_reference(robot)
         gains = default_gains(robot)
         q0, nu0 = paper_initial_state(robot)
-        disturbance = mp.Vibration.paper().for_layout(layout)
+        task = robot.task_position(q0)
+        reference = PointToPointReference(task, task, 1.0)
+        vibration = mp.Vibration.paper().for_layout(layout)
         floor = min(compiled.floor_step_seconds(robot, q0, nu0, 2000) for _ in range(50)) * 1e6
         laws = {name: make_controller(name, robot, reference, gains, 1e-3) for name in LAWS}
         assert set(LAWS) <= set(CONTROLLERS)
         laws["sliding-mode (example)"] = SlidingMode(robot, reference, gains, 1e-3)
         sim = mp.Simulator(robot)
-        per_ms: dict[str, float] = {}
+        per_ms: dict[str, float | None] = {}
         status: dict[str, str] = {}
         for name, law in laws.items():
             sim.run(law, q0, nu0, 0.05, raise_on_divergence=False)  # compile and warm up
-            best = float("inf")
-            for _ in range(args.repeats):
-                sensors = mp.ActuatorSensors(mp.SensorSpec.ideal(), 1e-3)
-                t0 = time.process_time()
-                res = sim.run(
-                    law, q0, nu0, args.duration, disturbance=disturbance, sensors=sensors, raise_on_divergence=False
-                )
-                best = min(best, time.process_time() - t0)
-            steps = len(res) - 1
-            per_ms[name] = 1e6 * best / max(steps, 1)
-            status[name] = f"{res.metadata['backend']} loop, law {res.metadata['law_mode']}, {res.metadata['status']}"
+            condition = "vibration"
+            for disturbance in (vibration, None):
+                condition = "vibration" if disturbance is not None else "no disturbance"
+                best = float("inf")
+                for _ in range(args.repeats):
+                    sensors = mp.ActuatorSensors(mp.SensorSpec.ideal(), 1e-3)
+                    t0 = time.process_time()
+                    res = sim.run(
+                        law, q0, nu0, args.duration, disturbance=disturbance, sensors=sensors, raise_on_divergence=False
+                    )
+                    best = min(best, time.process_time() - t0)
+                    if res.metadata["status"] != "completed":
+                        break
+                if res.metadata["status"] == "completed":
+                    break
+            done = res.metadata["status"] == "completed"
+            per_ms[name] = 1e6 * best / (len(res) - 1) if done else None
+            status[name] = f"{res.metadata['backend']} loop, law {res.metadata['law_mode']}, " + (
+                condition if done else f"diverged at {res.t[-1]:.3f} s: {res.metadata.get('reason', '')}"
+            )
         report[label] = {
             "n_arm": layout.n_arm,
             "n": layout.n,
@@ -105,12 +118,13 @@ def main() -> int:
             "task": list(layout.task_names),
             "pinocchio_floor_us": floor,
             "us_per_step": per_ms,
-            "ratio_to_floor": {k: v / floor for k, v in per_ms.items()},
+            "ratio_to_floor": {k: (None if v is None else v / floor) for k, v in per_ms.items()},
             "status": status,
         }
         rows.append((f"{label}: n = {layout.n}, n_task = {layout.n_task}", f"floor {floor:6.2f} µs"))
         for name, value in per_ms.items():
-            rows.append((f"  {name}", f"{value:7.2f} µs/step  {value / floor:5.2f}x floor  ({status[name]})"))
+            timing = f"{'—':>7}{'':22}" if value is None else f"{value:7.2f} µs/step  {value / floor:5.2f}x floor"
+            rows.append((f"  {name}", f"{timing}  ({status[name]})"))
     print(render(rows))
     write_json(
         args.json,

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mm_pin.errors import InvalidInputError
 from mm_pin.references.base import PLANAR_ROWS, TaskReference, TaskSample
@@ -60,3 +61,16 @@ class PointToPointReference(TaskReference):
         dds = 60 * u * (1 - u) * (1 - 2 * u) / T**2 if 0.0 < u < 1.0 else 0.0
         delta = self.goal - self.start
         return TaskSample(self.start + s * delta, ds * delta, dds * delta)
+
+    def samples(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        # sample()'s expressions, evaluated in the same order on arrays (one call per chunk of a run).
+        if type(self).sample is not PointToPointReference.sample:  # a subclass's own sample decides
+            return super().samples(t)
+        T = self.duration
+        u = np.minimum(np.maximum(np.asarray(t, dtype=np.float64).reshape(-1) / T, 0.0), 1.0)
+        inside = (u > 0.0) & (u < 1.0)
+        s = u**3 * (10 - 15 * u + 6 * u * u)
+        ds = np.where(inside, 30 * u * u * (1 - u) ** 2 / T, 0.0)
+        dds = np.where(inside, 60 * u * (1 - u) * (1 - 2 * u) / T**2, 0.0)
+        delta = self.goal - self.start
+        return self.start + s[:, None] * delta, ds[:, None] * delta, dds[:, None] * delta
