@@ -39,7 +39,7 @@ closed_loop = Pybind11Extension(
         ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
         ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
     ],
-    extra_compile_args=["-O2", "-g0", "-fvisibility=hidden"],
+    extra_compile_args=["-O3", "-g0", "-fvisibility=hidden"],
     optional=True,
 )
 
