@@ -32,9 +32,12 @@ if [ "$(id -u)" -ne 0 ]; then
 fi
 
 export DEBIAN_FRONTEND=noninteractive
+# Another apt-get (a second checkout's make test, say) may hold dpkg's lock: wait for it to be released.
+LOCK_WAIT=(-o DPkg::Lock::Timeout=600)
 echo "install_chromium.sh: apt-get install chromium chromium-driver"
-$SUDO apt-get update -qq || give_up "apt-get update failed"
-$SUDO apt-get install -y -qq chromium chromium-driver >/dev/null || give_up "apt-get install chromium chromium-driver failed"
+$SUDO apt-get "${LOCK_WAIT[@]}" update -qq || give_up "apt-get update failed"
+$SUDO apt-get "${LOCK_WAIT[@]}" install -y -qq chromium chromium-driver >/dev/null \
+    || give_up "apt-get install chromium chromium-driver failed"
 command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1 \
     || give_up "chromium or chromedriver still missing after apt-get install"
 echo "install_chromium.sh: installed $(chromium --version 2>/dev/null | head -n 1)"

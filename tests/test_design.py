@@ -522,7 +522,8 @@ def test_branch_and_bound_certifies_a_three_joint_arm_at_random_plants_from_pino
     n = arm.layout.n
     loaded_arm = with_payload(arm, 2.0)
     worst = 0.0
-    for theta in [*rng.uniform(box[:, 0], box[:, 1], size=(150, 3)), *(box[np.arange(3), c] for c in np.ndindex(2, 2, 2))]:
+    corners = [box[np.arange(3), c] for c in np.ndindex(2, 2, 2)]
+    for theta in [*rng.uniform(box[:, 0], box[:, 1], size=(150, 3)), *corners]:
         q = np.zeros(arm.layout.nq)
         q[arm.layout.arm_q] = theta
         nominal = arm.reduced_dynamics(q, np.zeros(n))[0]
