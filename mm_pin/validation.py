@@ -16,6 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 from mm_pin.errors import InvalidInputError
 
 FloatArray = NDArray[np.float64]
+#: Index arrays (permutations, selections).
+IntArray = NDArray[np.intp]
 
 
 def as_vector(

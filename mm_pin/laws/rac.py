@@ -31,8 +31,9 @@ protocol (:mod:`mm_pin.laws.protocol`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -43,6 +44,7 @@ from mm_pin.laws.protocol import (
     KINEMATIC_QUANTITIES,
     Law,
     ModelQuantitiesKernel,
+    Size,
     check_reference,
     measurement_vector,
     reference_sample,
@@ -267,7 +269,13 @@ class RACLaw(Law):
     """
 
     needs = KINEMATIC_QUANTITIES
-    parameters = {"Kp": "task", "Kd": "task", "w": "task", "angle": "task", "limit": "actuator"}
+    parameters: ClassVar[Mapping[str, Size]] = {
+        "Kp": "task",
+        "Kd": "task",
+        "w": "task",
+        "angle": "task",
+        "limit": "actuator",
+    }
     signal_sizes = {"nu_dot_ref": "actuator", "task_error": "task"}
 
     def __init__(

@@ -50,7 +50,7 @@ from mm_pin.model.description import (
     read_geometry,
 )
 from mm_pin.model.layout import ArmJoint, Layout, TaskSpec
-from mm_pin.validation import FloatArray, as_vector, check_overflow
+from mm_pin.validation import FloatArray, IntArray, as_vector, check_overflow
 
 _ROOT_JOINT = "root_joint"
 #: Longest dimension (r, b, |d|, link lengths) accepted from a URDF, in [m].
@@ -133,7 +133,7 @@ class MobileManipulator:
         if model.nv != layout.nv:
             raise URDFError(f"{source}: expected nv = {layout.nv} for the layout, got {model.nv}")
         self._coordinates = _coordinates(model, root, ids)
-        self._v_perm = np.array(self._coordinates.v_perm, dtype=int)
+        self._v_perm = np.array(self._coordinates.v_perm, dtype=np.intp)
         n, nv = layout.n, layout.nv
         self._S = constraints.constraint_basis(geometry, layout)
         self._A = constraints.constraint_matrix(geometry, layout)
@@ -335,7 +335,7 @@ class MobileManipulator:
         return self._B_pin
 
     @property
-    def v_perm(self) -> FloatArray:
+    def v_perm(self) -> IntArray:
         """Pinocchio's velocity index of each physical velocity coordinate (nv,), read-only copy."""
         return self._v_perm.copy()
 
