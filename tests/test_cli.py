@@ -248,13 +248,19 @@ def test_live_view_streams_to_a_loopback_server() -> None:
     assert "warning" not in out.stderr
 
 
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_progress_bar_on_a_terminal_and_ctrl_c() -> None:
     """On a terminal (here a pty) a run longer than a second draws a tqdm bar; Ctrl-C stops it in one line."""
     main_fd, child_fd = pty.openpty()
     fcntl.ioctl(child_fd, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
     # The Python loop: the compiled one would finish 120 s before the bar's first second.
     cmd = [*MM_PIN, "simulate", "--duration", "120", "--backend", "python"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=child_fd)
+    # Ctrl-C's default action in the child, as on a terminal: a job started in the background by a shell
+    # without job control (``(make test &)``) inherits SIGINT ignored, and the run would rightly go on.
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=child_fd, preexec_fn=_sigint_default)
     os.close(child_fd)
     seen, interrupted = b"", False
     deadline = time.monotonic() + 120
