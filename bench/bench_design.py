@@ -29,20 +29,16 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+import bench_layouts  # noqa: E402
 from _protocol import environment, render, write_json  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
 from mm_pin.design import InfeasibleDesignError, afc_inertia  # noqa: E402
-from mm_pin.model.generated import generated_robot, planar_arm, spatial_arm  # noqa: E402
 
 
 def robots() -> dict[str, mp.MobileManipulator]:
-    return {
-        "packaged (2 joints)": mp.MobileManipulator.from_urdf(),
-        "planar 3 joints": generated_robot(planar_arm(3)),
-        "planar 4 joints": generated_robot(planar_arm(4)),
-        "spatial 4 joints": generated_robot(spatial_arm()),
-    }
+    """bench_layouts' robots of up to four joints (the sizes the design is measured for)."""
+    return {label: robot for label, robot in bench_layouts.robots().items() if robot.layout.n_arm <= 4}
 
 
 def main() -> int:
