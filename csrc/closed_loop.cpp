@@ -40,6 +40,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -78,6 +79,42 @@ inline double py_mod(double x, double y) {
   }
   return mod;
 }
+
+// Compile-time sizes of the hot arithmetic (M S, S^T M S, the LU of M_r, J S, the RK4 combinations): one
+// source, two instantiations. AnySizes (Eigen::Dynamic) serves every robot; PackagedSizes, the packaged
+// robot's (nv = 7, four actuators), is the one fixed instantiation, where it measurably pays: Eigen unrolls
+// fixed-size products and the 4 x 4 LU, with no dynamic-size kernel (bench/bench_user_law.py, docs/speed.md).
+// A RobotModel of those sizes takes it; tests/test_native_loop.py runs both on the packaged robot.
+template <int NV, int N>
+struct Sizes {
+  using VecV = Eigen::Matrix<double, NV, 1>;
+  using VecN = Eigen::Matrix<double, N, 1>;
+  using MatVV = Eigen::Matrix<double, NV, NV>;
+  using MatVN = Eigen::Matrix<double, NV, N>;
+  using MatNV = Eigen::Matrix<double, N, NV>;
+  using MatNN = Eigen::Matrix<double, N, N>;
+  using Mat6V = Eigen::Matrix<double, 6, NV>;
+  using Mat6N = Eigen::Matrix<double, 6, N>;
+};
+using AnySizes = Sizes<Eigen::Dynamic, Eigen::Dynamic>;
+using PackagedSizes = Sizes<7, 4>;
+
+// A buffer (sized once, on the heap) seen as an Eigen object of the sizes M: a fixed-size view when M is fixed.
+template <class M, class X>
+Eigen::Map<M> view(X& x) {
+  return Eigen::Map<M>(x.data(), x.rows(), x.cols());
+}
+template <class M, class X>
+Eigen::Map<const M> cview(const X& x) {
+  return Eigen::Map<const M>(x.data(), x.rows(), x.cols());
+}
+
+// An LU of M_r (n x n) for each instantiation: the fixed one lives inline, the dynamic one is sized at its first use.
+template <class Z>
+struct Solver {
+  Eigen::PartialPivLU<typename Z::MatNN> lu;
+};
+using Solvers = std::tuple<Solver<AnySizes>, Solver<PackagedSizes>>;
 
 pin::SE3 se3_from(const RowArray& H) {
   if (H.ndim() != 2 || H.shape(0) != 4 || H.shape(1) != 4) throw std::invalid_argument("a placement must be 4x4");
@@ -179,16 +216,17 @@ struct RobotModel {
   Mat M_full;  // M at the last call of mass_matrix (both triangles)
   std::vector<Mat> J6;  // one frame Jacobian per task frame: the columns outside its chain stay 0
   // Scratch of the dynamics (sized once).
-  Vec v, rhs, h;
-  Mat MS, STM;
+  Vec v, rhs, h, zero_v;
+  Mat MS, STM, JS;
   int iq_root = 0;  // Pinocchio's q index of the planar root's x
-  Eigen::PartialPivLU<Mat> lu;
+  bool fixed_sizes = false;  // whether the arithmetic runs on PackagedSizes
+  Solvers solvers;
 
   RobotModel(const std::vector<py::tuple>& joints, const RowArray& armature, const RowArray& gravity,
              const std::vector<py::tuple>& task_frames, const RowArray& S_pin, const std::vector<Slot>& linear_,
              const std::vector<Slot>& angles_, const std::vector<int>& v_perm_, int n_task_,
              const std::vector<std::array<int, 4>>& frame_rows, int heading_, const std::vector<std::array<int, 3>>& posture_,
-             const RowArray& heading_row_) {
+             const RowArray& heading_row_, bool allow_fixed_sizes) {
     build_model(model, joints, armature, gravity);
     // The task frames (F, E) as Pinocchio frames on the rebuilt model: (parent joint, placement).
     std::vector<pin::FrameIndex> fids;
@@ -225,11 +263,14 @@ struct RobotModel {
     M_full = Mat::Zero(nv, nv);
     J6.assign(frames.size(), Mat::Zero(6, nv));
     v = Vec::Zero(nv);
+    zero_v = Vec::Zero(nv);
     rhs = Vec::Zero(n);
     h = Vec::Zero(nv);
     MS = Mat::Zero(nv, n);
     STM = Mat::Zero(n, nv);
-    lu = Eigen::PartialPivLU<Mat>(n);
+    JS = Mat::Zero(6, n);
+    fixed_sizes = allow_fixed_sizes && nv == PackagedSizes::VecV::RowsAtCompileTime &&
+                  n == PackagedSizes::VecN::RowsAtCompileTime;
     bool found = false;
     for (const auto& s : linear)
       if (s.first == 0) {
@@ -258,6 +299,15 @@ struct RobotModel {
     }
   }
 
+  // Calls f(Z{}) with the sizes this robot's arithmetic runs on (PackagedSizes or AnySizes).
+  template <class F>
+  void sized(F&& f) {
+    if (fixed_sizes)
+      f(PackagedSizes{});
+    else
+      f(AnySizes{});
+  }
+
   // M (nv, nv) at q, both triangles (crba fills the upper one; the Python binding mirrors it too).
   const Mat& mass_matrix(const Vec& q) {
     pin::crba(model, data, q, pin::Convention::LOCAL);
@@ -273,45 +323,76 @@ struct RobotModel {
 
   // M_r = S^T (M S) and the reduced acceleration under tau_total at (q, v = S nu) (the rolling plant's forward dynamics).
   void accel_v(const Vec& q, const Vec& vel, const Vec& tau_total, Vec& nu_dot, Mat& M_r) {
-    MS.noalias() = mass_matrix(q) * S;
-    M_r.noalias() = ST * MS;
-    rhs = tau_total;
-    rhs.noalias() -= ST * nonlinear_effects(q, vel);
-    lu.compute(M_r);
-    nu_dot = lu.solve(rhs);
+    sized([&](auto z) {
+      using Z = decltype(z);
+      const auto S_ = cview<typename Z::MatVN>(S);
+      const auto ST_ = cview<typename Z::MatNV>(ST);
+      auto MS_ = view<typename Z::MatVN>(MS);
+      auto M_r_ = view<typename Z::MatNN>(M_r);
+      auto rhs_ = view<typename Z::VecN>(rhs);
+      MS_.noalias() = cview<typename Z::MatVV>(mass_matrix(q)) * S_;
+      M_r_.noalias() = ST_ * MS_;
+      rhs_ = cview<typename Z::VecN>(tau_total);
+      rhs_.noalias() -= ST_ * cview<typename Z::VecV>(nonlinear_effects(q, vel));
+      auto& lu = std::get<Solver<Z>>(solvers).lu;
+      lu.compute(M_r_);
+      view<typename Z::VecN>(nu_dot) = lu.solve(rhs_);
+    });
   }
 
   void accel(const Vec& q, const Vec& nu, const Vec& tau_total, Vec& nu_dot, Mat& M_r) {
-    v.noalias() = S * nu;
+    sized([&](auto z) {
+      using Z = decltype(z);
+      view<typename Z::VecV>(v).noalias() = cview<typename Z::MatVN>(S) * cview<typename Z::VecN>(nu);
+    });
     accel_v(q, v, tau_total, nu_dot, M_r);
   }
 
   // M_r (symmetrised) and h_r at (q, nu) (mm_pin.model.dynamics.reduced_dynamics): the law's model quantities,
   // in that function's order of products, (S^T M) S.
   void reduced_dynamics(const Vec& q, const Vec& nu, Mat& M_r, Vec& h_r) {
-    STM.noalias() = ST * mass_matrix(q);
-    M_r.noalias() = STM * S;
-    M_r = (0.5 * (M_r + M_r.transpose())).eval();
-    v.noalias() = S * nu;
-    h_r.noalias() = ST * nonlinear_effects(q, v);
+    sized([&](auto z) {
+      using Z = decltype(z);
+      const auto S_ = cview<typename Z::MatVN>(S);
+      const auto ST_ = cview<typename Z::MatNV>(ST);
+      auto STM_ = view<typename Z::MatNV>(STM);
+      auto M_r_ = view<typename Z::MatNN>(M_r);
+      STM_.noalias() = ST_ * cview<typename Z::MatVV>(mass_matrix(q));
+      M_r_.noalias() = STM_ * S_;
+      for (int i = 0; i < n; ++i)  // 0.5 (M_r + M_r^T), in place (the diagonal stays as it is: 0.5 (x + x) = x)
+        for (int j = i + 1; j < n; ++j) {
+          const double m = 0.5 * (M_r_(i, j) + M_r_(j, i));
+          M_r_(i, j) = m;
+          M_r_(j, i) = m;
+        }
+      view<typename Z::VecV>(v).noalias() = S_ * cview<typename Z::VecN>(nu);
+      view<typename Z::VecN>(h_r).noalias() = ST_ * cview<typename Z::VecV>(nonlinear_effects(q, v));
+    });
   }
 
   // Task position, Jacobian J (n_task, n) and J_dot nu (mm_pin.model.dynamics.task_kinematics).
   void task_kinematics(const Vec& q, const Vec& nu, const double* phys, Vec& p, Mat& J, Vec& Jdot_nu) {
-    v.noalias() = S * nu;
-    pin::forwardKinematics(model, data, q, v, Vec::Zero(nv));
-    pin::computeJointJacobians(model, data);
-    J.setZero();
-    Jdot_nu.setZero();
-    for (std::size_t f = 0; f < frames.size(); ++f) {
-      const auto& r = frames[f];
-      pin::getFrameJacobian(model, data, r.fid, pin::LOCAL_WORLD_ALIGNED, J6[f]);
-      J.middleRows(r.row, r.count).noalias() = J6[f].middleRows(r.comp, r.count) * S;
-      // Copies: linear() of the returned temporary would dangle.
-      const Eigen::Vector3d a =
-          pin::getFrameClassicalAcceleration(model, data, r.fid, pin::LOCAL_WORLD_ALIGNED).linear();
-      for (int c = 0; c < r.count; ++c) Jdot_nu(r.row + c) = a(r.comp + c);
-    }
+    sized([&](auto z) {
+      using Z = decltype(z);
+      const auto S_ = cview<typename Z::MatVN>(S);
+      view<typename Z::VecV>(v).noalias() = S_ * cview<typename Z::VecN>(nu);
+      pin::forwardKinematics(model, data, q, v, zero_v);
+      pin::computeJointJacobians(model, data);
+      J.setZero();
+      Jdot_nu.setZero();
+      auto JS_ = view<typename Z::Mat6N>(JS);
+      for (std::size_t f = 0; f < frames.size(); ++f) {
+        const auto& r = frames[f];
+        auto J6_ = view<typename Z::Mat6V>(J6[f]);
+        pin::getFrameJacobian(model, data, r.fid, pin::LOCAL_WORLD_ALIGNED, J6_);
+        JS_.noalias() = J6_ * S_;
+        J.middleRows(r.row, r.count) = JS_.middleRows(r.comp, r.count);
+        // Copies: linear() of the returned temporary would dangle.
+        const Eigen::Vector3d a =
+            pin::getFrameClassicalAcceleration(model, data, r.fid, pin::LOCAL_WORLD_ALIGNED).linear();
+        for (int c = 0; c < r.count; ++c) Jdot_nu(r.row + c) = a(r.comp + c);
+      }
+    });
     for (const auto& r : frames) {
       const Eigen::Vector3d x = pin::updateFramePlacement(model, data, r.fid).translation();
       for (int c = 0; c < r.count; ++c) p(r.row + c) = x(r.comp + c);
@@ -359,7 +440,7 @@ struct RollingPlant : Plant {
   // RK4 scratch
   Vec inc1, v2, v3, v4, nu2, nu3, nu4, a2, a3, a4, q2, q3, q4, qa, w1, w2, dq, tmp_n;
   Mat M_r_stage;
-  Eigen::PartialPivLU<Mat> lu;
+  Solvers solvers;
 
   explicit RollingPlant(std::shared_ptr<RobotModel> model) : km(std::move(model)) {
     const int n = km->n, nv = km->nv, nqp = km->model.nq;
@@ -369,7 +450,6 @@ struct RollingPlant : Plant {
     for (Vec* x : {&q_pin, &q_next, &q2, &q3, &q4, &qa}) *x = Vec::Zero(nqp);
     M_r = Mat::Zero(n, n);
     M_r_stage = Mat::Zero(n, n);
-    lu = Eigen::PartialPivLU<Mat>(n);
     phys.assign(km->nq, 0.0);
   }
 
@@ -389,9 +469,15 @@ struct RollingPlant : Plant {
   const Vec& measured_acceleration() const override { return nu_dot; }
 
   void command(const Vec& tau_old, const Vec& tau_new) override {
-    tmp_n = tau_new - tau_old;
-    lu.compute(M_r);
-    a1 = nu_dot + lu.solve(tmp_n);
+    km->sized([&](auto z) {
+      using Z = decltype(z);
+      using VN = typename Z::VecN;
+      auto tmp = view<VN>(tmp_n);
+      tmp = cview<VN>(tau_new) - cview<VN>(tau_old);
+      auto& lu = std::get<Solver<Z>>(solvers).lu;
+      lu.compute(cview<typename Z::MatNN>(M_r));
+      view<VN>(a1) = cview<VN>(nu_dot) + lu.solve(tmp);
+    });
     commanded = true;
   }
 
@@ -404,42 +490,50 @@ struct RollingPlant : Plant {
     const int n = km->n;
     total_mid = tau + Eigen::Map<const Vec>(d_mid, n);
     total_end = tau + Eigen::Map<const Vec>(d_end, n);
-    rk4_step();
+    km->sized([&](auto z) { rk4_step<decltype(z)>(); });
   }
 
+  template <class Z>
   void rk4_step() {
+    using VN = typename Z::VecN;
+    using VV = typename Z::VecV;
     const pin::Model& model = km->model;
-    const Mat& S = km->S;
+    const auto S = cview<typename Z::MatVN>(km->S);
+    auto inc1_ = view<VV>(inc1), v2_ = view<VV>(v2), v3_ = view<VV>(v3), v4_ = view<VV>(v4);
+    auto w1_ = view<VV>(w1), w2_ = view<VV>(w2), dq_ = view<VV>(dq);
+    auto nu_ = view<VN>(nu), nu2_ = view<VN>(nu2), nu3_ = view<VN>(nu3), nu4_ = view<VN>(nu4);
+    auto a1_ = view<VN>(a1), a2_ = view<VN>(a2), a3_ = view<VN>(a3), a4_ = view<VN>(a4);
+    auto tmp_ = view<VN>(tmp_n);
     const double hh = 0.5 * h;
     const double c = h * h / 12.0;
-    inc1.noalias() = (hh * S) * nu;  // h/2 S nu_1
+    inc1_.noalias() = (hh * S) * nu_;  // h/2 S nu_1
     pin::integrate(model, q_pin, inc1, q2);
-    nu2 = nu + hh * a1;
-    v2.noalias() = S * nu2;
+    nu2_ = nu_ + hh * a1_;
+    v2_.noalias() = S * nu2_;
     km->accel_v(q2, v2, total_mid, a2, M_r_stage);
 
-    dq = hh * v2;
+    dq_ = hh * v2_;
     pin::integrate(model, q_pin, dq, q3);
-    nu3 = nu + hh * a2;
-    v3.noalias() = S * nu3;
+    nu3_ = nu_ + hh * a2_;
+    v3_.noalias() = S * nu3_;
     km->accel_v(q3, v3, total_mid, a3, M_r_stage);
 
-    dq = h * v3 - inc1;
+    dq_ = h * v3_ - inc1_;
     pin::integrate(model, q2, dq, q4);  // h S (nu_3 - nu_1 / 2)
-    nu4 = nu + h * a3;                  // = nu_2 + h (a_3 - a_1 / 2)
-    v4.noalias() = S * nu4;
+    nu4_ = nu_ + h * a3_;               // = nu_2 + h (a_3 - a_1 / 2)
+    v4_.noalias() = S * nu4_;
     km->accel_v(q4, v4, total_end, a4, M_r_stage);
 
     // The two configuration increments and the velocity update of the Python kernel's K.
-    tmp_n = c * (a1 + a2 - a3);
-    w1 = inc1;
-    w1.noalias() += S * tmp_n;
-    tmp_n = c * (a1 + a2 + 3.0 * a3);
-    w2 = inc1;
-    w2.noalias() += S * tmp_n;
+    tmp_ = c * (a1_ + a2_ - a3_);
+    w1_ = inc1_;
+    w1_.noalias() += S * tmp_;
+    tmp_ = c * (a1_ + a2_ + 3.0 * a3_);
+    w2_ = inc1_;
+    w2_.noalias() += S * tmp_;
     pin::integrate(model, q_pin, w1, qa);
     pin::integrate(model, qa, w2, q_next);
-    nu_next = nu + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+    view<VN>(nu_next) = nu_ + (h / 6.0) * (a1_ + 2.0 * a2_ + 2.0 * a3_ + a4_);
   }
 
   bool finite() const override { return nu_next.allFinite() && q_next.allFinite(); }
@@ -1123,14 +1217,15 @@ PYBIND11_MODULE(_closed_loop, m) {
       .def(py::init<const std::vector<py::tuple>&, const RowArray&, const RowArray&, const std::vector<py::tuple>&,
                     const RowArray&, const std::vector<Slot>&, const std::vector<Slot>&, const std::vector<int>&, int,
                     const std::vector<std::array<int, 4>>&, int, const std::vector<std::array<int, 3>>&,
-                    const RowArray&>(),
+                    const RowArray&, bool>(),
            py::arg("joints"), py::arg("armature"), py::arg("gravity"), py::arg("task_frames"), py::arg("S_pin"),
            py::arg("linear"), py::arg("angles"), py::arg("v_perm"), py::arg("n_task"), py::arg("frame_rows"),
-           py::arg("heading"), py::arg("posture"), py::arg("heading_row"))
+           py::arg("heading"), py::arg("posture"), py::arg("heading_row"), py::arg("fixed_sizes") = true)
       .def_readonly("nq", &RobotModel::nq)
       .def_readonly("nv", &RobotModel::nv)
       .def_readonly("n", &RobotModel::n)
-      .def_readonly("n_task", &RobotModel::n_task);
+      .def_readonly("n_task", &RobotModel::n_task)
+      .def_readonly("fixed_sizes", &RobotModel::fixed_sizes);
   py::class_<Plant>(m, "Plant").def_property_readonly("n_signals", &Plant::n_signals);
   py::class_<RollingPlant, Plant>(m, "RollingPlant").def(py::init<std::shared_ptr<RobotModel>>(), py::arg("model"));
   py::class_<SlipPlant, Plant>(m, "SlipPlant")

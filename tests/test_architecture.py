@@ -110,10 +110,8 @@ def test_no_private_name_is_read_across_modules() -> None:
         bound: dict[str, str] = {}  # local names of imported mm_pin modules
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
-            if (
-                (isinstance(node, ast.ImportFrom)
-                and (node.module or "").startswith("mm_pin"))
-                or (isinstance(node, ast.ImportFrom) and node.level)
+            if (isinstance(node, ast.ImportFrom) and (node.module or "").startswith("mm_pin")) or (
+                isinstance(node, ast.ImportFrom) and node.level
             ):
                 for target, names, line in _imports(name, path, modules):
                     found += [
@@ -154,9 +152,17 @@ def test_no_other_object_s_private_attribute_is_touched() -> None:
 
 
 def test_no_robot_size_is_written_into_the_loop_or_the_laws() -> None:
-    """The compiled loop and the laws take every size from the Layout: no fixed-size Eigen type, no size constant."""
+    """The compiled loop and the laws take every size from the Layout: no fixed-size Eigen type, no size constant.
+
+    One exception, which the issue allows where it measurably pays: the packaged robot's sizes as the
+    one fixed instantiation of the hot arithmetic (``PackagedSizes``), declared once, beside the
+    dynamic one every robot can run on.
+    """
     source = (CSRC / "closed_loop.cpp").read_text()
     assert not re.search(r"constexpr\s+(int|long|std::size_t|Eigen::Index)\b", source)
+    instantiations = re.findall(r"using\s+(\w+)\s*=\s*Sizes<([^>]*)>;", source)
+    assert instantiations == [("AnySizes", "Eigen::Dynamic, Eigen::Dynamic"), ("PackagedSizes", "7, 4")]
+    assert source.count("Sizes<") == 2  # no other instantiation
     # fixed sizes only of physical space: the ground plane (2), 3-D vectors and rotations, 6-D twists
     sizes = re.findall(r"Matrix<double,\s*(\d+),\s*(\d+)>", source)
     sizes += [(d, d) for d in re.findall(r"(?:Vector|Matrix)(\d)d\b", source)]

@@ -25,6 +25,7 @@ from mm_pin.disturbances import ConstantLoad, Impact, Vibration, with_payload
 from mm_pin.errors import InvalidInputError
 from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, make_controller, paper_initial_state, paper_reference
 from mm_pin.laws import RAC, RACPIAFC, FunctionController
+from mm_pin.model.generated import generated_robot, planar_arm
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.plants import compiled
 from mm_pin.references import CircleReference
@@ -128,6 +129,29 @@ def test_native_run_equals_the_python_run(robot: MobileManipulator, case: str) -
         return sim.run(controller, q0, nu0, 0.8, disturbance=disturbance, sensors=sensors, backend=backend)
 
     _assert_same_run(*_both(run))
+
+
+@pytest.mark.parametrize("case", ["rac-piafc-filter-delay-Ts2ms", "computed-torque-120-Ts5ms", "pd"])
+def test_the_fixed_size_and_the_dynamic_size_arithmetic_give_the_same_run(
+    robot: MobileManipulator, case: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The packaged robot's sizes run on fixed-size Eigen types; forced onto the dynamic ones, the run is the same."""
+    name, spec, disturbance, Ts = CASES[case]
+    q0, nu0 = paper_initial_state(robot)
+    assert compiled.robot_model(robot).fixed_sizes and not compiled.robot_model(robot, fixed_sizes=False).fixed_sizes
+    assert not compiled.robot_model(generated_robot(planar_arm(3))).fixed_sizes  # other sizes: dynamic only
+
+    def run(fixed: bool) -> SimResult:
+        controller = make_controller(name, robot, paper_reference(), TUNED_GAINS, Ts)
+        sensors = IdealSensors() if spec is None else ActuatorSensors(spec, Ts)
+        original = compiled.robot_model
+        with monkeypatch.context() as patch:
+            patch.setattr(compiled, "robot_model", lambda r, fixed_sizes=True: original(r, fixed_sizes=fixed))
+            return Simulator(robot, dt=1e-3, Ts=Ts).run(
+                controller, q0, nu0, 0.8, disturbance=disturbance, sensors=sensors, backend="native"
+            )
+
+    _assert_same_run(run(False), run(True))
 
 
 def test_native_run_with_saturation_and_anti_windup_equals_the_python_run(robot: MobileManipulator) -> None:

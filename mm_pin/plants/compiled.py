@@ -9,6 +9,8 @@ optional: :func:`available` says whether it was built.
 
 from __future__ import annotations
 
+import threading
+import weakref
 from typing import Any
 
 import numpy as np
@@ -59,16 +61,17 @@ def joint_tuples(model: pin.Model) -> list[tuple[Any, ...]]:
     return joints
 
 
-def robot_model(robot: MobileManipulator) -> Any:
-    """The extension's copy of ``robot``: the same joints, placements, inertias, task frames and coordinates.
+#: Each robot's constructor arguments of its extension copy, read once per robot (a robot's model is fixed
+#: once built, as its S, coordinates and task plan are): about 0.08 ms of a run's fixed cost, twice per run.
+_ARGUMENTS: weakref.WeakKeyDictionary[MobileManipulator, tuple[Any, ...]] = weakref.WeakKeyDictionary()
+_ARGUMENTS_LOCK = threading.Lock()
 
-    Raises
-    ------
-    ValueError
-        The extension is not built, or a joint type it does not rebuild.
-    """
-    if extension is None:
-        raise ValueError(IMPORT_ERROR)
+
+def _arguments(robot: MobileManipulator) -> tuple[Any, ...]:
+    with _ARGUMENTS_LOCK:
+        known = _ARGUMENTS.get(robot)
+    if known is not None:
+        return known
     model = robot.model
     fid_F, fid_E = robot.task_frames
     frames = [
@@ -77,7 +80,7 @@ def robot_model(robot: MobileManipulator) -> Any:
     plan = robot.task_plan
     which = {fid_F: 0, fid_E: 1}
     coordinates = robot.coordinates
-    return extension.RobotModel(
+    arguments = (
         joint_tuples(model),
         np.asarray(model.armature, dtype=np.float64),
         np.asarray(model.gravity.vector, dtype=np.float64),
@@ -90,8 +93,30 @@ def robot_model(robot: MobileManipulator) -> Any:
         [(which[fid], int(row), int(comp), int(count)) for fid, row, comp, count in plan.frames],
         -1 if plan.heading is None else int(plan.heading),
         [tuple(int(i) for i in p) for p in plan.posture],
-        robot.heading_row,
+        np.array(robot.heading_row, dtype=np.float64),
     )
+    with _ARGUMENTS_LOCK:
+        _ARGUMENTS[robot] = arguments
+    return arguments
+
+
+def robot_model(robot: MobileManipulator, fixed_sizes: bool = True) -> Any:
+    """The extension's copy of ``robot``: the same joints, placements, inertias, task frames and coordinates.
+
+    A new copy each call (it holds its own Pinocchio data), built from arguments read once
+    per robot. ``fixed_sizes`` lets a robot of the packaged robot's sizes (nv = 7, four
+    actuators) run its arithmetic on fixed-size Eigen types (faster, the same formulas);
+    False keeps the dynamic-size instantiation every other robot runs on (for the tests
+    that compare both).
+
+    Raises
+    ------
+    ValueError
+        The extension is not built, or a joint type it does not rebuild.
+    """
+    if extension is None:
+        raise ValueError(IMPORT_ERROR)
+    return extension.RobotModel(*_arguments(robot), bool(fixed_sizes))
 
 
 def floor_step_seconds(robot: MobileManipulator, q: FloatArray, nu: FloatArray, calls: int) -> float:

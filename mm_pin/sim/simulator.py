@@ -589,14 +589,23 @@ def run_bytes(n_rows: int, n_signals: int, layout: Layout, *, native: bool, chun
     return n_rows * per_row + inputs
 
 
+#: Logs smaller than this are not checked against the memory left (reading it costs about 0.07 ms, a tenth
+#: of a short run's fixed cost): 16 MiB, a small part of what ``import mm_pin`` itself takes.
+UNCHECKED_BYTES = 16 * 2**20
+
+
 def check_memory(needed: int, what: str) -> None:
     """Refuse, before allocating, a run whose logs need more memory than is available.
+
+    Logs of less than :data:`UNCHECKED_BYTES` are not checked.
 
     Raises
     ------
     InvalidInputError
         ``needed`` exceeds :func:`available_memory`, with both figures and the remedy.
     """
+    if needed < UNCHECKED_BYTES:
+        return
     available = available_memory()
     if available is not None and needed > available:
         raise InvalidInputError(
