@@ -59,6 +59,7 @@ from abc import abstractmethod
 from collections import namedtuple
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -193,6 +194,11 @@ class LawSpec:
             out[name] = slice(start, start + size)
             start += size
         return out
+
+    @cached_property
+    def param_blocks(self) -> tuple[tuple[slice, bool], ...]:
+        """(slice of the flat ``p``, whether it is a scalar) of each block, in order (computed once per spec)."""
+        return tuple((sl, k in self.scalars) for k, sl in self.param_slices().items())
 
     @property
     def digest(self) -> str:
@@ -441,8 +447,7 @@ def _block(value: Any, size: int, name: str) -> FloatArray:
 def param_view(spec: LawSpec, p: FloatArray) -> Any:
     """The parameters' named view: one field per block (a float for a block of size 1)."""
     cls = _params_class(tuple(spec.params))
-    slices = spec.param_slices()
-    return cls(*(float(p[sl.start]) if k in spec.scalars else p[sl] for k, sl in slices.items()))
+    return cls(*(float(p[sl.start]) if scalar else p[sl] for sl, scalar in spec.param_blocks))
 
 
 def _params_class(fields: tuple[str, ...]) -> Any:
@@ -459,8 +464,7 @@ _PARAMS_CLASSES: dict[tuple[str, ...], Any] = {}
 def views(layout: Layout, y: FloatArray, mq: FloatArray, ref: FloatArray) -> tuple[Any, Any, Any]:
     """The named views of the flat ``y``, ``mq`` and ``ref`` (views into them, not copies)."""
     yv = Measured(*(y[layout.y_slice(k)] for k in Y_FIELDS))
-    shapes = layout.mq_shapes
-    mqv = ModelQuantities(*(mq[layout.mq_slice(k)].reshape(shapes[k]) for k in MQ_FIELDS))
+    mqv = ModelQuantities(*(mq[sl].reshape(shape) for _, sl, shape in layout.mq_blocks))
     refv = TaskTarget(*(ref[layout.ref_slice(k)] for k in REF_FIELDS))
     return yv, mqv, refv
 

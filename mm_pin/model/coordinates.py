@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -42,6 +43,11 @@ class Coordinates:
     linear: tuple[tuple[int, int], ...]
     angles: tuple[tuple[int, int], ...]
     v_perm: tuple[int, ...]
+
+    @cached_property
+    def _angle_rows(self) -> tuple[list[int], list[int]]:
+        """Pinocchio's q indices of the angles' cos and sin (computed once; the loops unwrap at every step)."""
+        return [k for _, k in self.angles], [k + 1 for _, k in self.angles]
 
     @property
     def nq(self) -> int:
@@ -83,8 +89,8 @@ class Coordinates:
         Each angle is ``p + ((w - p + pi) mod 2 pi) - pi`` with ``w`` Pinocchio's angle in
         (-pi, pi] and ``p`` the previous value (Python's float modulo, as the compiled loop).
         """
-        cos_idx = [k for _, k in self.angles]
-        wrapped = np.arctan2(q_pin.take([k + 1 for k in cos_idx]), q_pin.take(cos_idx)).tolist()
+        cos_idx, sin_idx = self._angle_rows
+        wrapped = np.arctan2(q_pin.take(sin_idx), q_pin.take(cos_idx)).tolist()
         qp = q_pin.tolist()
         out = list(previous)
         for i, k in self.linear:

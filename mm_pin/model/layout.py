@@ -34,6 +34,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from mm_pin.errors import InvalidInputError
 
@@ -231,26 +232,45 @@ class Layout:
         t = self.n_task
         return {"position": t, "velocity": t, "acceleration": t}
 
-    @property
+    @cached_property
     def y_size(self) -> int:
         return sum(self.y_sizes.values())
 
-    @property
+    @cached_property
     def mq_size(self) -> int:
         return sum(_count(s) for s in self.mq_shapes.values())
 
-    @property
+    @cached_property
     def ref_size(self) -> int:
         return sum(self.ref_sizes.values())
 
     def y_slice(self, block: str) -> slice:
-        return _slices(self.y_sizes)[block]
+        return self._y_slices[block]
 
     def mq_slice(self, block: str) -> slice:
-        return _slices({k: _count(s) for k, s in self.mq_shapes.items()})[block]
+        return self._mq_slices[block]
 
     def ref_slice(self, block: str) -> slice:
-        return _slices(self.ref_sizes)[block]
+        return self._ref_slices[block]
+
+    @cached_property
+    def mq_blocks(self) -> tuple[tuple[str, slice, tuple[int, ...]], ...]:
+        """(name, slice, shape) of each block of ``mq``, in order (computed once per layout)."""
+        shapes = self.mq_shapes
+        return tuple((k, self.mq_slice(k), shapes[k]) for k in shapes)
+
+    # Computed once per layout (the Python loop names its views at every sample).
+    @cached_property
+    def _y_slices(self) -> dict[str, slice]:
+        return _slices(self.y_sizes)
+
+    @cached_property
+    def _mq_slices(self) -> dict[str, slice]:
+        return _slices({k: _count(s) for k, s in self.mq_shapes.items()})
+
+    @cached_property
+    def _ref_slices(self) -> dict[str, slice]:
+        return _slices(self.ref_sizes)
 
     # ------------------------------------------------------------------ sizes by kind
     def size_of(self, kind: int | str) -> int:
