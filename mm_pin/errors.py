@@ -76,3 +76,8 @@ class SimulationDivergedError(MMPinError, RuntimeError):
 
 def _rebuild_diverged(message: str, t: float, reason: str, result: Any) -> SimulationDivergedError:
     return SimulationDivergedError(message, t=t, reason=reason, result=result)
+
+
+class URDFWarning(UserWarning):
+    """A URDF loaded with an approximation the message states (a wheel axis off by a small angle, a repaired inertia).
+    """

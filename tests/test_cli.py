@@ -17,11 +17,14 @@ import subprocess
 import sys
 import termios
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+
+from mm_pin.model.robot import packaged_urdf_path
 
 MM_PIN = [sys.executable, "-m", "mm_pin.cli"]
 
@@ -72,7 +75,10 @@ def test_help_on_every_command() -> None:
 def test_info_prints_the_urdf_parameters() -> None:
     out = run("info")
     assert out.returncode == 0
-    assert "wheel radius r = 0.11 m" in out.stdout and "reduced inertia" in out.stdout
+    assert "wheel_right_joint (right): r = 0.11 m, track 2b = 0.8 m" in out.stdout and "reduced inertia" in out.stdout
+    urdf = ET.fromstring(packaged_urdf_path().read_text())
+    total = sum(float(str(m.get("value"))) for m in urdf.iter("mass"))  # the file's own masses
+    assert f"mass {total:.6g} kg" in out.stdout
     assert "simulation loop: compiled" in out.stdout
 
 

@@ -104,13 +104,32 @@ def test_malformed_xml_raises(tmp_path: Path) -> None:
         MobileManipulator.from_urdf(path)
 
 
-@pytest.mark.parametrize("joint", ["wheel_left_joint", "wheel_right_joint", "arm_joint_1", "arm_joint_2"])
-def test_urdf_without_a_named_joint_raises(tmp_path: Path, joint: str) -> None:
+@pytest.mark.parametrize(
+    ("joint", "wheels", "arm"),
+    [
+        ("wheel_left_joint", ("renamed_joint", "wheel_right_joint"), ("arm_joint_1", "arm_joint_2")),
+        ("wheel_right_joint", ("wheel_left_joint", "renamed_joint"), ("arm_joint_1", "arm_joint_2")),
+        ("arm_joint_1", ("wheel_left_joint", "wheel_right_joint"), ("renamed_joint", "arm_joint_2")),
+    ],
+)
+def test_a_renamed_wheel_or_first_arm_joint_is_found_by_the_structure(
+    tmp_path: Path, joint: str, wheels: tuple[str, str], arm: tuple[str, ...]
+) -> None:
+    """The wheels: the one coaxial pair of continuous joints; the arm: the joints from the platform to the tip."""
     xml = packaged_urdf_path().read_text().replace(f'name="{joint}"', 'name="renamed_joint"')
     path = tmp_path / "renamed.urdf"
     path.write_text(xml)
-    with pytest.raises(URDFError, match=joint):
-        MobileManipulator.from_urdf(path)
+    robot = MobileManipulator.from_urdf(path)
+    assert robot.layout.wheels == wheels and tuple(j.name for j in robot.layout.arm) == arm
+    packaged = MobileManipulator.from_urdf()
+    q = packaged.home_configuration([0.2, 0.1], 0.3)
+    np.testing.assert_array_equal(robot.mass_matrix(q), packaged.mass_matrix(q))
+
+
+def test_a_joint_in_the_named_arm_chain_that_is_not_named_is_refused(tmp_path: Path) -> None:
+    xml = packaged_urdf_path().read_text().replace('name="arm_joint_2"', 'name="renamed_joint"')
+    with pytest.raises(URDFError, match=r"only fixed joints may sit between .* 'renamed_joint'"):
+        MobileManipulator.from_urdf_string(xml)
 
 
 def test_urdf_without_tip_raises() -> None:

@@ -247,11 +247,19 @@ def test_rotated_arm_mount_is_refused(xml: str, match: str) -> None:
         MobileManipulator.from_urdf_string(xml)
 
 
-def test_a_mount_that_moves_f_off_the_x_axis_is_refused() -> None:
-    """A yawed fixed mount puts arm_joint_1 beside the platform's x axis (F off the axis: issue 21's mounts)."""
+def test_a_mount_that_moves_f_off_the_x_axis_loads_and_places_f_where_asked() -> None:
+    """A yawed fixed mount puts arm_joint_1 beside the platform's x axis: F is read where Pinocchio has it."""
     xml = MOUNTED.replace('xyz="0.1 0 0.1" rpy="0 0 0"', 'xyz="0.1 0 0.1" rpy="0 0 1.5708"')
-    with pytest.raises(URDFError, match=r"arm_joint_1 origin must lie on the x axis of base_link, got \(0\.0999"):
-        MobileManipulator.from_urdf_string(xml)
+    robot = MobileManipulator.from_urdf_string(xml)
+    model = pin.buildModelFromXML(xml, pin.JointModelPlanar())
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    F = data.oMi[model.getJointId("arm_joint_1")].translation
+    assert abs(robot.geometry.d - F[0]) < 1e-15 and abs(robot.geometry.d_y - F[1]) < 1e-15
+    assert abs(F[1]) > 0.09 and robot.geometry.links == ()  # off the axis: no closed-form chain
+    for phi in (0.0, 0.7, -2.0):
+        q = robot.home_configuration([1.0, -0.5], phi)
+        np.testing.assert_allclose(robot.point_F(q), [1.0, -0.5], atol=1e-14)
 
 
 def test_a_pitched_mount_makes_a_spatial_arm_without_the_closed_form_kinematics() -> None:

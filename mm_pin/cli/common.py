@@ -63,7 +63,7 @@ def run_config(args: argparse.Namespace) -> RunConfig:
 def load_robot(args: argparse.Namespace, config: RunConfig | None = None) -> MobileManipulator:
     """``--urdf`` if given, else the config's ``[robot].urdf``, else the packaged robot."""
     path = args.urdf if args.urdf is not None else (config.urdf if config is not None else None)
-    return MobileManipulator.from_urdf(path)
+    return MobileManipulator.from_urdf(path, **robot_keywords(args))
 
 
 def check_controllers(names: Sequence[str]) -> None:
@@ -102,7 +102,7 @@ def replay_robots(args: argparse.Namespace, runs: Sequence[SimResult]) -> list[M
     if args.urdf is not None:
         from mm_pin.sim.result import urdf_sha256
 
-        robot = MobileManipulator.from_urdf(args.urdf)
+        robot = MobileManipulator.from_urdf(args.urdf, **robot_keywords(args))
         digest = urdf_sha256(robot.urdf_xml)
         for run in runs:
             recorded = run.metadata.get("robot_sha256")
@@ -229,6 +229,60 @@ def positive_int(text: str) -> int:
 
 
 def add_urdf(command: argparse.ArgumentParser) -> None:
-    """``--urdf`` after the command too (``mm-pin info --urdf robot.urdf``)."""
+    """``--urdf`` and the robot options after the command too (``mm-pin info --urdf robot.urdf``)."""
     # Also accepted after the command; SUPPRESS keeps a value given before it.
     command.add_argument("--urdf", default=argparse.SUPPRESS, help="robot URDF (as before the command)")
+    add_robot_options(command, argparse.SUPPRESS)
+
+
+def add_robot_options(parser: argparse.ArgumentParser, default: Any = None) -> None:
+    """What is what in the robot's URDF (:meth:`MobileManipulator.from_urdf`'s keywords)."""
+    group = parser.add_argument_group("robot (what is what in the URDF; default: detected)")
+    group.add_argument("--wheels", nargs=2, metavar=("LEFT", "RIGHT"), default=default, help="the wheel joints")
+    group.add_argument("--arm", nargs="+", metavar="JOINT", default=default, help="the arm joints, base first")
+    group.add_argument("--end-effector", metavar="LINK", default=default, help="the end effector's link")
+    group.add_argument("--casters", nargs="+", metavar="LINK", default=default, help="the caster links")
+    group.add_argument(
+        "--lock",
+        action="append",
+        metavar="JOINT=VALUE",
+        default=default,
+        help="lock a joint at a value [rad or m] (every other joint is locked at 0); repeatable",
+    )
+    group.add_argument(
+        "--wheel-radius", nargs="+", type=float, metavar="R", default=default, help="the wheel radius, or L R [m]"
+    )
+    group.add_argument(
+        "--repair-inertia",
+        action="store_true",
+        default=default if default is not None else False,
+        help="replace impossible inertias by the nearest physical ones (reported per link)",
+    )
+
+
+def robot_keywords(args: argparse.Namespace) -> dict[str, Any]:
+    """The robot options given on the command line, as :meth:`MobileManipulator.from_urdf` keywords."""
+    out: dict[str, Any] = {}
+    for key in ("wheels", "arm", "end_effector", "casters"):
+        if getattr(args, key, None) is not None:
+            out[key] = getattr(args, key)
+    locks = getattr(args, "lock", None)
+    if locks:
+        values = {}
+        for item in locks:
+            name, sep, value = item.partition("=")
+            if not sep or not name:
+                raise InvalidInputError(f"--lock {item!r}, expected JOINT=VALUE (a number, rad or m)")
+            try:
+                values[name] = float(value)
+            except ValueError:
+                raise InvalidInputError(f"--lock {item!r}: {value!r} is not a number (rad or m)") from None
+        out["locked"] = values
+    radius = getattr(args, "wheel_radius", None)
+    if radius is not None:
+        if len(radius) not in (1, 2):
+            raise InvalidInputError(f"--wheel-radius {radius}, expected one radius or two (left right)")
+        out["wheel_radius"] = radius[0] if len(radius) == 1 else tuple(radius)
+    if getattr(args, "repair_inertia", False):
+        out["repair_inertia"] = True
+    return out

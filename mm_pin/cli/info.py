@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+import pinocchio as pin
 
 from mm_pin.cli.common import load_robot
+from mm_pin.model.description import joint_axis
 
 NAME = "info"
 HELP = "the robot's parameters and reduced inertia"
@@ -24,7 +26,34 @@ def run(args: argparse.Namespace) -> int:
     layout = robot.layout
     print(f"robot: {robot.source}")
     print(f"  {layout.describe()}")
-    print(f"  wheel radius r = {g.r} m, half track b = {g.b} m, G to F d = {g.d} m")
+    rL, rR = g.radii
+    radius = f"r = {g.r:.6g} m" if rL == rR else f"r_L = {rL:.6g} m, r_R = {rR:.6g} m"
+    print(f"  wheels {layout.wheels[0]} (left), {layout.wheels[1]} (right): {radius}, track 2b = {2 * g.b:.6g} m")
+    print(
+        f"  G to F: d = {g.d + 0.0:.6g} m forward, {g.d_y + 0.0:.6g} m to the left; "
+        f"platform frame {g.root_height + 0.0:.6g} m above the ground"
+    )
+    model = robot.model
+    data = model.createData()
+    q_pin = pin.neutral(model)
+    pin.forwardKinematics(model, data, q_pin)
+    for joint in layout.arm:
+        jid = model.getJointId(joint.name)
+        axis = data.oMi[jid].rotation @ joint_axis(model, jid)
+        axis_text = ", ".join(f"{a + 0.0:.3g}" for a in axis)
+        print(f"  arm joint {joint.name} ({joint.kind}), axis ({axis_text}) in the platform frame at rest")
+    print(f"  end effector {robot.end_effector}; casters {', '.join(robot.casters) or 'none'}")
+    if robot.locked:
+        locked = ", ".join(f"{name} = {value:g}" for name, value in robot.locked)
+        print(f"  locked ({len(robot.locked)}): {locked}")
+    for repair in robot.inertia_repairs:
+        print(f"  repaired inertia: {repair.describe()}")
+    com = pin.centerOfMass(model, data, q_pin)
+    centre = ", ".join(f"{c + 0.0:.4g}" for c in com)
+    print(f"  mass {pin.computeTotalMass(model):.6g} kg, centre of mass at rest ({centre}) m")
+    pairs = zip(layout.arm, robot.arm_joint_limits, strict=True)
+    limits = ", ".join(f"{j.name} [{lo:.4g}, {hi:.4g}]" for j, (lo, hi) in pairs)
+    print(f"  joint limits: {limits}")
     if g.links:
         lengths = ", ".join(f"l{i + 1} = {v} m" for i, v in enumerate(g.links))
         print(f"  planar arm, link lengths {lengths} (reach {sum(g.links):.3f} m)")

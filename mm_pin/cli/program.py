@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from mm_pin.cli import compare, info, margins, simulate, tune, view
-from mm_pin.cli.common import add_urdf
+from mm_pin.cli.common import add_robot_options, add_urdf
 from mm_pin.errors import MMPinError, one_line
 
 #: The commands, in the order ``mm-pin --help`` lists them.
@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--urdf", default=None, help="robot URDF (default: the config's [robot].urdf, or the packaged robot)"
     )
+    add_robot_options(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="{info,simulate,compare,margins,view,tune}")
     for command in COMMANDS:
         subparser = sub.add_parser(command.NAME, help=command.HELP, description=command.DESCRIPTION)

@@ -5,8 +5,10 @@ own frame: ``v = (v_x, v_y, omega, dtheta_L, dtheta_R, arm rates)``. Each driven
 wheel's ground contact point has zero velocity in the ground plane (paper, eqs. 1-2):
 
 * no lateral slip of the axle:                 ``v_y = 0``
-* rolling of the left wheel at (0, +b):        ``v_x - b omega - r s_L dtheta_L = 0``
-* rolling of the right wheel at (0, -b):       ``v_x + b omega - r s_R dtheta_R = 0``
+* rolling of the left wheel at (0, +b):        ``v_x - b omega - r_L s_L dtheta_L = 0``
+* rolling of the right wheel at (0, -b):       ``v_x + b omega - r_R s_R dtheta_R = 0``
+
+(each wheel with its own radius, ``r_L = r_R = r`` on the packaged robot)
 
 (s = +1 when the wheel joint's axis is +y, so a positive rate drives forward). Written in
 the body frame these rows do not depend on q, hence ``A v = 0`` with a constant A (3, nv)
@@ -46,11 +48,11 @@ def constraint_basis(geometry: RobotGeometry, layout: Layout) -> FloatArray:
     layout : Layout
         The sizes: nv = 5 + n_arm, n = 2 + n_arm.
     """
-    r, b = geometry.r, geometry.b
+    (rL, rR), b = geometry.radii, geometry.b
     sL, sR = geometry.wheel_sign
     S = np.zeros((layout.nv, layout.n))
-    S[0, 0], S[0, 1] = 0.5 * r * sL, 0.5 * r * sR
-    S[2, 0], S[2, 1] = -0.5 * r * sL / b, 0.5 * r * sR / b
+    S[0, 0], S[0, 1] = 0.5 * rL * sL, 0.5 * rR * sR
+    S[2, 0], S[2, 1] = -0.5 * rL * sL / b, 0.5 * rR * sR / b
     S[3:, :] = np.eye(layout.n)
     return S
 
@@ -63,10 +65,10 @@ def constraint_matrix(geometry: RobotGeometry, layout: Layout) -> FloatArray:
     the rolling rows a longitudinal force at a wheel's contact point (which also exerts
     -r*F on the wheel and -/+ b*F of yaw moment on the platform).
     """
-    r, b = geometry.r, geometry.b
+    (rL, rR), b = geometry.radii, geometry.b
     sL, sR = geometry.wheel_sign
     A = np.zeros((3, layout.nv))
     A[0, 1] = 1.0
-    A[1, 0], A[1, 2], A[1, 3] = 1.0, -b, -r * sL
-    A[2, 0], A[2, 2], A[2, 4] = 1.0, b, -r * sR
+    A[1, 0], A[1, 2], A[1, 3] = 1.0, -b, -rL * sL
+    A[2, 0], A[2, 2], A[2, 4] = 1.0, b, -rR * sR
     return A

@@ -24,9 +24,12 @@ def contact_points_in_world(robot: MobileManipulator, q: ArrayLike) -> FloatArra
     q = robot.check_q(q)
     model, data = robot.model, robot.model.createData()
     pin.framesForwardKinematics(model, data, robot.q_to_pinocchio(q))
-    r = robot.geometry.r
+    radii = robot.geometry.radii
     return np.array(
-        [data.oMf[model.getFrameId(name)].translation - np.array([0.0, 0.0, r]) for name in _wheel_frames(robot)]
+        [
+            data.oMf[model.getFrameId(name)].translation - np.array([0.0, 0.0, r])
+            for name, r in zip(_wheel_frames(robot), radii, strict=True)
+        ]
     )
 
 
@@ -44,9 +47,9 @@ def contact_point_jacobian(robot: MobileManipulator, q: ArrayLike) -> FloatArray
     qp = robot.q_to_pinocchio(q)
     pin.computeJointJacobians(model, data, qp)
     pin.updateFramePlacements(model, data)
-    offset = np.array([0.0, 0.0, -robot.geometry.r])  # c - o, world axes
     rows = []
-    for name in _wheel_frames(robot):
+    for name, r in zip(_wheel_frames(robot), robot.geometry.radii, strict=True):
+        offset = np.array([0.0, 0.0, -r])  # c - o, world axes
         J = pin.getFrameJacobian(model, data, model.getFrameId(name), pin.LOCAL_WORLD_ALIGNED)
         J_contact = J[:3] - pin.skew(offset) @ J[3:]
         rows.append(J_contact[:2])
@@ -69,9 +72,9 @@ def contact_point_drift(robot: MobileManipulator, q: ArrayLike, v: ArrayLike) ->
     vp = robot.v_to_pinocchio(v)
     pin.forwardKinematics(model, data, qp, vp, np.zeros(model.nv))
     pin.updateFramePlacements(model, data)
-    offset = np.array([0.0, 0.0, -robot.geometry.r])
     out = []
-    for name in _wheel_frames(robot):
+    for name, r in zip(_wheel_frames(robot), robot.geometry.radii, strict=True):
+        offset = np.array([0.0, 0.0, -r])
         acc = pin.getFrameClassicalAcceleration(model, data, model.getFrameId(name), pin.LOCAL_WORLD_ALIGNED)
         out.append((acc.linear + np.cross(acc.angular, offset))[:2])
     return np.concatenate(out)

@@ -12,25 +12,29 @@ from __future__ import annotations
 import io
 import itertools
 import re
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 import yourdfpy
 
-from mm_pin.errors import InvalidInputError, URDFError
+from mm_pin.errors import InvalidInputError, URDFError, URDFWarning
 from mm_pin.model.layout import ArmJoint, Layout, TaskSpec
 from mm_pin.validation import FloatArray
 
 #: The URDF names the package looks for when none are given.
 DEFAULT_WHEELS: tuple[str, str] = ("wheel_left_joint", "wheel_right_joint")
 DEFAULT_END_EFFECTOR = "tip"
-_BASE_FRAME = "base_link"
 _ARM_JOINT = re.compile(r"arm_joint_(\d+)$")
 #: Largest |R - I| entry accepted as "unrotated" for an arm joint origin.
 _MOUNT_ROTATION_ATOL = 1e-9
 #: Largest |axis - vertical| accepted for a joint of a planar arm.
 _AXIS_ATOL = 1e-9
+#: Largest angle in [rad] between a wheel's axis and the axle accepted (with a warning above 1e-9): CAD
+#: exports round rpy (TurtleBot3's -1.57 for -pi/2 tilts it by 8e-4 rad).
+WHEEL_AXIS_MAX_TILT = 0.02
+_ROOT = "root_joint"
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,12 @@ class RobotGeometry:
     planar : bool
         Every arm joint moves the end effector in the horizontal plane (vertical revolute
         axes, horizontal prismatic axes): the task then holds E's (x, y) only.
+    wheel_radii : (float, float), optional
+        Each wheel's radius (left, right) when they differ (None: both r).
+    height : float, optional
+        Height of the platform frame's origin above the ground (None: r, the frame on the axle).
+    d_y : float
+        F's lateral offset in [m] from the platform's x axis (0 for an arm on the axis).
     """
 
     r: float
@@ -64,6 +74,19 @@ class RobotGeometry:
     links: tuple[float, ...] = ()
     wheel_sign: tuple[float, float] = (1.0, 1.0)
     planar: bool = True
+    wheel_radii: tuple[float, float] | None = None
+    height: float | None = None
+    d_y: float = 0.0
+
+    @property
+    def radii(self) -> tuple[float, float]:
+        """Each wheel's own radius (left, right) in [m]; r is their mean."""
+        return (self.r, self.r) if self.wheel_radii is None else self.wheel_radii
+
+    @property
+    def root_height(self) -> float:
+        """Height in [m] of the platform frame's origin above the ground (r when it sits on the axle)."""
+        return self.r if self.height is None else self.height
 
     @property
     def l1(self) -> float:
@@ -86,19 +109,26 @@ class RobotGeometry:
 
 @dataclass(frozen=True)
 class RobotOptions:
-    """What :meth:`MobileManipulator.from_urdf` was told: the names of the wheels, the arm and E.
+    """What :meth:`MobileManipulator.from_urdf` was told: the names of the wheels, the arm and E, and the rest.
 
     Kept with the robot so that a variant built from edited URDF text (a payload, scaled
-    inertias) reads the same layout.
+    inertias) reads the same layout. ``wheels = None`` detects them; ``casters`` None
+    takes the links named ``caster*``; ``locked`` holds the values of joints locked at
+    other than their neutral value (every joint that is neither a wheel nor the arm's is
+    locked); ``wheel_radius`` overrides the radii read from the wheels' collision shapes.
     """
 
-    wheels: tuple[str, str] = DEFAULT_WHEELS
+    wheels: tuple[str, str] | None = DEFAULT_WHEELS
     arm: tuple[str, ...] | None = None
     end_effector: str = DEFAULT_END_EFFECTOR
     task: tuple[str, ...] | None = None
+    casters: tuple[str, ...] | None = None
+    locked: tuple[tuple[str, float], ...] = ()
+    wheel_radius: tuple[float, float] | None = None
+    repair_inertia: bool = False
 
 
-def default_task(n_arm: int, *, planar: bool) -> tuple[str, ...]:
+def default_task(n_arm: int, *, planar: bool, kinds: tuple[str, ...] | None = None) -> tuple[str, ...]:
     """The task rows for an arm of ``n_arm`` joints: F, the heading and E, and posture rows if E leaves it redundant.
 
     E is held in the plane (``x_E, y_E``) for a planar arm and in 3-D otherwise; an arm with
@@ -108,7 +138,8 @@ def default_task(n_arm: int, *, planar: bool) -> tuple[str, ...]:
     rows = ["x_F", "y_F", "phi", "x_E", "y_E"] + ([] if planar else ["z_E"])
     e_rows = 2 if planar else 3
     if n_arm > e_rows:
-        layout = Layout(tuple(ArmJoint(f"j{i}") for i in range(n_arm)))
+        kinds = kinds if kinds is not None else ("revolute",) * n_arm
+        layout = Layout(tuple(ArmJoint(f"j{i}", kinds[i]) for i in range(n_arm)))
         rows += list(layout.arm_coordinates)
     return tuple(rows)
 
@@ -117,9 +148,8 @@ def detect_layout(model: pin.Model, source: str, *, planar: bool = True) -> Layo
     """The layout of a model whose joints carry the packaged robot's names (``arm_joint_<k>``)."""
     arm = arm_by_name(model, source)
     kinds = [joint_kind(model, model.getJointId(a)) for a in arm]
-    return Layout(
-        tuple(ArmJoint(a, k) for a, k in zip(arm, kinds, strict=True)), TaskSpec(default_task(len(arm), planar=planar))
-    )
+    task = TaskSpec(default_task(len(arm), planar=planar, kinds=tuple(kinds)))
+    return Layout(tuple(ArmJoint(a, k) for a, k in zip(arm, kinds, strict=True)), task)
 
 
 def arm_by_name(model: pin.Model, source: str) -> tuple[str, ...]:
@@ -140,6 +170,108 @@ def arm_by_name(model: pin.Model, source: str) -> tuple[str, ...]:
             "name the arm's joints with arm=[...]"
         )
     return tuple(arm)
+
+
+def detect_wheels(model: pin.Model, source: str) -> tuple[str, str]:
+    """The driven wheels of a model that does not name them: ``wheel_left_joint``/``wheel_right_joint``, else the
+    one pair of continuous joints on coaxial, horizontal axes (left: the one on +y).
+
+    Raises
+    ------
+    URDFError
+        No such pair, or more than one: the candidates and the option that picks them.
+    """
+    if all(model.existJointName(n) for n in DEFAULT_WHEELS):
+        return DEFAULT_WHEELS
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    found = []
+    for jid in range(2, model.njoints):
+        if model.nqs[jid] != 2 or model.nvs[jid] != 1:
+            continue
+        axis = data.oMi[jid].rotation @ joint_axis(model, jid)
+        if abs(float(axis[2])) <= WHEEL_AXIS_MAX_TILT:
+            found.append((model.names[jid], axis, np.array(data.oMi[jid].translation)))
+    pairs = []
+    for (na, aa, ca), (nb, ab, cb) in itertools.combinations(found, 2):
+        gap = cb - ca
+        parallel = abs(abs(float(aa @ ab)) - 1.0) <= WHEEL_AXIS_MAX_TILT
+        coaxial = np.linalg.norm(gap) > 0 and abs(abs(float(gap @ aa)) / np.linalg.norm(gap) - 1.0) <= 1e-6
+        if parallel and coaxial and abs(float(gap[2])) <= 1e-9:
+            pairs.append((na, nb) if ca[1] > cb[1] else (nb, na))
+    if len(pairs) == 1:
+        return pairs[0]
+    names = [f[0] for f in found]
+    what = "no pair" if not pairs else f"{len(pairs)} pairs ({', '.join(f'{a}/{b}' for a, b in pairs)})"
+    raise URDFError(
+        f"{source}: found {what} of continuous joints on one horizontal axle among {names}; name the driven "
+        "wheels (wheels=(left, right), --wheels LEFT RIGHT)"
+    )
+
+
+def arm_to(model: pin.Model, end_effector: str, wheels: tuple[str, str], source: str) -> tuple[str, ...]:
+    """The movable joints from the platform to the end effector's frame, base first (the actuated chain)."""
+    if not model.existFrame(end_effector):
+        leaves = sorted(
+            f.name
+            for f in model.frames
+            if f.type == pin.FrameType.BODY and all(model.parents[j] != f.parentJoint for j in range(1, model.njoints))
+        )
+        raise URDFError(
+            f"{source}: no link named {end_effector!r} (the end effector); name it (end_effector=..., "
+            f"--end-effector) or the arm's joints (arm=[...]); links at the ends of the tree: {leaves}"
+        )
+    jid = model.frames[model.getFrameId(end_effector)].parentJoint
+    chain = []
+    while jid > 1:  # 1: the planar root
+        chain.append(model.names[jid])
+        jid = model.parents[jid]
+    chain = [n for n in reversed(chain) if n not in wheels]
+    if not chain:
+        raise URDFError(f"{source}: the end effector {end_effector!r} is on the platform: no arm joint leads to it")
+    return tuple(chain)
+
+
+def lock_others(
+    model: pin.Model, keep: tuple[str, ...], values: tuple[tuple[str, float], ...], source: str
+) -> tuple[pin.Model, tuple[tuple[str, float], ...]]:
+    """The model with every movable joint but ``keep`` locked (Pinocchio's ``buildReducedModel``).
+
+    Each locked joint stays at its neutral value (0) unless ``values`` gives one (an angle in
+    [rad] or a displacement in [m]). Returns the reduced model and every (joint, value) locked.
+
+    Raises
+    ------
+    URDFError
+        ``values`` names a joint that does not exist or is kept.
+    """
+    names = list(model.names)[2:]  # after the universe and the root
+    given = dict(values)
+    bad = [n for n in given if n not in names or n in keep]
+    if bad:
+        raise URDFError(
+            f"{source}: locked joint(s) {bad} are not joints to lock; the joints other than the wheels and the arm "
+            f"are {[n for n in names if n not in keep]}"
+        )
+    q_ref = pin.neutral(model)
+    locked = []
+    for name in names:
+        if name in keep:
+            continue
+        jid = model.getJointId(name)
+        value = float(given.get(name, 0.0))
+        i = model.idx_qs[jid]
+        if model.nqs[jid] == 2:
+            q_ref[i : i + 2] = (np.cos(value), np.sin(value))
+        elif model.nqs[jid] == 1:
+            q_ref[i] = value
+        else:
+            raise URDFError(f"{source}: joint {name!r} ({model.joints[jid].shortname()}) cannot be locked at a value")
+        locked.append((name, value))
+    if not locked:
+        return model, ()
+    ids = [model.getJointId(n) for n, _ in locked]
+    return pin.buildReducedModel(model, ids, q_ref), tuple(locked)
 
 
 def check_joints(model: pin.Model, source: str, wheels: tuple[str, str], arm: tuple[str, ...]) -> None:
@@ -172,7 +304,13 @@ def joint_kind(model: pin.Model, jid: int) -> str:
 
 
 def read_geometry(
-    xml: str, model: pin.Model, source: str, wheels: tuple[str, str], arm: tuple[str, ...], end_effector: str
+    xml: str,
+    model: pin.Model,
+    source: str,
+    wheels: tuple[str, str],
+    arm: tuple[str, ...],
+    end_effector: str,
+    wheel_radius: tuple[float, float] | None = None,
 ) -> RobotGeometry:
     """Read r, b, d, the planar links and the wheel axis signs from the URDF (yourdfpy) and model.
 
@@ -202,60 +340,108 @@ def read_geometry(
             f"{source}: link {end_effector!r} (the end effector) not found; links are {sorted(urdf.link_map)}"
         )
 
+    radii = _wheel_radii(urdf, joints, wheels, source) if wheel_radius is None else wheel_radius
+    if min(radii) <= 0:
+        raise URDFError(f"{source}: wheel radii must be positive, got {list(radii)}")
+
+    # The wheels as Pinocchio places them on the platform: fixed joints composed, locked joints folded in.
+    root = model.getJointId(_ROOT)
+    signs, offsets = [], []
+    for name in wheels:
+        jid = model.getJointId(name)
+        if model.parents[jid] != root:
+            raise URDFError(
+                f"{source}: wheel joint {name!r} hangs from joint {model.names[model.parents[jid]]!r}, expected "
+                "the platform (lock that joint: every joint but the wheels and the arm is locked unless named)"
+            )
+        placement = model.jointPlacements[jid]
+        axis = placement.rotation @ joint_axis(model, jid)
+        tilt = float(np.arccos(min(1.0, abs(float(axis[1])))))
+        if tilt > WHEEL_AXIS_MAX_TILT:
+            raise URDFError(
+                f"{source}: {name} axis in the platform frame is {np.round(axis, 9).tolist()}, "
+                f"{tilt:.3g} rad from +/-y (the axle), expected at most {WHEEL_AXIS_MAX_TILT:g} rad"
+            )
+        if tilt > _AXIS_ATOL:
+            warnings.warn(
+                f"{source}: {name} axis is {tilt:.3g} rad ({np.degrees(tilt):.3g} deg) from the axle (+/-y); "
+                "the rolling constraint takes the axle's direction",
+                URDFWarning,
+                stacklevel=4,
+            )
+        signs.append(float(np.sign(axis[1])))
+        offsets.append(np.array(placement.translation))
+    (xl, yl, zl), (xr, yr, zr) = offsets
+    if abs(xl) > 1e-12 or abs(xr) > 1e-12 or abs(yl + yr) > 1e-12 or yl <= 0:
+        raise URDFError(
+            f"{source}: wheels must sit at (0, +b) (left) and (0, -b) (right) of the platform frame (G), "
+            f"got left {offsets[0].tolist()}, right {offsets[1].tolist()}"
+        )
+    r = 0.5 * (radii[0] + radii[1])
+    ground = 0.5 * ((zl - radii[0]) + (zr - radii[1]))  # the contact plane's height in the platform frame
+
+    # The arm: each joint's placement in the platform frame at the neutral configuration (Pinocchio's tree).
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    x, y, _ = data.oMi[model.getJointId(arm[0])].translation
+    planar = True
+    for name in arm:
+        jid = model.getJointId(name)
+        axis = data.oMi[jid].rotation @ joint_axis(model, jid)
+        vertical = np.allclose(np.abs(axis), [0.0, 0.0, 1.0], atol=_AXIS_ATOL)
+        horizontal = abs(axis[2]) <= _AXIS_ATOL
+        if not (vertical if joint_kind(model, jid) == "revolute" else horizontal):
+            planar = False
+    children = {j.child for j in joints.values()}
+    base = next(name for name in urdf.link_map if name not in children)  # the tree's root link: the platform's
+    chain = _arm_chain(joints, arm, end_effector, source, base) if planar else []
+    links = _planar_links(chain, arm, joints) if planar and abs(y) <= 1e-12 else ()
+    if planar and len(arm) == 2 and not links and abs(y) <= 1e-12:
+        _check_unrotated(chain, source)  # the packaged layout's closed-form kinematics: say what is wrong
+    return RobotGeometry(
+        r=r,
+        b=float(yl),
+        d=float(x),
+        links=links,
+        wheel_sign=(signs[0], signs[1]),
+        planar=planar,
+        wheel_radii=None if radii[0] == radii[1] else (float(radii[0]), float(radii[1])),
+        height=None if ground == -r else -ground,
+        d_y=float(y),
+    )
+
+
+def _wheel_radii(
+    urdf: yourdfpy.URDF, joints: dict[str, yourdfpy.Joint], wheels: tuple[str, str], source: str
+) -> tuple[float, float]:
+    """Each wheel's radius: its link's collision cylinder, or sphere."""
     radii = []
     for name in wheels:
         link_name = joints[name].child
         link = urdf.link_map.get(link_name)
-        cylinders = [c.geometry.cylinder for c in (link.collisions if link else []) if c.geometry.cylinder is not None]
-        if not cylinders:
+        shapes = [c.geometry for c in (link.collisions if link else [])]
+        found = [g.cylinder.radius for g in shapes if g.cylinder is not None]
+        found += [g.sphere.radius for g in shapes if g.sphere is not None]
+        if not found:
             raise URDFError(
-                f"{source}: link {link_name!r} needs a collision cylinder (its radius is the wheel radius r)"
+                f"{source}: link {link_name!r} needs a collision cylinder or sphere (its radius is the wheel's), "
+                "or give the radius (wheel_radius=..., --wheel-radius)"
             )
-        radii.append(float(cylinders[0].radius))
-    if abs(radii[0] - radii[1]) > 1e-12 or radii[0] <= 0:
-        raise URDFError(f"{source}: wheel radii must be equal and positive, got {radii}")
+        radii.append(float(found[0]))
+    return (radii[0], radii[1])
 
-    signs = []
-    offsets = []
-    for name in wheels:
-        joint = joints[name]
-        origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin)
-        axis = origin[:3, :3] @ np.asarray(joint.axis, dtype=float)
-        if not np.allclose(np.abs(axis), [0.0, 1.0, 0.0], atol=1e-9):
-            raise URDFError(f"{source}: {name} axis in base_link is {axis.tolist()}, expected +/-y (the axle)")
-        signs.append(float(np.sign(axis[1])))
-        offsets.append(origin[:3, 3])
-    (xl, yl, _), (xr, yr, _) = offsets
-    if abs(xl) > 1e-12 or abs(xr) > 1e-12 or abs(yl + yr) > 1e-12 or yl <= 0:
-        raise URDFError(
-            f"{source}: wheels must sit at (0, +b) (left) and (0, -b) (right) of base_link (G), "
-            f"got left {offsets[0].tolist()}, right {offsets[1].tolist()}"
-        )
 
-    # The arm: each joint's placement in base_link at the neutral configuration (yourdfpy's tree).
-    chain = _arm_chain(joints, arm, end_effector, source)
-    mount = _placement(chain[0])
-    x, y, _ = mount[:3, 3]
-    if abs(y) > 1e-12:
-        raise URDFError(f"{source}: {arm[0]} origin must lie on the x axis of {_BASE_FRAME}, got ({x}, {y})")
-    planar = True
-    for name in arm:
-        joint = joints[name]
-        axis = _placement(chain[arm.index(name)])[:3, :3] @ np.asarray(joint.axis, dtype=float)
-        vertical = np.allclose(np.abs(axis), [0.0, 0.0, 1.0], atol=_AXIS_ATOL)
-        horizontal = abs(axis[2]) <= _AXIS_ATOL
-        if not (vertical if joint.type in ("revolute", "continuous") else horizontal):
-            planar = False
-    links = _planar_links(chain, arm, joints) if planar else ()
-    if planar and len(arm) == 2 and not links:
-        _check_unrotated(chain, source)  # the packaged layout's closed-form kinematics: say what is wrong
-    return RobotGeometry(
-        r=radii[0], b=float(yl), d=float(x), links=links, wheel_sign=(signs[0], signs[1]), planar=planar
-    )
+def joint_axis(model: pin.Model, jid: int) -> FloatArray:
+    """A one-degree-of-freedom joint's unit axis in its own frame: angular (revolute) or linear (prismatic)."""
+    data = model.createData()
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    column = pin.getJointJacobian(model, data, jid, pin.LOCAL)[:, model.idx_vs[jid]]
+    axis = column[3:] if np.linalg.norm(column[3:]) > 0 else column[:3]
+    return np.asarray(axis / np.linalg.norm(axis))
 
 
 def _arm_chain(
-    joints: dict[str, yourdfpy.Joint], arm: tuple[str, ...], end_effector: str, source: str
+    joints: dict[str, yourdfpy.Joint], arm: tuple[str, ...], end_effector: str, source: str, base: str
 ) -> list[list[yourdfpy.Joint]]:
     """For each arm joint and for E: the joints from base_link down to it (fixed ones and the previous arm joints)."""
     by_child = {joint.child: joint for joint in joints.values()}
@@ -264,7 +450,7 @@ def _arm_chain(
     for k, name in enumerate(targets):
         link = joints[name].parent if name is not None else end_effector
         path = [joints[name]] if name is not None else []
-        ancestor = _BASE_FRAME if k == 0 else joints[arm[k - 1]].child
+        ancestor = base if k == 0 else joints[arm[k - 1]].child
         while link != ancestor:
             parent = by_child.get(link)
             if parent is None or len(path) > len(joints):

@@ -26,6 +26,9 @@ platform: the constraint basis S and the reduced dynamics
 
 from __future__ import annotations
 
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 
@@ -33,20 +36,22 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from mm_pin.errors import InvalidInputError, URDFError, URDFNotFoundError
+from mm_pin.errors import InvalidInputError, URDFError, URDFNotFoundError, URDFWarning
 from mm_pin.files import not_a_file
 from mm_pin.model import constraints, dynamics, urdf_checks
 from mm_pin.model.coordinates import Coordinates
 from mm_pin.model.description import (
     DEFAULT_END_EFFECTOR,
-    DEFAULT_WHEELS,
     RobotGeometry,
     RobotOptions,
     arm_by_name,
+    arm_to,
     check_joints,
     default_task,
     detect_layout,
+    detect_wheels,
     joint_kind,
+    lock_others,
     read_geometry,
 )
 from mm_pin.model.layout import ArmJoint, Layout, TaskSpec
@@ -85,6 +90,10 @@ class MobileManipulator:
         :func:`detect_layout`).
     end_effector : str, optional
         The frame of E (default ``"tip"``).
+    locked : tuple of (str, float), optional
+        The joints of the URDF locked out of ``model`` and their values (what :meth:`from_urdf` did).
+    inertia_repairs : tuple of InertiaRepair, optional
+        The links whose inertia :meth:`from_urdf` repaired.
     """
 
     def __init__(
@@ -96,9 +105,14 @@ class MobileManipulator:
         layout: Layout | None = None,
         end_effector: str = DEFAULT_END_EFFECTOR,
         options: RobotOptions | None = None,
+        *,
+        locked: tuple[tuple[str, float], ...] = (),
+        inertia_repairs: tuple[urdf_checks.InertiaRepair, ...] = (),
     ) -> None:
         self._model = model
         self._data = model.createData()
+        self._locked = tuple(locked)
+        self._repairs = tuple(inertia_repairs)
         self._geometry = geometry
         self._urdf_xml = urdf_xml
         self._source = source
@@ -182,6 +196,10 @@ class MobileManipulator:
         arm: tuple[str, ...] | list[str] | None = None,
         end_effector: str | None = None,
         task: tuple[str, ...] | list[str] | None = None,
+        casters: tuple[str, ...] | list[str] | None = None,
+        locked: Mapping[str, float] | None = None,
+        wheel_radius: float | tuple[float, float] | None = None,
+        repair_inertia: bool = False,
     ) -> MobileManipulator:
         """Load a robot from a URDF file.
 
@@ -190,14 +208,29 @@ class MobileManipulator:
         path : str or Path, optional
             The URDF file. ``None`` loads the robot packaged with mm_pin.
         wheels : (str, str), optional
-            The left and right wheel joints (default ``wheel_left_joint``, ``wheel_right_joint``).
+            The left and right wheel joints (default ``wheel_left_joint``, ``wheel_right_joint``
+            if the file has them, else the one pair of continuous joints on a horizontal axle).
         arm : sequence of str, optional
             The arm's joints, base to end effector (default: the joints ``arm_joint_1``,
-            ``arm_joint_2``, ... that the file has).
+            ``arm_joint_2``, ... that the file has, else the movable joints from the platform
+            to ``end_effector``).
         end_effector : str, optional
             The frame (link) of E (default ``tip``).
         task : sequence of str, optional
             The task rows (default :func:`default_task`).
+        casters : sequence of str, optional
+            The links that carry load as casters (default: the links named ``caster*``).
+        locked : mapping of str to float, optional
+            Values [rad or m] of joints locked elsewhere than at 0. Every joint that is
+            neither a wheel nor in the arm is locked (Pinocchio's ``buildReducedModel``):
+            grippers, heads, suspensions, passive casters.
+        wheel_radius : float or (float, float), optional
+            The wheels' radius, or each one's (left, right), in [m] (default: each wheel
+            link's collision cylinder or sphere).
+        repair_inertia : bool
+            Replace each physically impossible inertia tensor by the nearest physical one,
+            with a warning per link (default False: such a file is refused, every bad link
+            listed).
 
         Raises
         ------
@@ -214,7 +247,18 @@ class MobileManipulator:
             xml = file.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise URDFError(f"cannot read URDF file {str(file)!r}: {exc}") from exc
-        return cls.from_urdf_string(xml, source=str(file), wheels=wheels, arm=arm, end_effector=end_effector, task=task)
+        return cls.from_urdf_string(
+            xml,
+            source=str(file),
+            wheels=wheels,
+            arm=arm,
+            end_effector=end_effector,
+            task=task,
+            casters=casters,
+            locked=locked,
+            wheel_radius=wheel_radius,
+            repair_inertia=repair_inertia,
+        )
 
     @classmethod
     def from_urdf_string(
@@ -226,6 +270,10 @@ class MobileManipulator:
         arm: tuple[str, ...] | list[str] | None = None,
         end_effector: str | None = None,
         task: tuple[str, ...] | list[str] | None = None,
+        casters: tuple[str, ...] | list[str] | None = None,
+        locked: Mapping[str, float] | None = None,
+        wheel_radius: float | tuple[float, float] | None = None,
+        repair_inertia: bool = False,
     ) -> MobileManipulator:
         """Build a robot from URDF text (for example a variant edited with yourdfpy).
 
@@ -243,32 +291,85 @@ class MobileManipulator:
             axle, or it lacks a joint or frame the package needs.
         """
         options = RobotOptions(
-            wheels=DEFAULT_WHEELS if wheels is None else (str(wheels[0]), str(wheels[1])),
+            wheels=None if wheels is None else _pair_of_names(wheels, source),
             arm=None if arm is None else tuple(str(a) for a in arm),
             end_effector=DEFAULT_END_EFFECTOR if end_effector is None else str(end_effector),
             task=None if task is None else tuple(str(t) for t in task),
+            casters=None if casters is None else tuple(str(c) for c in casters),
+            locked=() if locked is None else tuple((str(k), _locked_value(k, v, source)) for k, v in locked.items()),
+            wheel_radius=None if wheel_radius is None else _radii(wheel_radius, source),
+            repair_inertia=bool(repair_inertia),
         )
         return cls._build(xml, source, options)
 
     @classmethod
     def _build(cls, xml: str, source: str, options: RobotOptions) -> MobileManipulator:
-        urdf_checks.check_inertials(urdf_checks.parse_xml(xml, source), source)
-        model = urdf_checks.build_model(xml, source)
-        arm = options.arm if options.arm is not None else arm_by_name(model, source)
-        check_joints(model, source, options.wheels, arm)
-        geometry = read_geometry(xml, model, source, options.wheels, arm, options.end_effector)
+        root = urdf_checks.parse_xml(xml, source)
+        repairs = urdf_checks.check_inertials(root, source, repair=options.repair_inertia)
+        if repairs:
+            xml = ET.tostring(root, encoding="unicode")
+            for repair in repairs:
+                warnings.warn(f"{source}: repaired inertia of {repair.describe()}", URDFWarning, stacklevel=3)
+        full = urdf_checks.build_model(xml, source)
+        wheels = options.wheels if options.wheels is not None else detect_wheels(full, source)
+        if options.arm is not None:
+            arm = options.arm
+        elif full.existJointName("arm_joint_1") or not full.existFrame(options.end_effector):
+            arm = arm_by_name(full, source)  # the packaged robot's names, or an error that says what to name
+        else:
+            arm = arm_to(full, options.end_effector, wheels, source)
+        missing = [n for n in (*wheels, *arm) if not full.existJointName(n)]
+        if missing:
+            raise URDFError(f"{source}: joint(s) {missing} not found; joints are {list(full.names)[2:]}")
+        model, locked = lock_others(full, (*wheels, *arm), options.locked, source)
+        check_joints(model, source, wheels, arm)
+        geometry = read_geometry(xml, model, source, wheels, arm, options.end_effector, options.wheel_radius)
         kinds = [joint_kind(model, model.getJointId(a)) if model.existJointName(a) else "revolute" for a in arm]
-        rows = options.task if options.task is not None else default_task(len(arm), planar=geometry.planar)
-        layout = Layout(
-            tuple(ArmJoint(a, k) for a, k in zip(arm, kinds, strict=True)), TaskSpec(tuple(rows)), options.wheels
+        rows = options.task
+        if rows is None:
+            rows = default_task(len(arm), planar=geometry.planar, kinds=tuple(kinds))
+        layout = Layout(tuple(ArmJoint(a, k) for a, k in zip(arm, kinds, strict=True)), TaskSpec(tuple(rows)), wheels)
+        return cls(
+            model,
+            geometry,
+            xml,
+            source,
+            layout,
+            options.end_effector,
+            options,
+            locked=locked,
+            inertia_repairs=tuple(repairs),
         )
-        return cls(model, geometry, xml, source, layout, options.end_effector, options)
 
     def variant(self, xml: str, source: str) -> MobileManipulator:
         """The robot built from edited URDF text with this robot's options (wheels, arm, E, task)."""
         return type(self)._build(xml, source, self._options)
 
     # ------------------------------------------------------------------ properties
+    def free_flyer_model(self) -> pin.Model:
+        """The robot's model on a free-flyer root instead of the planar one (its joints locked alike)."""
+        ff = urdf_checks.build_model(self._urdf_xml, self._source, pin.JointModelFreeFlyer())
+        keep = self._layout.actuated_joints
+        model, _ = lock_others(ff, keep, self._locked, self._source)
+        return model
+
+    @property
+    def locked(self) -> tuple[tuple[str, float], ...]:
+        """The joints locked out of the model (neither a wheel nor the arm's) and their values [rad or m]."""
+        return self._locked
+
+    @property
+    def inertia_repairs(self) -> tuple[urdf_checks.InertiaRepair, ...]:
+        """The links whose inertia was replaced by the nearest physical one (``repair_inertia=True``)."""
+        return self._repairs
+
+    @property
+    def casters(self) -> tuple[str, ...]:
+        """The links that carry load as casters: as given, else the body frames named ``caster*``."""
+        if self._options.casters is not None:
+            return self._options.casters
+        return _caster_links(self._urdf_xml, self._model)
+
     @property
     def model(self) -> pin.Model:
         """The Pinocchio model (treat as read-only)."""
@@ -583,7 +684,9 @@ class MobileManipulator:
         """Physical q placing F at ``F`` (2,) with heading ``phi`` and the arm at :meth:`home_posture`."""
         F = as_vector(F, 2, "F")
         phi = float(as_vector([phi], 1, "phi")[0])
-        G = F - self._geometry.d * np.array([np.cos(phi), np.sin(phi)])
+        c, s = np.cos(phi), np.sin(phi)
+        d, d_y = self._geometry.d, self._geometry.d_y
+        G = F - np.array([c * d - s * d_y, s * d + c * d_y])
         wl, wr = as_vector(wheels, 2, "wheels")
         return np.concatenate(([G[0], G[1], phi, wl, wr], self.home_posture()))
 
@@ -707,3 +810,56 @@ def _task_plan(layout: Layout, fid_F: int, fid_E: int) -> dynamics.TaskPlan:
             else:
                 frames.append((fid, i, comp, 1))
     return dynamics.TaskPlan(len(rows), tuple(frames), heading, tuple(posture))
+
+
+def _pair_of_names(names: object, source: str) -> tuple[str, str]:
+    if isinstance(names, str) or not isinstance(names, (tuple, list)) or len(names) != 2:
+        raise InvalidInputError(f"{source}: wheels = {names!r}, expected two joint names (left, right)")
+    return (str(names[0]), str(names[1]))
+
+
+def _locked_value(name: object, value: object, source: str) -> float:
+    try:
+        out = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{source}: locked[{name!r}] = {value!r}, expected a number (rad or m)") from exc
+    if not np.isfinite(out):
+        raise InvalidInputError(f"{source}: locked[{name!r}] = {value!r}, expected a finite number (rad or m)")
+    return out
+
+
+def _radii(value: float | tuple[float, float], source: str) -> tuple[float, float]:
+    pair: list[object] = [value, value] if np.isscalar(value) else list(value)  # type: ignore[arg-type]
+    try:
+        radii = [float(v) for v in pair]  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{source}: wheel_radius = {value!r}, expected a radius or (left, right) in m") from exc
+    if len(radii) != 2 or not all(np.isfinite(r) and r > 0 for r in radii):
+        raise InvalidInputError(f"{source}: wheel_radius = {value!r}, expected positive radii in m (one, or two)")
+    return (radii[0], radii[1])
+
+
+def _caster_links(xml: str, model: pin.Model) -> tuple[str, ...]:
+    """The links named ``*caster*`` (after any ``prefix/``) on the platform with no such link below them.
+
+    A swivel caster (a fork link, then its wheel link) is one contact: its lowest link's.
+    """
+    root = ET.fromstring(xml)
+    children: dict[str, list[str]] = {}
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            children.setdefault(str(parent.get("link")), []).append(str(child.get("link")))
+
+    def is_caster(name: str) -> bool:
+        return "caster" in name.rsplit("/", 1)[-1]
+
+    def below(name: str) -> bool:
+        return any(is_caster(c) or below(c) for c in children.get(name, []))
+
+    platform = model.getJointId("root_joint")
+    return tuple(
+        f.name
+        for f in model.frames
+        if f.type == pin.FrameType.BODY and is_caster(f.name) and f.parentJoint == platform and not below(f.name)
+    )

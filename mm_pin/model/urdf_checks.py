@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from mm_pin.errors import URDFError
+from mm_pin.validation import FloatArray
 
 #: Relative tolerance of the inertia checks (PSD and triangle inequality), times the
 #: tensor's scale (the sum of the absolute eigenvalues, i.e. the trace when PSD), so that
@@ -91,6 +92,60 @@ def _vector3(text: str | None, where: str) -> tuple[float, float, float]:
     return (x, y, z)
 
 
+class InertiaShapeError(URDFError):
+    """An inertia tensor that is not positive semi-definite or breaks the triangle inequality (repairable)."""
+
+    def __init__(self, message: str, tensor: FloatArray) -> None:
+        super().__init__(message)
+        self.tensor = tensor
+
+
+@dataclass(frozen=True)
+class InertiaRepair:
+    """One link's inertia replaced by the nearest physical one (:func:`nearest_physical_inertia`).
+
+    Attributes
+    ----------
+    link : str
+        The link's name.
+    before, after : tuple of float
+        Principal moments in [kg m^2], ascending, of the URDF's tensor and of its replacement.
+    change : float
+        Frobenius norm of the change, in [kg m^2].
+    """
+
+    link: str
+    before: tuple[float, float, float]
+    after: tuple[float, float, float]
+    change: float
+
+    def describe(self) -> str:
+        fmt = ", ".join
+        return (
+            f"link {self.link!r}: principal moments [{fmt(f'{v:.6g}' for v in self.before)}] -> "
+            f"[{fmt(f'{v:.6g}' for v in self.after)}] kg m^2 (change {self.change:.3g})"
+        )
+
+
+def nearest_physical_inertia(tensor: FloatArray) -> FloatArray:
+    """The physical inertia tensor nearest to ``tensor`` (3, 3) in the Frobenius norm.
+
+    Physical: each principal moment at most the sum of the other two (which makes them all
+    >= 0). The set is invariant under rotations, so the nearest tensor keeps the principal
+    axes and moves the moments lambda to the nearest point of the cone ``T lambda >= 0``,
+    ``T = [[-1, 1, 1], [1, -1, 1], [1, 1, -1]]``: with ``mu = T lambda``, a non-negative
+    least-squares problem in mu (:func:`scipy.optimize.nnls`).
+    """
+    from scipy.optimize import nnls
+
+    symmetric = 0.5 * (tensor + tensor.T)
+    moments, axes = np.linalg.eigh(symmetric)
+    T_inv = 0.5 * (np.ones((3, 3)) - np.eye(3))  # lambda = T^-1 mu
+    mu, _ = nnls(T_inv, moments)
+    fixed = T_inv @ mu
+    return np.asarray((axes * fixed) @ axes.T)
+
+
 def check_inertial(element: ET.Element, where: str) -> None:
     """Validate one ``<inertial>`` element.
 
@@ -134,29 +189,80 @@ def check_inertial(element: ET.Element, where: str) -> None:
     tol = INERTIA_RTOL * float(np.abs(moments).sum())
     principal = "[" + ", ".join(f"{v:.6g}" for v in moments) + "]"
     if moments[0] < -tol:
-        raise URDFError(
+        raise InertiaShapeError(
             f"{where}: inertia {values} has principal moments {principal}, "
-            "expected a positive semi-definite tensor (all moments >= 0)"
+            "expected a positive semi-definite tensor (all moments >= 0)",
+            tensor,
         )
     if moments[2] > moments[0] + moments[1] + tol:
-        raise URDFError(
+        raise InertiaShapeError(
             f"{where}: inertia {values} has principal moments {principal}; "
             f"the largest exceeds the sum of the other two ({moments[0] + moments[1]:.6g}), "
-            "expected each moment <= the sum of the other two (triangle inequality)"
+            "expected each moment <= the sum of the other two (triangle inequality)",
+            tensor,
         )
 
 
-def check_inertials(root: ET.Element, source: str) -> None:
+def check_inertials(root: ET.Element, source: str, *, repair: bool = False) -> list[InertiaRepair]:
     """Validate the ``<inertial>`` of every ``<link>`` of a ``<robot>`` (see :func:`check_inertial`).
 
-    A root other than ``<robot>`` is left for urdfdom to refuse.
+    Every invalid link is listed in one error. With ``repair``, an inertia tensor that is
+    not physical (not positive semi-definite, or breaking the triangle inequality) is
+    replaced in ``root`` by :func:`nearest_physical_inertia` and reported in the returned
+    list; other defects (a missing or unparsable number, a negative mass) are never
+    repaired. A root other than ``<robot>`` is left for urdfdom to refuse.
+
+    Raises
+    ------
+    URDFError
+        One or more links have an invalid inertial: each with its reason.
     """
     if root.tag != "robot":
-        return
+        return []
+    errors: list[str] = []
+    repairs: list[InertiaRepair] = []
     for link in root.findall("link"):
-        where = f"{source}: link {link.get('name')!r}"
+        name = link.get("name")
+        where = f"{source}: link {name!r}"
         for inertial in link.findall("inertial"):
-            check_inertial(inertial, where)
+            try:
+                check_inertial(inertial, where)
+            except InertiaShapeError as exc:
+                if not repair:
+                    errors.append(str(exc))
+                    continue
+                repairs.append(_repair(inertial, str(name), exc.tensor))
+            except URDFError as exc:
+                errors.append(str(exc))
+    if len(errors) == 1:
+        raise URDFError(errors[0] + _REPAIR_HINT if "principal moments" in errors[0] and not repair else errors[0])
+    if errors:
+        lines = "\n".join(f"  - {e.removeprefix(source + ': ')}" for e in errors)
+        hint = _REPAIR_HINT if any("principal moments" in e for e in errors) and not repair else ""
+        raise URDFError(f"{source}: {len(errors)} links have an invalid inertial:\n{lines}{hint}")
+    return repairs
+
+
+_REPAIR_HINT = (
+    "; repair_inertia=True (--repair-inertia) replaces each such tensor by the nearest physical one and reports it"
+)
+
+
+def _repair(inertial: ET.Element, link: str, tensor: FloatArray) -> InertiaRepair:
+    """Replace the element's tensor by the nearest physical one; what changed."""
+    fixed = nearest_physical_inertia(tensor)
+    element = inertial.find("inertia")
+    assert element is not None  # check_inertial read it
+    for key, (i, j) in zip(_INERTIA_KEYS, ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)), strict=True):
+        element.set(key, repr(float(fixed[i, j])))
+    before = np.linalg.eigvalsh(0.5 * (tensor + tensor.T))
+    after = np.linalg.eigvalsh(fixed)
+    return InertiaRepair(
+        link,
+        (float(before[0]), float(before[1]), float(before[2])),
+        (float(after[0]), float(after[1]), float(after[2])),
+        float(np.linalg.norm(fixed - tensor)),
+    )
 
 
 # ---------------------------------------------------------------------- urdfdom's stderr

@@ -34,7 +34,6 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.model import urdf_checks
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.validation import FloatArray, as_vector
 
@@ -57,9 +56,16 @@ class SupportLoads:
         self._robot = robot
         g = robot.geometry
         model = robot.model
-        casters = [f for f in model.frames if f.name.startswith("caster") and f.type == pin.FrameType.BODY]
-        if not casters:
-            raise InvalidInputError(f"{robot.source}: no link named 'caster*'; the support loads need the casters")
+        names = robot.casters
+        missing = [c for c in names if not model.existFrame(c)]
+        if missing:
+            raise InvalidInputError(f"{robot.source}: caster link(s) {missing} not found")
+        if not names:
+            raise InvalidInputError(
+                f"{robot.source}: no link named 'caster*'; the support loads need the casters (casters=[...], "
+                "--casters)"
+            )
+        casters = [model.frames[model.getFrameId(c)] for c in names]
         self.contacts: tuple[str, ...] = ("wheel_left", "wheel_right", *(f.name for f in casters))
         xy = [(0.0, g.b), (0.0, -g.b)] + [
             (float(f.placement.translation[0]), float(f.placement.translation[1])) for f in casters
@@ -80,7 +86,7 @@ class SupportLoads:
         self.distribution: FloatArray = (k[:, None] * basis) @ np.linalg.inv(moments)
         self.distribution.setflags(write=False)
         self._hull = _convex_hull(self.positions)
-        ff = urdf_checks.build_model(robot.urdf_xml, robot.source, pin.JointModelFreeFlyer())
+        ff = robot.free_flyer_model()
         self.free_flyer: pin.Model = ff
         self._ff_data = ff.createData()
         #: For each actuated joint (actuator order): its free-flyer q index, whether it is stored as
@@ -137,8 +143,8 @@ class SupportLoads:
 
     def resultant(self, W: FloatArray) -> FloatArray:
         """(sum N, sum x N, sum y N) of the normal forces that carry the wrench ``W``."""
-        r = self._robot.geometry.r
-        return np.array([W[2], -W[4] - r * W[0], W[3] - r * W[1]])
+        h = self._robot.geometry.root_height  # the moments about the ground, below the platform frame
+        return np.array([W[2], -W[4] - h * W[0], W[3] - h * W[1]])
 
     def tip_margin(self, q: ArrayLike, nu: ArrayLike, nu_dot: ArrayLike) -> float:
         """Signed distance [m] of the centre of pressure inside the support polygon (any distribution model)."""

@@ -234,7 +234,7 @@ class SlipPlant(Plant):
             list(loads.ff_q),
             list(loads.ff_v),
             list(loads.ff_angle),
-            float(robot.geometry.r),
+            float(robot.geometry.root_height),
             float(self.model.mu),
             float(self.model.stiffness),
         )

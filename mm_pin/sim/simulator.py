@@ -556,7 +556,7 @@ def run_metadata(
         "robot_source": robot.source,
         "robot_sha256": urdf_sha256(robot.urdf_xml),
         "robot_options": {
-            "wheels": list(options.wheels),
+            "wheels": list(layout.wheels),
             "arm": [j.name for j in layout.arm],
             "end_effector": options.end_effector,
             "task": list(layout.task_names),

@@ -237,4 +237,4 @@ class LiveViewer:
                 ref = ref[decimate(len(ref), opts.max_trace_points)]
                 points = np.column_stack([ref, np.full(len(ref), z)])
                 self.viewer[f"{root}/reference/{label}"].set_object(polyline(points, color, opts.line_width))
-        frame_scene(self.viewer, root, np.vstack(paths), ground_z=-self.robot.geometry.r, opts=opts)
+        frame_scene(self.viewer, root, np.vstack(paths), ground_z=-self.robot.geometry.root_height, opts=opts)

@@ -392,7 +392,7 @@ def replay(
             vis[f"{root}/reference/{label}"].set_object(polyline(points, color, opts.line_width))
 
     xy = np.vstack(xy_all)
-    frame_scene(vis, root, xy, ground_z=-min(bot.geometry.r for bot in robots), opts=opts)
+    frame_scene(vis, root, xy, ground_z=-min(bot.geometry.root_height for bot in robots), opts=opts)
 
     animation = meshcat.animation.Animation(default_framerate=opts.fps)
     for k in range(n_frames):

@@ -1,0 +1,200 @@
+"""Real diff-drive mobile manipulators from their own URDFs (``../shared/robots``, see its README).
+
+Each robot is loaded as a user would, naming only its end effector (TIAGo also opts in to the
+inertia repair its file needs). Checked against references that do not go through mm_pin:
+
+* the total mass against Pinocchio's on the raw URDF (planar root), the wheel radii and the
+  track against the robots' README (read off the files by hand);
+* the reduced mass matrix M_r against an independent SᵀMS: Pinocchio's ``crba`` on the raw
+  URDF (every joint kept), with the locked joints at rest and this file's own S (rolling
+  wheels of their own radius, the wheels' axis signs read from the raw model);
+* the end effector's position against Pinocchio's forward kinematics on the raw model.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mm_pin.errors import URDFError, URDFWarning
+from mm_pin.model.robot import MobileManipulator
+
+ROBOTS = Path(__file__).resolve().parents[2] / "shared" / "robots"
+
+#: file, keywords, (r_L, r_R), track [m], actuators: the numbers from ../shared/robots/README.md.
+CASES = {
+    "turtlebot3-omx": (
+        "turtlebot3_waffle_pi_open_manipulator_x.urdf",
+        {"end_effector": "end_effector_link"},
+        (0.033, 0.033),
+        0.288,
+        6,
+    ),
+    "locobot-px100": (
+        "locobot_px100_kobuki.urdf",
+        {"end_effector": "locobot/ee_gripper_link"},
+        (0.0352, 0.0350),
+        0.230,
+        6,
+    ),
+    "locobot-wx250s": (
+        "locobot_wx250s_create3.urdf",
+        {"end_effector": "locobot/ee_gripper_link"},
+        (0.03575, 0.03575),
+        0.233,
+        8,
+    ),
+    "tiago": (
+        "tiago_pal_gripper.urdf",
+        {"end_effector": "arm_tool_link", "repair_inertia": True},
+        (0.0985,) * 2,
+        0.4044,
+        10,
+    ),
+}
+
+pytestmark = pytest.mark.skipif(not ROBOTS.is_dir(), reason=f"the real robots' URDFs are not at {ROBOTS}")
+
+
+def _load(case: str) -> tuple[MobileManipulator, Path]:
+    name, keywords, *_ = CASES[case]
+    path = ROBOTS / name
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", URDFWarning)
+        return MobileManipulator.from_urdf(path, **keywords), path
+
+
+def _raw(robot: MobileManipulator, path: Path) -> pin.Model:
+    """Pinocchio's model of the file itself (of the repaired text when the robot repaired inertias)."""
+    if robot.inertia_repairs:
+        return pin.buildModelFromXML(robot.urdf_xml, pin.JointModelPlanar())
+    return pin.buildModelFromUrdf(str(path), pin.JointModelPlanar())
+
+
+def _raw_configuration(raw: pin.Model, robot: MobileManipulator, q: np.ndarray) -> np.ndarray:
+    """The raw model's configuration at the physical q: every joint not in the robot at rest."""
+    out = pin.neutral(raw)
+    out[0:4] = (q[0], q[1], np.cos(q[2]), np.sin(q[2]))
+    for value, name in zip(q[3:], robot.layout.actuated_joints, strict=True):
+        jid = raw.getJointId(name)
+        i = raw.idx_qs[jid]
+        if raw.nqs[jid] == 2:
+            out[i : i + 2] = (np.cos(value), np.sin(value))
+        else:
+            out[i] = value
+    return out
+
+
+def _random_q(robot: MobileManipulator, rng: np.random.Generator) -> np.ndarray:
+    arm = [rng.uniform(max(lo, -2.0), min(hi, 2.0)) for lo, hi in robot.arm_joint_limits]
+    return np.concatenate((rng.uniform(-1.0, 1.0, 2), rng.uniform(-np.pi, np.pi, 3), arm))
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_mass_wheels_and_track_agree_with_pinocchio_and_the_files(case: str) -> None:
+    robot, path = _load(case)
+    _, _, radii, track, n = CASES[case]
+    raw = pin.buildModelFromUrdf(str(path), pin.JointModelPlanar())
+    assert abs(pin.computeTotalMass(robot.model) - pin.computeTotalMass(raw)) <= 1e-12 * pin.computeTotalMass(raw)
+    np.testing.assert_allclose(robot.geometry.radii, radii, rtol=0, atol=1e-12)
+    assert abs(2 * robot.geometry.b - track) <= 1e-12
+    assert robot.layout.n == n
+    assert robot.casters, "every one of these robots has casters"
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_reduced_mass_matrix_equals_an_independent_st_m_s(case: str) -> None:
+    robot, path = _load(case)
+    raw = _raw(robot, path)
+    data = raw.createData()
+    _, _, (rL, rR), track, n = CASES[case]
+    b = 0.5 * track
+    # This file's own S on the raw model's velocity (every joint kept; locked ones get no column).
+    pin.forwardKinematics(raw, data, pin.neutral(raw))
+    wheels = [raw.getJointId(w) for w in robot.layout.wheels]
+    signs = []
+    pin.computeJointJacobians(raw, data, pin.neutral(raw))
+    for jid in wheels:
+        local = pin.getJointJacobian(raw, data, jid, pin.LOCAL)[3:, raw.idx_vs[jid]]  # the axis, joint frame
+        signs.append(float(np.sign((data.oMi[jid].rotation @ local)[1])))
+    sL, sR = signs
+    S = np.zeros((raw.nv, n))
+    S[0, 0], S[0, 1] = 0.5 * rL * sL, 0.5 * rR * sR
+    S[2, 0], S[2, 1] = -0.5 * rL * sL / b, 0.5 * rR * sR / b
+    for col, name in enumerate(robot.layout.actuated_joints):
+        S[raw.idx_vs[raw.getJointId(name)], col] = 1.0
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        q = _random_q(robot, rng)
+        M = pin.crba(raw, data, _raw_configuration(raw, robot, q))
+        M = np.triu(M) + np.triu(M, 1).T
+        expected = S.T @ M @ S
+        M_r, _ = robot.reduced_dynamics(q, np.zeros(n))
+        assert np.abs(M_r - expected).max() <= 1e-12 * np.abs(expected).max(), case
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_the_end_effector_is_where_pinocchio_puts_it(case: str) -> None:
+    robot, path = _load(case)
+    raw = _raw(robot, path)
+    data = raw.createData()
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        q = _random_q(robot, rng)
+        pin.framesForwardKinematics(raw, data, _raw_configuration(raw, robot, q))
+        E = data.oMf[raw.getFrameId(robot.end_effector)].translation
+        np.testing.assert_allclose(robot.tip_3d(q), E, rtol=0, atol=1e-12)
+
+
+def test_every_impossible_inertia_is_listed_at_once_and_the_repair_is_opt_in() -> None:
+    path = ROBOTS / "tiago_pal_gripper.urdf"
+    with pytest.raises(URDFError, match=r"5 links have an invalid inertial") as info:
+        MobileManipulator.from_urdf(path, end_effector="arm_tool_link")
+    for link in ("base_antenna_left_link", "base_antenna_right_link", "arm_1_link", "gripper_left_finger_link"):
+        assert link in str(info.value)
+    assert "repair_inertia=True" in str(info.value)
+    with pytest.warns(URDFWarning, match=r"repaired inertia of link 'arm_1_link'"):
+        robot = MobileManipulator.from_urdf(path, end_effector="arm_tool_link", repair_inertia=True)
+    assert len(robot.inertia_repairs) == 5
+    for repair in robot.inertia_repairs:  # physical now: each moment at most the sum of the other two
+        a, b, c = repair.after
+        assert c <= a + b + 1e-12 * (a + b + c) and a >= -1e-12 * c
+
+
+def test_a_cad_rounded_wheel_axis_loads_with_a_warning_that_states_the_angle() -> None:
+    """TurtleBot3's wheel joints have rpy = -1.57 for -pi/2: the axis is 8e-4 rad off the axle."""
+    with pytest.warns(URDFWarning, match=r"wheel_left_joint axis is 0\.000796 rad"):
+        MobileManipulator.from_urdf(ROBOTS / CASES["turtlebot3-omx"][0], end_effector="end_effector_link")
+
+
+def test_mm_pin_info_reports_what_was_detected() -> None:
+    name = CASES["locobot-px100"][0]
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mm_pin.cli",
+            "--urdf",
+            str(ROBOTS / name),
+            "--end-effector",
+            "locobot/ee_gripper_link",
+            "info",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    assert "wheels wheel_left_joint (left), wheel_right_joint (right): r_L = 0.0352 m, r_R = 0.035 m" in text
+    assert "track 2b = 0.23 m" in text
+    assert "mass 7.80" in text and "casters locobot/caster_back_link, locobot/caster_front_link" in text
+    for joint in ("waist", "shoulder", "elbow", "wrist_angle"):
+        assert f"arm joint {joint} (revolute)" in text
+    assert "locked (5): " in text and "pan = 0" in text
