@@ -1,4 +1,4 @@
-"""Real diff-drive mobile manipulators from their own URDFs (``../shared/robots``, see its README).
+"""Real diff-drive mobile manipulators from their own URDFs (``tests/fixtures/robots``, see its README).
 
 Each robot is loaded as a user would, naming only its end effector (TIAGo also opts in to the
 inertia repair its file needs). Checked against references that do not go through mm_pin:
@@ -25,9 +25,10 @@ import pytest
 from mm_pin.errors import URDFError, URDFWarning
 from mm_pin.model.robot import MobileManipulator
 
-ROBOTS = Path(__file__).resolve().parents[2] / "shared" / "robots"
+#: Copies of ../shared/robots (their README and licences with them), so that a clean clone tests them too.
+ROBOTS = Path(__file__).resolve().parent / "fixtures" / "robots"
 
-#: file, keywords, (r_L, r_R), track [m], actuators: the numbers from ../shared/robots/README.md.
+#: file, keywords, (r_L, r_R), track [m], actuators: the numbers from tests/fixtures/robots/README.md.
 CASES = {
     "turtlebot3-omx": (
         "turtlebot3_waffle_pi_open_manipulator_x.urdf",
