@@ -199,3 +199,12 @@ def test_mm_pin_info_reports_what_was_detected() -> None:
     for joint in ("waist", "shoulder", "elbow", "wrist_angle"):
         assert f"arm joint {joint} (revolute)" in text
     assert "locked (5): " in text and "pan = 0" in text
+
+
+def test_an_arm_that_is_not_one_chain_to_the_end_effector_is_refused() -> None:
+    path = ROBOTS / CASES["locobot-px100"][0]
+    with pytest.raises(URDFError, match=r"arm joint 'pan' hangs from joint 'root_joint', expected 'shoulder'"):
+        MobileManipulator.from_urdf(path, arm=["waist", "shoulder", "pan"], end_effector="locobot/ee_gripper_link")
+    arm = ["waist", "shoulder", "elbow", "wrist_angle"]  # with E on the camera (its pan and tilt locked)
+    with pytest.raises(URDFError, match=r"end effector 'locobot/camera_link' moves with joint 'root_joint'"):
+        MobileManipulator.from_urdf(path, arm=arm, end_effector="locobot/camera_link")

@@ -113,6 +113,8 @@ class MobileManipulator:
         self._data = model.createData()
         self._locked = tuple(locked)
         self._repairs = tuple(inertia_repairs)
+        given = None if options is None else options.casters
+        self._casters = given if given is not None else _caster_links(urdf_xml, model)
         self._geometry = geometry
         self._urdf_xml = urdf_xml
         self._source = source
@@ -144,6 +146,19 @@ class MobileManipulator:
             if kind != joint.kind:
                 raise URDFError(f"{source}: arm joint {joint.name!r} is {kind}, but the layout says {joint.kind}")
         check_joints(model, source, layout.wheels, tuple(j.name for j in layout.arm))
+        # The arm: one chain from the platform to E (fixed and locked joints are folded into the placements).
+        for parent, joint, jid in zip((root, *ids[2:-1]), layout.arm, ids[2:], strict=True):
+            if model.parents[jid] != parent:
+                raise URDFError(
+                    f"{source}: arm joint {joint.name!r} hangs from joint {model.names[model.parents[jid]]!r}, "
+                    f"expected {model.names[parent]!r}: the arm is one chain from the platform to the end effector"
+                )
+        on = model.frames[model.getFrameId(end_effector)].parentJoint
+        if on != ids[-1]:
+            raise URDFError(
+                f"{source}: the end effector {end_effector!r} moves with joint {model.names[on]!r}, expected the "
+                f"arm's last joint {layout.arm[-1].name!r}"
+            )
         if model.nv != layout.nv:
             raise URDFError(f"{source}: expected nv = {layout.nv} for the layout, got {model.nv}")
         self._coordinates = _coordinates(model, root, ids)
@@ -296,7 +311,7 @@ class MobileManipulator:
             end_effector=DEFAULT_END_EFFECTOR if end_effector is None else str(end_effector),
             task=None if task is None else tuple(str(t) for t in task),
             casters=None if casters is None else tuple(str(c) for c in casters),
-            locked=() if locked is None else tuple((str(k), _locked_value(k, v, source)) for k, v in locked.items()),
+            locked=() if locked is None else _locked_values(locked, source),
             wheel_radius=None if wheel_radius is None else _radii(wheel_radius, source),
             repair_inertia=bool(repair_inertia),
         )
@@ -322,7 +337,6 @@ class MobileManipulator:
         if missing:
             raise URDFError(f"{source}: joint(s) {missing} not found; joints are {list(full.names)[2:]}")
         model, locked = lock_others(full, (*wheels, *arm), options.locked, source)
-        check_joints(model, source, wheels, arm)
         geometry = read_geometry(xml, model, source, wheels, arm, options.end_effector, options.wheel_radius)
         kinds = [joint_kind(model, model.getJointId(a)) if model.existJointName(a) else "revolute" for a in arm]
         rows = options.task
@@ -366,9 +380,7 @@ class MobileManipulator:
     @property
     def casters(self) -> tuple[str, ...]:
         """The links that carry load as casters: as given, else the body frames named ``caster*``."""
-        if self._options.casters is not None:
-            return self._options.casters
-        return _caster_links(self._urdf_xml, self._model)
+        return self._casters
 
     @property
     def model(self) -> pin.Model:
@@ -816,6 +828,12 @@ def _pair_of_names(names: object, source: str) -> tuple[str, str]:
     if isinstance(names, str) or not isinstance(names, (tuple, list)) or len(names) != 2:
         raise InvalidInputError(f"{source}: wheels = {names!r}, expected two joint names (left, right)")
     return (str(names[0]), str(names[1]))
+
+
+def _locked_values(locked: object, source: str) -> tuple[tuple[str, float], ...]:
+    if not isinstance(locked, Mapping):
+        raise InvalidInputError(f"{source}: locked = {locked!r}, expected a mapping of joint name to value (rad or m)")
+    return tuple((str(k), _locked_value(k, v, source)) for k, v in locked.items())
 
 
 def _locked_value(name: object, value: object, source: str) -> float:
