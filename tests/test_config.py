@@ -32,6 +32,15 @@ def test_the_documented_example_is_valid_and_means_what_it_says(tmp_path: Path) 
     (tmp_path / "run.toml").write_text(docstring_example())
     cfg = load_config(tmp_path / "run.toml")
     assert cfg.urdf == tmp_path / "my_robot.urdf"  # relative to the file's folder
+    assert cfg.robot_options == {
+        "wheels": ("wheel_left_joint", "wheel_right_joint"),
+        "arm": ("arm_joint_1", "arm_joint_2"),
+        "end_effector": "tip",
+        "casters": ("caster_front", "caster_rear"),
+        "wheel_radius": 0.11,
+        "repair_inertia": False,
+        "locked": {},
+    }
     assert cfg.disturbances == ("vibration",)
     assert (cfg.duration, cfg.dt, cfg.Ts, cfg.sensors, cfg.payload_kg, cfg.settle) == (
         15.0,
@@ -135,7 +144,10 @@ TASKS = r"\(x_F, y_F, phi, x_E, y_E\)"
         ({"gains": 3}, r"config key \[gains\] must be a table"),
         ({"gains": {"Kq": [1, 2, 3]}}, r"unknown config key \[gains\]\.Kq \(did you mean Kp\?\); valid keys: IN, IN_I"),
         ({"scenario": {"Durration": 3}}, r"unknown config key \[scenario\]\.Durration \(did you mean duration\?\)"),
-        ({"robot": {"path": "x"}}, r"unknown config key \[robot\]\.path; valid keys: urdf"),
+        ({"robot": {"path": "x"}}, r"unknown config key \[robot\]\.path; valid keys: arm, casters, .*, urdf"),
+        ({"robot": {"wheels": ["a"]}}, r"\[robot\]\.wheels = \['a'\], expected a list of 2 names"),
+        ({"robot": {"locked": {"j": "x"}}}, r"\[robot\]\.locked\.j = 'x', expected a finite number"),
+        ({"robot": {"repair_inertia": 1}}, r"\[robot\]\.repair_inertia = 1, expected true or false"),
         # gains
         ({"gains": {"IN": [1, 2, 3]}}, rf"config key \[gains\]\.IN has 3 values, expected 4 {ACTUATORS}"),
         ({"gains": {"IN_P": [1, 2, 3, 4, 5]}}, rf"config key \[gains\]\.IN_P has 5 values, expected 4 {ACTUATORS}"),

@@ -208,3 +208,25 @@ def test_an_arm_that_is_not_one_chain_to_the_end_effector_is_refused() -> None:
     arm = ["waist", "shoulder", "elbow", "wrist_angle"]  # with E on the camera (its pan and tilt locked)
     with pytest.raises(URDFError, match=r"end effector 'locobot/camera_link' moves with joint 'root_joint'"):
         MobileManipulator.from_urdf(path, arm=arm, end_effector="locobot/camera_link")
+
+
+def test_a_toml_robot_table_names_what_is_what_and_the_command_line_wins(tmp_path: Path) -> None:
+    from mm_pin.cli.common import load_robot
+    from mm_pin.cli.program import build_parser
+    from mm_pin.experiments.config import load_config
+
+    name = CASES["tiago"][0]
+    (tmp_path / "tiago.toml").write_text(
+        f'[robot]\nurdf = "{ROBOTS / name}"\nend_effector = "arm_tool_link"\nrepair_inertia = true\n'
+        "locked = { head_1_joint = 0.5 }\n"
+    )
+    config = load_config(tmp_path / "tiago.toml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", URDFWarning)
+        robot = load_robot(build_parser().parse_args(["info"]), config)
+        assert ("head_1_joint", 0.5) in robot.locked and robot.end_effector == "arm_tool_link"
+        args = build_parser().parse_args(["--end-effector", "arm_7_link", "info"])
+        assert load_robot(args, config).end_effector == "arm_7_link"
+    with pytest.raises(Exception, match=r"\[robot\]\.wheel_radius = -1"):
+        (tmp_path / "bad.toml").write_text("[robot]\nwheel_radius = -1\n")
+        load_config(tmp_path / "bad.toml")

@@ -61,9 +61,14 @@ def run_config(args: argparse.Namespace) -> RunConfig:
 
 
 def load_robot(args: argparse.Namespace, config: RunConfig | None = None) -> MobileManipulator:
-    """``--urdf`` if given, else the config's ``[robot].urdf``, else the packaged robot."""
+    """``--urdf`` if given, else the config's ``[robot].urdf`` (and its other keys), else the packaged robot.
+
+    The robot options given on the command line (``--wheels``, ``--end-effector``, ...) win over the file's.
+    """
     path = args.urdf if args.urdf is not None else (config.urdf if config is not None else None)
-    return MobileManipulator.from_urdf(path, **robot_keywords(args))
+    keywords = {} if config is None or args.urdf is not None else dict(config.robot_options)
+    keywords.update(robot_keywords(args))  # the command line over the file
+    return MobileManipulator.from_urdf(path, **keywords)
 
 
 def check_controllers(names: Sequence[str]) -> None:

@@ -10,6 +10,14 @@ Example (every key shown)::
 
     [robot]
     urdf = "my_robot.urdf"     # relative to this file's folder; default: the packaged robot
+    # what is what in the URDF (MobileManipulator.from_urdf's keywords, docs/robots.md; default: detected)
+    wheels = ["wheel_left_joint", "wheel_right_joint"]
+    arm = ["arm_joint_1", "arm_joint_2"]                 # base first
+    end_effector = "tip"                                 # the end effector's link
+    casters = ["caster_front", "caster_rear"]
+    wheel_radius = 0.11        # m, or [left, right] (default: the wheel links' collision shapes)
+    repair_inertia = false     # true: impossible inertias replaced by the nearest physical ones, reported
+    locked = {}                # joint = value [rad or m]; every other joint is locked at 0
 
     [gains]
     base = "tuned"             # "tuned", "paper" or "default" (tuned here, GainSet.for_robot elsewhere), then override
@@ -49,7 +57,7 @@ import difflib
 import math
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -79,7 +87,7 @@ __all__ = ["SENSOR_PRESETS", "RunConfig", "load_config", "parse_config"]
 SENSOR_PRESETS = {"ideal": SensorSpec.ideal, "prototype": SensorSpec.prototype}
 
 _VALID: dict[str, tuple[str, ...]] = {
-    "robot": ("urdf",),
+    "robot": ("urdf", "wheels", "arm", "end_effector", "casters", "locked", "wheel_radius", "repair_inertia"),
     "gains": ("base", "Kp", "Kd", "heading_weight", "IN", "IN_P", "IN_I"),
     "scenario": (
         "disturbance",
@@ -109,6 +117,9 @@ class RunConfig:
         The file read (None when parsed from a mapping).
     urdf : Path or None
         ``[robot].urdf``, resolved against the file's folder.
+    robot_options : mapping of str to object
+        The other ``[robot]`` keys, as :meth:`MobileManipulator.from_urdf` keywords (``wheels``,
+        ``arm``, ``end_effector``, ``casters``, ``locked``, ``wheel_radius``, ``repair_inertia``).
     gains : GainSet or None
         ``[gains]`` applied on its ``base`` set (None without a ``[gains]`` table), for the
         robot the file names (the packaged one without ``[robot]``).
@@ -134,6 +145,7 @@ class RunConfig:
 
     source: Path | None = None
     urdf: Path | None = None
+    robot_options: Mapping[str, Any] = field(default_factory=dict)
     gains: GainSet | None = None
     gains_table: Mapping[str, Any] | None = None
     disturbances: tuple[str, ...] | None = None
@@ -309,7 +321,7 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
         if not urdf.is_file():
             raise InvalidInputError(f"config key [robot].urdf = {raw!r}: file {str(urdf)!r} does not exist")
 
-    values: dict[str, Any] = {}
+    values: dict[str, Any] = {"robot_options": _robot_options(robot)}
     if "disturbance" in scenario:
         values["disturbances"] = _disturbances(scenario["disturbance"])
     for key, allow_zero in (("duration", False), ("dt", False), ("Ts", False), ("payload_kg", True), ("settle", True)):
@@ -349,9 +361,64 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
         )
     gain_set = None
     if gains is not None:
-        robot = MobileManipulator.from_urdf(urdf)  # the file's robot (the packaged one without [robot]) sizes it
+        # the file's robot (the packaged one without [robot]) sizes it
+        robot = MobileManipulator.from_urdf(urdf, **values["robot_options"])
         gain_set = _gain_set(gains, src, robot)
     return RunConfig(source=src, urdf=urdf, gains=gain_set, gains_table=gains, **values)
+
+
+def _robot_options(table: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[robot]`` keys but ``urdf`` as :meth:`MobileManipulator.from_urdf` keywords, their types checked."""
+    out: dict[str, Any] = {}
+
+    def names(key: str, count: int | None) -> tuple[str, ...]:
+        value = table[key]
+        ok = isinstance(value, list) and all(isinstance(v, str) and v for v in value) and len(value) > 0
+        if not ok or (count is not None and len(value) != count):
+            size = f"{count} " if count is not None else ""
+            raise InvalidInputError(f"config key [robot].{key} = {_show(value)}, expected a list of {size}names")
+        return tuple(value)
+
+    if "wheels" in table:
+        out["wheels"] = names("wheels", 2)
+    for key in ("arm", "casters"):
+        if key in table:
+            out[key] = names(key, None)
+    if "end_effector" in table:
+        if not isinstance(table["end_effector"], str) or not table["end_effector"]:
+            raise InvalidInputError(
+                f"config key [robot].end_effector = {_show(table['end_effector'])}, expected a link name"
+            )
+        out["end_effector"] = table["end_effector"]
+    if "locked" in table:
+        locked = table["locked"]
+        if not isinstance(locked, Mapping):
+            raise InvalidInputError(
+                f"config key [robot].locked = {_show(locked)}, expected a table of joint = value (rad or m)"
+            )
+        for name, value in locked.items():
+            if not _is_number(value) or not math.isfinite(value):
+                raise InvalidInputError(
+                    f"config key [robot].locked.{name} = {_show(value)}, expected a finite number (rad or m)"
+                )
+        out["locked"] = {str(k): float(v) for k, v in locked.items()}
+    if "wheel_radius" in table:
+        radius = table["wheel_radius"]
+        if isinstance(radius, list):
+            if len(radius) != 2:
+                raise InvalidInputError(
+                    f"config key [robot].wheel_radius = {_show(radius)}, expected a radius or [left, right] in m"
+                )
+            out["wheel_radius"] = tuple(_number(v, "[robot].wheel_radius", allow_zero=False) for v in radius)
+        else:
+            out["wheel_radius"] = _number(radius, "[robot].wheel_radius", allow_zero=False)
+    if "repair_inertia" in table:
+        if not isinstance(table["repair_inertia"], bool):
+            raise InvalidInputError(
+                f"config key [robot].repair_inertia = {_show(table['repair_inertia'])}, expected true or false"
+            )
+        out["repair_inertia"] = table["repair_inertia"]
+    return out
 
 
 def _choice(value: object, key: str, choices: tuple[str, ...]) -> str:
