@@ -7,6 +7,7 @@ still pointing where they pointed), and no ``*.partial*`` temporary left behind.
 
 from __future__ import annotations
 
+import base64
 import json
 import multiprocessing
 import os
@@ -309,13 +310,6 @@ CASES = [
     Case("not a zip", ("view", "taken.npz"), 2, "not a readable mm_pin result", _existing),
     Case("a folder as the run", ("view", "sub"), 2, "is a folder"),
     Case(
-        "stored robot naming a local file as mesh",
-        ("view", "mesh.npz", "--html", "m.html"),
-        2,
-        "is not read for a robot built from URDF text",
-        _prepared(_stored_mesh, "mesh.npz"),
-    ),
-    Case(
         "--urdf of another robot",
         ("view", "GOOD", "--urdf", "robot.urdf", "--html", "o.html"),
         2,
@@ -476,6 +470,23 @@ def _snapshot(work: Path) -> dict[str, tuple[str, bytes | str]]:
         elif path.is_file():
             out[key] = ("file", path.read_bytes())
     return out
+
+
+def test_a_stored_robot_naming_a_local_file_as_mesh_is_replayed_without_reading_it(
+    good_run: Path, tmp_path: Path
+) -> None:
+    """A run file may come from anyone: the viewer reads no path its stored URDF names, and draws a shape instead."""
+    _stored_mesh(tmp_path / "mesh.npz", good_run)
+    out = subprocess.run(
+        [*MM_PIN, "view", "mesh.npz", "--html", "m.html"], capture_output=True, text=True, cwd=tmp_path, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mm-pin: warning:"), out.stderr
+    assert "is not read for a robot built from URDF text" in lines[0]
+    page = (tmp_path / "m.html").read_text()
+    secret = (tmp_path / "secret.obj").read_bytes()
+    assert base64.b64encode(secret).decode() not in page and "f 1 2 3" not in page
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])

@@ -16,6 +16,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import warnings
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -230,3 +231,20 @@ def test_a_toml_robot_table_names_what_is_what_and_the_command_line_wins(tmp_pat
     with pytest.raises(Exception, match=r"\[robot\]\.wheel_radius = -1"):
         (tmp_path / "bad.toml").write_text("[robot]\nwheel_radius = -1\n")
         load_config(tmp_path / "bad.toml")
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_it_is_drawn_without_its_meshes(case: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The files keep their package:// mesh URIs (meshes not shipped): each link is drawn as its collision shape."""
+    from mm_pin import viz as vz
+
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    robot, _ = _load(case)
+    root = ET.fromstring(robot.urdf_xml)
+    meshes = [link.get("name") for link in root.iter("link") if link.find("visual/geometry/mesh") is not None]
+    with pytest.warns(URDFWarning, match=rf"{len(meshes)} visual mesh\(es\) drawn as a primitive"):
+        visual = vz.RobotVisual(robot, vz.create_viewer(offline=True))
+    assert len(visual.stand_ins) == len(meshes) > 0
+    placements = visual.placements(robot.home_configuration([0.0, 0.0], 0.0))
+    assert len(placements) == len(visual.geometry_names)
+    assert all(np.isfinite(H).all() for H in placements.values())

@@ -16,13 +16,14 @@ Layouts used for ``package://pkg/meshes/box.stl``:
 from __future__ import annotations
 
 import struct
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
 from mm_pin import viz as vz
-from mm_pin.errors import URDFError
+from mm_pin.errors import URDFError, URDFWarning
 from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
 from mm_pin.viz.viewer import meshcat
 
@@ -74,6 +75,12 @@ def elsewhere(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return cwd
 
 
+def drawn_type(viewer: meshcat.Visualizer) -> str:
+    """The meshcat geometry type drawn for arm_link_1's visual (``_meshfile`` for a mesh)."""
+    (geometry,) = viewer.window.scene()[MESH_NODE]["object"]["object"]["geometries"]
+    return str(geometry["type"])
+
+
 def drawn_mesh(viewer: meshcat.Visualizer) -> tuple[str, bytes]:
     """(format, file bytes) of the mesh meshcat holds for arm_link_1's visual."""
     command = viewer.window.scene()[MESH_NODE]["object"]
@@ -107,14 +114,20 @@ def test_package_uri_is_resolved_against_the_urdf_folder(
     assert drawn_mesh(viewer) == ("stl", stl)
 
 
-def test_missing_mesh_names_link_file_and_place(tmp_path: Path, elsewhere: Path) -> None:
+def test_missing_mesh_is_drawn_as_the_collision_shape_naming_link_file_and_place(
+    tmp_path: Path, elsewhere: Path
+) -> None:
     write_stl(elsewhere / "meshes" / "box.stl")  # a decoy in the working folder: must not be used
     urdf = write_urdf(tmp_path / "robot" / "robot.urdf", "meshes/box.stl")
     robot = MobileManipulator.from_urdf(urdf)
     expected = str((tmp_path / "robot" / "meshes" / "box.stl").resolve())
-    with pytest.raises(URDFError, match=r"link 'arm_link_1': visual mesh 'meshes/box.stl' not found") as info:
-        vz.RobotVisual(robot, vz.create_viewer(offline=True))
-    message = str(info.value)
+    viewer = vz.create_viewer(offline=True)
+    with pytest.warns(
+        URDFWarning, match=r"link 'arm_link_1' as its collision \w+ \(visual mesh 'meshes/box.stl' not f"
+    ) as info:
+        visual = vz.RobotVisual(robot, viewer)
+    assert drawn_type(viewer) != "_meshfile" and len(visual.stand_ins) == 1
+    message = str(info[0].message)
     assert f"looked for {expected}" in message
     assert "correct its filename in the URDF" in message
     assert "\n" not in message
@@ -125,9 +138,9 @@ def test_missing_package_mesh_lists_every_place(
 ) -> None:
     monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "ros"))
     urdf = write_urdf(tmp_path / "robot.urdf", "package://pkg/meshes/box.stl")
-    with pytest.raises(URDFError, match=r"'package://pkg/meshes/box.stl' not found") as info:
+    with pytest.warns(URDFWarning, match=r"'package://pkg/meshes/box.stl' not found") as info:
         vz.RobotVisual(MobileManipulator.from_urdf(urdf), vz.create_viewer(offline=True))
-    message = str(info.value)
+    message = str(info[0].message)
     assert str(tmp_path.resolve() / "pkg" / "meshes" / "box.stl") in message
     assert str(tmp_path.resolve() / "ros" / "pkg" / "meshes" / "box.stl") in message
 
@@ -136,20 +149,35 @@ def test_relative_mesh_without_urdf_folder_gives_the_remedy(tmp_path: Path, else
     write_stl(elsewhere / "meshes" / "box.stl")  # even where the working folder has it
     robot = MobileManipulator.from_urdf_string(mesh_urdf("meshes/box.stl"))
     assert robot.source == "<string>"
-    with pytest.raises(
-        URDFError,
-        match=r"^<string>: link 'arm_link_1': visual mesh 'meshes/box.stl' is not read .*"
-        r"pass --urdf PATH of the URDF next to its meshes",
+    viewer = vz.create_viewer(offline=True)
+    with pytest.warns(
+        URDFWarning,
+        match=r"^<string>: 1 visual mesh\(es\) drawn as a primitive .*link 'arm_link_1' .*visual mesh 'meshes/box.stl' "
+        r"is not read .*pass --urdf PATH of the URDF next to its meshes",
     ):
-        vz.RobotVisual(robot, vz.create_viewer(offline=True))
+        vz.RobotVisual(robot, viewer)
+    assert drawn_type(viewer) != "_meshfile"
 
 
 def test_a_robot_from_text_reads_no_mesh_file_even_absolute(tmp_path: Path, elsewhere: Path) -> None:
     """A stored robot may be crafted: from text, no mesh path at all is read (not even an absolute one)."""
     write_stl(tmp_path / "box.stl")
     robot = MobileManipulator.from_urdf_string(mesh_urdf(str(tmp_path / "box.stl")))
-    with pytest.raises(URDFError, match=r"is not read for a robot built from URDF text.*--urdf PATH"):
-        vz.RobotVisual(robot, vz.create_viewer(offline=True))
+    viewer = vz.create_viewer(offline=True)
+    with pytest.warns(URDFWarning, match=r"is not read for a robot built from URDF text.*--urdf PATH"):
+        vz.RobotVisual(robot, viewer)
+    assert drawn_type(viewer) != "_meshfile"  # the file was not read
+
+
+def test_meshes_off_draws_the_shapes_on_purpose_without_a_warning(tmp_path: Path, elsewhere: Path) -> None:
+    write_stl(tmp_path / "robot" / "meshes" / "box.stl")
+    robot = MobileManipulator.from_urdf(write_urdf(tmp_path / "robot" / "robot.urdf", "meshes/box.stl"))
+    viewer = vz.create_viewer(offline=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", URDFWarning)
+        visual = vz.RobotVisual(robot, viewer, meshes=False)
+    assert drawn_type(viewer) == "BoxGeometry"  # arm_link_1's collision shape in the packaged URDF is a box
+    assert visual.stand_ins == ("link 'arm_link_1' as its collision box (meshes off)",)
 
 
 def test_absolute_mesh_of_a_urdf_file_is_read(tmp_path: Path, elsewhere: Path) -> None:

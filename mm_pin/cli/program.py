@@ -14,12 +14,13 @@ import contextlib
 import os
 import signal
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from mm_pin.cli import compare, info, margins, simulate, tune, view
 from mm_pin.cli.common import add_robot_options, add_urdf
-from mm_pin.errors import MMPinError, one_line
+from mm_pin.errors import MMPinError, URDFWarning, one_line
 
 #: The commands, in the order ``mm-pin --help`` lists them.
 COMMANDS = (info, simulate, compare, tune, margins, view)
@@ -70,6 +71,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = None
     with contextlib.suppress(ValueError):  # not in the main thread: leave signals alone
         previous = signal.signal(signal.SIGTERM, _interrupt)
+    shown = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], *args: Any, **kwargs: Any) -> None:
+        """mm_pin's URDF warnings as one ``mm-pin: warning:`` line on stderr; the others as Python shows them."""
+        if issubclass(category, URDFWarning):
+            print(f"mm-pin: warning: {' '.join(str(message).split())}", file=sys.stderr)
+        else:
+            shown(message, category, *args, **kwargs)
+
+    warnings.showwarning = show
     try:
         code = int(args.func(args))
         sys.stdout.flush()  # so that a closed pipe is reported here, not at exit
@@ -89,5 +100,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mm-pin: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
         return 143 if terminated else 130
     finally:
+        warnings.showwarning = shown
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -42,6 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=positive_float, default=1.0, help="playback speed factor (default 1)")
     parser.add_argument("--fps", type=positive_float, default=30.0, help="playback frame rate (default 30)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --html file")
+    parser.add_argument(
+        "--no-meshes",
+        action="store_true",
+        help="draw each link's collision shape (or a small sphere) instead of its mesh; a mesh that is not "
+        "found is drawn so anyway, with a warning",
+    )
     parser.add_argument("--host", default="127.0.0.1", metavar="ADDRESS", help=f"without --html: {HOST_HELP}")
 
 
@@ -59,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         "reference_tip": reference_tip,
         "speed": args.speed,
         "fps": args.fps,
+        "meshes": not args.no_meshes,
     }
     what = f"{len(runs)} run(s) at speed x{args.speed:g}" + (
         ", with the paper's reference paths" if reference_F is not None else ""

@@ -101,6 +101,10 @@ class ReplayOptions:
         How many times the animation plays (>= 1).
     reference_colors : tuple of int
         Colours (0xRRGGBB) of the reference paths of F and of the tip.
+    meshes : bool
+        Draw the URDF's visual meshes (a mesh that is not found is drawn as the link's
+        collision shape or a small sphere, with one warning); False draws those shapes on
+        purpose.
     """
 
     speed: float = 1.0
@@ -115,6 +119,7 @@ class ReplayOptions:
     play: bool = True
     repetitions: int = 1
     reference_colors: tuple[int, int] = (0x444444, 0x000000)
+    meshes: bool = True
 
     def __post_init__(self) -> None:
         for name in ("speed", "fps", "line_width"):
@@ -132,6 +137,8 @@ class ReplayOptions:
                 raise InvalidInputError(f"ReplayOptions.{name} = {value!r}, expected an integer >= {low}")
         if self.background is not None and self.background not in ("gray", "white"):
             raise InvalidInputError(f"ReplayOptions.background = {self.background!r}, expected 'gray', 'white' or None")
+        if not isinstance(self.meshes, bool):
+            raise InvalidInputError(f"ReplayOptions.meshes = {self.meshes!r}, expected True or False")
         if len(self.reference_colors) != 2:
             raise InvalidInputError(f"ReplayOptions.reference_colors = {self.reference_colors!r}, expected 2 colours")
 
@@ -362,7 +369,7 @@ def replay(
     xy_all = []
     for i, (run, bot, name) in enumerate(zip(runs, robots, run_names, strict=True)):
         opacity = 1.0 if i == 0 else opts.ghost_opacity
-        scene = RobotVisual(bot, vis, f"{root}/{name}", opacity=opacity)
+        scene = RobotVisual(bot, vis, f"{root}/{name}", opacity=opacity, meshes=opts.meshes)
         scene.display(run.q[samples[i][0]])
         scenes.append(scene)
         keep = decimate(len(run), opts.max_trace_points)

@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from mm_pin.errors import InvalidInputError, URDFError, one_line
+from mm_pin.errors import InvalidInputError, URDFError, URDFWarning, one_line
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.validation import FloatArray
 from mm_pin.viz.viewer import check_viewer
@@ -106,6 +106,7 @@ class RobotVisual:
         *,
         opacity: float = 1.0,
         color: Sequence[float] | None = None,
+        meshes: bool = True,
     ) -> None:
         if not isinstance(robot, MobileManipulator):
             raise InvalidInputError(f"robot must be a MobileManipulator, got {type(robot).__name__}")
@@ -120,7 +121,16 @@ class RobotVisual:
             rgb = np.asarray(color, dtype=float)
             if rgb.shape not in ((3,), (4,)) or not np.all((rgb >= 0) & (rgb <= 1)):
                 raise InvalidInputError(f"color = {color!r}, expected 3 or 4 numbers in [0, 1]")
-        urdf_xml = _visual_urdf(robot)  # mesh filenames resolved and checked
+        urdf_xml, stand_ins = _visual_urdf(robot, meshes)  # mesh filenames resolved and checked
+        if stand_ins and meshes:
+            warnings.warn(
+                f"{robot.source}: {len(stand_ins)} visual mesh(es) drawn as a primitive shape instead: "
+                + "; ".join(stand_ins),
+                URDFWarning,
+                stacklevel=2,
+            )
+        #: The links drawn with a primitive in place of their mesh, each with the reason.
+        self.stand_ins: tuple[str, ...] = tuple(stand_ins)
         try:
             visual_model = pin.buildGeomFromUrdfString(robot.model, urdf_xml, pin.GeometryType.VISUAL)
         except (ValueError, RuntimeError) as exc:  # Pinocchio's and coal's (hpp-fcl's) errors
@@ -258,17 +268,19 @@ def _resolve_mesh(filename: str, folder: Path | None) -> tuple[Path | None, list
     return next((c for c in looked if c.is_file()), None), looked
 
 
-def _visual_urdf(robot: MobileManipulator) -> str:
-    """The robot's URDF text with every visual mesh filename replaced by its absolute path.
+def _visual_urdf(robot: MobileManipulator, meshes: bool = True) -> tuple[str, list[str]]:
+    """The robot's URDF text with every visual mesh filename replaced by its absolute path, and the stand-ins.
 
     Pinocchio is given absolute paths only, so that what it loads is the file checked
-    here; the text is returned unchanged when it has no mesh to resolve.
+    here. A mesh that is not found, or that is not read (a robot built from URDF text, or
+    ``meshes = False``), is replaced by the link's collision shape when that is a box,
+    cylinder or sphere, else by a sphere of :data:`STAND_IN_RADIUS`; the second value
+    lists each such link with the reason (empty when every mesh was found).
 
     Raises
     ------
     URDFError
-        A visual mesh is missing (naming the link, the filename as written, the places
-        looked at and the remedy).
+        A visual mesh has no filename, or a scheme the package does not resolve.
     """
     source = robot.source
     try:
@@ -277,36 +289,70 @@ def _visual_urdf(robot: MobileManipulator) -> str:
         raise URDFError(f"{source}: the URDF text does not parse as XML ({exc})") from exc
     folder = _urdf_folder(robot)
     changed = False
+    stand_ins: list[str] = []
     for link in root.iter("link"):
         name = link.get("name", "?")
-        for mesh in link.findall("visual/geometry/mesh"):
+        for visual in link.findall("visual"):
+            mesh = visual.find("geometry/mesh")
+            if mesh is None:
+                continue
             written = mesh.get("filename", "")
             if not written.strip():
                 raise URDFError(
                     f"{source}: link {name!r} has a visual <mesh> without a filename; give the mesh file's path"
                 )
-            if folder is None:
+            if not meshes:
+                reason = "meshes off"
+            elif folder is None:
                 # Text with no file behind it (a replayed run's stored robot, a string): it names no file
                 # to read, or a crafted result file could have the viewer read any local path into its page.
-                raise URDFError(
-                    f"{source}: link {name!r}: visual mesh {written!r} is not read for a robot built from URDF "
-                    f"text, which has no file folder (a run's stored robot may come from anyone); "
-                    f"{_NO_FOLDER_REMEDY}"
+                reason = (
+                    f"visual mesh {written!r} is not read for a robot built from URDF text, which has no file "
+                    f"folder (a run's stored robot may come from anyone); {_NO_FOLDER_REMEDY}"
                 )
-            try:
-                found, looked = _resolve_mesh(written, folder)
-            except URDFError as exc:
-                raise URDFError(f"{source}: link {name!r}: {exc}") from exc
-            if found is not None:
-                mesh.set("filename", str(found))
-                changed = changed or str(found) != written
-                continue
-            where = f"looked for {', '.join(map(str, looked))}" if looked else "nowhere to look for it"
-            raise URDFError(
-                f"{source}: link {name!r}: visual mesh {written!r} not found ({where}); put the mesh file there or "
-                "correct its filename in the URDF"
-            )
-    return ET.tostring(root, encoding="unicode") if changed else robot.urdf_xml
+            else:
+                try:
+                    found, looked = _resolve_mesh(written, folder)
+                except URDFError as exc:
+                    raise URDFError(f"{source}: link {name!r}: {exc}") from exc
+                if found is not None:
+                    mesh.set("filename", str(found))
+                    changed = changed or str(found) != written
+                    continue
+                where = f"looked for {', '.join(map(str, looked))}" if looked else "nowhere to look for it"
+                reason = (
+                    f"visual mesh {written!r} not found ({where}); put the mesh file there or correct its filename "
+                    "in the URDF"
+                )
+            shape = _stand_in(link, visual, mesh)
+            stand_ins.append(f"link {name!r} as its {shape} ({reason})")
+            changed = True
+    return (ET.tostring(root, encoding="unicode") if changed else robot.urdf_xml), stand_ins
+
+
+#: Radius in [m] of the sphere drawn for a link whose mesh is not drawn and whose collision shape is no primitive.
+STAND_IN_RADIUS = 0.02
+_PRIMITIVES = ("box", "cylinder", "sphere")
+
+
+def _stand_in(link: ET.Element, visual: ET.Element, mesh: ET.Element) -> str:
+    """Replace the visual's mesh by the link's collision primitive (with its origin), or a small sphere."""
+    geometry = visual.find("geometry")
+    assert geometry is not None  # the mesh was found below it
+    geometry.remove(mesh)
+    for collision in link.findall("collision"):
+        shape = next((s for s in collision.findall("geometry/*") if s.tag in _PRIMITIVES), None)
+        if shape is not None:
+            geometry.append(ET.fromstring(ET.tostring(shape)))
+            origin = visual.find("origin")
+            if origin is not None:
+                visual.remove(origin)
+            placed = collision.find("origin")
+            if placed is not None:
+                visual.insert(0, ET.fromstring(ET.tostring(placed)))
+            return f"collision {shape.tag}"
+    ET.SubElement(geometry, "sphere", radius=repr(STAND_IN_RADIUS))
+    return f"{STAND_IN_RADIUS:g} m sphere"
 
 
 def _load_viewer_model(visualizer: MeshcatVisualizer, prefix: str, source: str) -> None:
