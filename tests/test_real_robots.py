@@ -248,3 +248,42 @@ def test_it_is_drawn_without_its_meshes(case: str, monkeypatch: pytest.MonkeyPat
     placements = visual.placements(robot.home_configuration([0.0, 0.0], 0.0))
     assert len(placements) == len(visual.geometry_names)
     assert all(np.isfinite(H).all() for H in placements.values())
+
+
+def _example_robot_data_tiago() -> Path | None:
+    """TIAGo's URDF in Pinocchio's robot collection (the example-robot-data wheel), or None where it is absent."""
+    import importlib.metadata
+
+    try:
+        files = importlib.metadata.files("example-robot-data") or []
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    found = [f for f in files if str(f).endswith("tiago_description/robots/tiago.urdf")]
+    return Path(str(found[0].locate())) if found else None
+
+
+def test_the_tiago_of_example_robot_data_loads_and_replays_with_its_meshes(tmp_path: Path) -> None:
+    from mm_pin import viz as vz
+    from mm_pin.experiments.scenarios import default_gains, make_controller, paper_initial_state
+    from mm_pin.references import PointToPointReference
+    from mm_pin.sim.simulator import Simulator
+
+    path = _example_robot_data_tiago()
+    if path is None:
+        pytest.skip("example-robot-data (a dev dependency) is not installed")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", URDFWarning)  # the same five inertias as the PAL file's, repaired
+        robot = MobileManipulator.from_urdf(path, end_effector="arm_tool_link", repair_inertia=True)
+    raw = pin.buildModelFromUrdf(str(path), pin.JointModelPlanar())
+    assert abs(pin.computeTotalMass(robot.model) - pin.computeTotalMass(raw)) <= 1e-12 * pin.computeTotalMass(raw)
+    assert robot.layout.n == 10 and robot.geometry.radii == (0.0985, 0.0985)
+    q0, nu0 = paper_initial_state(robot)
+    task = robot.task_position(q0)
+    law = make_controller("computed-torque", robot, PointToPointReference(task, task, 1.0), default_gains(robot), 1e-3)
+    run = Simulator(robot).run(law, q0, nu0, 0.05)
+    assert run.metadata["status"] == "completed"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", URDFWarning)  # every mesh found: no stand-in
+        page = vz.export_html(run, tmp_path / "tiago.html", robot)
+    html = Path(page).read_text()
+    assert html.count("_meshfile") > 0
