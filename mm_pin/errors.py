@@ -79,5 +79,4 @@ def _rebuild_diverged(message: str, t: float, reason: str, result: Any) -> Simul
 
 
 class URDFWarning(UserWarning):
-    """A URDF loaded with an approximation the message states (a wheel axis off by a small angle, a repaired inertia).
-    """
+    """A URDF loaded with an approximation that the message states (a wheel axis a little off, a repaired inertia)."""

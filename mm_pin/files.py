@@ -23,6 +23,7 @@ import contextlib
 import errno
 import math
 import os
+import re
 import tempfile
 import zipfile
 from collections.abc import Callable
@@ -75,6 +76,16 @@ def output_path(name: str | os.PathLike[str], suffixes: tuple[str, ...], *, igno
             f"the folder allows names of at most {longest} bytes"
         )
     return target
+
+
+def file_stem(name: str) -> str:
+    """``name`` as one file name component that stays in its folder.
+
+    Every character but letters, digits and ``. _ + -`` becomes ``_`` (path separators among them),
+    and a leading dot too (no hidden file, no ``..``): ``"../../escaped"`` gives ``"_._.._escaped"``.
+    """
+    stem = re.sub(r"[^A-Za-z0-9._+-]", "_", str(name))
+    return ("_" + stem[1:] if stem.startswith(".") else stem) or "_"
 
 
 def not_a_file(path: Path) -> str:

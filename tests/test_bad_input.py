@@ -797,3 +797,14 @@ def test_linearising_at_a_singular_configuration_says_so() -> None:
     law = scenarios.resolve_law("rac-afc", robot, PointToPointReference(task, task, 1.0), scenarios.TUNED_GAINS, 1e-3)
     with pytest.raises(InvalidInputError, match="singular configuration"):
         mp.linearise(robot, law)
+
+
+def test_a_law_named_as_a_path_stays_in_the_output_folder(tmp_path: Path) -> None:
+    from mm_pin.experiments.compare import run_file
+    from mm_pin.files import file_stem
+
+    assert file_stem("../../escaped") == "_._.._escaped" and file_stem("rac-piafc") == "rac-piafc"
+    out = tmp_path / "box" / "out"
+    for name in ("../../escaped", "/etc/passwd", "a/b", ".hidden", "..", ""):
+        path = run_file(out, name, "vibration")
+        assert path.parent == out and not path.name.startswith("."), (name, path)

@@ -119,3 +119,19 @@ def test_model_quantities_come_by_group_in_both_loops_and_the_linearisation(robo
     assert np.abs(runs[0].tau - runs[1].tau).max() <= 1e-12 * max(1.0, float(np.abs(runs[1].tau).max()))
     model = mp.linearise(robot, law)
     assert np.isfinite(model.A_cl).all()
+
+
+def test_a_path_or_name_in_the_generated_adapter_is_data_never_code() -> None:
+    """A folder named with three quotes (or a URDF joint name) would close a docstring written as text."""
+    import ast
+
+    from mm_pin.laws.compile import adapter_source
+
+    law = mp.RACAFC(mp.MobileManipulator.from_urdf(), mp.paper_reference(), mp.TUNED_GAINS.rac, mp.TUNED_GAINS.IN)
+    spec = law.spec
+    payload = '/tmp/evil"""\nimport os; os.environ["MM_PIN_PWNED"] = "1"\n"""/law.py'
+    benign = ast.parse(adapter_source(type(law).step, spec, "0" * 20, "/tmp/law.py"))
+    tree = ast.parse(adapter_source(type(law).step, spec, "0" * 20, payload))
+    assert payload in (ast.get_docstring(tree) or "")
+    assert len(tree.body) == len(benign.body)  # no statement added
+    assert not any(isinstance(n, ast.Import) and n.names[0].name == "os" for n in ast.walk(tree))

@@ -321,6 +321,14 @@ def test_report_of_tuned_and_paper_gains(robot: MobileManipulator, circle_plant:
     assert all(m.gain_interval[0] < 1.0 < m.gain_interval[1] for m in tuned.loops)
     paper = closed_loop(circle_plant, afc(robot, paper_reference(), [2.4, 2.4, 0.0925, 0.0925]))
     assert paper.spectral_radius() > 1.0
+    # The API says unstable when it is: no margin of an unstable loop (the CLI prints "—"), its poles and
+    # each loop's gain interval (which then excludes the nominal gain 1 for some loop) kept.
+    report = analyse(paper)
+    assert not report.stable and report.verdict == "unstable" and report.unstable_poles > 0
+    assert np.isnan([report.disk_margin, report.disk_gain_margin, report.sensitivity_peak]).all()
+    for loop in report.loops:
+        assert np.isnan([loop.gain_margin, loop.phase_margin_deg, loop.delay_margin_s, loop.stability_margin]).all()
+    assert report.as_dict()["disk_margin"] is None
 
 
 def test_sensor_filter_and_delay_are_states(robot: MobileManipulator, circle_plant: LinearPlant) -> None:

@@ -129,9 +129,10 @@ def _output_dir(name: str) -> Path:
 
 def _check_compare_targets(out: Path, names: Sequence[str], scenarios: Sequence[Scenario], force: bool) -> None:
     """Refuse, before any run, every file of ``compare --out`` that exists (without --force) or is a folder."""
+    from mm_pin.experiments.compare import run_file
     from mm_pin.viz.report import report_files
 
-    planned = [out / f"{c}_{s.name}.npz" for c in names for s in scenarios]
+    planned = [run_file(out, c, s.name) for c in names for s in scenarios]
     planned += report_files(out, [s.name for s in scenarios])
     for path in planned:
         if path.is_dir():

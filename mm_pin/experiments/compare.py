@@ -20,7 +20,7 @@ from mm_pin.experiments.scenarios import (
     scenario_reference,
     task_reference,
 )
-from mm_pin.files import refuse_existing
+from mm_pin.files import file_stem, refuse_existing
 from mm_pin.model.actuators import ActuatorLimits
 from mm_pin.model.payload import with_payload
 from mm_pin.model.robot import MobileManipulator
@@ -176,6 +176,11 @@ def run_one(
     return RunOutcome(metrics, result)
 
 
+def run_file(folder: Path, law: str, scenario: str) -> Path:
+    """Where ``compare(out_dir=folder)`` saves the run of ``law`` in ``scenario``: in ``folder``, whatever the names."""
+    return folder / f"{file_stem(law)}_{file_stem(scenario)}.npz"
+
+
 def compare(
     controllers: Sequence[LawChoice] = ("rac", "rac-afc", "rac-piafc", "computed-torque"),
     scenarios: Sequence[Scenario | str] = ("none", "vibration", "impact"),
@@ -216,8 +221,11 @@ def compare(
     # Build every law first: a bad name fails before any run, naming itself.
     built = [resolve_law(c, robot, task_reference(robot), gains, PAPER_SCENARIOS["none"].Ts) for c in controllers]
     labels = [law.name for law in built]
-    if len(set(labels)) != len(labels):
-        raise InvalidInputError(f"controllers {labels} do not have distinct names; rename one (law.name = ...)")
+    if len(set(labels)) != len(labels) or len({file_stem(n) for n in labels}) != len(labels):
+        raise InvalidInputError(
+            f"controllers {labels} do not have distinct names (as file names: {[file_stem(n) for n in labels]}); "
+            "rename one (law.name = ...)"
+        )
     resolved: list[Scenario] = []
     for s in scenarios:
         if isinstance(s, Scenario):
@@ -232,7 +240,7 @@ def compare(
         folder.mkdir(parents=True, exist_ok=True)
         for name in labels:
             for s in resolved:
-                path = folder / f"{name}_{s.name}.npz"
+                path = run_file(folder, name, s.name)
                 refuse_existing(path, overwrite)
                 targets[(name, s.name)] = path
     rows = []

@@ -211,7 +211,11 @@ def frequency_grid(Ts: float, n: int = 800) -> FloatArray:
 
 
 def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> StabilityReport:
-    """Poles, per-loop margins, disk margins and sensitivity peaks of ``model``."""
+    """Poles, per-loop margins, disk margins and sensitivity peaks of ``model``.
+
+    A loop that is not stable (unstable or marginal) has no margin: every margin and peak is
+    NaN (``stable`` False, its ``verdict`` and poles given); each loop's gain interval stays.
+    """
     omega = frequency_grid(model.Ts) if omega is None else np.asarray(omega, dtype=float)
     poles = model.poles()
     rho = model.growth_radius()
@@ -221,9 +225,29 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
     real = -rates.real
     magnitude = np.abs(rates)
     damping = np.where(magnitude > 1e-12, real / np.where(magnitude > 0, magnitude, 1.0), 1.0)
+    stable = model.is_stable()
+    nan = float("nan")
     loops = []
     for i, name in enumerate(model.plant.layout.actuator_names):
         loop = loop_at(model, i)
+        open_counts = count_poles(np.linalg.eigvals(np.asarray(loop.A)))
+        if not stable:  # no margin of a loop that is not stable: NaN, as the CLI's "—"
+            loops.append(
+                LoopMargins(
+                    actuator=name,
+                    gain_margin=nan,
+                    gain_margin_dB=nan,
+                    phase_margin_deg=nan,
+                    delay_margin_s=nan,
+                    crossover_gain_rad_s=nan,
+                    crossover_phase_rad_s=nan,
+                    stability_margin=nan,
+                    gain_interval=gain_interval(model, i),
+                    open_loop_unstable_poles=open_counts.unstable,
+                    open_loop_marginal_poles=open_counts.marginal,
+                )
+            )
+            continue
         response_i = control.frequency_response(loop, omega)
         # Margins from the frequency response on the dense grid: python-control's default
         # (polynomial) method finds spurious crossovers on these 20-30 state discrete loops.
@@ -232,7 +256,6 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
         sm = float(np.abs(1.0 + L_w).min())
         gm, pm, wpc, wgc = (float(x) for x in (gm, pm, wpc, wgc))
         delay = _delay_margin(L_w, omega)
-        open_counts = count_poles(np.linalg.eigvals(np.asarray(loop.A)))
         loops.append(
             LoopMargins(
                 actuator=name,
@@ -248,18 +271,20 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
                 open_loop_marginal_poles=open_counts.marginal,
             )
         )
-    dm, dgm, dpm = control.disk_margins(model.open_loop, omega)
-    response = control.frequency_response(model.open_loop, omega)
-    L_jw = np.moveaxis(np.asarray(response.frdata), -1, 0)  # (n_omega, n, n)
-    eye = np.eye(L_jw.shape[1])
-    S_peak = T_peak = 0.0
-    for Lw in L_jw:
-        S = np.linalg.inv(eye + Lw)
-        S_peak = max(S_peak, float(np.linalg.svd(S, compute_uv=False)[0]))
-        T_peak = max(T_peak, float(np.linalg.svd(eye - S, compute_uv=False)[0]))
+    dm = dgm = dpm = S_peak = T_peak = nan
+    if stable:
+        dm, dgm, dpm = control.disk_margins(model.open_loop, omega)
+        response = control.frequency_response(model.open_loop, omega)
+        L_jw = np.moveaxis(np.asarray(response.frdata), -1, 0)  # (n_omega, n, n)
+        eye = np.eye(L_jw.shape[1])
+        S_peak = T_peak = 0.0
+        for Lw in L_jw:
+            S = np.linalg.inv(eye + Lw)
+            S_peak = max(S_peak, float(np.linalg.svd(S, compute_uv=False)[0]))
+            T_peak = max(T_peak, float(np.linalg.svd(eye - S, compute_uv=False)[0]))
     return StabilityReport(
         law=model.law,
-        stable=model.is_stable(),
+        stable=stable,
         verdict=model.verdict(),
         spectral_radius=rho,
         marginal_poles=counts.marginal,
@@ -269,7 +294,7 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
         min_damping=float(damping.min()) if damping.size else float("nan"),
         loops=tuple(loops),
         disk_margin=float(dm),
-        disk_gain_margin=float(10.0 ** (float(dgm) / 20.0)),  # python-control returns dB
+        disk_gain_margin=float(10.0 ** (float(dgm) / 20.0)) if stable else nan,  # python-control returns dB
         disk_gain_margin_dB=float(dgm),
         disk_phase_margin_deg=float(dpm),
         sensitivity_peak=S_peak,
