@@ -231,38 +231,24 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
     for i, name in enumerate(model.plant.layout.actuator_names):
         loop = loop_at(model, i)
         open_counts = count_poles(np.linalg.eigvals(np.asarray(loop.A)))
-        if not stable:  # no margin of a loop that is not stable: NaN, as the CLI's "—"
-            loops.append(
-                LoopMargins(
-                    actuator=name,
-                    gain_margin=nan,
-                    gain_margin_dB=nan,
-                    phase_margin_deg=nan,
-                    delay_margin_s=nan,
-                    crossover_gain_rad_s=nan,
-                    crossover_phase_rad_s=nan,
-                    stability_margin=nan,
-                    gain_interval=gain_interval(model, i),
-                    open_loop_unstable_poles=open_counts.unstable,
-                    open_loop_marginal_poles=open_counts.marginal,
-                )
-            )
-            continue
-        response_i = control.frequency_response(loop, omega)
-        # Margins from the frequency response on the dense grid: python-control's default
-        # (polynomial) method finds spurious crossovers on these 20-30 state discrete loops.
-        gm, pm, _, wpc, wgc, _ = control.stability_margins(response_i)
-        L_w = np.ravel(response_i.frdata)
-        sm = float(np.abs(1.0 + L_w).min())
-        gm, pm, wpc, wgc = (float(x) for x in (gm, pm, wpc, wgc))
-        delay = _delay_margin(L_w, omega)
+        gm = gm_dB = pm = delay = wgc = wpc = sm = nan  # no margin of a loop that is not stable (the CLI's "—")
+        if stable:
+            response_i = control.frequency_response(loop, omega)
+            # Margins from the frequency response on the dense grid: python-control's default
+            # (polynomial) method finds spurious crossovers on these 20-30 state discrete loops.
+            margins = control.stability_margins(response_i)
+            gm, pm, wpc, wgc = (float(margins[k]) for k in (0, 1, 3, 4))
+            L_w = np.ravel(response_i.frdata)
+            sm = float(np.abs(1.0 + L_w).min())
+            delay = float(_delay_margin(L_w, omega))
+            gm_dB = float(20 * np.log10(gm)) if gm > 0 and np.isfinite(gm) else float("inf")
         loops.append(
             LoopMargins(
                 actuator=name,
                 gain_margin=gm,
-                gain_margin_dB=float(20 * np.log10(gm)) if gm > 0 and np.isfinite(gm) else float("inf"),
+                gain_margin_dB=gm_dB,
                 phase_margin_deg=pm,
-                delay_margin_s=float(delay),
+                delay_margin_s=delay,
                 crossover_gain_rad_s=wgc,
                 crossover_phase_rad_s=wpc,
                 stability_margin=sm,
