@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import mm_pin as mp
-from mm_pin.errors import SimulationDivergedError
+from mm_pin.errors import InvalidInputError, SimulationDivergedError
 from mm_pin.stability.linearise import world_state
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -210,3 +210,17 @@ def test_a_subclass_changing_one_step_of_rac_afc_keeps_the_compiled_loop(robot: 
     assert np.abs(res.tau - base.tau).max() > 1e-3
     model = mp.linearise(robot, FilteredAFC(robot, ref, g.rac, g.IN, alpha=0.5))
     assert "Qf_wheel_left" in model.state_names and model.is_stable()
+
+
+@pytest.mark.parametrize(("typo", "meant"), [("need", "needs"), ("signal_size", "signal_sizes")])
+def test_a_near_miss_of_a_declaration_is_refused_with_the_name_meant(typo: str, meant: str) -> None:
+    class Typo(SlidingMode):  # the README's law, with a typo set below
+        pass
+
+    setattr(Typo, typo, frozenset({"J"}) if typo == "need" else {"s": "actuator"})
+    robot = mp.MobileManipulator.from_urdf()
+    law = Typo(robot, mp.paper_reference())
+    with pytest.raises(
+        InvalidInputError, match=rf"sets '{typo}', which the law protocol does not read; did you mean '{meant}'"
+    ):
+        law.spec_for(robot.layout)

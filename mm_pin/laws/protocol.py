@@ -55,6 +55,7 @@ the packaged robot's sizes written into the step) is refused with the changes to
 
 from __future__ import annotations
 
+import difflib
 from abc import abstractmethod
 from collections import namedtuple
 from collections.abc import Callable, Mapping
@@ -402,6 +403,7 @@ def check_protocol(law: Law) -> None:
     """
     cls = type(law)
     if cls.parameters is not None:
+        _check_declaration_names(law)
         return
     raise InvalidInputError(
         f"law {law.name!r} ({cls.__name__}) is written against the flat protocol of mm_pin 0.1, which fixed the "
@@ -411,6 +413,42 @@ def check_protocol(law: Law) -> None:
         "views in its step (y.nu, y.tau, mq.J, mq.M_r, ref.position, p.Kp) instead of offsets; see "
         "examples/sliding_mode.py"
     )
+
+
+#: The class attributes a law declares itself by (a near miss of one is a typo that would be ignored).
+DECLARATIONS: tuple[str, ...] = (
+    "name",
+    "parameters",
+    "state",
+    "signal_sizes",
+    "needs",
+    "smooth",
+    "jit",
+    "step",
+    "reference",
+    "model",
+)
+
+
+def _check_declaration_names(law: Law) -> None:
+    """Refuse a data attribute of the law's classes that is one letter or so from a declaration (``need``)."""
+    for klass in type(law).__mro__:
+        if klass is Law or not issubclass(klass, Law):
+            continue
+        for attr, value in vars(klass).items():
+            if (
+                attr.startswith("_")
+                or attr in DECLARATIONS
+                or callable(value)
+                or isinstance(value, (staticmethod, classmethod, property))
+            ):
+                continue
+            close = difflib.get_close_matches(attr, DECLARATIONS, n=1, cutoff=0.85)
+            if close:
+                raise InvalidInputError(
+                    f"law {law.name!r} ({klass.__name__}) sets {attr!r}, which the law protocol does not read; "
+                    f"did you mean {close[0]!r}?"
+                )
 
 
 # ----------------------------------------------------------------------------- flat arrays and their views
