@@ -6,6 +6,7 @@ PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+RUN_STAMP := $(VENV)/.installed-run
 # The versions with which the suite last passed, for the install and for the build of the compiled loop.
 # CONSTRAINTS= (empty) installs the newest releases instead: that is what test-latest does.
 CONSTRAINTS ?= constraints.txt
@@ -14,18 +15,26 @@ LATEST := .latest
 
 .PHONY: run test test-latest lint constraints clean
 
-# The compiled loop (csrc/) is built by the install: a change to it reinstalls.
-$(STAMP): pyproject.toml setup.py csrc/closed_loop.cpp $(CONSTRAINTS)
+# The compiled loop (csrc/) is built by the install: a change to it reinstalls. `make run` installs mm_pin and
+# what it needs at run time only; `make test` adds the dev extras (test tools, the peers drake and mujoco) on top,
+# without reinstalling mm_pin (so without rebuilding the compiled loop).
+$(RUN_STAMP): pyproject.toml setup.py csrc/closed_loop.cpp $(CONSTRAINTS)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) --upgrade pip setuptools
-	$(BIN)/python -m pip install --quiet $(PINS) -e '.[dev]'
+	$(BIN)/python -m pip install --quiet $(PINS) -e .
+	touch $(RUN_STAMP)
+
+$(STAMP): $(RUN_STAMP)
+	$(BIN)/python -c "import tomllib; print('\\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['dev']))" > $(VENV)/dev-requirements.txt
+	$(BIN)/python -m pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -r $(VENV)/dev-requirements.txt
 	touch $(STAMP)
 
 # The main job: every controller on the feasible start (the circle entered at rest, within the drives'
 # limits), then the paper's own unlimited run beside it.
-run: $(STAMP)
+run: $(RUN_STAMP)
 	$(BIN)/mm-pin compare --start ramped --out out/ramped --force
 	$(BIN)/mm-pin compare --no-limits --out out/paper --force
+	@echo "mm-pin and python with mm_pin are in $(VENV)/bin: 'source $(VENV)/bin/activate' puts them on PATH"
 
 test: $(STAMP)
 	bash scripts/install_chromium.sh

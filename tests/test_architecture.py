@@ -213,3 +213,25 @@ def test_every_import_points_down_the_layers() -> None:
     """model <- plants <- laws <- sim <- stability, design <- experiments <- viz <- cli (docs/architecture.md)."""
     upward = [f"{a} -> {b}" for a, bs in _graph().items() for b in bs if _layer(b) > _layer(a)]
     assert sorted(upward) == []
+
+
+def test_the_package_imports_its_names_on_first_use() -> None:
+    """``import mm_pin`` leaves python-control unimported; every public name still resolves, once."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, mm_pin as mp\n"
+        "assert 'control' not in sys.modules, 'control imported'\n"
+        "assert sorted(mp.__all__) == sorted(mp._MODULE_OF)\n"
+        "assert set(mp.__all__) <= set(dir(mp))\n"
+        "values = {n: getattr(mp, n) for n in mp.__all__}\n"
+        "assert all(getattr(mp, n) is v for n, v in values.items())\n"
+        "from mm_pin.stability import linearise\n"
+        "assert mp.experiments.__name__ == 'mm_pin.experiments' and mp.viz.__name__ == 'mm_pin.viz'\n"
+        "assert mp.linearise is linearise and callable(linearise)\n"
+        "try:\n    mp.no_such_name\nexcept AttributeError as e:\n    assert 'no_such_name' in str(e)\n"
+        "else:\n    raise SystemExit('no AttributeError')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
