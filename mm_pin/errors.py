@@ -39,6 +39,10 @@ class InvalidGainsError(InvalidInputError):
     """Controller gains are malformed (shape, sign or non-finite entries)."""
 
 
+class NoEquilibriumError(InvalidInputError):
+    """A law has no (relative) equilibrium on the task, or none the robot can take (within its joint limits)."""
+
+
 class ResultFileError(MMPinError, ValueError):
     """A saved result file is missing, corrupt or of an unknown format."""
 
@@ -76,6 +80,10 @@ class SimulationDivergedError(MMPinError, RuntimeError):
 
 def _rebuild_diverged(message: str, t: float, reason: str, result: Any) -> SimulationDivergedError:
     return SimulationDivergedError(message, t=t, reason=reason, result=result)
+
+
+class RunWarning(UserWarning):
+    """A run completed with something its numbers do not show by themselves (a law's signal not finite)."""
 
 
 class URDFWarning(UserWarning):

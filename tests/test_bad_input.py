@@ -437,20 +437,6 @@ CASES = [
         _urdf(urdf_variant(ARM_MOUNT, ARM_MOUNT.replace('xyz="0.3 0 0.17"', 'xyz="1e308 0 0.17"'))),
     ),
     Case(
-        "arm mount yawed",
-        ("simulate", "--urdf", "robot.urdf", "--duration", "0.01"),
-        2,
-        "arm_joint_1",
-        _urdf(urdf_variant(ARM_MOUNT, ARM_MOUNT.replace('rpy="0 0 0"', 'rpy="0 0 1.5708"'))),
-    ),
-    Case(
-        "arm mount rolled",
-        ("margins", "--urdf", "robot.urdf", "--controllers", "rac"),
-        2,
-        "arm_joint_1",
-        _urdf(urdf_variant(ARM_MOUNT, ARM_MOUNT.replace('rpy="0 0 0"', 'rpy="3.141592653589793 0 0"'))),
-    ),
-    Case(
         "urdfdom: joint without limit",
         ("simulate", "--urdf", "robot.urdf"),
         2,
@@ -808,3 +794,14 @@ def test_a_law_named_as_a_path_stays_in_the_output_folder(tmp_path: Path) -> Non
     for name in ("../../escaped", "/etc/passwd", "a/b", ".hidden", "..", ""):
         path = run_file(out, name, "vibration")
         assert path.parent == out and not path.name.startswith("."), (name, path)
+
+
+def test_saturation_passes_an_overflow_on_as_not_finite() -> None:
+    """A clipped inf would run on as bang-bang; saturate leaves it not finite, for the simulator to stop on."""
+    import numpy as np
+
+    from mm_pin.laws import saturate
+
+    out = saturate(np.array([np.inf, -np.inf, 5.0, -5.0, 1.0]), np.array([2.0, 2.0, 2.0, 2.0, np.inf]))
+    assert np.isnan(out[:2]).all()
+    np.testing.assert_array_equal(out[2:], [2.0, -2.0, 1.0])

@@ -177,3 +177,20 @@ def test_the_papers_start_loses_the_caster_and_friction(robot: mp.MobileManipula
     assert intervals[-1][1] == pytest.approx(run.t[-1], abs=5e-3)
     assert all(t0 <= t1 for t0, t1 in intervals)
     assert history.valid.sum() == pytest.approx(sum(round((b - a) / 0.005) + 1 for a, b in intervals))
+
+
+def test_a_run_is_physical_only_up_to_its_first_invalid_sample() -> None:
+    from mm_pin.experiments.support import LoadHistory
+
+    t = np.arange(6) * 0.01
+    N = np.full((6, 3), 10.0)
+    N[2, 1] = -1.0  # a contact lifts at 0.02 s, then carries again
+    use = np.full((6, 2), 0.5)
+    history = LoadHistory(t, ("a", "b", "c"), N, np.full(6, 0.1), use, 0.6)
+    assert history.physical_until() == pytest.approx(0.02)
+    assert history.valid_intervals() == [(0.0, 0.01), (0.03, 0.05)]
+    use[4, 0] = 1.5  # friction exceeded later changes nothing: the first invalid sample decides
+    assert LoadHistory(t, ("a", "b", "c"), N, np.full(6, 0.1), use, 0.6).physical_until() == pytest.approx(0.02)
+    N[2, 1] = 10.0
+    use[4, 0] = 0.5
+    assert LoadHistory(t, ("a", "b", "c"), N, np.full(6, 0.1), use, 0.6).physical_until() == pytest.approx(0.05)

@@ -50,3 +50,38 @@ def test_normal_forces_carry_the_weight(robot: MobileManipulator) -> None:
     assert np.all(N > 0)
     # The arm reaches to the right (theta_1 < 0): the right wheel carries more.
     assert N[1] > N[0]
+
+
+def test_a_record_says_what_was_run_and_how_it_was_judged(robot: MobileManipulator) -> None:
+    """Two runs that differ only in their limits and start are told apart by their records' conditions."""
+    import json
+
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.scenarios import Scenario
+
+    records = []
+    for limits, start in ((False, "paper"), (True, "ramped")):
+        scenario = Scenario("none", duration=0.2, settle=0.1, limits=limits, start=start, Ts=2e-3)
+        records.append(json.loads(json.dumps(run_one(robot, "pd", scenario).metrics.as_dict())))
+    unlimited, ramped = (r["conditions"] for r in records)
+    assert (unlimited["limits"], unlimited["start"], unlimited["actuator_limits"]) == (False, "paper", None)
+    assert (ramped["limits"], ramped["start"]) == (True, "ramped")
+    assert ramped["actuator_limits"]["effort"] == robot.effort_limits.tolist()
+    for c in (unlimited, ramped):
+        assert (c["dt"], c["Ts"], c["plant"], c["mu"], c["load_stride"]) == (1e-3, 2e-3, "rolling", 0.6, 10)
+
+
+def test_the_torque_speed_line_counts_as_drive_limited(robot: MobileManipulator) -> None:
+    """The paper's start rides the torque-speed line for milliseconds: effort alone sees one sample of it."""
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.scenarios import Scenario
+
+    outcome = run_one(robot, "rac", Scenario("none", duration=0.05, settle=0.02))
+    m, r = outcome.metrics, outcome.result
+    effort, speed = robot.effort_limits[0], robot.velocity_limits[0]
+    # by hand, wheel L: the drive gives effort * (1 - nu / speed) forward at speed nu
+    on_line = np.abs(r.tau[:-1, 0] - effort * (1.0 - r.nu[:-1, 0] / speed)) < 1e-9 * effort
+    expected = float(np.sum(on_line * np.diff(r.t)))
+    assert expected >= 0.004
+    assert m.drive_limited_s[0] == pytest.approx(expected, abs=1.5e-3)  # plus the samples at -effort, if any
+    assert m.saturation_s[0] < m.drive_limited_s[0]

@@ -224,3 +224,80 @@ def test_a_near_miss_of_a_declaration_is_refused_with_the_name_meant(typo: str, 
         InvalidInputError, match=rf"sets '{typo}', which the law protocol does not read; did you mean '{meant}'"
     ):
         law.spec_for(robot.layout)
+
+
+def test_a_law_that_raises_gets_one_line_naming_where_in_the_users_code(tmp_path: Path) -> None:
+    """A plain step that raises: exit 2 and one line with the exception and the user's file and line, no traceback."""
+    import subprocess
+
+    (tmp_path / "broken.py").write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(ROOT / 'examples')!r})\n"
+        "from sliding_mode import SlidingMode\n\n\n"
+        "class Broken(SlidingMode):\n"
+        "    name = 'broken'\n"
+        "    jit = False\n\n"
+        "    @staticmethod\n"
+        "    def step(t, y, mq, ref, x, p):\n"
+        "        return helper(t)\n\n\n"
+        "def helper(t):\n"
+        "    return 1.0 / (t - t)\n"
+    )
+    exe = str(Path(sys.executable).with_name("mm-pin"))
+    out = subprocess.run(
+        [exe, "simulate", "--controller", "broken.py:Broken", "--duration", "0.1", "-q"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith("mm-pin: error: your code raised ZeroDivisionError: float division by zero")
+    assert f"{tmp_path / 'broken.py'}:16, in helper" in lines[0]
+
+
+def nan_signal_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    """filtered_afc_step with its logged Q_f signal NaN once t passes 0.1 s: the torque stays finite."""
+    nu_dot_ref, error = mp.resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
+    Q_f = x + p.alpha * (mp.afc_estimate(y, p.IN) - x)
+    shown = Q_f * np.nan if t > 0.1 else Q_f
+    return mp.afc_torque(nu_dot_ref, Q_f, p.IN, p.limit), Q_f, np.concatenate((nu_dot_ref, error, shown))
+
+
+class NaNSignalAFC(FilteredAFC):
+    name = "rac-afc-nan-signal"
+    step = staticmethod(nan_signal_step)
+
+
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_a_signal_that_is_not_finite_is_warned_about_not_silent(robot: mp.MobileManipulator, backend: str) -> None:
+    from mm_pin.errors import RunWarning
+
+    g = mp.TUNED_GAINS
+    q0, nu0 = mp.paper_initial_state(robot)
+    law = NaNSignalAFC(robot, mp.paper_reference(), g.rac, g.IN)
+    with pytest.warns(RunWarning, match=r"logged its signal 'Q_hat' not finite from t = 0\.10\d* s on"):
+        result = mp.Simulator(robot).run(law, q0, nu0, 0.2, backend=backend)
+    assert result.metadata["status"] == "completed"
+
+
+class UndeclaredDynamics(FilteredAFC):
+    """Reads M_r (a computed-torque term) without declaring it in needs."""
+
+    name = "undeclared-dynamics"
+    needs = frozenset({"task_position", "J", "Jdot_nu"})
+    step = staticmethod(
+        lambda t, y, mq, ref, x, p: (mq.M_r @ np.ones(x.size), x, np.zeros(2 * x.size + ref.position.size))
+    )
+
+
+def test_a_law_reading_an_undeclared_quantity_is_told_about_needs(robot: mp.MobileManipulator) -> None:
+    g = mp.TUNED_GAINS
+    q0, nu0 = mp.paper_initial_state(robot)
+    law = UndeclaredDynamics(robot, mp.paper_reference(), g.rac, g.IN)
+    result = mp.Simulator(robot).run(law, q0, nu0, 0.05, raise_on_divergence=False)
+    assert result.metadata["status"] == "diverged"
+    reason = result.metadata["reason"]
+    assert "is not finite (law 'undeclared-dynamics' declares needs = {J, Jdot_nu, task_position}" in reason
+    assert "['M_r', 'h_r'], is NaN" in reason

@@ -36,6 +36,7 @@ from mm_pin.model.robot import MobileManipulator
 if TYPE_CHECKING:  # pragma: no cover
     import meshcat
 
+    from mm_pin.experiments.metrics import RunMetrics
     from mm_pin.experiments.scenarios import Scenario
     from mm_pin.validation import FloatArray
     from mm_pin.viz.live import LiveViewer
@@ -66,6 +67,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=None, metavar="FILE.toml", help=CONFIG_HELP)
     parser.add_argument("-o", "--output", default=None, help="save the run to this .npz file")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit with code 3 when the run is not physical throughout (a contact unloads, a wheel needs more "
+        "than friction gives, the robot tips over); default: a warning, exit 0",
+    )
     parser.add_argument(
         "-q", "--quiet", action="store_true", help="no start line and no progress bar (there is none off a terminal)"
     )
@@ -145,15 +152,41 @@ def run(args: argparse.Namespace) -> int:
                 f"  tip error mean {1e3 * m.tip_error_mean_m:.4g} mm, max {1e3 * m.tip_error_max_m:.4g} mm; "
                 f"F error mean {1e3 * m.F_error_mean_m:.4g} mm (after {m.settle_s:g} s)"
             )
+            print(_support_line(m))
         if output is not None:
             path = outcome.result.save(output, overwrite=args.force)
             print(f"saved {path}")
+        if not m.diverged and not m.physical:  # after the save: a refused save is then the one line
+            print(
+                f"mm-pin: warning: the run is physical only until t = {m.physical_until_s:.3f} s (a contact "
+                "unloads or a wheel needs more than friction gives there); what follows is the rolling "
+                "model's, not the robot's",
+                file=sys.stderr,
+            )
         if m.diverged:
             print(f"mm-pin: the run diverged: {outcome.result.metadata.get('reason')}", file=sys.stderr)
         if live is not None and not args.no_wait and not live.stopped:
             print(f"run finished; the viewer stays at {live.url} until Ctrl-C", flush=True)
             serve_until_interrupted(live.viewer)
-    return 1 if m.diverged else 0
+    if m.diverged:
+        return 1
+    return 3 if args.strict and not m.physical else 0
+
+
+def _support_line(m: RunMetrics) -> str:
+    """The loads, the tip-over margin and the validity of a run, in one line (evaluated every LOAD_STRIDE-th step)."""
+    from mm_pin.experiments.metrics import LOAD_STRIDE
+
+    if not m.contacts:
+        return "  support: not evaluated"
+    least = min(range(len(m.contacts)), key=lambda i: m.normal_load_min_N[i])
+    loads = f"least normal load {m.normal_load_min_N[least]:.4g} N ({m.contacts[least]})"
+    verdict = "physical throughout" if m.physical else f"physical until {m.physical_until_s:.3f} s"
+    return (
+        f"  support (every {LOAD_STRIDE}th step): {loads}, tip-over margin >= {100 * m.tip_margin_min_m:.3g} cm, "
+        f"friction use <= {m.friction_ratio_max:.3g}, valid {100 * m.valid_fraction:.4g} % ({verdict}); "
+        f"on the drive limits {max(m.drive_limited_s, default=0.0):.3g} s (the most of any drive, in total)"
+    )
 
 
 def _callbacks(*functions: Callable[[float, FloatArray, FloatArray], None] | None) -> Any:

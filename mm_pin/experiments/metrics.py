@@ -16,7 +16,8 @@ an actuator's torque is at or beyond its URDF ``effort`` limit.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +30,10 @@ from mm_pin.sim.result import SimResult
 from mm_pin.validation import FloatArray, as_positive
 
 GRAVITY = 9.81
+#: Every how many logged samples the support loads and the validity are evaluated.
+LOAD_STRIDE = 10
+#: The run's metadata keys a :class:`RunMetrics` repeats as its ``conditions``.
+_CONDITIONS = ("dt", "Ts", "start", "task", "plant", "limits", "actuator_limits", "payload_kg", "log_every")
 
 
 @dataclass(frozen=True)
@@ -77,7 +82,9 @@ def static_normal_forces(robot: MobileManipulator, q: FloatArray) -> FloatArray:
     return SupportLoads(robot).normal_forces(robot.check_q(q), zero, zero)
 
 
-def friction_ratio(robot: MobileManipulator, result: SimResult, mu: float = 0.6, stride: int = 10) -> FloatArray:
+def friction_ratio(
+    robot: MobileManipulator, result: SimResult, mu: float = 0.6, stride: int = LOAD_STRIDE
+) -> FloatArray:
     """Per-sample max over the wheels of |ground force| / (mu N), every ``stride`` samples, with dynamic N.
 
     Above 1, the rolling-without-slip assumption is violated (inf: a wheel unloaded).
@@ -89,9 +96,32 @@ def saturation_time(robot: MobileManipulator, result: SimResult) -> FloatArray:
     """Per actuator, the time in [s] its torque is at or beyond the URDF ``effort`` limit, shape (n,)."""
     if len(result) < 2:
         return np.zeros(robot.layout.n)
-    at_limit = np.abs(result.tau) >= robot.effort_limits * (1.0 - 1e-9)
-    dt = np.diff(result.t)
-    return (at_limit[:-1] * dt[:, None]).sum(axis=0)
+    return _time_on(np.abs(result.tau) >= robot.effort_limits * (1.0 - 1e-9), result.t)
+
+
+def _time_on(flags: np.ndarray, t: FloatArray) -> FloatArray:
+    """Per column of ``flags`` (N, n), the total time [s] it holds, each sample counting until the next."""
+    return (flags[:-1] * np.diff(t)[:, None]).sum(axis=0)
+
+
+def drive_limited_time(result: SimResult) -> FloatArray:
+    """Per actuator, the total time in [s] its torque sits on what its drive can give, shape (n,).
+
+    On the effort limit or on the torque-speed line at the logged speed
+    (:meth:`mm_pin.model.actuators.ActuatorLimits.bounds`), with the drives the run was made
+    with (its ``actuator_limits``); zeros for a run without limits. This counts what
+    :func:`saturation_time` misses: a drive near its no-load speed gives far less than its
+    effort, and a start that rides the torque-speed line is limited all along it.
+    """
+    from mm_pin.model.actuators import ActuatorLimits
+
+    n = result.tau.shape[1]
+    drives = result.metadata.get("actuator_limits")
+    if len(result) < 2 or not drives:
+        return np.zeros(n)
+    lo, hi = ActuatorLimits(drives["effort"], drives["speed"]).bounds(result.nu)
+    tol = 1e-9 * np.maximum(1.0, np.abs(result.tau))
+    return _time_on((result.tau >= hi - tol) | (result.tau <= lo + tol), result.t)
 
 
 @dataclass(frozen=True)
@@ -103,6 +133,17 @@ class RunMetrics:
     ``slip = None`` (unknown). The support metrics (module docstring) are per contact
     (``contacts``) and per actuator (wheel L, wheel R, joint 1, joint 2);
     ``valid_intervals`` are the ``(start, end)`` times in [s] where the run is valid.
+    ``physical_until_s`` is the time of the first sample that is not valid (the last
+    evaluated sample's if there is none; samples every :data:`LOAD_STRIDE`-th step): the run
+    is a trajectory the robot can make only up to there. What follows an invalid sample (a
+    contact lifting, a wheel skidding) is the rolling model's, not the robot's, however
+    valid its later samples look. ``saturation_s`` is, per
+    actuator, the total time its torque is at or beyond its URDF effort;
+    ``drive_limited_s`` the total time it is on its drive's bound, the effort or the
+    torque-speed line (:func:`drive_limited_time`). ``conditions`` says what was run
+    and how it was judged: the run's dt, Ts, start, task, plant, limits (and the drives'
+    values), payload and log stride from its metadata, and the friction coefficient ``mu``
+    and the stride ``load_stride`` the support loads were evaluated at.
     """
 
     controller: str
@@ -127,6 +168,14 @@ class RunMetrics:
     saturation_s: tuple[float, ...] = ()
     valid_fraction: float = float("nan")
     valid_intervals: tuple[tuple[float, float], ...] = ()
+    physical_until_s: float = float("nan")
+    drive_limited_s: tuple[float, ...] = ()
+    conditions: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def physical(self) -> bool:
+        """Whether every evaluated sample was valid: the run is a trajectory the robot can make throughout."""
+        return bool(self.valid_intervals) and self.valid_fraction == 1.0
 
     def as_dict(self) -> dict[str, object]:
         """A JSON-ready record."""
@@ -161,12 +210,15 @@ def compute_metrics(
         Friction coefficient of the wheels on the ground (0.6: rubber on concrete).
     """
     settle = as_positive(settle, "settle", allow_zero=True)
+    conditions = {key: result.metadata.get(key) for key in _CONDITIONS}
+    conditions.update(mu=float(mu), load_stride=LOAD_STRIDE)
     controller = controller or str(result.metadata.get("controller", "?"))
     disturbance = disturbance or str(result.metadata.get("disturbance") or "none")
     power = np.einsum("ij,ij->i", result.tau, result.nu)
     energy = float(np.trapezoid(power, result.t)) if len(result) > 1 else 0.0
     peak = float(np.abs(result.tau).max(initial=0.0))
     saturated = tuple(float(x) for x in saturation_time(robot, result))
+    limited = tuple(float(x) for x in drive_limited_time(result))
     if result.diverged:
         nan = float("nan")
         return RunMetrics(
@@ -187,14 +239,15 @@ def compute_metrics(
             nan,
             None,
             saturation_s=saturated,
+            drive_limited_s=limited,
+            conditions=conditions,
         )
     errors = track_errors(robot, result, reference)
     window = errors.t >= settle
     if not window.any():
         raise InvalidInputError(f"settle = {settle} s leaves no sample of a run of {result.t[-1]:.3f} s")
     tip, F = errors.tip[window], errors.F[window]
-    stride = 10
-    loads = support_loads(robot, result, mu=mu, stride=stride)
+    loads = support_loads(robot, result, mu=mu, stride=LOAD_STRIDE)
     ratios = loads.friction_use.max(axis=1)
     settled = ratios[loads.t >= settle]
     return RunMetrics(
@@ -220,4 +273,7 @@ def compute_metrics(
         saturation_s=saturated,
         valid_fraction=float(loads.valid.mean()),
         valid_intervals=tuple(loads.valid_intervals()),
+        physical_until_s=loads.physical_until(),
+        drive_limited_s=limited,
+        conditions=conditions,
     )

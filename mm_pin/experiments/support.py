@@ -64,6 +64,15 @@ class LoadHistory:
         """Per sample: support and rolling both hold, shape (N,) bool."""
         return self.supported & self.rolling
 
+    def physical_until(self) -> float:
+        """The time [s] of the first sample that is not :attr:`valid`; the last sample's time if every one is.
+
+        Of the samples evaluated (every ``stride``-th of the run: :func:`load_history`), so up
+        to ``stride - 1`` steps late, and blind to a violation between two of them.
+        """
+        bad = np.flatnonzero(~self.valid)
+        return float(self.t[bad[0]] if bad.size else self.t[-1])
+
     def valid_intervals(self) -> list[tuple[float, float]]:
         """The time intervals ``(start, end)`` in [s] over which :attr:`valid` holds, in order."""
         out = []

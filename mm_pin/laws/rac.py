@@ -65,14 +65,34 @@ POSTURE_GAINS: tuple[float, float] = (4.0, 4.0)
 
 
 def check_gain_vector(
-    value: ArrayLike, size: int | None, name: str, labels: tuple[str, ...] | None = None, *, positive: bool = False
+    value: ArrayLike,
+    size: int | None,
+    name: str,
+    labels: tuple[str, ...] | None = None,
+    *,
+    positive: bool = False,
+    unbounded: bool = False,
 ) -> FloatArray:
-    """Validate a diagonal gain: shape (size,) (any length >= 1 for None), finite, >= 0 (> 0 with ``positive``)."""
+    """Validate a diagonal gain: shape (size,) (any length >= 1 for None), finite, >= 0 (> 0 with ``positive``).
+
+    With ``unbounded``, +inf is accepted too (a limit that is not there).
+    """
     if size is None:
         size = int(np.size(value)) if np.ndim(value) == 1 and np.size(value) >= 1 else -1
         if size < 1:
             raise InvalidGainsError(f"{name} has shape {np.shape(value)}, expected a vector of one value per entry")
+    infinite: np.ndarray | None = None
+    if unbounded:
+        try:
+            raw = np.array(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raw = None  # as_vector says what is wrong with it
+        if raw is not None:
+            infinite = np.isposinf(raw)
+            value = np.where(np.isposinf(raw), 1.0, raw)
     array = as_vector(value, size, name, labels, error=InvalidGainsError)
+    if infinite is not None:
+        array[infinite] = np.inf
     bad = array <= 0 if positive else array < 0
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
@@ -203,8 +223,13 @@ def resolved_acceleration(
 
 @jitable
 def saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
-    """``tau`` clipped to ``[-limit, limit]`` (an infinite limit leaves it as it is)."""
-    return np.minimum(np.maximum(tau, -limit), limit)
+    """``tau`` clipped to ``[-limit, limit]`` (an infinite limit leaves it as it is).
+
+    An entry that is not finite (an overflow to inf) becomes NaN rather than the limit: the
+    simulator then stops the run and says so, where a clipped inf would run on as bang-bang.
+    """
+    clipped = np.minimum(np.maximum(tau, -limit), limit)
+    return np.where(np.isfinite(tau), clipped, np.nan)
 
 
 def rac_step(t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -294,7 +319,9 @@ class RACLaw(Law):
         self.torque_limit = (
             None
             if torque_limit is None
-            else check_gain_vector(torque_limit, layout.n, "torque_limit", layout.actuator_names, positive=True)
+            else check_gain_vector(
+                torque_limit, layout.n, "torque_limit", layout.actuator_names, positive=True, unbounded=True
+            )
         )
         self.reset()
 

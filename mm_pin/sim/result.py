@@ -254,6 +254,10 @@ class SimResult:
             arm=options.get("arm"),
             end_effector=options.get("end_effector"),
             task=options.get("task"),
+            casters=options.get("casters"),
+            locked=options.get("locked"),
+            wheel_radius=None if options.get("wheel_radius") is None else tuple(options["wheel_radius"]),
+            platform_point=None if options.get("platform_point") is None else tuple(options["platform_point"]),
         )
 
     def columns(self) -> dict[str, FloatArray]:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import operator
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -27,9 +28,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin.disturbances.base import Disturbance, NoDisturbance
-from mm_pin.errors import InvalidInputError, SimulationDivergedError
+from mm_pin.errors import InvalidInputError, RunWarning, SimulationDivergedError
 from mm_pin.laws.controller import Controller
 from mm_pin.laws.protocol import (
+    MODEL_QUANTITIES,
     Law,
     LawSpec,
     ModelQuantitiesKernel,
@@ -346,6 +348,7 @@ class Simulator:
             metadata=meta,
             robot_urdf=robot.urdf_xml,
         )
+        _warn_of_bad_signals(result, controller.name, set(plant_log))
         if status == "diverged" and raise_on_divergence:
             t_last = max(last, 0) * self.dt
             on = "" if plant.name == "rolling" else f" on the {plant.name} plant"
@@ -427,7 +430,8 @@ class Simulator:
                         f"controller {controller.name!r} returned tau of shape {new_tau.shape}, expected ({n_act},)"
                     )
                 if not math.isfinite(new_tau.dot(new_tau)) and not np.all(np.isfinite(new_tau)):
-                    status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite", k - 1
+                    hint = needs_hint(spec) if spec is not None else ""
+                    status, reason, last = "diverged", f"controller output tau = {new_tau} is not finite{hint}", k - 1
                     break
                 if actuators is not None:
                     new_tau = actuators.apply(new_tau, nu)
@@ -501,6 +505,18 @@ def _outside(
     return False
 
 
+def needs_hint(spec: LawSpec) -> str:
+    """What to tell the user of a law whose torque is not finite and that does not declare every model quantity."""
+    missing = [name for name in MODEL_QUANTITIES if name not in spec.needs]
+    if not missing:
+        return ""
+    declared = ", ".join(sorted(spec.needs)) or "nothing"
+    return (
+        f" (law {spec.name!r} declares needs = {{{declared}}}: a model quantity it reads and did not declare, "
+        f"one of {missing}, is NaN)"
+    )
+
+
 def native_stop(
     outcome: native.NativeRun,
     spec: LawSpec,
@@ -519,7 +535,7 @@ def native_stop(
         stopped = outcome.last_state
         return "diverged", check_state(stopped[: layout.nq], stopped[layout.nq :], nu_max, limits, layout), k - 1
     if outcome.status == native.TAU_NOT_FINITE:
-        return "diverged", f"controller output tau = {outcome.bad_tau} is not finite", k - 1
+        return "diverged", f"controller output tau = {outcome.bad_tau} is not finite{needs_hint(spec)}", k - 1
     if outcome.status == native.STATE_NOT_FINITE:
         return "diverged", f"state became non-finite after t = {k * dt:.6g} s", k
     if outcome.status == native.LAW_BAD_OUTPUT:
@@ -560,6 +576,10 @@ def run_metadata(
             "arm": [j.name for j in layout.arm],
             "end_effector": options.end_effector,
             "task": list(layout.task_names),
+            "casters": list(robot.casters),
+            "locked": dict(robot.locked),
+            "wheel_radius": None if options.wheel_radius is None else list(options.wheel_radius),
+            "platform_point": None if options.platform_point is None else list(options.platform_point),
         },
         "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
         "sensors": type(sensors).__name__,
@@ -570,6 +590,20 @@ def run_metadata(
         if actuators is None
         else {"effort": [float(v) for v in actuators.effort], "speed": [float(v) for v in actuators.speed]},
     }
+
+
+def _warn_of_bad_signals(result: SimResult, law: str, plant_keys: set[str]) -> None:
+    """One :class:`RunWarning` per law signal that is not finite somewhere in the run (the plant's are its own)."""
+    for key, array in result.signals.items():
+        if key in plant_keys or key == "law_state" or array.size == 0 or np.isfinite(array).all():
+            continue
+        first = int(np.flatnonzero(~np.isfinite(array).all(axis=tuple(range(1, array.ndim))))[0])
+        warnings.warn(
+            f"law {law!r} logged its signal {key!r} not finite from t = {result.t[first]:.6g} s on (sample {first}); "
+            "the torque stayed finite, so the run went on: check the step's arithmetic for that signal",
+            RunWarning,
+            stacklevel=3,
+        )
 
 
 def run_bytes(n_rows: int, n_signals: int, layout: Layout, *, native: bool, chunk: int = 0, ratio: int = 1) -> int:
