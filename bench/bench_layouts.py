@@ -1,7 +1,8 @@
-"""The compiled closed-loop step on arms of 2, 3, 4 and 7 joints, each against its robot's own Pinocchio floor.
+"""The compiled closed-loop step on arms of 2 to 8 joints, each against its robot's own Pinocchio floor.
 
 A plain script, not a test: nothing here is asserted. For each robot (the packaged one,
-and the packaged base carrying a generated arm, :mod:`mm_pin.model.generated`), each
+the packaged base carrying a generated arm, :mod:`mm_pin.model.generated`, and the real
+robots of ``examples/`` at their task's start), each
 built-in law and the sliding-mode example hold the robot's start for 3 s under the paper's
 vibration carried to the robot's actuators, with ideal ActuatorSensors at dt = Ts = 1 ms,
 on the compiled loop; the best of ``--repeats`` runs on the process's CPU clock, after a
@@ -16,7 +17,7 @@ The floor is Pinocchio's own work per closed-loop step timed in C++
 pairs and the task kinematics, at that robot's start), so the ratio says what the loop
 and the law add on top of the physics, robot by robot.
 
-    python bench/bench_layouts.py [--json bench/results/layouts-DATE.json] [--repeats 5]
+    python bench/bench_layouts.py [--json bench/results/layouts-DATE.json] [--repeats 5] [--robots real]
 """
 
 from __future__ import annotations
@@ -24,9 +25,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
+import numpy as np
+
 HERE = Path(__file__).resolve().parent
+EXAMPLES = HERE.parent / "examples"
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "examples"))
 
@@ -34,6 +39,8 @@ from _protocol import environment, render, write_json  # noqa: E402
 from sliding_mode import SlidingMode  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
+from mm_pin.errors import URDFWarning  # noqa: E402
+from mm_pin.experiments.config import load_config  # noqa: E402
 from mm_pin.experiments.scenarios import CONTROLLERS, default_gains, make_controller, paper_initial_state  # noqa: E402
 from mm_pin.model.generated import ArmLink, generated_robot, planar_arm, spatial_arm  # noqa: E402
 from mm_pin.plants import compiled  # noqa: E402
@@ -54,14 +61,27 @@ def seven_joint_arm() -> list[ArmLink]:
     ]
 
 
-def robots() -> dict[str, mp.MobileManipulator]:
-    return {
-        "packaged (2 joints)": mp.MobileManipulator.from_urdf(),
-        "planar 3 joints": generated_robot(planar_arm(3)),
-        "planar 4 joints": generated_robot(planar_arm(4)),
-        "spatial 4 joints": generated_robot(spatial_arm()),
-        "spatial 7 joints": generated_robot(seven_joint_arm()),
-    }
+def robots(which: str) -> dict[str, tuple[mp.MobileManipulator, np.ndarray, np.ndarray]]:
+    """Each robot with the start it is timed at: the paper's (generated arms), the example's task start (real ones)."""
+    out: dict[str, tuple[mp.MobileManipulator, np.ndarray, np.ndarray]] = {}
+    if which in ("generated", "all"):
+        for label, robot in {
+            "packaged (2 joints)": mp.MobileManipulator.from_urdf(),
+            "planar 3 joints": generated_robot(planar_arm(3)),
+            "planar 4 joints": generated_robot(planar_arm(4)),
+            "spatial 4 joints": generated_robot(spatial_arm()),
+            "spatial 7 joints": generated_robot(seven_joint_arm()),
+        }.items():
+            out[label] = (robot, *paper_initial_state(robot))
+    if which in ("real", "all"):
+        for path in sorted(EXAMPLES.glob("*.toml")):
+            config = load_config(path)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", URDFWarning)
+                robot = mp.MobileManipulator.from_urdf(config.urdf, **config.robot_options)
+            assert config.task is not None
+            out[f"{path.stem} (examples/)"] = (robot, *config.task.start(robot))
+    return out
 
 
 def main() -> int:
@@ -69,16 +89,21 @@ def main() -> int:
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers as JSON here")
     parser.add_argument("--repeats", type=int, default=5, help="runs per law (default 5)")
     parser.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (default 3)")
+    parser.add_argument(
+        "--robots",
+        choices=("generated", "real", "all"),
+        default="all",
+        help="the packaged and generated arms, the real robots of examples/ (at their task's start), or both",
+    )
     args = parser.parse_args()
     if not compiled.available():
         print(f"the compiled loop is not built: {compiled.IMPORT_ERROR}", file=sys.stderr)
         return 1
     report: dict[str, dict[str, object]] = {}
     rows: list[tuple[str, str]] = []
-    for label, robot in robots().items():
+    for label, (robot, q0, nu0) in robots(args.robots).items():
         layout = robot.layout
         gains = default_gains(robot)
-        q0, nu0 = paper_initial_state(robot)
         task = robot.task_position(q0)
         reference = PointToPointReference(task, task, 1.0)
         vibration = mp.Vibration.paper().for_layout(layout)

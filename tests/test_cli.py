@@ -117,8 +117,11 @@ def test_end_to_end_simulate_view_compare(tmp_path: Path) -> None:
         cwd=tmp_path,
     )
     assert sim.returncode == 0, sim.stderr
-    assert sim.stderr == ""  # no progress bar off a terminal
+    # no progress bar off a terminal; the one line says that the paper's start is not one a robot can make
+    assert sim.stderr.startswith("mm-pin: warning: the run is physical only until t = 0.000 s")
+    assert sim.stderr.count("\n") == 1
     assert "controller rac-afc: 1001 samples" in sim.stdout and "saved run.npz" in sim.stdout
+    assert "(physical until 0.000 s)" in sim.stdout and "least normal load" in sim.stdout
 
     view = run("view", "run.npz", "--html", "out.html", "--speed", "4", cwd=tmp_path)
     assert view.returncode == 0, view.stderr
@@ -251,7 +254,7 @@ def test_live_view_streams_to_a_loopback_server() -> None:
     assert out.returncode == 0, out.stderr
     assert re.search(r"^meshcat viewer at http://127\.0\.0\.1:\d+/static/$", out.stdout, re.M), out.stdout
     assert "controller rac-piafc: 301 samples" in out.stdout
-    assert "warning" not in out.stderr
+    assert [line for line in out.stderr.splitlines() if "warning" in line and "physical only until" not in line] == []
 
 
 def _sigint_default() -> None:
@@ -453,3 +456,13 @@ def test_margins_along_a_saved_run_prints_plots_and_refuses_without_a_run(tmp_pa
     assert again.returncode == 2 and "exists" in again.stderr
     bad = run("margins", "--along", "0.1")
     assert bad.returncode == 2 and "need a saved run" in bad.stderr
+
+
+def test_strict_exits_3_on_a_run_that_is_not_physical(tmp_path: Path) -> None:
+    """The paper's start is not physical from its first sample: --strict says so in the exit code."""
+    paper = run("simulate", "--duration", "0.3", "-q", "--strict", cwd=tmp_path)
+    assert paper.returncode == 3, paper.stderr
+    assert "physical only until t = 0.000 s" in paper.stderr
+    ramped = run("simulate", "--duration", "0.3", "-q", "--strict", "--start", "ramped", cwd=tmp_path)
+    assert ramped.returncode == 0, ramped.stderr
+    assert "(physical throughout)" in ramped.stdout

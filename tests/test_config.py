@@ -62,6 +62,25 @@ def test_the_documented_example_is_valid_and_means_what_it_says(tmp_path: Path) 
     assert scenario == PAPER_SCENARIOS["vibration"]
 
 
+def test_the_documented_task_and_platform_point_mean_what_they_say(tmp_path: Path) -> None:
+    """The example's commented-out [task] and platform_point, switched on."""
+    from mm_pin.experiments.tasks import CircleTask
+
+    shutil.copy(packaged_urdf_path(), tmp_path / "my_robot.urdf")
+    text = docstring_example().replace("# [task]", "[task]").replace('start = "paper"', 'start = "ramped"')
+    text = "\n".join(
+        line[2:]
+        if line.startswith("# ") and line[2:].split(" ")[0] in {"radius", "speed", "tip", "posture", "platform_point"}
+        else line
+        for line in text.splitlines()
+    )
+    (tmp_path / "run.toml").write_text(text)
+    cfg = load_config(tmp_path / "run.toml")
+    assert cfg.robot_options["platform_point"] == (0.1, 0.0)
+    assert cfg.task == CircleTask(radius=10.0, speed=0.2, tip=(0.3, -0.2, 0.4), posture=(0.0, 0.5))
+    assert cfg.scenario("none").task == cfg.task
+
+
 def test_an_empty_file_keeps_every_default(tmp_path: Path) -> None:
     (tmp_path / "empty.toml").write_text("# nothing\n")
     cfg = load_config(tmp_path / "empty.toml")
@@ -226,3 +245,14 @@ def test_the_result_is_frozen() -> None:
     cfg = parse_config({"scenario": {"duration": 2}})
     with pytest.raises(AttributeError):
         cfg.duration = 3.0  # type: ignore[misc]
+
+
+def test_a_scenario_needs_no_name_and_settles_as_a_run_file_does() -> None:
+    from mm_pin.experiments.scenarios import Scenario
+
+    short = Scenario(duration=1.0)
+    assert (short.name, short.settle) == ("custom", 0.5)
+    assert Scenario().settle == 5.0 and Scenario(duration=4.0, settle=0.0).settle == 0.0
+    assert parse_config({"scenario": {"duration": 1.0}}).scenario("none").settle == short.settle
+    with pytest.raises(InvalidInputError, match=r"settle = 2\.0 s must be shorter than duration = 1\.0 s"):
+        Scenario(duration=1.0, settle=2.0)

@@ -8,6 +8,7 @@ import pytest
 import mm_pin as mp
 from mm_pin.design import InfeasibleDesignError, afc_inertia, design_inertia, estimator_radius, mass_matrix_model
 from mm_pin.disturbances import with_inertia_scale, with_payload
+from mm_pin.errors import InvalidInputError
 from mm_pin.experiments import scenarios
 
 TUNED_IN = [0.3, 0.3, 0.08, 0.01]
@@ -542,3 +543,106 @@ def test_branch_and_bound_is_no_worse_than_the_grid_on_the_packaged_robot(robot:
     assert adaptive.method == "branch-and-bound"
     assert adaptive.gamma <= design.gamma + 1e-9
     assert adaptive.sdp_points < design.sdp_points  # a small active set of corners, not all 33^2
+
+
+def test_a_design_over_part_of_the_box_holds_at_random_plants_there_and_is_no_worse(
+    robot: mp.MobileManipulator, design
+) -> None:  # type: ignore[no-untyped-def]
+    """box=: the certificate over a sub-box, checked at random plants inside it from Pinocchio."""
+    box = [(0.2, 0.8), (0.3, 1.2)]
+    part = afc_inertia(robot, grid=17, box=box)
+    assert part.joint_box == tuple(box)
+    assert part.gamma <= design.gamma + 1e-9  # a smaller set
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(30):
+        q = np.array([0, 0, 0, 0, 0, rng.uniform(*box[0]), rng.uniform(*box[1])])
+        nominal = robot.reduced_dynamics(q, np.zeros(4))[0]
+        loaded = with_payload(robot, rng.uniform(0.0, 2.0)).reduced_dynamics(q, np.zeros(4))[0]
+        worst = max(worst, estimator_radius(rng.uniform(0.8, 1.2) * nominal + (loaded - nominal), part.IN))
+    assert worst <= part.gamma + 1e-6
+
+
+@pytest.mark.parametrize(
+    ("box", "match"),
+    [
+        ([(0.2, 0.8)], "box has 1 ranges, expected 2"),
+        ([(0.2, 0.8), (1.0, 0.5)], r"box range of theta_2 = \[1, 0\.5\], expected finite lo < hi"),
+        ([(0.2, 0.8), (0.0, 9.0)], r"box range of theta_2 = \[0, 9\] leaves the joint's limits"),
+    ],
+)
+def test_a_bad_box_is_refused_by_name(robot: mp.MobileManipulator, box, match: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(InvalidInputError, match=match):
+        afc_inertia(robot, grid=9, box=box)
+
+
+def test_the_gain_margin_target_is_met_exactly_and_holds_at_random_plants(robot: mp.MobileManipulator) -> None:
+    """gain_margin=: the largest eigenvalue of M_r^-1 IN over the set is the loop's boundary over the target."""
+    from mm_pin.design import full_loop_ceiling
+
+    boundary = full_loop_ceiling(260.0, 1e-3)
+    for target in (1.35, 2.0):
+        scaled = afc_inertia(robot, grid=33, Kd=260.0, payload_kg=0.0, gain_margin=target)
+        assert scaled.gain_margin == pytest.approx(target, rel=1e-9)
+        rng = np.random.default_rng(5)
+        top = 0.0
+        for _ in range(40):
+            (lo1, hi1), (lo2, hi2) = robot.arm_joint_limits
+            q = np.array([0, 0, 0, 0, 0, rng.uniform(lo1, hi1), rng.uniform(lo2, hi2)])
+            M = rng.uniform(0.8, 1.2) * robot.reduced_dynamics(q, np.zeros(4))[0]
+            top = max(top, float(np.max(np.linalg.eigvals(np.linalg.solve(M, np.diag(scaled.IN))).real)))
+        assert top <= boundary / target * (1 + 1e-9)
+        assert scaled.gamma < 1.0
+    with pytest.raises(InvalidInputError, match=r"gain_margin = 0\.9, expected a factor > 1"):
+        afc_inertia(robot, grid=9, gain_margin=0.9)
+
+
+def test_the_model_evaluates_alike_in_chunks(robot: mp.MobileManipulator, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mm_pin.design import mass_model as mm
+
+    model = mass_matrix_model(robot)
+    points = np.random.default_rng(1).uniform(-2, 2, (37, 2))
+    whole = model.evaluate(points)
+    monkeypatch.setattr(mm, "_EVALUATION_NUMBERS", 1)
+    np.testing.assert_allclose(model.evaluate(points), whole, rtol=0, atol=1e-15)
+    for k in (0, 17):
+        q = np.array([0, 0, 0, 0, 0, *points[k]])
+        np.testing.assert_allclose(whole[k], robot.reduced_dynamics(q, np.zeros(4))[0], atol=1e-12)
+
+
+def test_tune_certifies_a_real_robot_around_its_task_and_its_design_runs_stable(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """TurtleBot3 + OpenMANIPULATOR-X: --around-task, the sampled margins stated, a stable run with the IN."""
+    import json
+    import subprocess
+    import sys
+    import warnings
+    from dataclasses import replace
+    from pathlib import Path
+
+    from mm_pin.errors import URDFWarning
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.config import load_config
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "turtlebot3_open_manipulator_x.toml"
+    args = ["tune", "--config", str(example), "--around-task", "0.2", "--payload", "0", "--method", "grid"]
+    out = subprocess.run(
+        [sys.executable, "-m", "mm_pin.cli", *args, "--grid", "5", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    record = json.loads(out.stdout)
+    assert record["gamma"] < 1.0 and record["method"] == "grid"
+    assert record["sampled"]["stable"] is True and record["sampled"]["at"] == "circle task"
+    config = load_config(example)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", URDFWarning)
+        robot = mp.MobileManipulator.from_urdf(config.urdf, **config.robot_options)
+    q0, _ = config.task.start(robot)
+    for x, (lo, hi) in zip(q0[robot.layout.arm_q], record["joint_box"], strict=True):
+        assert lo <= x <= hi and hi - lo <= 0.4 + 1e-12
+    gains = replace(config.gain_set(None, robot), IN=np.array(record["IN"]))
+    outcome = run_one(robot, "rac-afc", config.scenario("none", duration=4.0, settle=3.0), gains=gains)
+    assert outcome.result.metadata["status"] == "completed"
+    assert outcome.metrics.valid_fraction == 1.0 and outcome.metrics.tip_error_max_m < 1e-4

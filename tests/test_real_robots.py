@@ -287,3 +287,61 @@ def test_the_tiago_of_example_robot_data_loads_and_replays_with_its_meshes(tmp_p
         page = vz.export_html(run, tmp_path / "tiago.html", robot)
     html = Path(page).read_text()
     assert html.count("_meshfile") > 0
+
+
+def test_tiago_stretched_out_carries_its_weight_where_its_centre_of_mass_is() -> None:
+    """At rest the loads' total is m g and their centre of pressure Pinocchio's centre of mass (x, y).
+
+    TIAGo with its arm folded, then stretched forward (E 0.85 m ahead at 0.9 m): both stand, and
+    stretching moves the centre of pressure forward and the tip-over margin down by as much.
+    """
+    from mm_pin.model.inverse_kinematics import arm_for_tip
+    from mm_pin.plants.loads import SupportLoads
+
+    robot, _ = _load("tiago")
+    loads = SupportLoads(robot)
+    mass = pin.computeTotalMass(robot.model)
+    rest = np.zeros(robot.layout.n)
+    folded = robot.home_configuration([0.0, 0.0], 0.0)
+    stretched = arm_for_tip(robot, (0.0, 0.0, 0.0), [0.85, -0.15, 0.9])
+    cops, margins = [], []
+    for q in (folded, stretched):
+        total, mx, my = loads.resultant(loads.wrench(q, rest, rest))
+        data = robot.model.createData()
+        com = pin.centerOfMass(robot.model, data, robot.q_to_pinocchio(q))
+        assert total == pytest.approx(-mass * robot.model.gravity.linear[2], rel=1e-12)
+        np.testing.assert_allclose([mx / total, my / total], com[:2] - q[:2], atol=1e-9)  # about G, heading 0
+        assert np.all(loads.normal_forces(q, rest, rest) > 0)
+        cops.append(com[:2] - q[:2])
+        margins.append(loads.tip_margin(q, rest, rest))
+    assert cops[1][0] > cops[0][0] + 0.02  # the arm's weight moves forward
+    assert 0 < margins[1] < margins[0]
+
+
+def test_a_real_robot_run_replays_to_html_without_its_meshes(tmp_path: Path) -> None:
+    """simulate --config examples/tiago.toml -o run.npz, then view --html: the stored robot, drawn without meshes."""
+    example = Path(__file__).resolve().parent.parent / "examples" / "tiago.toml"
+    cli = [sys.executable, "-m", "mm_pin.cli"]
+    sim = subprocess.run(
+        [*cli, "simulate", "--config", str(example), "--duration", "0.3", "-q", "-o", str(tmp_path / "run.npz")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert sim.returncode == 0, sim.stderr
+    view = subprocess.run(
+        [*cli, "view", str(tmp_path / "run.npz"), "--html", str(tmp_path / "run.html")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
+    assert view.returncode == 0, view.stderr
+    assert "visual mesh(es) drawn as a primitive" in view.stderr
+    from tests.test_cli import html_commands
+
+    commands = html_commands((tmp_path / "run.html").read_text())
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert {"/meshcat/mm_pin/run/visuals/arm_1_link_0", "/meshcat/mm_pin/run/visuals/wheel_left_link_0"} <= objects
+    assert "/meshcat/mm_pin/run/traces/tip" in objects
+    assert sum(c["type"] == "set_animation" for c in commands) == 1

@@ -216,35 +216,32 @@ def test_arm_chain_matches_yourdfpy_and_closed_form(xml: str) -> None:
         np.testing.assert_allclose(q_ik, q, atol=1e-9)
 
 
-ROTATED = [
-    # (id, URDF, joint named in the message)
-    (
-        "arm_joint_1 yawed 90 deg",
-        PACKAGED.replace('xyz="0.3 0 0.17" rpy="0 0 0"', 'xyz="0.3 0 0.17" rpy="0 0 1.5708"'),
-        r"joint 'arm_joint_1' origin is rotated, rpy = \(0, 0, 1\.5708\)",
+ROTATED = {
+    "arm_joint_1 yawed 90 deg": PACKAGED.replace('xyz="0.3 0 0.17" rpy="0 0 0"', 'xyz="0.3 0 0.17" rpy="0 0 1.5708"'),
+    "arm_joint_1 rolled pi": PACKAGED.replace(
+        'xyz="0.3 0 0.17" rpy="0 0 0"', 'xyz="0.3 0 0.17" rpy="3.141592653589793 0 0"'
     ),
-    (
-        "arm_joint_1 rolled pi",
-        PACKAGED.replace('xyz="0.3 0 0.17" rpy="0 0 0"', 'xyz="0.3 0 0.17" rpy="3.141592653589793 0 0"'),
-        r"joint 'arm_joint_1' origin is rotated, rpy = \(3\.14159, 0, 0\)",
-    ),
-    (
-        "arm_joint_2 yawed",
-        PACKAGED.replace('xyz="0.4 0 0.035" rpy="0 0 0"', 'xyz="0.4 0 0.035" rpy="0 0 0.5"'),
-        r"joint 'arm_joint_2' origin is rotated, rpy = \(0, 0, 0\.5\)",
-    ),
-    (
-        "tip_joint yawed",
-        PACKAGED.replace('xyz="0.35 0 0" rpy="0 0 0"', 'xyz="0.35 0 0" rpy="0 0 0.3"'),
-        r"joint 'tip_joint' origin is rotated",
-    ),
-]
+    "arm_joint_2 yawed": PACKAGED.replace('xyz="0.4 0 0.035" rpy="0 0 0"', 'xyz="0.4 0 0.035" rpy="0 0 0.5"'),
+    "tip_joint yawed": PACKAGED.replace('xyz="0.35 0 0" rpy="0 0 0"', 'xyz="0.35 0 0" rpy="0 0 0.3"'),
+}
 
 
-@pytest.mark.parametrize(("xml", "match"), [c[1:] for c in ROTATED], ids=[c[0] for c in ROTATED])
-def test_rotated_arm_mount_is_refused(xml: str, match: str) -> None:
-    with pytest.raises(URDFError, match=match + r".*closed-form kinematics assume .* unrotated"):
-        MobileManipulator.from_urdf_string(xml)
+@pytest.mark.parametrize("xml", list(ROTATED.values()), ids=list(ROTATED))
+def test_a_rotated_arm_mount_loads_and_its_tip_is_pinocchios(xml: str) -> None:
+    """A rotated origin in a planar two-link arm: no closed form, E from Pinocchio's kinematics, never misplaced."""
+    robot = MobileManipulator.from_urdf_string(xml)
+    assert robot.geometry.links == ()
+    model = pin.buildModelFromXML(xml, pin.JointModelPlanar())
+    data = model.createData()
+    rng = np.random.default_rng(9)
+    (lo1, hi1), (lo2, hi2) = robot.arm_joint_limits
+    for _ in range(5):
+        q = np.array([*rng.uniform(-5, 5, 2), *rng.uniform(-np.pi, np.pi, 3), rng.uniform(lo1, hi1), 0.0])
+        q[6] = rng.uniform(lo2, hi2)
+        pin.framesForwardKinematics(model, data, robot.q_to_pinocchio(q))
+        np.testing.assert_allclose(robot.tip_3d(q), data.oMf[model.getFrameId("tip")].translation, atol=1e-12)
+    with pytest.raises(InvalidInputError, match="arm_for_tip places E for any arm"):
+        robot.configuration_from_task([0.0, 0.0], 0.0, [0.5, 0.0])
 
 
 def test_a_mount_that_moves_f_off_the_x_axis_loads_and_places_f_where_asked() -> None:

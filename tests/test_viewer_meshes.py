@@ -15,6 +15,7 @@ Layouts used for ``package://pkg/meshes/box.stl``:
 
 from __future__ import annotations
 
+import os
 import struct
 import warnings
 import xml.etree.ElementTree as ET
@@ -23,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from mm_pin import viz as vz
-from mm_pin.errors import URDFError, URDFWarning
+from mm_pin.errors import InvalidInputError, URDFError, URDFWarning
 from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
 from mm_pin.viz.viewer import meshcat
 
@@ -206,3 +207,36 @@ def test_unloadable_mesh_is_a_urdf_error(
     with pytest.raises(URDFError, match=message) as info:
         vz.RobotVisual(robot, vz.create_viewer(offline=True))
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("where", ["argument", "ament"])
+def test_package_meshes_are_found_on_the_package_path_and_under_ament_prefixes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, where: str
+) -> None:
+    """package://NAME/REST: in a --package-path folder (<D>/NAME/REST) or an AMENT prefix (<P>/share/NAME/REST)."""
+    from mm_pin.viz.visual import _resolve_mesh
+
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    root = tmp_path / ("packages" if where == "argument" else "install/share")
+    mesh = root / "my_robot_description" / "meshes" / "arm.stl"
+    mesh.parent.mkdir(parents=True)
+    mesh.write_bytes(b"solid arm\nendsolid arm\n")
+    folder = tmp_path / "elsewhere"
+    folder.mkdir()
+    name = "package://my_robot_description/meshes/arm.stl"
+    found, looked = _resolve_mesh(name, folder)
+    assert found is None and mesh.resolve() not in looked
+    if where == "argument":
+        found, _ = _resolve_mesh(name, folder, [tmp_path / "packages"])
+    else:
+        monkeypatch.setenv("AMENT_PREFIX_PATH", f"{tmp_path / 'nothing'}{os.pathsep}{tmp_path / 'install'}")
+        found, _ = _resolve_mesh(name, folder)
+    assert found == mesh.resolve()
+
+
+def test_replay_options_take_package_folders_as_paths_or_names(tmp_path: Path) -> None:
+    assert vz.ReplayOptions(package_path=[tmp_path, "x"]).package_path == (str(tmp_path), "x")
+    assert vz.ReplayOptions(package_path=None).package_path == ()  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="expected a sequence of folders"):
+        vz.ReplayOptions(package_path="one/folder")  # type: ignore[arg-type]

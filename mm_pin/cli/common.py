@@ -258,6 +258,14 @@ def add_robot_options(parser: argparse.ArgumentParser, default: Any = None) -> N
         "--wheel-radius", nargs="+", type=float, metavar="R", default=default, help="the wheel radius, or L R [m]"
     )
     group.add_argument(
+        "--platform-point",
+        nargs=2,
+        type=float,
+        metavar=("X", "Y"),
+        default=default,
+        help="F, the platform point the task holds: forward, left in the platform frame [m] (default: the arm base)",
+    )
+    group.add_argument(
         "--repair-inertia",
         action="store_true",
         default=default if default is not None else False,
@@ -288,6 +296,8 @@ def robot_keywords(args: argparse.Namespace) -> dict[str, Any]:
         if len(radius) not in (1, 2):
             raise InvalidInputError(f"--wheel-radius {radius}, expected one radius or two (left right)")
         out["wheel_radius"] = radius[0] if len(radius) == 1 else tuple(radius)
+    if getattr(args, "platform_point", None) is not None:
+        out["platform_point"] = tuple(args.platform_point)
     if getattr(args, "repair_inertia", False):
         out["repair_inertia"] = True
     return out

@@ -29,9 +29,10 @@ def run(args: argparse.Namespace) -> int:
     rL, rR = g.radii
     radius = f"r = {g.r:.6g} m" if rL == rR else f"r_L = {rL:.6g} m, r_R = {rR:.6g} m"
     print(f"  wheels {layout.wheels[0]} (left), {layout.wheels[1]} (right): {radius}, track 2b = {2 * g.b:.6g} m")
+    which = "the arm's base" if robot.options.platform_point is None else "platform_point"
     print(
-        f"  G to F: d = {g.d + 0.0:.6g} m forward, {g.d_y + 0.0:.6g} m to the left; "
-        f"platform frame {g.root_height + 0.0:.6g} m above the ground"
+        f"  G to F ({which}, the task's platform point): d = {g.d + 0.0:.6g} m forward, {g.d_y + 0.0:.6g} m to the "
+        f"left; platform frame {g.root_height + 0.0:.6g} m above the ground"
     )
     model = robot.model
     data = model.createData()
@@ -57,7 +58,14 @@ def run(args: argparse.Namespace) -> int:
     if g.links:
         lengths = ", ".join(f"l{i + 1} = {v} m" for i, v in enumerate(g.links))
         print(f"  planar arm, link lengths {lengths} (reach {sum(g.links):.3f} m)")
-    print(f"  torque limits {robot.effort_limits.tolist()} N m ({', '.join(layout.actuator_names)})")
+    drives = []
+    for name, effort, speed in zip(layout.actuator_names, robot.effort_limits, robot.velocity_limits, strict=True):
+        e = f"{effort:.4g}" if np.isfinite(effort) else "none"
+        v = f"{speed:.4g}" if np.isfinite(speed) else "none"
+        drives.append(f"{name} {e} / {v}")
+    print(
+        f"  drive limits, effort [N m or N] / speed [rad/s or m/s] (URDF <limit>; none: unlimited): {', '.join(drives)}"
+    )
     M_r, _ = robot.reduced_dynamics(np.zeros(layout.nq), np.zeros(layout.n))
     print("  reduced inertia M_r at rest, every joint at 0 [kg m^2]:")
     for row in M_r:

@@ -65,7 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--at",
         choices=["circle", "start"],
         default="circle",
-        help="linearise on the paper's circle (steady run, default) or at its start configuration held at rest",
+        help="linearise on the circle (the paper's, or the config's [task]; steady run, default) or at its start "
+        "configuration held at rest",
     )
     parser.add_argument("--json", action="store_true", help="print JSON records instead of a table")
 
@@ -105,11 +106,15 @@ def run(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
         assert robot is not None
-        records = margins_table(robot, controllers, gain_sets, Ts=Ts, sensors=sensors, at=args.at)
+        reference = None
+        if config.task is not None:
+            reference = config.task.circle(robot) if args.at == "circle" else config.task.at_rest(robot)
+        records = margins_table(robot, controllers, gain_sets, Ts=Ts, sensors=sensors, at=args.at, reference=reference)
     if args.json:
         print(json.dumps(records, indent=1))
     else:
-        where = "on the paper's circle" if args.at == "circle" else "at the paper's start, held at rest"
+        paper = "the paper's" if config.task is None else "the [task]'s"
+        where = f"on {paper} circle" if args.at == "circle" else f"at {paper} start, held at rest"
         print(f"linearised {where}, Ts = {Ts:g} s, sensors {'ideal' if sensors is None else 'as configured'}")
         print(margins_markdown(records))
     return 0

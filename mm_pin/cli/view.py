@@ -48,6 +48,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="draw each link's collision shape (or a small sphere) instead of its mesh; a mesh that is not "
         "found is drawn so anyway, with a warning",
     )
+    parser.add_argument(
+        "--package-path",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a folder holding ROS packages, searched for package:// meshes before ROS_PACKAGE_PATH and "
+        "AMENT_PREFIX_PATH; repeatable (with --urdf: a run's stored robot reads no mesh files)",
+    )
     parser.add_argument("--host", default="127.0.0.1", metavar="ADDRESS", help=f"without --html: {HOST_HELP}")
 
 
@@ -66,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         "speed": args.speed,
         "fps": args.fps,
         "meshes": not args.no_meshes,
+        "package_path": tuple(args.package_path),
     }
     what = f"{len(runs)} run(s) at speed x{args.speed:g}" + (
         ", with the paper's reference paths" if reference_F is not None else ""

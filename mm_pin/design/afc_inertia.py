@@ -49,8 +49,8 @@ live in their own modules and are imported from here too.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -79,6 +79,7 @@ from mm_pin.design.programs import (
     piafc_certified_radius,
     piafc_estimator_matrix,
     piafc_lmis,
+    with_margins,
 )
 from mm_pin.errors import InvalidInputError
 from mm_pin.model.robot import MobileManipulator
@@ -155,6 +156,11 @@ class InertiaDesign:
         ``"revolute"`` or ``"prismatic"`` per arm joint.
     partition : CellPartition or None
         Branch and bound's certified cells and active set; None for the grid.
+    gain_margin : float
+        RAC-AFC: the factor by which the loop gain of every mode may grow before the loop's
+        fast boundary, certified over the set: the boundary (:func:`full_loop_ceiling` at
+        ``Kd``, else the estimator's 2) over the largest eigenvalue of ``M_r^-1 IN``
+        (1.35 is a symmetric disk margin of 0.3 on that boundary, ``1.15 / 0.85``). NaN for RAC-PIAFC.
     """
 
     IN: FloatArray
@@ -174,6 +180,7 @@ class InertiaDesign:
     joint_names: tuple[str, ...] = ()
     joint_kinds: tuple[str, ...] = ()
     partition: CellPartition | None = field(default=None, repr=False, compare=False)
+    gain_margin: float = float("nan")
 
     def toml(self) -> str:
         """The design as the ``[gains]`` lines a ``--config`` file accepts (IN, or IN_P and IN_I)."""
@@ -220,6 +227,8 @@ def afc_inertia(
     cell_margin: float = DEFAULT_CELL_MARGIN,
     slack: float = DEFAULT_SLACK,
     max_cells: int = DEFAULT_MAX_CELLS,
+    box: Sequence[tuple[float, float]] | None = None,
+    gain_margin: float | None = None,
 ) -> InertiaDesign:
     """Design the AFC's diagonal IN for ``robot``, certified over the joint box, payloads and inertia errors.
 
@@ -250,6 +259,19 @@ def afc_inertia(
         plus ``slack (1 - gamma)``, the certified gamma is then at most that.
     max_cells : int, optional
         Branch and bound: give up beyond this many cells.
+    box : sequence of (float, float), optional
+        The part of the joint box to certify over, one ``(lo, hi)`` per arm coordinate,
+        within the URDF's limits (default all of it): for example the range a task holds
+        the arm in (an arm of many joints costs many cells over its whole box).
+    gain_margin : float, optional
+        A robustness target, > 1: the least-gamma IN is scaled so that the loop keeps exactly
+        this gain margin to its fast boundary over the whole set (:attr:`InertiaDesign.gain_margin`).
+        The least-gamma IN sits as low as the largest payload needs; a larger IN under the
+        boundary raises the full loop's margins (docs/design.md: on the paper's circle
+        with the tuned RAC gains, scaling the grid-25 design by 1, 2, 4, 6 gave disk margins
+        0.040, 0.082, 0.171, 0.267, and by 8 an unstable loop), but the target here is the
+        certified one to the fast boundary: scaling down to meet it lowers the sampled margin.
+        The certified gamma is then that of the scaled IN.
 
     Returns
     -------
@@ -267,16 +289,27 @@ def afc_inertia(
         The robot's M_r is not captured by the model, or a prismatic joint is unbounded.
     """
     method = _method(robot, method)
+    if gain_margin is not None and not as_positive(gain_margin, "gain_margin") > 1.0:
+        raise InvalidInputError(f"gain_margin = {gain_margin:g}, expected a factor > 1")
+    if gain_margin is not None and gamma is not None:
+        raise InvalidInputError(
+            "gamma and gain_margin both given: scaling IN to the gain margin changes its gamma; ask for one"
+        )
     ceiling = None if Kd is None else full_loop_ceiling(Kd, Ts)
     if method == "grid":
-        box = certified_set(robot, payload_kg=payload_kg, inertia_error=inertia_error, grid=grid)
-        margins = [box.margin] * len(box.M_lo)
-        IN, best = design_inertia(box.M_lo, box.M_hi, margins, gamma=gamma, ceiling=ceiling)
-        at_grid = max(
-            max(estimator_radius(a, IN), estimator_radius(b, IN)) for a, b in zip(box.M_lo, box.M_hi, strict=True)
+        corners = certified_set(robot, payload_kg=payload_kg, inertia_error=inertia_error, grid=grid, box=box)
+        margins = [corners.margin] * len(corners.M_lo)
+        IN, best = design_inertia(corners.M_lo, corners.M_hi, margins, gamma=gamma, ceiling=ceiling)
+        lo, hi = with_margins(corners.M_lo, corners.M_hi, margins)
+        IN, best, reached = _to_gain_margin(
+            IN, best, lambda: iter([(np.array(lo), np.array(hi))]), ceiling, gain_margin
         )
-        return _grid_design(robot, box, "rac-afc", IN, None, best, at_grid)
-    low, high, residual, joints = extremes(robot, payload_kg, inertia_error)
+        at_grid = max(
+            max(estimator_radius(a, IN), estimator_radius(b, IN))
+            for a, b in zip(corners.M_lo, corners.M_hi, strict=True)
+        )
+        return replace(_grid_design(robot, corners, "rac-afc", IN, None, best, at_grid), gain_margin=reached)
+    low, high, residual, joints = extremes(robot, payload_kg, inertia_error, box)
     law = AFCLaw(ceiling=ceiling, slack=as_positive(slack, "slack", allow_zero=True))
     cells = branch_and_bound(low, high, joints, law, cell_margin=cell_margin, max_cells=max_cells)
     best = max(float(pair_gamma(law.IN, lo, hi)[0].max()) for lo, hi in cells.pairs())
@@ -284,12 +317,39 @@ def afc_inertia(
         raise InfeasibleDesignError(
             f"gamma = {gamma:g} is not certified by a diagonal IN over this set: the least certified is {best:.6g}"
         )
-    r = 1.0 / np.sqrt(law.IN)
+    IN, best, reached = _to_gain_margin(law.IN, best, cells.pairs, ceiling, gain_margin)
+    r = 1.0 / np.sqrt(IN)
     mu = np.linalg.eigvalsh(np.concatenate([cells.M_lo, cells.M_hi]) * np.outer(r, r))
     at_corners = float(np.max(np.maximum(np.abs(1.0 - 1.0 / mu[:, 0]), np.abs(1.0 - 1.0 / mu[:, -1]))))
-    return _cell_design(
-        robot, cells, joints, payload_kg, inertia_error, residual, "rac-afc", law.IN, None, best, at_corners
+    design = _cell_design(
+        robot, cells, joints, payload_kg, inertia_error, residual, "rac-afc", IN, None, best, at_corners
     )
+    return replace(design, gain_margin=reached)
+
+
+def _to_gain_margin(
+    IN: FloatArray,
+    gamma: float,
+    pairs: Callable[[], Iterator[tuple[FloatArray, FloatArray]]],
+    ceiling: float | None,
+    target: float | None,
+) -> tuple[FloatArray, float, float]:
+    """``IN`` scaled to the gain margin ``target`` (if given) over the certificate's ``pairs()``: (IN, gamma, margin).
+
+    The pairs are the certificate's ``(M_lo - D, M_hi + D)`` stacks, chunk by chunk: an
+    eigenvalue bound there holds over the whole set (the conditions are linear in M). The
+    margin is the loop's boundary (``ceiling``, else the estimator's 2) over the largest
+    eigenvalue of ``M_r^-1 IN`` there; scaling IN scales every eigenvalue, so the target is
+    met exactly.
+    """
+    boundary = 2.0 if ceiling is None else ceiling
+    top = max(float(pair_gamma(IN, lo, hi)[1].max()) for lo, hi in pairs())
+    if target is None:
+        return IN, gamma, boundary / top
+    scale = boundary / target / top
+    IN = IN * scale
+    gamma = max(float(pair_gamma(IN, lo, hi)[0].max()) for lo, hi in pairs())
+    return IN, gamma, boundary / (top * scale)
 
 
 def piafc_inertia(
@@ -305,6 +365,7 @@ def piafc_inertia(
     cell_margin: float = DEFAULT_CELL_MARGIN,
     slack: float = DEFAULT_SLACK,
     max_cells: int = DEFAULT_MAX_CELLS,
+    box: Sequence[tuple[float, float]] | None = None,
 ) -> InertiaDesign:
     """Design RAC-PIAFC's diagonal IN_P and IN_I for ``robot``, certified like :func:`afc_inertia`.
 
@@ -327,7 +388,7 @@ def piafc_inertia(
 
     Parameters
     ----------
-    robot, payload_kg, inertia_error, grid, method, cell_margin, slack, max_cells
+    robot, payload_kg, inertia_error, grid, method, cell_margin, slack, max_cells, box
         As for :func:`afc_inertia` (the slack applies to the radius).
     rho : float, optional
         Ask for this radius instead of the least.
@@ -339,15 +400,16 @@ def piafc_inertia(
     method = _method(robot, method)
     ceiling = None if Kd is None else full_loop_ceiling(Kd, Ts)
     if method == "grid":
-        box = certified_set(robot, payload_kg=payload_kg, inertia_error=inertia_error, grid=grid)
-        margins = [box.margin] * len(box.M_lo)
-        IN_P, IN_I, best = design_piafc(box.M_lo, box.M_hi, margins, Ts=Ts, rho=rho, ceiling=ceiling)
+        corners = certified_set(robot, payload_kg=payload_kg, inertia_error=inertia_error, grid=grid, box=box)
+        margins = [corners.margin] * len(corners.M_lo)
+        IN_P, IN_I, best = design_piafc(corners.M_lo, corners.M_hi, margins, Ts=Ts, rho=rho, ceiling=ceiling)
         at_grid = max(
-            max(np.abs(np.linalg.eigvals(piafc_estimator_matrix(M, IN_P, IN_I, Ts)))) for M in (*box.M_lo, *box.M_hi)
+            max(np.abs(np.linalg.eigvals(piafc_estimator_matrix(M, IN_P, IN_I, Ts))))
+            for M in (*corners.M_lo, *corners.M_hi)
         )
-        return _grid_design(robot, box, "rac-piafc", IN_P, IN_I, best, float(at_grid))
+        return _grid_design(robot, corners, "rac-piafc", IN_P, IN_I, best, float(at_grid))
     Ts = as_positive(Ts, "Ts")
-    low, high, residual, joints = extremes(robot, payload_kg, inertia_error)
+    low, high, residual, joints = extremes(robot, payload_kg, inertia_error, box)
     law = PIAFCLaw(ceiling=ceiling, slack=as_positive(slack, "slack", allow_zero=True))
     cells = branch_and_bound(low, high, joints, law, cell_margin=cell_margin, max_cells=max_cells)
     best = law.bound  # every cell's corner pairs hold at it: branch and bound's last pass verified them all

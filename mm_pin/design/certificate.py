@@ -131,6 +131,7 @@ def certified_set(
     payload_kg: float = 2.0,
     inertia_error: float = 0.2,
     grid: int | Sequence[int] = 25,
+    box: Sequence[tuple[float, float]] | None = None,
 ) -> CertifiedSet:
     """The grid corners and margins over which a certificate for ``robot`` is imposed (module docstring).
 
@@ -142,9 +143,11 @@ def certified_set(
         The set: payloads 0 - ``payload_kg`` at the tip, body inertias within ``+/-inertia_error``.
     grid : int or sequence of int, optional
         Corners per arm coordinate (>= 2), the box's edges included: ``grid^n_arm`` in all.
+    box : sequence of (float, float), optional
+        The joint box covered (default the URDF's limits; :func:`joint_box`).
     """
     payload_kg, inertia_error = validated_set(payload_kg, inertia_error)
-    box = joint_box(robot)
+    box = joint_box(robot, box)
     counts = (grid,) * len(box) if isinstance(grid, int) else tuple(grid)
     if len(counts) != len(box) or any(not isinstance(c, int) or c < 2 for c in counts):
         raise InvalidInputError(f"grid = {grid!r}, expected an integer >= 2 or {len(box)} of them")
@@ -660,7 +663,8 @@ def branch_and_bound(
             if stalled or not settled:
                 raise InfeasibleDesignError(
                     "branch and bound cannot certify the program's answer: it fails pairs the program holds "
-                    "(the solver's accuracy)"
+                    "(the solver's accuracy); a grid of corners (method='grid', mm-pin tune --method grid) "
+                    "certifies the same set by another route"
                 )
             break  # every cell is certified
         law.solve(np.array(active_lo), np.array(active_hi))
@@ -685,10 +689,13 @@ def branch_and_bound(
 
 
 def extremes(
-    robot: MobileManipulator, payload_kg: float, inertia_error: float
+    robot: MobileManipulator,
+    payload_kg: float,
+    inertia_error: float,
+    box: Sequence[tuple[float, float]] | None = None,
 ) -> tuple[MassMatrixModel, MassMatrixModel, float, tuple[tuple[float, float], ...]]:
     """The validated set's extremes as models (:func:`~mm_pin.design.mass_model.set_extremes`) and the box."""
     payload_kg, inertia_error = validated_set(payload_kg, inertia_error)
-    box = joint_box(robot)
+    box = joint_box(robot, box)
     low, high, residual = set_extremes(robot, payload_kg, inertia_error)
     return low, high, residual, box

@@ -63,23 +63,50 @@ __all__ = ["MAX_DEGREE", "MassMatrixModel", "joint_box", "mass_matrix_model", "s
 MAX_DEGREE: dict[str, int] = {"revolute": 4, "prismatic": 4}
 #: The model must reproduce M_r to this, relative to M_r's largest entry.
 FIT_TOLERANCE = 1e-10
+#: The most complex numbers :meth:`MassMatrixModel.evaluate` holds at once (256 MB).
+_EVALUATION_NUMBERS = 2**24
 #: A frequency (a power) counts along a coordinate when its coefficient exceeds this, relative.
 _PRESENT = 1e-12
 
 ComplexArray = NDArray[np.complex128]
 
 
-def joint_box(robot: MobileManipulator) -> tuple[tuple[float, float], ...]:
+def joint_box(
+    robot: MobileManipulator, box: Sequence[tuple[float, float]] | None = None
+) -> tuple[tuple[float, float], ...]:
     """The arm's joint box a certificate covers: the URDF's limits, [rad] or [m], per arm joint.
 
     An unbounded revolute joint (a continuous one) covers ``[-pi, pi]``: M_r is 2 pi-periodic
-    in its angle, so that is every configuration.
+    in its angle, so that is every configuration. A given ``box`` (one ``(lo, hi)`` per arm
+    coordinate) is checked to lie within that and returned: a certificate over part of
+    the joint space (the part a task uses).
 
     Raises
     ------
     InvalidInputError
-        A prismatic joint is unbounded (no box to certify over), or a range is empty.
+        A prismatic joint is unbounded (no box to certify over), or a range is empty, or
+        ``box`` is not a box within the limits.
     """
+    full = _urdf_box(robot)
+    if box is None:
+        return full
+    names = robot.layout.arm_coordinates
+    try:
+        given = [(float(lo), float(hi)) for lo, hi in box]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"box = {box!r}, expected one (lo, hi) per arm coordinate {list(names)}") from exc
+    if len(given) != len(full):
+        raise InvalidInputError(f"box has {len(given)} ranges, expected {len(full)} ({', '.join(names)})")
+    for name, (lo, hi), (a, b) in zip(names, given, full, strict=True):
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise InvalidInputError(f"box range of {name} = [{lo:g}, {hi:g}], expected finite lo < hi")
+        if lo < a - 1e-12 or hi > b + 1e-12:
+            raise InvalidInputError(f"box range of {name} = [{lo:g}, {hi:g}] leaves the joint's limits [{a:g}, {b:g}]")
+    return tuple(given)
+
+
+def _urdf_box(robot: MobileManipulator) -> tuple[tuple[float, float], ...]:
+    """The box of the URDF's limits (:func:`joint_box` without a box)."""
     out = []
     for joint, (lo, hi), name in zip(
         robot.layout.arm, robot.arm_joint_limits, robot.layout.arm_coordinates, strict=True
@@ -163,10 +190,18 @@ class MassMatrixModel:
         if x.shape[1] != self.n_arm:
             raise InvalidInputError(f"points of shape {x.shape}, expected (p, {self.n_arm})")
         order = [0] * self.n_arm if orders is None else [int(o) for o in orders]
-        T = np.tensordot(self._basis(0, x[:, 0], order[0]), self.coefficients, axes=([1], [0]))
-        for i in range(1, self.n_arm):
-            T = np.einsum("pk,pk...->p...", self._basis(i, x[:, i], order[i]), T)
-        return np.ascontiguousarray(T.real)
+        # A chunk of points at a time: the first contraction holds (chunk, N_2, ..., n, n) numbers.
+        per_point = self.coefficients.size // self.coefficients.shape[0]
+        chunk = max(1, _EVALUATION_NUMBERS // per_point)
+        n = self.coefficients.shape[-1]
+        out = np.empty((len(x), n, n))
+        for start in range(0, len(x), chunk):
+            part = x[start : start + chunk]
+            T = np.tensordot(self._basis(0, part[:, 0], order[0]), self.coefficients, axes=([1], [0]))
+            for i in range(1, self.n_arm):
+                T = np.einsum("pk,pk...->p...", self._basis(i, part[:, i], order[i]), T)
+            out[start : start + chunk] = T.real
+        return out
 
     def _basis(self, i: int, x: FloatArray, order: int = 0) -> ComplexArray:
         """Coordinate ``i``'s basis functions at ``x`` (p,), differentiated ``order`` times, shape (p, N_i)."""

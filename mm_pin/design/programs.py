@@ -78,7 +78,7 @@ def design_inertia(
     """
     if len(M_lo) != len(M_hi) or not M_lo:
         raise InvalidInputError(f"M_lo and M_hi must be equally long and not empty, got {len(M_lo)} and {len(M_hi)}")
-    lo, hi = _with_margins(M_lo, M_hi, margins)
+    lo, hi = with_margins(M_lo, M_hi, margins)
 
     solve = afc_program(lo, hi, gamma=gamma, ceiling=ceiling)
 
@@ -156,7 +156,7 @@ def piafc_program(
     return solve
 
 
-def _with_margins(
+def with_margins(
     M_lo: Sequence[FloatArray], M_hi: Sequence[FloatArray], margins: Sequence[ArrayLike] | None
 ) -> tuple[list[FloatArray], list[FloatArray]]:
     """``M_lo - D`` and ``M_hi + D``, refused when a margin leaves M_lo - D indefinite."""
@@ -390,7 +390,7 @@ def design_piafc(
     Ts = as_positive(Ts, "Ts")
     if len(M_lo) != len(M_hi) or not M_lo:
         raise InvalidInputError(f"M_lo and M_hi must be equally long and not empty, got {len(M_lo)} and {len(M_hi)}")
-    lo, hi = _with_margins(M_lo, M_hi, margins)
+    lo, hi = with_margins(M_lo, M_hi, margins)
 
     def at(radius: float) -> tuple[FloatArray, FloatArray] | None:
         solve = piafc_program(lo, hi, radius, ceiling=ceiling)

@@ -15,7 +15,7 @@ from mm_pin.experiments.scenarios import (
     LawChoice,
     Scenario,
     default_gains,
-    paper_initial_state,
+    initial_state,
     resolve_law,
     scenario_reference,
     task_reference,
@@ -91,8 +91,9 @@ class ComparisonTable:
             "min load: the least normal force at any ground contact (3-D Newton-Euler, mm_pin.plants.loads); "
             "tip margin: "
             "the centre of pressure's least distance inside the support polygon; valid: share of the run with "
-            "every contact loaded and both wheels within friction; saturated: the longest time an actuator's "
-            "torque is at or beyond its URDF effort limit."
+            "every contact loaded and both wheels within friction; saturated: the most time any one actuator's "
+            "torque spends at or beyond its URDF effort limit, in total (the JSON's drive_limited_s adds the "
+            "time on the torque-speed line)."
         )
         return "\n".join(lines)
 
@@ -139,7 +140,7 @@ def run_one(
     actuators = ActuatorLimits.from_robot(plant_robot) if scenario.limits else None
     gains = scenario_gains(gains, robot, scenario)
     controller = resolve_law(controller, robot, reference, gains, scenario.Ts)
-    q0, nu0 = paper_initial_state(robot)
+    q0, nu0 = initial_state(robot, scenario)
     metadata = {
         "scenario": scenario.name,
         "gains": gains.name,
@@ -147,6 +148,8 @@ def run_one(
         "start": scenario.start,
         "limits": scenario.limits,
     }
+    if scenario.task is not None:
+        metadata["task"] = repr(scenario.task)
     sensors = ActuatorSensors(scenario.sensors, scenario.Ts)
     plant: Plant = (
         SlipPlant(plant_robot, SlipModel(stiffness=scenario.slip_stiffness))

@@ -1,6 +1,6 @@
 """Run configuration from a TOML file (``mm-pin simulate|compare --config FILE.toml``).
 
-The file has up to three tables, every key optional; what is not given keeps the
+The file has up to four tables, every key optional; what is not given keeps the
 defaults of the command line (the tuned gains, the packaged robot, the paper's 15 s
 scenarios with a 1 ms step and ideal sensors). Flags given on the command line override
 the file (``--gains NAME`` replaces the whole ``[gains]`` table, ``--duration`` the
@@ -18,6 +18,7 @@ Example (every key shown)::
     wheel_radius = 0.11        # m, or [left, right] (default: the wheel links' collision shapes)
     repair_inertia = false     # true: impossible inertias replaced by the nearest physical ones, reported
     locked = {}                # joint = value [rad or m]; every other joint is locked at 0
+    # platform_point = [0.1, 0.0]  # m, F (the task's platform point) in the platform frame; default: the arm's base
 
     [gains]
     base = "tuned"             # "tuned", "paper" or "default" (tuned here, GainSet.for_robot elsewhere), then override
@@ -30,6 +31,12 @@ Example (every key shown)::
     IN_P = [0.3, 0.3, 0.08, 0.01]                 # kg m^2, > 0 (RAC-PIAFC)
     IN_I = [0.01, 0.01, 0.03, 0.03]               # kg m^2/s, >= 0 (RAC-PIAFC)
 
+    # [task]                   # the task for any robot (mm_pin.experiments.tasks); without it: the paper's
+    # radius = 10.0            # m, G's circle about the origin (counter-clockwise, heading along it)
+    # speed = 0.2              # m/s, G's speed
+    # tip = [0.3, -0.2, 0.4]   # m, E in the platform frame: forward, left, height above the ground
+    # posture = [0.0, 0.5]     # the arm posture the inverse kinematics stays nearest to (default: home)
+
     [scenario]
     disturbance = "vibration"  # "none", "vibration", "impact", or a list of them (compare)
     duration = 15.0            # s, > 0
@@ -39,8 +46,8 @@ Example (every key shown)::
     payload_kg = 0.0           # mass added at the tip of the plant, >= 0
     settle = 5.0               # s, metrics ignore [0, settle); default min(5, duration / 2)
     limits = true              # actuator limits (URDF effort, torque-speed line); false: unlimited
-    start = "paper"            # "paper" (the paper's start) or "ramped" (entered from rest)
-    ramp_time = 3.0            # s, > 0: T of the ramped start
+    start = "paper"            # "paper" (the paper's start) or "ramped" (entered from rest; with a [task]: its default)
+    ramp_time = 3.0            # s, > 0: T of the ramped start (and of a [task]'s)
     plant = "rolling"          # "rolling" or "slip" (the plant that can slip; dt 0.1 ms by default)
     slip_stiffness = 1e5       # N s/m, > 0: the slip plant's friction slope at zero slip
 
@@ -73,6 +80,7 @@ from mm_pin.experiments.scenarios import (
     Scenario,
     default_gains,
 )
+from mm_pin.experiments.tasks import CircleTask
 from mm_pin.laws import RACGains
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
@@ -87,7 +95,18 @@ __all__ = ["SENSOR_PRESETS", "RunConfig", "load_config", "parse_config"]
 SENSOR_PRESETS = {"ideal": SensorSpec.ideal, "prototype": SensorSpec.prototype}
 
 _VALID: dict[str, tuple[str, ...]] = {
-    "robot": ("urdf", "wheels", "arm", "end_effector", "casters", "locked", "wheel_radius", "repair_inertia"),
+    "robot": (
+        "urdf",
+        "wheels",
+        "arm",
+        "end_effector",
+        "casters",
+        "locked",
+        "wheel_radius",
+        "repair_inertia",
+        "platform_point",
+    ),
+    "task": ("radius", "speed", "tip", "posture"),
     "gains": ("base", "Kp", "Kd", "heading_weight", "IN", "IN_P", "IN_I"),
     "scenario": (
         "disturbance",
@@ -104,7 +123,6 @@ _VALID: dict[str, tuple[str, ...]] = {
         "slip_stiffness",
     ),
 }
-_DEFAULT_SETTLE = 5.0
 
 
 @dataclass(frozen=True)
@@ -139,6 +157,8 @@ class RunConfig:
         ``[scenario].ramp_time`` in [s].
     plant : str or None
         ``[scenario].plant``, ``"rolling"`` or ``"slip"``.
+    task : CircleTask or None
+        ``[task]``: the task for any robot (:mod:`mm_pin.experiments.tasks`); None: the paper's.
     slip_stiffness : float or None
         ``[scenario].slip_stiffness`` in [N s/m].
     """
@@ -160,6 +180,7 @@ class RunConfig:
     ramp_time: float | None = None
     plant: str | None = None
     slip_stiffness: float | None = None
+    task: CircleTask | None = None
 
     def gain_set(self, name: str | None = None, robot: MobileManipulator | None = None) -> GainSet:
         """The gains to use: the named set when given (command line), else the file's, else the default.
@@ -226,7 +247,7 @@ class RunConfig:
                 )
             settle = self.settle
         if settle is None:
-            settle = min(_DEFAULT_SETTLE, 0.5 * T)
+            settle = float("nan")  # the Scenario's own default, min(5 s, duration / 2)
         slip = (plant or self.plant) == "slip"
         dt = _first(self.dt, 1e-4 if slip else None, base.dt)
         Ts = _first(self.Ts, self.dt, base.Ts)
@@ -245,6 +266,14 @@ class RunConfig:
             value = given if given is not None else getattr(self, key)
             if value is not None:
                 changes[key] = value
+        if self.task is not None:
+            changes["task"] = self.task
+            changes.setdefault("start", "ramped")  # a task starts at rest on its path
+            if changes["start"] != "ramped":
+                raise InvalidInputError(
+                    f"start {changes['start']!r} with a [task]: a task starts at rest on its path and enters it "
+                    "over ramp_time (start 'ramped', the default with a [task])"
+                )
         return dataclasses.replace(base, **changes)
 
 
@@ -359,6 +388,8 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
             f"config key [scenario].settle = {values['settle']:g} s must be shorter than "
             f"[scenario].duration = {values['duration']:g} s"
         )
+    if "task" in data:
+        values["task"] = _task(data["task"])
     gain_set = None
     if gains is not None:
         # the file's robot (the packaged one without [robot]) sizes it
@@ -412,6 +443,13 @@ def _robot_options(table: Mapping[str, Any]) -> dict[str, Any]:
             out["wheel_radius"] = tuple(_number(v, "[robot].wheel_radius", allow_zero=False) for v in radius)
         else:
             out["wheel_radius"] = _number(radius, "[robot].wheel_radius", allow_zero=False)
+    if "platform_point" in table:
+        point = table["platform_point"]
+        if not isinstance(point, list) or len(point) != 2 or not all(_is_number(v) and math.isfinite(v) for v in point):
+            raise InvalidInputError(
+                f"config key [robot].platform_point = {_show(point)}, expected [forward, left] in m (two numbers)"
+            )
+        out["platform_point"] = (float(point[0]), float(point[1]))
     if "repair_inertia" in table:
         if not isinstance(table["repair_inertia"], bool):
             raise InvalidInputError(
@@ -445,6 +483,29 @@ def _show(value: Any) -> str:
 
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _task(table: Mapping[str, Any]) -> CircleTask:
+    """``[task]``: a :class:`CircleTask`."""
+    values: dict[str, Any] = {}
+    for key in ("radius", "speed"):
+        if key in table:
+            values[key] = _number(table[key], f"[task].{key}", allow_zero=False)
+    for key, sizes, expected in (
+        ("tip", (2, 3), "[forward, left, height] or [forward, left] in m"),
+        ("posture", None, "one value per arm joint [rad or m]"),
+    ):
+        if key in table:
+            value = table[key]
+            if (
+                not isinstance(value, list)
+                or not value
+                or (sizes is not None and len(value) not in sizes)
+                or not all(_is_number(v) and math.isfinite(v) for v in value)
+            ):
+                raise InvalidInputError(f"config key [task].{key} = {_show(value)}, expected {expected}")
+            values[key] = tuple(float(v) for v in value)
+    return CircleTask(**values)
 
 
 def _number(value: Any, key: str, *, allow_zero: bool = False) -> float:

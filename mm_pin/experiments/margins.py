@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from mm_pin.errors import InvalidInputError
+from mm_pin.errors import InvalidInputError, NoEquilibriumError
 from mm_pin.experiments.scenarios import (
     MARGIN_LAWS,
     PAPER_GAINS,
@@ -79,8 +79,24 @@ def margins_table(
                     "cannot be linearised; write it as a Law (declare the state)"
                 )
             assert isinstance(law, Law)
-            point = operating_point(robot, reference, law)
-            model = closed_loop(linear_plant(robot, point), law, Ts, sensors)
+            try:
+                point = operating_point(robot, reference, law)
+                plant = linear_plant(robot, point)
+            except NoEquilibriumError as exc:
+                # the law has no equilibrium on this task (within the joint limits): no loop to linearise
+                records.append(
+                    {
+                        "law": law.name,
+                        "stable": False,
+                        "verdict": "no equilibrium",
+                        "reason": " ".join(str(exc).split()),
+                        "spectral_radius": float("nan"),
+                        "gains": "own" if own else gains.name,
+                        "at": reference.name,
+                    }
+                )
+                continue
+            model = closed_loop(plant, law, Ts, sensors)
             if model.is_stable():
                 record = analyse(model).as_dict()
             else:

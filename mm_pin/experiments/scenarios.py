@@ -27,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -38,6 +39,7 @@ import numpy as np
 
 from mm_pin.disturbances import Disturbance, Impact, NoDisturbance, Vibration, carried, from_paper_order
 from mm_pin.errors import InvalidGainsError, InvalidInputError
+from mm_pin.experiments.tasks import CircleTask
 from mm_pin.laws import RAC, RACAFC, RACPIAFC, ComputedTorque, Controller, DecentralisedPD, RACGains
 from mm_pin.laws.rac import check_gain_vector
 from mm_pin.model.layout import Layout
@@ -155,6 +157,9 @@ def paper_reference() -> CircleReference:
     return CircleReference.paper()
 
 
+#: The settling window [s] the metrics skip by default (or half a shorter run).
+DEFAULT_SETTLE = 5.0
+
 #: The task references a :class:`Scenario` can start: the paper's, and the paper's entered at rest.
 STARTS: tuple[str, ...] = ("paper", "ramped")
 
@@ -178,7 +183,9 @@ def task_reference(robot: MobileManipulator) -> TaskReference:
 
 
 def scenario_reference(robot: MobileManipulator, scenario: Scenario) -> TaskReference:
-    """The task reference of ``scenario`` for ``robot`` (its ``start`` and ``ramp_time``)."""
+    """The task reference of ``scenario`` for ``robot`` (its ``task``, ``start`` and ``ramp_time``)."""
+    if scenario.task is not None:
+        return scenario.task.reference(robot, scenario.ramp_time)
     base = task_reference(robot)
     if scenario.start == "paper":
         return base
@@ -215,6 +222,11 @@ def paper_initial_state(robot: MobileManipulator) -> tuple[FloatArray, FloatArra
     return q0, np.zeros(robot.layout.n)
 
 
+def initial_state(robot: MobileManipulator, scenario: Scenario) -> tuple[FloatArray, FloatArray]:
+    """Where ``scenario`` starts ``robot``: its task's start, else the paper's (:func:`paper_initial_state`)."""
+    return paper_initial_state(robot) if scenario.task is None else scenario.task.start(robot)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One experiment: disturbance, duration, sampling, sensors and plant changes.
@@ -233,8 +245,8 @@ class Scenario:
         The AFC's measurement model.
     payload_kg : float
         Mass added at the tip of the *plant* (controllers keep the nominal model).
-    settle : float
-        Settling window of the metrics in [s].
+    settle : float, optional
+        Settling window of the metrics in [s] (not given: min(5, duration / 2), as a run file's).
     limits : bool
         Actuator limits (:mod:`mm_pin.model.actuators`, the URDF's effort and velocity): the
         plant's drives clip the torque, and the built-in laws saturate at the effort
@@ -250,30 +262,44 @@ class Scenario:
         the plant that can slip (:mod:`mm_pin.plants.slip`, first order in dt; the compiled loop where it applies).
     slip_stiffness : float
         The slip plant's friction law slope k in [N s/m].
+    task : CircleTask, optional
+        The task for any robot (:mod:`mm_pin.experiments.tasks`): the start at rest on its
+        path and the reference entered over ``ramp_time`` (``start`` is then "ramped").
+        None: the paper's task.
     """
 
-    name: str
+    name: str = "custom"
     disturbance: Disturbance = field(default_factory=NoDisturbance)
     duration: float = 15.0
     dt: float = 1e-3
     Ts: float = 1e-3
     sensors: SensorSpec = field(default_factory=SensorSpec.ideal)
     payload_kg: float = 0.0
-    settle: float = 5.0
+    settle: float = float("nan")
     limits: bool = True
     start: str = "paper"
     ramp_time: float = 3.0
     plant: str = "rolling"
     slip_stiffness: float = 1e5
+    task: CircleTask | None = None
 
     def __post_init__(self) -> None:
         as_positive(self.duration, "duration")
+        if isinstance(self.settle, float) and math.isnan(self.settle):  # not given
+            object.__setattr__(self, "settle", min(DEFAULT_SETTLE, 0.5 * float(self.duration)))
         as_positive(self.dt, "dt")
         as_positive(self.Ts, "Ts")
         as_positive(self.payload_kg, "payload_kg", allow_zero=True)
         as_positive(self.ramp_time, "ramp_time")
         if self.start not in STARTS:
             raise InvalidInputError(f"start = {self.start!r}, expected one of {', '.join(STARTS)}")
+        if self.task is not None and not isinstance(self.task, CircleTask):
+            raise InvalidInputError(f"task = {self.task!r}, expected a CircleTask (mm_pin.experiments.tasks) or None")
+        if self.task is not None and self.start != "ramped":
+            raise InvalidInputError(
+                f"start = {self.start!r} with a task: a task starts at rest on its path and enters it over "
+                "ramp_time, expected start = 'ramped'"
+            )
         if self.plant not in PLANTS:
             raise InvalidInputError(f"plant = {self.plant!r}, expected one of {', '.join(PLANTS)}")
         as_positive(self.slip_stiffness, "slip_stiffness")

@@ -49,7 +49,9 @@ class RobotGeometry:
         Half track width in [m]: lateral distance from G to each wheel (the paper's b in
         eqs. 3-4).
     d : float
-        Distance in [m] from G to F (the arm's first joint), along the platform's x axis.
+        Distance in [m] from G to F along the platform's x axis. F is the task's platform
+        point: the arm's first joint, unless the robot was given another
+        (``platform_point``).
     links : tuple of float
         For a planar arm whose joint origins all lie, unrotated, on the x axis of the
         previous link (the packaged robot's): the lengths in [m] from each arm joint to
@@ -65,7 +67,7 @@ class RobotGeometry:
     height : float, optional
         Height of the platform frame's origin above the ground (None: r, the frame on the axle).
     d_y : float
-        F's lateral offset in [m] from the platform's x axis (0 for an arm on the axis).
+        F's lateral offset in [m] from the platform's x axis (0 for F on the axis).
     """
 
     r: float
@@ -115,7 +117,9 @@ class RobotOptions:
     inertias) reads the same layout. ``wheels = None`` detects them; ``casters`` None
     takes the links named ``caster*``; ``locked`` holds the values of joints locked at
     other than their neutral value (every joint that is neither a wheel nor the arm's is
-    locked); ``wheel_radius`` overrides the radii read from the wheels' collision shapes.
+    locked); ``wheel_radius`` overrides the radii read from the wheels' collision shapes;
+    ``platform_point`` is F, the task's platform point, in the platform frame (None: the arm's
+    base joint).
     """
 
     wheels: tuple[str, str] | None = DEFAULT_WHEELS
@@ -126,6 +130,7 @@ class RobotOptions:
     locked: tuple[tuple[str, float], ...] = ()
     wheel_radius: tuple[float, float] | None = None
     repair_inertia: bool = False
+    platform_point: tuple[float, float] | None = None
 
 
 def default_task(n_arm: int, *, planar: bool, kinds: tuple[str, ...] | None = None) -> tuple[str, ...]:
@@ -328,7 +333,12 @@ def read_geometry(
         wheel or the arm's base joint is placed or oriented otherwise than assumed.
     """
     try:
-        urdf = yourdfpy.URDF.load(io.BytesIO(xml.encode("utf-8")), build_scene_graph=False, load_meshes=False)
+        urdf = yourdfpy.URDF.load(
+            io.BytesIO(xml.encode("utf-8")),
+            build_scene_graph=False,
+            load_meshes=False,
+            filename_handler=yourdfpy.filename_handler_null,
+        )
     except Exception as exc:  # yourdfpy raises a variety of parser errors
         raise URDFError(f"{source}: yourdfpy cannot parse the URDF ({exc})") from exc
     joints = urdf.joint_map
@@ -396,8 +406,6 @@ def read_geometry(
     base = next(name for name in urdf.link_map if name not in children)  # the tree's root link: the platform's
     chain = _arm_chain(joints, arm, end_effector, source, base) if planar else []
     links = _planar_links(chain, arm, joints) if planar and abs(y) <= 1e-12 else ()
-    if planar and len(arm) == 2 and not links and abs(y) <= 1e-12:
-        _check_unrotated(chain, source)  # the packaged layout's closed-form kinematics: say what is wrong
     return RobotGeometry(
         r=r,
         b=float(yl),
@@ -504,25 +512,3 @@ def _planar_links(chain: list[list[yourdfpy.Joint]], arm: tuple[str, ...], joint
             return ()
         links.append(float(delta[0]))
     return tuple(links)
-
-
-def _check_unrotated(chain: list[list[yourdfpy.Joint]], source: str) -> None:
-    """Name the rotated or off-axis origin that keeps a planar two-link arm from the closed-form kinematics."""
-    for path in chain:
-        for joint in path:
-            rotation = _origin(joint)[:3, :3]
-            if np.abs(rotation - np.eye(3)).max() > _MOUNT_ROTATION_ATOL:
-                rpy = ", ".join(f"{a + 0.0:.6g}" for a in pin.rpy.matrixToRpy(rotation))  # + 0.0: no "-0"
-                raise URDFError(
-                    f"{source}: joint {joint.name!r} origin is rotated, rpy = ({rpy}) rad; the planar arm's "
-                    "closed-form kinematics assume every origin from base_link to the tip (the arm joints, "
-                    f"the tip's joint and any fixed joint between them) is unrotated, expected rpy = 0 0 0 "
-                    f"(|R - I| <= {_MOUNT_ROTATION_ATOL:g})"
-                )
-    positions = [_placement(path)[:3, 3] for path in chain]
-    for k, (a, b) in enumerate(itertools.pairwise(positions)):
-        if abs(b[1] - a[1]) > 1e-12 or b[0] - a[0] <= 0:
-            raise URDFError(
-                f"{source}: arm joint {k + 2 if k + 1 < len(chain) - 1 else 'tip'} origin must lie on the +x axis "
-                f"of the previous link, got ({b[0] - a[0]}, {b[1] - a[1]})"
-            )

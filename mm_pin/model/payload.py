@@ -34,7 +34,12 @@ def with_payload(robot: MobileManipulator, mass: float, radius: float = 0.03) ->
     """
     mass = as_positive(mass, "payload mass", allow_zero=True)
     radius = as_positive(radius, "payload radius", allow_zero=True)
-    urdf = yourdfpy.URDF.load(io.BytesIO(robot.urdf_xml.encode()), build_scene_graph=False, load_meshes=False)
+    urdf = yourdfpy.URDF.load(
+        io.BytesIO(robot.urdf_xml.encode()),
+        build_scene_graph=False,
+        load_meshes=False,
+        filename_handler=yourdfpy.filename_handler_null,
+    )
     link = urdf.link_map.get(robot.end_effector)
     if link is None or link.inertial is None:
         raise URDFError(
@@ -68,7 +73,12 @@ def with_inertia_scale(robot: MobileManipulator, scale: float) -> MobileManipula
     robot's: the model mismatch of an inertia error of ``scale - 1``.
     """
     scale = as_positive(scale, "inertia scale")
-    urdf = yourdfpy.URDF.load(io.BytesIO(robot.urdf_xml.encode()), build_scene_graph=False, load_meshes=False)
+    urdf = yourdfpy.URDF.load(
+        io.BytesIO(robot.urdf_xml.encode()),
+        build_scene_graph=False,
+        load_meshes=False,
+        filename_handler=yourdfpy.filename_handler_null,
+    )
     for link in urdf.link_map.values():
         inertial = link.inertial
         if inertial is not None:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 
@@ -58,6 +59,8 @@ from mm_pin.model.layout import ArmJoint, Layout, TaskSpec
 from mm_pin.validation import FloatArray, IntArray, as_vector, check_overflow
 
 _ROOT_JOINT = "root_joint"
+#: The frame Pinocchio's model gets for F when the robot is given a ``platform_point``.
+PLATFORM_POINT = "platform_point"
 #: Longest dimension (r, b, |d|, link lengths) accepted from a URDF, in [m].
 MAX_LENGTH = 1000.0
 
@@ -109,6 +112,11 @@ class MobileManipulator:
         locked: tuple[tuple[str, float], ...] = (),
         inertia_repairs: tuple[urdf_checks.InertiaRepair, ...] = (),
     ) -> None:
+        point = None if options is None else options.platform_point
+        if point is not None and not model.existFrame(PLATFORM_POINT) and model.existJointName(_ROOT_JOINT):
+            model = pin.Model(model)  # the caller's model stays as it was
+            placement = pin.SE3(np.eye(3), np.array([point[0], point[1], 0.0]))
+            model.addFrame(pin.Frame(PLATFORM_POINT, model.getJointId(_ROOT_JOINT), placement, pin.FrameType.OP_FRAME))
         self._model = model
         self._data = model.createData()
         self._locked = tuple(locked)
@@ -174,8 +182,9 @@ class MobileManipulator:
         self._B_pin[self._v_perm[3:], np.arange(n)] = 1.0
         for array in (self._S, self._A, self._S_pin, self._A_pin, self._B_pin):
             array.setflags(write=False)
-        self._fid_F = model.getFrameId(layout.arm[0].name)
+        self._fid_F = model.getFrameId(PLATFORM_POINT if point is not None else layout.arm[0].name)
         self._fid_E = model.getFrameId(end_effector)
+        self._check_platform_point(geometry, ids[2])
         self._end_effector = end_effector
         self._task_plan = _task_plan(layout, self._fid_F, self._fid_E)
         lower, upper = model.lowerPositionLimit, model.upperPositionLimit
@@ -201,6 +210,28 @@ class MobileManipulator:
                     f"{source}: l{i + 1} = {length:g} m read from the URDF, expected a length in (0, {MAX_LENGTH:g}) m"
                 )
 
+    def _check_platform_point(self, geometry: RobotGeometry, arm_base: int) -> None:
+        """Refuse a geometry whose F is not where the model has it; warn of an F on or behind the axle."""
+        model, data = self._model, self._data
+        pin.framesForwardKinematics(model, data, pin.neutral(model))
+        x, y = (float(v) for v in data.oMf[self._fid_F].translation[:2])
+        self._arm_base: FloatArray = data.oMi[arm_base].translation[:2].copy()
+        if abs(x - geometry.d) > 1e-9 or abs(y - geometry.d_y) > 1e-9:
+            which = "the arm's first joint" if self._options.platform_point is None else "platform_point"
+            raise URDFError(
+                f"{self._source}: the geometry puts F at (d, d_y) = ({geometry.d:g}, {geometry.d_y:g}) m, but F "
+                f"({which}) is at ({x:g}, {y:g}) m in the platform frame of the model; read the geometry from the "
+                "model (mm_pin.model.description.read_geometry), or give the robot's platform_point"
+            )
+        if x < 0:
+            warnings.warn(
+                f"{self._source}: F, the platform point the task holds, is {-x:g} m behind the axle: tracked while "
+                "driving forward, it leaves the heading unstable; platform_point=(x, y) with x > 0 (--platform-point) "
+                "tracks a point ahead of it",
+                URDFWarning,
+                stacklevel=4,
+            )
+
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_urdf(
@@ -215,6 +246,7 @@ class MobileManipulator:
         locked: Mapping[str, float] | None = None,
         wheel_radius: float | tuple[float, float] | None = None,
         repair_inertia: bool = False,
+        platform_point: tuple[float, float] | None = None,
     ) -> MobileManipulator:
         """Load a robot from a URDF file.
 
@@ -246,6 +278,11 @@ class MobileManipulator:
             Replace each physically impossible inertia tensor by the nearest physical one,
             with a warning per link (default False: such a file is refused, every bad link
             listed).
+        platform_point : (float, float), optional
+            F, the platform point the task holds (rows ``x_F``, ``y_F``), as (forward, left)
+            in [m] in the platform frame (default: the arm's first joint). Pick a point ahead
+            of the axle for an arm mounted on or behind it: a point behind the axle, tracked
+            while driving forward, leaves the heading unstable.
 
         Raises
         ------
@@ -273,6 +310,7 @@ class MobileManipulator:
             locked=locked,
             wheel_radius=wheel_radius,
             repair_inertia=repair_inertia,
+            platform_point=platform_point,
         )
 
     @classmethod
@@ -289,6 +327,7 @@ class MobileManipulator:
         locked: Mapping[str, float] | None = None,
         wheel_radius: float | tuple[float, float] | None = None,
         repair_inertia: bool = False,
+        platform_point: tuple[float, float] | None = None,
     ) -> MobileManipulator:
         """Build a robot from URDF text (for example a variant edited with yourdfpy).
 
@@ -314,6 +353,7 @@ class MobileManipulator:
             locked=() if locked is None else _locked_values(locked, source),
             wheel_radius=None if wheel_radius is None else _radii(wheel_radius, source),
             repair_inertia=bool(repair_inertia),
+            platform_point=None if platform_point is None else _platform_point(platform_point, source),
         )
         return cls._build(xml, source, options)
 
@@ -338,6 +378,8 @@ class MobileManipulator:
             raise URDFError(f"{source}: joint(s) {missing} not found; joints are {list(full.names)[2:]}")
         model, locked = lock_others(full, (*wheels, *arm), options.locked, source)
         geometry = read_geometry(xml, model, source, wheels, arm, options.end_effector, options.wheel_radius)
+        if options.platform_point is not None:
+            geometry = replace(geometry, d=options.platform_point[0], d_y=options.platform_point[1])
         kinds = [joint_kind(model, model.getJointId(a)) if model.existJointName(a) else "revolute" for a in arm]
         rows = options.task
         if rows is None:
@@ -654,7 +696,8 @@ class MobileManipulator:
         if len(g.links) != 2 or len(arm) != 2 or any(j.kind != "revolute" for j in arm):
             raise InvalidInputError(
                 f"{self._source}: configuration_from_task is the closed-form inverse kinematics of a planar two-link "
-                f"arm; this arm has {len(arm)} joint(s) ({self._layout.describe()}); give the configuration q instead"
+                f"arm on unrotated mounts; this arm has {len(arm)} joint(s) ({self._layout.describe()}); "
+                "mm_pin.model.inverse_kinematics.arm_for_tip places E for any arm"
             )
         F = as_vector(F, 2, "F")
         E = as_vector(E, 2, "E")
@@ -663,20 +706,27 @@ class MobileManipulator:
             raise InvalidInputError(f"elbow = {elbow!r}, expected 1 or -1")
         l1, l2 = g.links
         c, s = np.cos(phi), np.sin(phi)
-        dx, dy = E - F
+        G = self._ground_point(F, phi, (g.d, g.d_y))
+        dx, dy = E - self._ground_point(G, phi, -self._arm_base)  # E relative to the arm's base
         x, y = c * dx + s * dy, -s * dx + c * dy
         reach = np.hypot(x, y)
         c2 = (x * x + y * y - l1**2 - l2**2) / (2 * l1 * l2)
         if not -1.0 <= c2 <= 1.0:
             raise InvalidInputError(
-                f"tip {E.tolist()} is {reach:.4f} m from F; the arm reaches [{abs(l1 - l2):.4f}, {l1 + l2:.4f}] m"
+                f"tip {E.tolist()} is {reach:.4f} m from the arm's base; "
+                f"the arm reaches [{abs(l1 - l2):.4f}, {l1 + l2:.4f}] m"
             )
         t2 = elbow * float(np.arccos(c2))
         t1 = float(np.arctan2(y, x) - np.arctan2(l2 * np.sin(t2), l1 + l2 * np.cos(t2)))
         t1 = (t1 + np.pi) % (2 * np.pi) - np.pi
-        G = F - g.d * np.array([c, s])
         wl, wr = as_vector(wheels, 2, "wheels")
         return np.array([G[0], G[1], phi, wl, wr, t1, t2])
+
+    def _ground_point(self, F: FloatArray, phi: float, offset: ArrayLike) -> FloatArray:
+        """G (2,) placing the platform point ``offset`` (forward, left) at ``F`` with heading ``phi``."""
+        c, s = np.cos(phi), np.sin(phi)
+        dx, dy = np.asarray(offset, dtype=np.float64)
+        return F - np.array([c * dx - s * dy, s * dx + c * dy])
 
     def home_posture(self) -> FloatArray:
         """A bent arm posture (n_arm,), away from the stretched-out singularity, within the joint limits.
@@ -696,9 +746,7 @@ class MobileManipulator:
         """Physical q placing F at ``F`` (2,) with heading ``phi`` and the arm at :meth:`home_posture`."""
         F = as_vector(F, 2, "F")
         phi = float(as_vector([phi], 1, "phi")[0])
-        c, s = np.cos(phi), np.sin(phi)
-        d, d_y = self._geometry.d, self._geometry.d_y
-        G = F - np.array([c * d - s * d_y, s * d + c * d_y])
+        G = self._ground_point(F, phi, (self._geometry.d, self._geometry.d_y))
         wl, wr = as_vector(wheels, 2, "wheels")
         return np.concatenate(([G[0], G[1], phi, wl, wr], self.home_posture()))
 
@@ -855,6 +903,25 @@ def _radii(value: float | tuple[float, float], source: str) -> tuple[float, floa
     if len(radii) != 2 or not all(np.isfinite(r) and r > 0 for r in radii):
         raise InvalidInputError(f"{source}: wheel_radius = {value!r}, expected positive radii in m (one, or two)")
     return (radii[0], radii[1])
+
+
+def _platform_point(value: tuple[float, float], source: str) -> tuple[float, float]:
+    try:
+        point = [float(v) for v in value]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(
+            f"{source}: platform_point = {value!r}, expected (forward, left) in m in the platform frame"
+        ) from exc
+    if len(point) != 2 or not all(np.isfinite(point)):
+        raise InvalidInputError(
+            f"{source}: platform_point = {value!r}, expected two finite numbers (forward, left) in m"
+        )
+    if not 0 < abs(point[0]) < MAX_LENGTH or abs(point[1]) >= MAX_LENGTH:
+        raise InvalidInputError(
+            f"{source}: platform_point = {value!r}: F must lie off the axle (forward != 0: on it, the platform's "
+            f"rows of the task are singular) and within {MAX_LENGTH:g} m"
+        )
+    return (point[0], point[1])
 
 
 def _caster_links(xml: str, model: pin.Model) -> tuple[str, ...]:

@@ -9,6 +9,7 @@ optional: :func:`available` says whether it was built.
 
 from __future__ import annotations
 
+import importlib
 import threading
 import weakref
 from typing import Any
@@ -19,9 +20,10 @@ import pinocchio as pin
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.validation import FloatArray
 
+#: The compiled extension (a module with no type information), or None where it is not built.
+extension: Any
 try:
-    from mm_pin import _closed_loop as extension  # type: ignore[attr-defined]
-
+    extension = importlib.import_module("mm_pin._closed_loop")
     IMPORT_ERROR = ""
 except ImportError as exc:  # pragma: no cover - depends on the build
     extension = None

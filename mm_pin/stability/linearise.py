@@ -47,7 +47,7 @@ import pinocchio as pin
 import scipy.optimize
 from numpy.typing import NDArray
 
-from mm_pin.errors import InvalidInputError, MMPinError
+from mm_pin.errors import InvalidInputError, MMPinError, NoEquilibriumError
 from mm_pin.laws.protocol import (
     DYNAMIC_QUANTITIES,
     KINEMATIC_QUANTITIES,
@@ -431,7 +431,7 @@ def operating_point(
     InvalidInputError
         ``law`` is not a law of the protocol, or it is not invariant under the circle's
         rotation (then no LTI model describes it: use :func:`mm_pin.stability.margins_along`).
-    MMPinError
+    NoEquilibriumError
         The equilibrium equations could not be solved.
     """
     law = _as_law(law)
@@ -455,7 +455,7 @@ def operating_point(
             v_F = ref.velocity[[task.index("x_F"), task.index("y_F")]]
             speed = np.linalg.norm(v_F)
             heading = np.arctan2(v_F[1], v_F[0]) - np.arctan(robot.geometry.d * rate / speed)
-        q_guess = _configuration_guess(robot, F, heading, E, elbow)
+        q_guess = _configuration_guess(robot, F, heading, E, elbow, ref.position)
         J, _ = robot.task_jacobian(q_guess, np.zeros(n))
         rows = [i for i, r in enumerate(task.rows) if r != "phi"]
         nu_guess = np.linalg.lstsq(J[rows], ref.velocity[rows], rcond=None)[0]
@@ -484,12 +484,12 @@ def operating_point(
         # on a solution already at round-off (a 5e-17 change of the URDF's inertias did that);
         # the residual decides.
         if ok != 1 and float(np.linalg.norm(equations(np.asarray(z, dtype=float)))) > 1e-8:
-            raise MMPinError(f"no relative equilibrium found for {spec.name!r}: {message}")
+            raise NoEquilibriumError(f"no relative equilibrium found for {spec.name!r}: {message}")
     z = np.array(z, dtype=float)
     z[2] = (z[2] + np.pi) % (2 * np.pi) - np.pi  # heading in the rotating frame, in (-pi, pi]
     residual = float(np.linalg.norm(equations(z)))
     if residual > 1e-8:
-        raise MMPinError(f"equilibrium solve for {spec.name!r} left a residual of {residual:.3g}")
+        raise NoEquilibriumError(f"equilibrium solve for {spec.name!r} left a residual of {residual:.3g}")
     if moving:  # the moving-frame model needs a law that is invariant under the reference's symmetry
         # A small probe: the law's linearisation at the point must be invariant (a law with kinks or
         # saturations, such as a componentwise tanh, need be so only near the point).
@@ -509,15 +509,25 @@ def operating_point(
 
 
 def _configuration_guess(
-    robot: MobileManipulator, F: FloatArray, heading: float, E: FloatArray, elbow: int
+    robot: MobileManipulator, F: FloatArray, heading: float, E: FloatArray, elbow: int, position: FloatArray
 ) -> FloatArray:
-    """F at ``F`` with ``heading``, the arm reaching ``E`` (closed form) or at its home posture (any other arm)."""
+    """F at ``F`` with ``heading``, the arm reaching ``E`` (closed form), else at the reference's posture rows.
+
+    An arm without the closed form takes each coordinate the task holds as a posture row
+    from the reference ``position`` (n_task,), and the home posture for the others.
+    """
     try:
         return robot.configuration_from_task(F, heading, E, elbow=elbow)
     except InvalidInputError:
         if len(robot.geometry.links) == 2:
             raise  # a planar two-link arm out of reach: say so
-    return robot.home_configuration(F, heading)
+    q = robot.home_configuration(F, heading)
+    layout = robot.layout
+    rows = layout.task_names
+    for i, name in enumerate(layout.q_names[5:]):
+        if name in rows:
+            q[5 + i] = position[rows.index(name)]
+    return q
 
 
 def linear_plant(robot: MobileManipulator, point: OperatingPoint, *_legacy: object) -> LinearPlant:
@@ -564,7 +574,7 @@ MIN_TS = 1e-7
 
 
 def check_joint_limits(robot: MobileManipulator, q: FloatArray, what: str) -> None:
-    """Raise :class:`InvalidInputError` when the arm angles of ``q`` lie outside the URDF's limits.
+    """Raise :class:`NoEquilibriumError` (an ``InvalidInputError``) when the arm angles of ``q`` lie outside the limits.
 
     A linearisation there describes a configuration the robot cannot take.
     """
@@ -573,7 +583,7 @@ def check_joint_limits(robot: MobileManipulator, q: FloatArray, what: str) -> No
     for j, (angle, (lo, hi)) in enumerate(zip(q[layout.arm_q], robot.arm_joint_limits, strict=True)):
         if not lo - JOINT_LIMIT_TOL <= angle <= hi + JOINT_LIMIT_TOL:  # the equilibrium solve's round-off
             unit = "rad" if layout.arm[j].kind == "revolute" else "m"
-            raise InvalidInputError(
+            raise NoEquilibriumError(
                 f"{what} has {names[j]} = {angle:.4f} {unit}, outside {layout.arm[j].name}'s limits "
                 f"[{lo:.4f}, {hi:.4f}] {unit} in the URDF; a linear model there is not one of the robot"
             )

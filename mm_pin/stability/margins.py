@@ -295,7 +295,12 @@ def margins_markdown(records: Sequence[dict[str, object]]) -> str:
         "| \\|S\\|max | \\|T\\|max | critical loop | its gain interval | its PM [deg] | its delay margin [ms] |",
         "|" + "---|" * 14,
     ]
+    notes = []
     for r in records:
+        if r.get("verdict") == "no equilibrium":
+            lines.append(f"| {r['law']} | {r['gains']} | no equilibrium |" + " — |" * 11)
+            notes.append(f"{r['law']} ({r['gains']}): {r['reason']}")
+            continue
         if not r["stable"]:
             radius = float(r["spectral_radius"])  # type: ignore[arg-type]
             shown = f"marginal | {radius:.9f}" if r.get("verdict") == "marginal" else f"**no** | {radius:.4g}"
@@ -310,4 +315,4 @@ def margins_markdown(records: Sequence[dict[str, object]]) -> str:
             f"| {r['sensitivity_peak']:.3g} | {r['complementary_peak']:.3g} | {r['critical_loop']} "
             f"| [{lo:.3g}, {hi:.3g}] | {loop['phase_margin_deg']:.3g} | {1e3 * loop['delay_margin_s']:.3g} |"
         )
-    return "\n".join(lines)
+    return "\n".join(lines + [""] * bool(notes) + notes)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 import warnings
 from collections.abc import Mapping, Sequence
@@ -105,6 +106,8 @@ class ReplayOptions:
         Draw the URDF's visual meshes (a mesh that is not found is drawn as the link's
         collision shape or a small sphere, with one warning); False draws those shapes on
         purpose.
+    package_path : tuple of str
+        Folders searched for ``package://`` meshes first (:class:`~mm_pin.viz.visual.RobotVisual`).
     """
 
     speed: float = 1.0
@@ -120,6 +123,7 @@ class ReplayOptions:
     repetitions: int = 1
     reference_colors: tuple[int, int] = (0x444444, 0x000000)
     meshes: bool = True
+    package_path: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("speed", "fps", "line_width"):
@@ -139,6 +143,12 @@ class ReplayOptions:
             raise InvalidInputError(f"ReplayOptions.background = {self.background!r}, expected 'gray', 'white' or None")
         if not isinstance(self.meshes, bool):
             raise InvalidInputError(f"ReplayOptions.meshes = {self.meshes!r}, expected True or False")
+        folders = () if self.package_path is None else self.package_path
+        if isinstance(folders, (str, os.PathLike)) or not all(isinstance(p, (str, os.PathLike)) for p in folders):
+            raise InvalidInputError(
+                f"ReplayOptions.package_path = {self.package_path!r}, expected a sequence of folders (str or Path)"
+            )
+        object.__setattr__(self, "package_path", tuple(str(p) for p in folders))
         if len(self.reference_colors) != 2:
             raise InvalidInputError(f"ReplayOptions.reference_colors = {self.reference_colors!r}, expected 2 colours")
 
@@ -369,7 +379,9 @@ def replay(
     xy_all = []
     for i, (run, bot, name) in enumerate(zip(runs, robots, run_names, strict=True)):
         opacity = 1.0 if i == 0 else opts.ghost_opacity
-        scene = RobotVisual(bot, vis, f"{root}/{name}", opacity=opacity, meshes=opts.meshes)
+        scene = RobotVisual(
+            bot, vis, f"{root}/{name}", opacity=opacity, meshes=opts.meshes, package_path=opts.package_path
+        )
         scene.display(run.q[samples[i][0]])
         scenes.append(scene)
         keep = decimate(len(run), opts.max_trace_points)

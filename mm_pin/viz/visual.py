@@ -67,7 +67,8 @@ class RobotVisual:
     * ``package://NAME/REST`` is ``<URDF folder>/NAME/REST``, else ``<P>/NAME/REST`` for
       the nearest folder ``<P>/NAME`` holding the URDF (the ROS layout
       ``NAME/urdf/robot.urdf`` next to ``NAME/meshes/``), else ``<D>/NAME/REST`` for each
-      folder D of ``ROS_PACKAGE_PATH`` (Pinocchio's own rule).
+      folder D of ``package_path`` and then of ``ROS_PACKAGE_PATH`` (Pinocchio's own rule),
+      else ``<P>/share/NAME/REST`` for each prefix P of ``AMENT_PREFIX_PATH`` (ROS 2).
 
     Parameters
     ----------
@@ -81,6 +82,11 @@ class RobotVisual:
         In (0, 1]; below 1 every geometry object is drawn semi-transparent (a "ghost").
     color : sequence of float, optional
         RGB (or RGBA) in [0, 1] replacing every URDF material colour.
+    meshes : bool, optional
+        Draw the visual meshes (False: each link's collision shape, on purpose).
+    package_path : sequence of str or Path, optional
+        Folders that hold ROS packages, searched for ``package://NAME/...`` before
+        ``ROS_PACKAGE_PATH`` and ``AMENT_PREFIX_PATH`` (``mm-pin view --package-path``).
 
     Raises
     ------
@@ -107,6 +113,7 @@ class RobotVisual:
         opacity: float = 1.0,
         color: Sequence[float] | None = None,
         meshes: bool = True,
+        package_path: Sequence[str | Path] = (),
     ) -> None:
         if not isinstance(robot, MobileManipulator):
             raise InvalidInputError(f"robot must be a MobileManipulator, got {type(robot).__name__}")
@@ -121,7 +128,7 @@ class RobotVisual:
             rgb = np.asarray(color, dtype=float)
             if rgb.shape not in ((3,), (4,)) or not np.all((rgb >= 0) & (rgb <= 1)):
                 raise InvalidInputError(f"color = {color!r}, expected 3 or 4 numbers in [0, 1]")
-        urdf_xml, stand_ins = _visual_urdf(robot, meshes)  # mesh filenames resolved and checked
+        urdf_xml, stand_ins = _visual_urdf(robot, meshes, package_path)  # mesh filenames resolved and checked
         if stand_ins and meshes:
             warnings.warn(
                 f"{robot.source}: {len(stand_ins)} visual mesh(es) drawn as a primitive shape instead: "
@@ -228,12 +235,16 @@ def _urdf_folder(robot: MobileManipulator) -> Path | None:
     return source.resolve().parent if source.is_file() else None
 
 
-def _resolve_mesh(filename: str, folder: Path | None) -> tuple[Path | None, list[Path]]:
+def _resolve_mesh(
+    filename: str, folder: Path | None, search: Sequence[str | Path] = ()
+) -> tuple[Path | None, list[Path]]:
     """Where a URDF mesh ``filename`` is: (the existing file or None, the places looked at).
 
     Relative names (and ``file://`` ones) are taken in ``folder``; ``package://NAME/REST``
     in ``folder``, then in the parent of the nearest folder named NAME holding ``folder``,
-    then in each folder of ``ROS_PACKAGE_PATH`` (see :class:`RobotVisual`).
+    then in each folder of ``search`` (``<D>/NAME/REST``), of ``ROS_PACKAGE_PATH`` (the
+    same) and of ``AMENT_PREFIX_PATH`` (``<P>/share/NAME/REST``, ROS 2's install prefixes;
+    see :class:`RobotVisual`).
 
     Raises
     ------
@@ -251,8 +262,11 @@ def _resolve_mesh(filename: str, folder: Path | None) -> tuple[Path | None, list
         if folder is not None:
             candidates.append(folder / rest)
             candidates += [p.parent / rest for p in (folder, *folder.parents) if p.name == package]
+        candidates += [Path(d) / rest for d in search]
         ros_paths = os.environ.get("ROS_PACKAGE_PATH", "")
         candidates += [Path(d) / rest for d in ros_paths.split(os.pathsep) if d]
+        prefixes = os.environ.get("AMENT_PREFIX_PATH", "")
+        candidates += [Path(d) / "share" / rest for d in prefixes.split(os.pathsep) if d]
         rest = ""
     else:
         raise URDFError(
@@ -268,7 +282,9 @@ def _resolve_mesh(filename: str, folder: Path | None) -> tuple[Path | None, list
     return next((c for c in looked if c.is_file()), None), looked
 
 
-def _visual_urdf(robot: MobileManipulator, meshes: bool = True) -> tuple[str, list[str]]:
+def _visual_urdf(
+    robot: MobileManipulator, meshes: bool = True, package_path: Sequence[str | Path] = ()
+) -> tuple[str, list[str]]:
     """The robot's URDF text with every visual mesh filename replaced by its absolute path, and the stand-ins.
 
     Pinocchio is given absolute paths only, so that what it loads is the file checked
@@ -312,7 +328,7 @@ def _visual_urdf(robot: MobileManipulator, meshes: bool = True) -> tuple[str, li
                 )
             else:
                 try:
-                    found, looked = _resolve_mesh(written, folder)
+                    found, looked = _resolve_mesh(written, folder, package_path)
                 except URDFError as exc:
                     raise URDFError(f"{source}: link {name!r}: {exc}") from exc
                 if found is not None:
