@@ -41,7 +41,7 @@ test: $(STAMP)
 	$(BIN)/python -m pip list --format=freeze | grep -iE '^(numpy|scipy|control|pin|slycot|numba|ruff|mypy)=' | tr '\n' ' '; echo
 	$(BIN)/ruff check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 # A copy of the checkout (tracked and untracked files, not ignored ones), so that its own .venv and
 # its in-place build of the compiled loop leave this one's alone. On success it writes the versions it

@@ -61,7 +61,7 @@ def seven_joint_arm() -> list[ArmLink]:
     ]
 
 
-def robots(which: str) -> dict[str, tuple[mp.MobileManipulator, np.ndarray, np.ndarray]]:
+def robots(which: str = "generated") -> dict[str, tuple[mp.MobileManipulator, np.ndarray, np.ndarray]]:
     """Each robot with the start it is timed at: the paper's (generated arms), the example's task start (real ones)."""
     out: dict[str, tuple[mp.MobileManipulator, np.ndarray, np.ndarray]] = {}
     if which in ("generated", "all"):
