@@ -4,7 +4,7 @@ RAC-AFC / RAC-PIAFC linearised on the paper's circle; the colour is the gain-sca
 margin of the group (see mm_pin.stability.maps), the red line the stability boundary,
 the paper's and our tuned gains are marked. Writes PNGs.
 
-    python analysis/stability_map.py [--out out/maps] [--quick]
+    python analysis/stability_map.py [--out out/maps] [--quick] [--workers K]
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import numpy as np
 
 from mm_pin.errors import MMPinError
 from mm_pin.experiments.scenarios import PAPER_GAINS, TUNED_GAINS, paper_reference
+from mm_pin.experiments.sweep import default_workers
 from mm_pin.laws import RACAFC, RACPIAFC
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.sensors import SensorSpec
@@ -27,7 +28,9 @@ from mm_pin.viz.report import claim_output_dir
 Ts = 1e-3
 
 
-def inertia_filter_map(plant: LinearPlant, group: str, ratios: np.ndarray, cutoffs_hz: np.ndarray) -> StabilityMap:
+def inertia_filter_map(
+    plant: LinearPlant, group: str, ratios: np.ndarray, cutoffs_hz: np.ndarray, workers: int = 1
+) -> StabilityMap:
     """RAC-AFC over (IN / diag(M_r) of the group, filter cut-off); k scales the group's IN."""
     idx = list(GROUPS[group])
     D = np.diag(plant.M_r)
@@ -51,10 +54,13 @@ def inertia_filter_map(plant: LinearPlant, group: str, ratios: np.ndarray, cutof
         x_label=f"IN / diag(M_r) of the {group}",
         y_label="filter cut-off [Hz]",
         title=f"rac-afc: gain-scaling margin, {group}",
+        workers=workers,
     )
 
 
-def piafc_map(plant: LinearPlant, group: str, IN_P_ratios: np.ndarray, IN_I_values: np.ndarray) -> StabilityMap:
+def piafc_map(
+    plant: LinearPlant, group: str, IN_P_ratios: np.ndarray, IN_I_values: np.ndarray, workers: int = 1
+) -> StabilityMap:
     """RAC-PIAFC over (IN_P / diag(M_r), IN_I) of the group; k scales both."""
     idx = list(GROUPS[group])
     D = np.diag(plant.M_r)
@@ -76,6 +82,7 @@ def piafc_map(plant: LinearPlant, group: str, IN_P_ratios: np.ndarray, IN_I_valu
         x_label=f"IN_P / diag(M_r) of the {group}",
         y_label="IN_I [kg m^2/s]",
         title=f"rac-piafc: gain-scaling margin, {group}",
+        workers=workers,
     )
 
 
@@ -84,7 +91,12 @@ def main() -> None:
     parser.add_argument("--out", default="out/maps")
     parser.add_argument("--quick", action="store_true", help="coarse grids (for CI)")
     parser.add_argument("--force", action="store_true", help="overwrite results already in --out")
+    parser.add_argument(
+        "--workers", type=int, default=default_workers(), help="processes for the rows (default: all cores)"
+    )
     args = parser.parse_args()
+    if args.workers < 1:
+        parser.error(f"--workers {args.workers}, expected an integer >= 1")
     n = 6 if args.quick else 24
     robot = MobileManipulator.from_urdf()
     ref = paper_reference()
@@ -98,7 +110,7 @@ def main() -> None:
     cutoffs = np.geomspace(2.0, 500.0, n)
     for group, idx in GROUPS.items():
         idx = list(idx)
-        m = inertia_filter_map(plant, group, ratios, cutoffs)
+        m = inertia_filter_map(plant, group, ratios, cutoffs, args.workers)
         marks = {
             "paper (no filter)": (float(np.mean(PAPER_GAINS.IN[idx] / D[idx])), cutoffs[-1]),
             "tuned (no filter)": (float(np.mean(TUNED_GAINS.IN[idx] / D[idx])), cutoffs[-1]),
@@ -108,7 +120,7 @@ def main() -> None:
         fig.savefig(out / f"map_inertia_filter_{group}.png", dpi=100)
         plt.close(fig)
         print(f"{group}: stable on {100 * m.stable_fraction():.1f} % of the (IN, cut-off) grid")
-        p = piafc_map(plant, group, np.linspace(0.05, 3.0, n), np.geomspace(1e-3, 1e3, n))
+        p = piafc_map(plant, group, np.linspace(0.05, 3.0, n), np.geomspace(1e-3, 1e3, n), args.workers)
         marks = {
             "paper": (float(np.mean(PAPER_GAINS.IN_P[idx] / D[idx])), float(np.mean(PAPER_GAINS.IN_I[idx]))),
             "tuned": (float(np.mean(TUNED_GAINS.IN_P[idx] / D[idx])), float(np.mean(TUNED_GAINS.IN_I[idx]))),

@@ -135,3 +135,47 @@ def test_a_path_or_name_in_the_generated_adapter_is_data_never_code() -> None:
     assert payload in (ast.get_docstring(tree) or "")
     assert len(tree.body) == len(benign.body)  # no statement added
     assert not any(isinstance(n, ast.Import) and n.names[0].name == "os" for n in ast.walk(tree))
+
+
+def singular_solve(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    """numba raises inside its machine code here: the C adapter cannot pass the error on."""
+    return np.linalg.solve(np.zeros((4, 4)), np.ones(4)), x, np.zeros(0)
+
+
+def _flat_inputs(robot: mp.MobileManipulator, law: mp.Law):  # type: ignore[no-untyped-def]
+    from mm_pin.laws.protocol import flat_params, model_quantities, reference_sample
+
+    spec = law.spec_for(robot.layout)
+    q0, nu0 = mp.paper_initial_state(robot)
+    rng = np.random.default_rng(3)
+    y = np.concatenate((q0, nu0 + 0.1 * rng.standard_normal(nu0.size), rng.standard_normal(2 * robot.layout.n)))
+    x = rng.standard_normal(spec.n_state)
+    mq = model_quantities(robot, y, spec.needs, robot.layout)
+    return spec, y, mq, reference_sample(law.reference, 0.37, robot.layout), x, flat_params(law, spec)
+
+
+@pytest.mark.parametrize("name", ["rac-afc", "rac-piafc", "computed-torque"])
+def test_the_flat_compiled_step_equals_the_plain_step(robot: mp.MobileManipulator, name: str) -> None:
+    """What the linearisation differences: the compiled step through its C adapter, called from Python."""
+    from mm_pin.experiments.scenarios import TUNED_GAINS, resolve_law
+    from mm_pin.laws.protocol import call_step
+
+    law = resolve_law(name, robot, mp.paper_reference(), TUNED_GAINS, 1e-3)
+    spec, y, mq, ref, x, p = _flat_inputs(robot, law)
+    compiled = _compile.compiled_step(type(law).step, spec, required=True)
+    assert compiled is not None and _compile.built_step(type(law).step, spec) is compiled
+    tau, x_next = _compile.FlatStep(compiled, spec)(0.37, y, mq, ref, x, p)  # type: ignore[misc]
+    tau_py, x_next_py, _ = call_step(law, spec, 0.37, y, x.copy(), p, mq=mq)
+    np.testing.assert_allclose(tau, tau_py, rtol=1e-12, atol=1e-12 * np.abs(tau_py).max())
+    np.testing.assert_allclose(x_next, x_next_py, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(x_next_py).max(initial=0)))
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # numba prints its error
+@pytest.mark.parametrize("step", [singular_solve, wrong_size])
+def test_a_flat_compiled_step_that_fails_gives_none(robot: mp.MobileManipulator, step) -> None:  # type: ignore[no-untyped-def]
+    """No stale or partial output: the caller then runs the plain step, which says what is wrong."""
+    law = _law(step, name=f"failing-{step.__name__}")
+    spec, y, mq, ref, x, p = _flat_inputs(robot, law)
+    compiled = _compile.compiled_step(step, spec, required=True)
+    assert compiled is not None
+    assert _compile.FlatStep(compiled, spec)(0.0, y, mq, ref, x, p) is None

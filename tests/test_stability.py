@@ -407,3 +407,122 @@ def test_a_straight_line_at_constant_speed_is_a_relative_equilibrium(robot: Mobi
     m1 = closed_loop(linear_plant(robot, p1), law)
     assert m0.is_stable()
     np.testing.assert_allclose(np.sort(np.abs(m0.poles())), np.sort(np.abs(m1.poles())), atol=1e-9)
+
+
+def _python_control_margins(model) -> dict:  # type: ignore[no-untyped-def]
+    """The reference: python-control on the whole grid, loop by loop from its own state-space loops."""
+    from mm_pin.stability.margins import frequency_grid, loop_at
+
+    omega = frequency_grid(model.Ts)
+    loops = []
+    for i in range(len(model.plant.layout.actuator_names)):
+        response = control.frequency_response(loop_at(model, i), omega)
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(response)
+        loops.append((gm, pm, wgc, wpc, np.abs(1.0 + np.ravel(response.frdata)).min()))
+    dm, dgm, dpm = control.disk_margins(model.open_loop, omega)
+    L_jw = np.moveaxis(np.asarray(control.frequency_response(model.open_loop, omega).frdata), -1, 0)
+    S = [np.linalg.inv(np.eye(L_jw.shape[1]) + Lw) for Lw in L_jw]
+    peaks = (max(np.linalg.norm(s, 2) for s in S), max(np.linalg.norm(np.eye(len(s)) - s, 2) for s in S))
+    return {"disk": (dm, dgm, dpm), "peaks": peaks, "loops": loops}
+
+
+def _margin_cases() -> list:  # type: ignore[type-arg]
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "locobot_wx250s_create3.toml"
+    return [pytest.param(law, None, id=f"packaged-{law}") for law in ("rac-afc", "rac-piafc", "computed-torque")] + [
+        pytest.param("rac-afc", example, id="wx250s-rac-afc")
+    ]
+
+
+@pytest.mark.parametrize(("law_name", "config_path"), _margin_cases())
+def test_analyse_equals_python_control_on_the_whole_grid(robot: MobileManipulator, law_name: str, config_path) -> None:  # type: ignore[no-untyped-def]
+    """Disk margins from mu where it can be largest, loops from one n x n response: python-control's numbers to 1e-6."""
+    import warnings
+
+    from mm_pin.errors import URDFWarning
+    from mm_pin.experiments.config import load_config
+    from mm_pin.experiments.scenarios import default_gains, resolve_law, task_reference
+
+    if config_path is None:
+        subject, reference, gains = robot, task_reference(robot), TUNED_GAINS
+    else:
+        config = load_config(config_path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", URDFWarning)
+            subject = MobileManipulator.from_urdf(config.urdf, **config.robot_options)
+        assert config.task is not None
+        reference = config.task.circle(subject)
+        gains = default_gains(subject)
+    law = resolve_law(law_name, subject, reference, gains, Ts)
+    model = closed_loop(linear_plant(subject, operating_point(subject, reference, law)), law, Ts)
+    assert model.is_stable()
+    expected = _python_control_margins(model)
+    report = analyse(model)
+    got = (report.disk_margin, report.disk_gain_margin_dB, report.disk_phase_margin_deg)
+    assert got == pytest.approx(expected["disk"], rel=1e-6)
+    assert (report.sensitivity_peak, report.complementary_peak) == pytest.approx(expected["peaks"], rel=1e-6)
+    assert len(report.loops) == subject.layout.n >= 4
+    for loop, ref_loop in zip(report.loops, expected["loops"], strict=True):
+        mine = (loop.gain_margin, loop.phase_margin_deg, loop.crossover_gain_rad_s, loop.crossover_phase_rad_s)
+        assert mine == pytest.approx(ref_loop[:4], rel=1e-6, nan_ok=True)
+        assert loop.stability_margin == pytest.approx(ref_loop[4], rel=1e-6)
+
+
+@pytest.mark.parametrize("law_name", ["rac-afc", "rac-piafc", "computed-torque"])
+def test_the_law_is_differenced_compiled_once_it_is_built(
+    robot: MobileManipulator, law_name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The compiled step (same source) gives the plain step's Jacobians to round-off, and is what runs."""
+    from mm_pin.experiments.scenarios import resolve_law, task_reference
+    from mm_pin.laws import compile as law_compile
+    from mm_pin.sim.native import law_mode
+
+    if not law_compile.available():
+        pytest.skip("numba is not installed")
+    reference = task_reference(robot)
+    law = resolve_law(law_name, robot, reference, TUNED_GAINS, Ts)
+    plant = linear_plant(robot, operating_point(robot, reference, law))
+    with monkeypatch.context() as patch:
+        patch.setattr(law_compile, "built_step", lambda step, spec: None)
+        plain = law_jacobians(plant, law)
+    assert law_mode(law, law.spec_for(robot.layout))[0] == "compiled"
+    calls = []
+    original = law_compile.FlatStep.__call__
+
+    def counted(self, *args):  # type: ignore[no-untyped-def]
+        out = original(self, *args)
+        calls.append(out is not None)
+        return out
+
+    monkeypatch.setattr(law_compile.FlatStep, "__call__", counted)
+    compiled = law_jacobians(plant, law)
+    assert len(calls) >= 2 * (2 * robot.layout.n + 1) and all(calls)
+    for f in dataclasses.fields(plain):
+        a, b = getattr(plain, f.name), getattr(compiled, f.name)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-7 * max(1.0, float(np.abs(a).max(initial=0.0))))
+
+
+def test_a_map_on_two_processes_is_the_map_on_one(robot: MobileManipulator, circle_plant: LinearPlant) -> None:
+    """Rows computed in forked workers (closures inherited, not pickled): the same numbers; bad workers named."""
+    from mm_pin.stability.maps import stability_map
+
+    ref = paper_reference()
+
+    def law_at(x: float, y: float, k: float) -> RACAFC:
+        IN = np.array(TUNED_GAINS.IN, dtype=float)
+        IN[:2] *= k * x
+        IN[2:] *= k * y
+        return afc(robot, ref, IN)
+
+    xs, ys = np.array([0.5, 1.0, 3.0]), np.array([0.7, 1.0, 40.0])
+    one = stability_map(circle_plant, law_at, xs, ys, Ts=Ts, k_max=4.0)
+    two = stability_map(circle_plant, law_at, xs, ys, Ts=Ts, k_max=4.0, workers=2)
+    np.testing.assert_array_equal(two.values, one.values)
+    np.testing.assert_array_equal(two.margin, one.margin)
+    centre = closed_loop(circle_plant, law_at(1.0, 1.0, 1.0), Ts).growth_radius()
+    assert one.values[1, 1] == centre < 1.0 and one.margin[1, 1] > 1.0
+    assert one.values[2, 2] > 1.0 and one.margin[2, 2] == 0.0  # 40 x the arm's IN: unstable, no margin
+    for bad in (0, 1.5, True):
+        with pytest.raises(InvalidInputError, match=f"workers = {bad!r}, expected an integer >= 1"):
+            stability_map(circle_plant, law_at, xs, ys, Ts=Ts, workers=bad)  # type: ignore[arg-type]

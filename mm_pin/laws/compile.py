@@ -40,9 +40,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mm_pin.errors import InvalidInputError
 from mm_pin.laws.linalg import compiled_forms, jitable_helpers
 from mm_pin.laws.protocol import MQ_FIELDS, REF_FIELDS, Y_FIELDS, LawSpec, StepFunction
+from mm_pin.validation import FloatArray
 
 numba: Any
 try:  # pragma: no cover - depends on the environment
@@ -336,6 +339,67 @@ def _compiled_step_locked(step: StepFunction, spec: LawSpec, required: bool) -> 
             raise InvalidInputError(f"law {name!r}: numba cannot compile its step ({known})")
         return None
     return known
+
+
+def built_step(step: StepFunction, spec: LawSpec) -> CompiledStep | None:
+    """The compiled form of ``step`` on ``spec``'s layout if this process has built or loaded it (never compiles)."""
+    known = _COMPILED.get((step, spec.digest))
+    return known if isinstance(known, CompiledStep) else None
+
+
+class FlatStep:
+    """A compiled step called from Python on flat arrays, through the C adapter the compiled loop calls.
+
+    About 5 us a call (buffer copies and the ctypes call), where the plain step on its named
+    views costs about 100 us (:func:`mm_pin.laws.protocol.call_step`, the packaged robot's
+    RAC-AFC): for code that calls one law many times at one layout, such as central
+    differences. One instance holds its buffers: use it from one thread at a time.
+
+    The outputs are set to NaN before each call, so a step that fails inside numba (a
+    singular solve) leaves them NaN; ``__call__`` then returns None, as it does when the
+    adapter reports outputs of the wrong size, and the caller uses the plain step, which
+    raises with its message (numba itself prints its error as "Exception ignored", since a
+    C function cannot pass it on).
+
+    Parameters
+    ----------
+    compiled : CompiledStep
+        From :func:`compiled_step` or :func:`built_step`.
+    spec : LawSpec
+        The law's spec on the layout it was compiled for.
+    """
+
+    def __init__(self, compiled: CompiledStep, spec: LawSpec) -> None:
+        import ctypes
+
+        layout = spec.layout
+        self._compiled = compiled  # keeps the adapter alive
+        self._fn = compiled.adapter.ctypes
+        self.n_x, self.n_p, self.n_sig = spec.n_state, spec.n_params, spec.n_signals
+        sizes = (layout.y_size, layout.mq_size, layout.ref_size, self.n_x, self.n_p, spec.n_tau, self.n_x, self.n_sig)
+        self._sizes = sizes[:5]
+        self._buffers = [np.zeros(max(size, 1)) for size in sizes]  # no zero-size buffer: its address is arbitrary
+        pointer = ctypes.POINTER(ctypes.c_double)
+        self._pointers = [b.ctypes.data_as(pointer) for b in self._buffers]
+        self.n_tau = spec.n_tau
+
+    def __call__(
+        self, t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """``(tau, x_next)`` of the step, or None where the compiled step did not give finite outputs."""
+        b = self._buffers
+        for buffer, value, size in zip(b[:5], (y, mq, ref, x, p), self._sizes, strict=True):
+            if value.size != size:
+                raise InvalidInputError(f"FlatStep: an input of {value.size} values where the layout has {size}")
+            buffer[:size] = value
+        b[5].fill(np.nan)
+        b[6].fill(np.nan)
+        py, pmq, pref, px, pp, ptau, pxn, psig = self._pointers
+        status = self._fn(float(t), py, pmq, pref, px, self.n_x, pp, self.n_p, ptau, pxn, psig, self.n_sig)
+        tau, x_next = b[5][: self.n_tau].copy(), b[6][: self.n_x].copy()
+        if status != 0 or not (np.isfinite(tau).all() and np.isfinite(x_next).all()):
+            return None
+        return tau, x_next
 
 
 def clear_cache(step: StepFunction, spec: LawSpec) -> None:

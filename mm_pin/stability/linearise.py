@@ -40,6 +40,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import control
 import numpy as np
@@ -48,6 +49,7 @@ import scipy.optimize
 from numpy.typing import NDArray
 
 from mm_pin.errors import InvalidInputError, MMPinError, NoEquilibriumError
+from mm_pin.laws import compile as law_compile
 from mm_pin.laws.protocol import (
     DYNAMIC_QUANTITIES,
     KINEMATIC_QUANTITIES,
@@ -59,6 +61,7 @@ from mm_pin.laws.protocol import (
     first_state,
     flat_params,
     is_law,
+    reference_sample,
 )
 from mm_pin.model.layout import Layout
 from mm_pin.model.robot import MobileManipulator
@@ -299,8 +302,9 @@ class LinearPlant:
         self.M_r_inv = B[nu_rows]
         self.point = point
         self.robot = robot
-        self._mq: dict[tuple[int, int, int], FloatArray] = {}
+        self._mq: dict[tuple[Any, ...], FloatArray] = {}
         self._kernels: dict[int, ModelQuantitiesKernel] = {}  # keeps the models whose ids key _mq alive
+        self._sampled: dict[float, tuple[FloatArray, FloatArray]] = {}
 
     def continuous(self) -> control.StateSpace:
         """The continuous plant as a named ``control.StateSpace``: inputs tau_*, outputs s and nu_dot."""
@@ -320,18 +324,46 @@ class LinearPlant:
             name="plant",
         )
 
+    def kernel(self, model: MobileManipulator) -> ModelQuantitiesKernel:
+        """The model-quantities kernel of ``model`` (a Pinocchio data of its own), made once and kept."""
+        kernel = self._kernels.get(id(model))
+        if kernel is None:
+            kernel = self._kernels[id(model)] = ModelQuantitiesKernel(model)
+        return kernel
+
     def model_quantities_at(self, model: MobileManipulator | None, i: int, sign: int, s: FloatArray) -> FloatArray:
         """All model quantities of ``model`` at the perturbed state ``s`` (keyed by (i, sign)), kept."""
         if model is None:  # a law that needs no model quantities
             return np.full(self.layout.mq_size, np.nan)
-        kernel = self._kernels.setdefault(id(model), ModelQuantitiesKernel(model))
         key = (id(model), i, sign)
         mq = self._mq.get(key)
         if mq is None:
             q, nu = self.point.world(s)
-            y = np.concatenate((q, nu, np.zeros(2 * self.layout.n)))
-            mq = self._mq[key] = kernel(y, _ALL_QUANTITIES)
+            mq = self.model_quantities_of(model, (i, sign), np.concatenate((q, nu, np.zeros(2 * self.layout.n))))
         return mq
+
+    def model_quantities_of(self, model: MobileManipulator, key: tuple[Any, ...], y: FloatArray) -> FloatArray:
+        """All model quantities of ``model`` at ``y`` (y_size,), kept under ``key`` (the caller's name for y)."""
+        full = (id(model), *key)
+        mq = self._mq.get(full)
+        if mq is None:
+            mq = self._mq[full] = self.kernel(model)(y, _ALL_QUANTITIES)
+        return mq
+
+    def sampled(self, Ts: float) -> tuple[FloatArray, FloatArray]:
+        """``(Phi, Gamma)``: the plant's exact zero-order-hold discretisation over ``Ts`` [s], kept per ``Ts``.
+
+        Not checked: an overflow gives non-finite matrices (:func:`closed_loop` says so).
+        """
+        known = self._sampled.get(Ts)
+        if known is None:
+            ns, n = self.B.shape
+            with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                plant = control.ss(self.A, self.B, np.eye(ns), np.zeros((ns, n)))
+                discrete = control.sample_system(plant, Ts, method="zoh")
+            known = self._sampled[Ts] = (np.asarray(discrete.A), np.asarray(discrete.B))
+        return known
 
 
 def _step_size(value: float) -> float:
@@ -380,11 +412,22 @@ def _law_call(
     mq: FloatArray,
     x: FloatArray,
     p: FloatArray,
+    compiled: tuple[law_compile.FlatStep, FloatArray] | None = None,
 ) -> FloatArray:
-    """(tau, x_next) of the law's step at one input, concatenated."""
+    """(tau, x_next) of the law's step at one input, concatenated.
+
+    ``compiled``: the law's compiled step and its reference sample at ``t``, called first
+    (the same arithmetic, a hundred times faster from Python); where it gives no finite
+    answer, the plain step is called and says why.
+    """
     y = np.concatenate((q, nu, a_m, tau_m))
+    mq = _masked(mq, spec.needs, spec.layout)
+    if compiled is not None:
+        out = compiled[0](t, y, mq, compiled[1], np.asarray(x, dtype=float), p)
+        if out is not None:
+            return np.concatenate(out)
     try:
-        tau, x_next, _ = call_step(law, spec, t, y, np.array(x), p, mq=_masked(mq, spec.needs, spec.layout))
+        tau, x_next, _ = call_step(law, spec, t, y, np.array(x), p, mq=mq)
     except np.linalg.LinAlgError as exc:
         raise InvalidInputError(
             f"law {spec.name!r} cannot be evaluated at q = {np.array2string(q, precision=4)} ({exc}): "
@@ -621,12 +664,24 @@ def _as_law(law: object) -> Law:
     return law  # type: ignore[return-value]
 
 
+#: Largest difference, relative to the step's outputs, between the compiled and the plain step at the
+#: operating point (and at the first column's states) for the linearisation to difference the compiled
+#: one (they agree to about 1e-13 at a regular point of the built-in laws).
+COMPILED_AGREEMENT = 1e-9
+#: The same for the first column's difference quotient (what the Jacobians are made of).
+SLOPE_AGREEMENT = 1e-7
+
+
 def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
     """Central differences of the law's one step at ``plant.point`` (the code the loops run).
 
     The model quantities are recomputed at each perturbed plant state (on the law's own
     model); the wheel angles, which the rotating-frame state leaves out, are checked to
-    matter to the law no more than round-off.
+    matter to the law no more than round-off. Where this process has the law's step compiled
+    already (a compiled run, or :func:`mm_pin.stability.maps.stability_map`), and it agrees
+    with the plain step at the point and on the first column (:data:`COMPILED_AGREEMENT`,
+    :data:`SLOPE_AGREEMENT`), the compiled step is differenced: the same source, so the same
+    Jacobians to about 1e-7 relative.
 
     Raises
     ------
@@ -650,34 +705,63 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
         y0 = np.concatenate((q0, nu0, a0, tm0))
         x0 = first_state(law, spec, t0, y0, mq=_masked(mq0, spec.needs, layout))
 
-    def at(i: int, sign: int, s: FloatArray, a: FloatArray, tm: FloatArray, x: FloatArray) -> FloatArray:
+    built = law_compile.built_step(type(law).step, spec) if spec.jit is not False else None
+    compiled = None
+    if built is not None:
+        compiled = (law_compile.FlatStep(built, spec), reference_sample(law.reference, t0, layout))
+
+    def at(i: int, sign: int, s: FloatArray, a: FloatArray, tm: FloatArray, x: FloatArray, use: Any) -> FloatArray:
         if i >= 0:
             q, nu = point.world(s)
             mq = plant.model_quantities_at(model, i, sign, s)
         else:
             q, nu, mq = q0, nu0, mq0
-        return _law_call(law, spec, t0, q, nu, a, tm, mq, x, p)
+        return _law_call(law, spec, t0, q, nu, a, tm, mq, x, p, use)
 
-    columns = []
-    for i in range(ns):
-        h = _step_size(s0[i])
-        ds = np.zeros(ns)
-        ds[i] = h
-        columns.append((at(i, 1, s0 + ds, a0, tm0, x0) - at(i, -1, s0 - ds, a0, tm0, x0)) / (2 * h))
-    for block, value in (("a", a0), ("t", tm0), ("x", x0)):
-        for i in range(value.size):
-            h = _step_size(value[i])
-            dv = np.zeros(value.size)
-            dv[i] = h
-            args = {"a": a0, "t": tm0, "x": x0}
-            plus, minus = dict(args), dict(args)
-            plus[block], minus[block] = value + dv, value - dv
-            columns.append(
-                (at(-1, 0, s0, plus["a"], plus["t"], plus["x"]) - at(-1, 0, s0, minus["a"], minus["t"], minus["x"]))
-                / (2 * h)
-            )
+    def differences(use: Any) -> FloatArray:
+        columns = []
+        for i in range(ns):
+            h = _step_size(s0[i])
+            ds = np.zeros(ns)
+            ds[i] = h
+            columns.append((at(i, 1, s0 + ds, a0, tm0, x0, use) - at(i, -1, s0 - ds, a0, tm0, x0, use)) / (2 * h))
+        for block, value in (("a", a0), ("t", tm0), ("x", x0)):
+            for i in range(value.size):
+                h = _step_size(value[i])
+                dv = np.zeros(value.size)
+                dv[i] = h
+                args = {"a": a0, "t": tm0, "x": x0}
+                plus, minus = dict(args), dict(args)
+                plus[block], minus[block] = value + dv, value - dv
+                columns.append(
+                    (
+                        at(-1, 0, s0, plus["a"], plus["t"], plus["x"], use)
+                        - at(-1, 0, s0, minus["a"], minus["t"], minus["x"], use)
+                    )
+                    / (2 * h)
+                )
+        return np.array(columns).T  # (n + n_x, ns + 2 n + n_x)
+
+    # The compiled step is differenced where it agrees with the plain one at the point and at the first
+    # column's two states. It does not at a singular task (the stretched arm for the RAC): there the two
+    # eliminations' round-off is amplified without bound (or LAPACK finds a zero pivot); the plain step
+    # is then differenced, as when nothing is compiled, and says so.
+    if compiled is not None:
+        h0 = _step_size(s0[0])
+        values = {}
+        for i, side in ((-1, 0), (0, 1), (0, -1)):
+            s_i = s0 + side * h0 * np.eye(ns)[0]
+            values[side] = (at(i, side, s_i, a0, tm0, x0, None), at(i, side, s_i, a0, tm0, x0, compiled))
+        plain_slope, fast_slope = ((values[1][k] - values[-1][k]) / (2 * h0) for k in (0, 1))
+        agree = all(
+            np.abs(fast - plain).max(initial=0.0) <= COMPILED_AGREEMENT * max(1.0, np.abs(plain).max(initial=0.0))
+            for plain, fast in values.values()
+        ) and np.abs(fast_slope - plain_slope).max(initial=0.0) <= SLOPE_AGREEMENT * max(
+            1.0, np.abs(plain_slope).max(initial=0.0)
+        )
+        compiled = compiled if agree else None
+    D = differences(compiled)
     # The wheel angles: the rotating-frame model leaves them out, so the law must not use them.
-    kernel = ModelQuantitiesKernel(model) if model is not None else None
     for j in (3, 4):
         dq = np.zeros(layout.nq)
         dq[j] = _FD_STEP
@@ -685,15 +769,16 @@ def law_jacobians(plant: LinearPlant, law: Law) -> LawJacobians:
         for sign in (1.0, -1.0):
             q = q0 + sign * dq
             y = np.concatenate((q, nu0, a0, tm0))
-            mq = kernel(y, _ALL_QUANTITIES) if kernel is not None else np.full(layout.mq_size, np.nan)
-            y_terms.append(_law_call(law, spec, t0, q, nu0, a0, tm0, mq, x0, p))
+            mq = np.full(layout.mq_size, np.nan)
+            if model is not None:
+                mq = plant.model_quantities_of(model, ("wheel", j, sign), y)
+            y_terms.append(_law_call(law, spec, t0, q, nu0, a0, tm0, mq, x0, p, compiled))
         slope = np.abs(y_terms[0] - y_terms[1]).max() / (2 * _FD_STEP)
         if slope > 1e-6 * max(1.0, float(np.abs(y_terms[0]).max())):
             raise InvalidInputError(
                 f"law {spec.name!r} depends on the wheel angle {('theta_L', 'theta_R')[j - 3]} "
                 f"(d/d theta = {slope:.3g}): the rotating-frame linear model leaves the wheel angles out"
             )
-    D = np.array(columns).T  # (n + n_x, ns + 2 n + n_x)
     rows_t, rows_x = slice(0, n), slice(n, n + n_x)
     c_s, c_a, c_t = slice(0, ns), slice(ns, ns + n), slice(ns + n, ns + 2 * n)
     c_x = slice(ns + 2 * n, ns + 2 * n + n_x)
@@ -835,10 +920,7 @@ def closed_loop(
     cutoff = sensors.filter_cutoff_hz
     alpha = 1.0 if cutoff is None else 1.0 - float(np.exp(-2.0 * np.pi * cutoff * Ts))
     D = sensors.extra_delay_samples
-    with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # an overflow is reported below, in a sentence
-        discrete = control.sample_system(control.ss(plant.A, plant.B, np.eye(ns), np.zeros((ns, n))), Ts, method="zoh")
-    Phi, Gam = np.asarray(discrete.A), np.asarray(discrete.B)
+    Phi, Gam = plant.sampled(Ts)  # an overflow is reported below, in a sentence
     if not (np.isfinite(Phi).all() and np.isfinite(Gam).all()):
         fastest = float(np.max(np.abs(np.linalg.eigvals(plant.A)), initial=0.0))
         raise InvalidInputError(
@@ -867,32 +949,25 @@ def closed_loop(
     i_x = slice(ns + 3 * n + 2 * n * D, size)
 
     def step(X: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """One period of the loop on k columns at once: X (size, k), u (n, k) -> X_next, command."""
+        k = X.shape[1]
         s, up, x = X[i_s], X[i_up], X[i_x]
         f_tau = X[i_ft] + alpha * (up - X[i_ft])
         f_a = X[i_fa] + alpha * (F_s @ s + M_inv @ up - X[i_fa])
-        line_t, line_a = X[i_dt].reshape(D, n), X[i_da].reshape(D, n)
+        line_t, line_a = X[i_dt].reshape(D, n, k), X[i_da].reshape(D, n, k)
         tau_m, a_m = (line_t[0], line_a[0]) if D else (f_tau, f_a)
-        new_line_t = np.vstack([line_t[1:], f_tau]) if D else line_t
-        new_line_a = np.vstack([line_a[1:], f_a]) if D else line_a
+        new_line_t = np.concatenate([line_t[1:], f_tau[None]]) if D else line_t
+        new_line_a = np.concatenate([line_a[1:], f_a[None]]) if D else line_a
         cmd = J.D_s @ s + J.D_a @ a_m + J.D_t @ tau_m + J.D_x @ x
         x_next = J.E_s @ s + J.E_a @ a_m + J.E_t @ tau_m + J.E_x @ x
-        X_next = np.concatenate([Phi @ s + Gam @ u, u, f_tau, f_a, new_line_t.ravel(), new_line_a.ravel(), x_next])
-        return X_next, cmd
+        lines = [new_line_t.reshape(n * D, k), new_line_a.reshape(n * D, k)]
+        return np.concatenate([Phi @ s + Gam @ u, u, f_tau, f_a, *lines, x_next]), cmd
 
-    # The update is linear: read off its matrices column by column (exact).
-    A = np.zeros((size, size))
-    C = np.zeros((n, size))
-    for j in range(size):
-        X = np.zeros(size)
-        X[j] = 1.0
-        A[:, j], C[:, j] = step(X, np.zeros(n))
-    B = np.zeros((size, n))
-    for j in range(n):
-        u = np.zeros(n)
-        u[j] = 1.0
-        B[:, j], cmd = step(np.zeros(size), u)
-        if np.any(cmd != 0.0):  # pragma: no cover - structural: the command uses u_(k-1) only
-            raise MMPinError("the control law has a direct feedthrough of the current torque")
+    # The update is linear: its matrices are its images of the unit vectors (exact).
+    A, C = step(np.eye(size), np.zeros((n, size)))
+    B, cmd = step(np.zeros((size, n)), np.eye(n))
+    if np.any(cmd != 0.0):  # pragma: no cover - structural: the command uses u_(k-1) only
+        raise MMPinError("the control law has a direct feedthrough of the current torque")
     # Drop the filter memory without a filter (alpha = 1 overwrites it): it changes no pole but zeros.
     unused = list(range(i_ft.start, i_fa.stop)) if alpha == 1.0 else []
     if unused:

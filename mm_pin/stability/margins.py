@@ -1,11 +1,14 @@
 """Poles, loop-at-a-time margins, disk margins and sensitivity peaks of a sampled closed loop.
 
-Thin on python-control: ``stability_margins`` (on the frequency response over a dense
-grid up to Nyquist) on each loop broken at one actuator input with the others
-closed, ``disk_margins`` on the n x n loop at the plant input, and the peaks of
-``S = (I + L)^-1`` and ``T = I - S`` from the frequency response up to the Nyquist
-frequency. Delay margins are ``phase margin / gain crossover frequency``, minimised over
-all gain crossovers; the gain interval of each loop comes from the closed-loop poles.
+On python-control's definitions, computed from one n x n frequency response of the loop
+at the plant input over a dense grid up to Nyquist: each loop broken at one actuator input
+with the others closed (its response the Schur complement of that one), its gain and phase
+margins as ``control.stability_margins`` finds them on a response (:func:`frd_margins`, the
+same spline and root finding, vectorised), the disk margins of ``control.disk_margins``
+(the structured singular value by slycot's ``ab13md`` only where it can be largest:
+:func:`disk_margins`), and the peaks of ``S = (I + L)^-1`` and ``T = I - S``. Delay margins
+are ``phase margin / gain crossover frequency``, minimised over all gain crossovers; the
+gain interval of each loop comes from the closed-loop poles.
 """
 
 from __future__ import annotations
@@ -17,10 +20,22 @@ from typing import Any
 import control
 import numpy as np
 from numpy.typing import NDArray
+from scipy import interpolate, optimize
+from slycot import ab13md
 
 from mm_pin.stability.linearise import ClosedLoopModel
 from mm_pin.stability.poles import count_poles, structural
 from mm_pin.validation import FloatArray
+
+#: Least relative amount by which slycot's ``ab13md`` (an upper bound on mu, from its own
+#: D-scaling optimisation) is taken to exceed another upper bound: measured up to 4.7e-7 above
+#: the largest singular value on the packaged robot's loops. A frequency is skipped only when
+#: its bound, raised by this slack, is below the largest mu found; the slack grows to ten times
+#: the largest excess ab13md shows over the bounds during the search. The disk margin is then
+#: python-control's on the whole grid to within ab13md's own accuracy.
+MU_SLACK = 1e-6
+
+ComplexArray = NDArray[np.complex128]
 
 
 @dataclass(frozen=True)
@@ -189,7 +204,7 @@ def _lower_edge(stable: Callable[[float], bool], lo: float, hi: float, tol: floa
     return float(hi)
 
 
-def _delay_margin(L_w: FloatArray, omega: FloatArray) -> float:
+def _delay_margin(L_w: ComplexArray, omega: FloatArray) -> float:
     """Smallest delay that rotates a gain crossover of L onto -1, in [s] (inf if none)."""
     mag = np.abs(L_w)
     crossings = np.flatnonzero(np.diff(np.sign(mag - 1.0)) != 0)
@@ -205,6 +220,154 @@ def _delay_margin(L_w: FloatArray, omega: FloatArray) -> float:
     return best
 
 
+def open_loop_response(model: ClosedLoopModel, omega: FloatArray) -> ComplexArray:
+    """``L(e^{j omega Ts})`` of the loop at the plant input, shape (n_omega, n, n)."""
+    response = control.frequency_response(model.open_loop, omega)
+    return np.moveaxis(np.asarray(response.frdata), -1, 0)
+
+
+def loop_response(L_jw: ComplexArray, i: int) -> ComplexArray:
+    """Response of the loop broken at actuator ``i``'s input, the others closed, shape (n_omega,).
+
+    The Schur complement ``L_ii - L_io (I + L_oo)^-1 L_oi`` of the n x n response ``L_jw``
+    (n_omega, n, n): the frequency response of :func:`loop_at` ``(model, i)``.
+    """
+    others = [j for j in range(L_jw.shape[1]) if j != i]
+    L_oo = L_jw[:, others][:, :, others]
+    closed = np.linalg.solve(np.eye(len(others)) + L_oo, L_jw[:, others, i][..., None])[..., 0]
+    return L_jw[:, i, i] - np.einsum("wj,wj->w", L_jw[:, i, others], closed)
+
+
+def frd_margins(L_w: ComplexArray, omega: FloatArray) -> tuple[float, float, float, float]:
+    """Gain margin, phase margin [deg], phase and gain crossover [rad/s] of a SISO response.
+
+    ``control.stability_margins`` on ``control.FRD(L_w, omega)``, the same numbers, with its
+    per-frequency Python loop vectorised: a smoothing-free cubic spline through the real and
+    imaginary parts (weights ``1 / (|L| + 0.001)``), crossings of ``angle(-L) = 0`` (with
+    ``Re L <= 0``) and of ``|L| = 1`` located on the grid and refined by Brent's method on the
+    spline. Of several crossings, the gain margin closest to 1 (in log) and the phase margin
+    closest to 0 are returned; inf (and a NaN frequency) when there is none.
+
+    Parameters
+    ----------
+    L_w : ndarray, shape (n_omega,)
+        The loop's frequency response.
+    omega : ndarray, shape (n_omega,)
+        Increasing frequencies in [rad/s].
+    """
+    degree = 3 if omega.size > 3 else omega.size - 1
+    tck, _ = interpolate.splprep([L_w.real, L_w.imag], u=omega, w=1.0 / (np.abs(L_w) + 0.001), s=0.0, k=degree)
+
+    def at(w: Any) -> Any:
+        re, im = interpolate.splev(w, tck)
+        return np.asarray(re) + 1j * np.asarray(im)
+
+    def arg(w: float) -> float:
+        return float(np.angle(-at(w)))
+
+    def mod(w: float) -> float:
+        return float(np.abs(at(w)) - 1.0)
+
+    grid = at(omega)
+    idx = np.flatnonzero(np.diff(np.sign(np.angle(-grid))))
+    idx = idx[grid[idx].real <= 0]
+    w_180 = np.array([optimize.brentq(arg, omega[k], omega[k + 1]) for k in idx])
+    idx = np.flatnonzero(np.diff(np.sign(np.abs(grid) - 1.0)))
+    w_c = np.array([optimize.brentq(mod, omega[k], omega[k + 1]) for k in idx])
+    with np.errstate(all="ignore"):  # |L| = 0 gives an infinite margin
+        GM = 1.0 / np.abs(at(w_180)) if w_180.size else np.zeros(0)
+    PM = np.remainder(np.angle(at(w_c), deg=True), 360.0) - 180.0 if w_c.size else np.zeros(0)
+    gm, w_pc = float("inf"), float("nan")
+    if GM.size and not np.isinf(GM).all():
+        with np.errstate(all="ignore"):
+            k = int(np.flatnonzero(np.abs(np.log(GM)) == np.min(np.abs(np.log(GM))))[0])
+        gm, w_pc = float(GM[k]), float(w_180[k])
+    pm, w_gc = float("inf"), float("nan")
+    if PM.size:
+        k = int(np.flatnonzero(np.abs(PM) == np.min(np.abs(PM)))[0])
+        pm, w_gc = float(PM[k]), float(w_c[k])
+    return gm, pm, w_pc, w_gc
+
+
+def mu_upper_bound(M: ComplexArray) -> FloatArray:
+    """An upper bound on mu (complex scalar blocks) of each ``M[k]``, shape (n_omega,).
+
+    ``mu(M) <= sigma_max(D M D^-1)`` for every positive diagonal D. Two are tried: D = I, and
+    the Perron scaling of ``|M|`` (``d_i = sqrt(w_i / v_i)`` from its right and left Perron
+    vectors v, w), which makes ``sigma_max(D M D^-1) <= rho(|M|)`` and is usually within a few
+    per cent of mu; the smaller bound is returned. Any D gives a valid bound, so round-off in D
+    costs tightness, never correctness.
+
+    Parameters
+    ----------
+    M : ndarray, shape (n_omega, n, n)
+        Complex matrices.
+    """
+    sigma = np.linalg.svd(M, compute_uv=False)[:, 0]
+    A = np.abs(M)
+
+    def perron(X: FloatArray) -> FloatArray:
+        values, vectors = np.linalg.eig(X)
+        top = np.argmax(values.real, axis=-1)
+        v = np.abs(np.take_along_axis(vectors, top[:, None, None], axis=-1)[..., 0])
+        return np.maximum(v, 1e-12 * v.max(axis=-1, keepdims=True) + 1e-300)
+
+    d = np.sqrt(perron(np.swapaxes(A, -1, -2)) / perron(A))
+    scaled = np.linalg.svd(d[:, :, None] * M / d[:, None, :], compute_uv=False)[:, 0]
+    return np.asarray(np.minimum(sigma, scaled), dtype=np.float64)
+
+
+def disk_margins(model: ClosedLoopModel, S_jw: ComplexArray, omega: FloatArray) -> tuple[float, float, float]:
+    """``control.disk_margins(model.open_loop, omega)``: disk margin, its gain [dB] and phase [deg] margins.
+
+    The disk margin is ``1 / max_omega mu(S - I/2)`` (complex scalar blocks, skew 0). mu has
+    an upper bound cheap for all frequencies at once (:func:`mu_upper_bound`): ``ab13md``
+    (1-10 ms each) is called in order of decreasing bound, each call's optimal scaling
+    tightens the bounds of the frequencies still open, and no more calls are made once the
+    largest bound, raised by :data:`MU_SLACK`, is below the largest mu found, which therefore
+    is the largest over the grid. python-control then gives all three margins at that
+    frequency (its gain and phase margins increase with the disk margin below 2); a disk
+    margin of 2 or more is left to python-control on the whole grid.
+
+    Parameters
+    ----------
+    model : ClosedLoopModel
+        The closed loop; ``model.open_loop`` is L at the plant input.
+    S_jw : ndarray, shape (n_omega, n, n)
+        Its sensitivity ``(I + L)^-1`` on ``omega`` (from :func:`open_loop_response`).
+    omega : ndarray, shape (n_omega,)
+        Increasing frequencies in [rad/s].
+    """
+    n = S_jw.shape[1]
+    M: ComplexArray = np.asarray(S_jw - 0.5 * np.eye(n), dtype=np.complex128)
+    bound = mu_upper_bound(M)
+    blocks, complex_blocks = np.ones(n, dtype=int), np.full(n, 2, dtype=int)
+    best_mu, k_best = -1.0, int(np.argmax(bound))
+    slack = MU_SLACK
+    open_ = np.ones(bound.size, dtype=bool)  # frequencies not yet evaluated
+    while open_.any():
+        k = int(np.argmax(np.where(open_, bound, -np.inf)))
+        if bound[k] * (1.0 + slack) < best_mu:
+            break
+        mu_k, d = ab13md(M[k], blocks, complex_blocks)[:2]
+        mu_k = float(mu_k)
+        open_[k] = False
+        if bound[k] > 0:  # ab13md's own excess over a valid bound: the slack grows to ten times the largest seen
+            slack = max(slack, 10.0 * (mu_k / bound[k] - 1.0))
+        if mu_k > best_mu:
+            best_mu, k_best = mu_k, k
+        # This frequency's optimal scaling (ab13md's D: mu ~ sigma_max(D M D^-1)) bounds its neighbours
+        # tightly, mu being smooth in omega.
+        near = np.flatnonzero(open_ & (bound * (1.0 + slack) >= best_mu))
+        if near.size:
+            d = np.asarray(d, dtype=float)
+            scaled = np.linalg.svd(d[:, None] * M[near] / d[None, :], compute_uv=False)[:, 0]
+            bound[near] = np.minimum(bound[near], scaled)
+    grid = omega if best_mu <= 0.5 else omega[[k_best]]
+    dm, dgm, dpm = control.disk_margins(model.open_loop, grid)
+    return float(dm), float(dgm), float(dpm)
+
+
 def frequency_grid(Ts: float, n: int = 800) -> FloatArray:
     """Frequencies in [rad/s], logarithmic from 1e-3 rad/s to just below Nyquist."""
     return np.logspace(-3, np.log10(0.999 * np.pi / Ts), n)
@@ -216,7 +379,7 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
     A loop that is not stable (unstable or marginal) has no margin: every margin and peak is
     NaN (``stable`` False, its ``verdict`` and poles given); each loop's gain interval stays.
     """
-    omega = frequency_grid(model.Ts) if omega is None else np.asarray(omega, dtype=float)
+    omega = frequency_grid(model.Ts) if omega is None else np.sort(np.asarray(omega, dtype=float))
     poles = model.poles()
     rho = model.growth_radius()
     counts = count_poles(poles)
@@ -227,18 +390,17 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
     damping = np.where(magnitude > 1e-12, real / np.where(magnitude > 0, magnitude, 1.0), 1.0)
     stable = model.is_stable()
     nan = float("nan")
+    L_jw = open_loop_response(model, omega) if stable else None
     loops = []
     for i, name in enumerate(model.plant.layout.actuator_names):
         loop = loop_at(model, i)
         open_counts = count_poles(np.linalg.eigvals(np.asarray(loop.A)))
         gm = gm_dB = pm = delay = wgc = wpc = sm = nan  # no margin of a loop that is not stable (the CLI's "—")
-        if stable:
-            response_i = control.frequency_response(loop, omega)
+        if L_jw is not None:
             # Margins from the frequency response on the dense grid: python-control's default
             # (polynomial) method finds spurious crossovers on these 20-30 state discrete loops.
-            margins = control.stability_margins(response_i)
-            gm, pm, wpc, wgc = (float(margins[k]) for k in (0, 1, 3, 4))
-            L_w = np.ravel(response_i.frdata)
+            L_w = loop_response(L_jw, i)
+            gm, pm, wpc, wgc = frd_margins(L_w, omega)
             sm = float(np.abs(1.0 + L_w).min())
             delay = float(_delay_margin(L_w, omega))
             gm_dB = float(20 * np.log10(gm)) if gm > 0 and np.isfinite(gm) else float("inf")
@@ -258,16 +420,12 @@ def analyse(model: ClosedLoopModel, omega: FloatArray | None = None) -> Stabilit
             )
         )
     dm = dgm = dpm = S_peak = T_peak = nan
-    if stable:
-        dm, dgm, dpm = control.disk_margins(model.open_loop, omega)
-        response = control.frequency_response(model.open_loop, omega)
-        L_jw = np.moveaxis(np.asarray(response.frdata), -1, 0)  # (n_omega, n, n)
+    if L_jw is not None:
         eye = np.eye(L_jw.shape[1])
-        S_peak = T_peak = 0.0
-        for Lw in L_jw:
-            S = np.linalg.inv(eye + Lw)
-            S_peak = max(S_peak, float(np.linalg.svd(S, compute_uv=False)[0]))
-            T_peak = max(T_peak, float(np.linalg.svd(eye - S, compute_uv=False)[0]))
+        S: ComplexArray = np.asarray(np.linalg.inv(eye + L_jw), dtype=np.complex128)
+        dm, dgm, dpm = disk_margins(model, S, omega)
+        S_peak = float(np.linalg.svd(S, compute_uv=False)[:, 0].max())
+        T_peak = float(np.linalg.svd(eye - S, compute_uv=False)[:, 0].max())
     return StabilityReport(
         law=model.law,
         stable=stable,
