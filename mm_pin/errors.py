@@ -7,6 +7,9 @@ do not know this package. Messages name the bad value and what was expected.
 
 from __future__ import annotations
 
+import sys
+import traceback
+from pathlib import Path
 from typing import Any
 
 
@@ -17,6 +20,28 @@ def one_line(exc: BaseException, limit: int = 2000) -> str:
     """
     text = " ".join(str(exc).split()) or type(exc).__name__
     return text if len(text) <= limit else text[:limit] + "..."
+
+
+def user_frame(exc: BaseException) -> traceback.FrameSummary | None:
+    """The innermost frame of ``exc`` in the user's own code (a law file), or None when it is not there.
+
+    Frames of mm_pin itself and of the installed libraries (under ``sys.prefix``,
+    ``sys.base_prefix``, the user's site-packages or any of ``sysconfig``'s paths) are not the user's.
+    """
+    import site
+    import sysconfig
+
+    package = Path(__file__).resolve().parent
+    places = [sys.prefix, sys.base_prefix, site.getusersitepackages(), *sysconfig.get_paths().values()]
+    libraries = {Path(p).resolve() for p in places if p}
+    for frame in reversed(traceback.extract_tb(exc.__traceback__)):
+        if frame.filename.startswith("<"):
+            continue
+        path = Path(frame.filename).resolve()
+        if path.is_relative_to(package) or any(path.is_relative_to(lib) for lib in libraries):
+            continue
+        return frame
+    return None
 
 
 class MMPinError(Exception):
@@ -53,6 +78,42 @@ class ResultExistsError(MMPinError, FileExistsError):
 
 class ViewerServerError(MMPinError, RuntimeError):
     """The meshcat server subprocess did not start (it exited early or never printed its URLs)."""
+
+
+class LawStepError(MMPinError, RuntimeError):
+    """A control law's step raised during a run: the law, the simulated time and the exception's own message.
+
+    The exception the step raised is ``__cause__`` (its traceback is there, for ``--debug``
+    and for Python). Made with :meth:`from_exception`.
+
+    Attributes
+    ----------
+    law : str
+        The law's name.
+    t : float
+        Simulation time in [s] of the control sample whose step raised.
+    """
+
+    def __init__(self, message: str, *, law: str, t: float) -> None:
+        super().__init__(message)
+        self.law = law
+        self.t = t
+
+    @classmethod
+    def from_exception(cls, law: str, t: float, cause: BaseException) -> LawStepError:
+        """The error for ``cause``, raised by law ``law``'s step at ``t``, naming the user's innermost frame."""
+        frames = traceback.extract_tb(cause.__traceback__)
+        frame = user_frame(cause) or (frames[-1] if frames else None)
+        where = f" (at {frame.filename}:{frame.lineno}, in {frame.name})" if frame is not None else ""
+        message = f"law {law!r} raised {type(cause).__name__} at t = {t:.6g} s: {cause}{where}"
+        return cls(message, law=law, t=t)
+
+    def __reduce__(self) -> tuple[Any, ...]:  # keep picklable across processes
+        return (_rebuild_law_step, (str(self), self.law, self.t))
+
+
+def _rebuild_law_step(message: str, law: str, t: float) -> LawStepError:
+    return LawStepError(message, law=law, t=t)
 
 
 class SimulationDivergedError(MMPinError, RuntimeError):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import pickle
 import sys
 import warnings
 from pathlib import Path
@@ -81,12 +82,22 @@ def test_outputs_of_the_wrong_size_are_named(robot: mp.MobileManipulator, jit: b
 
 
 @pytest.mark.parametrize("backend", ["auto", "python"])
-def test_an_exception_in_a_plain_step_reaches_the_caller(robot: mp.MobileManipulator, backend: str) -> None:
+def test_an_exception_in_a_plain_step_stops_the_run_naming_the_law_time_and_message(
+    robot: mp.MobileManipulator, backend: str
+) -> None:
+    from mm_pin.errors import LawStepError
+
     q0, nu0 = mp.paper_initial_state(robot)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        with pytest.raises(ValueError, match="my law is broken"):
+        with pytest.raises(LawStepError) as caught:
             mp.Simulator(robot).run(_law(raises, jit=False), q0, nu0, 0.005, backend=backend)
+    error = caught.value
+    assert error.law == "user-law" and error.t == 0.0
+    assert isinstance(error.__cause__, ValueError)
+    assert str(error).startswith("law 'user-law' raised ValueError at t = 0 s: my law is broken (at ")
+    assert str(error).endswith(", in raises)")
+    assert pickle.loads(pickle.dumps(error)).t == 0.0  # crosses process boundaries (sweeps)
 
 
 def gravity_free_hold_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
@@ -138,7 +149,7 @@ def test_a_path_or_name_in_the_generated_adapter_is_data_never_code() -> None:
 
 
 def singular_solve(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
-    """numba raises inside its machine code here: the C adapter cannot pass the error on."""
+    """numba raises inside its machine code here: the C adapter catches it and returns 1."""
     return np.linalg.solve(np.zeros((4, 4)), np.ones(4)), x, np.zeros(0)
 
 
@@ -170,7 +181,6 @@ def test_the_flat_compiled_step_equals_the_plain_step(robot: mp.MobileManipulato
     np.testing.assert_allclose(x_next, x_next_py, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(x_next_py).max(initial=0)))
 
 
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # numba prints its error
 @pytest.mark.parametrize("step", [singular_solve, wrong_size])
 def test_a_flat_compiled_step_that_fails_gives_none(robot: mp.MobileManipulator, step) -> None:  # type: ignore[no-untyped-def]
     """No stale or partial output: the caller then runs the plain step, which says what is wrong."""
@@ -179,3 +189,23 @@ def test_a_flat_compiled_step_that_fails_gives_none(robot: mp.MobileManipulator,
     compiled = _compile.compiled_step(step, spec, required=True)
     assert compiled is not None
     assert _compile.FlatStep(compiled, spec)(0.0, y, mq, ref, x, p) is None
+
+
+def singular_after_two_ms(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    A = np.zeros((4, 4)) if t >= 0.002 else np.eye(4)
+    return np.linalg.solve(A, np.ones(4)), x, np.zeros(0)
+
+
+def test_a_compiled_step_that_raises_stops_the_run_with_the_plain_steps_message(robot: mp.MobileManipulator) -> None:
+    """numba cannot pass the exception through the C loop: the plain step, rerun on the same inputs, names it."""
+    from mm_pin.errors import LawStepError
+
+    q0, nu0 = mp.paper_initial_state(robot)
+    with pytest.raises(LawStepError) as caught:
+        mp.Simulator(robot).run(_law(singular_after_two_ms, name="late-singular"), q0, nu0, 0.01)
+    error = caught.value
+    assert error.law == "late-singular" and error.t == pytest.approx(0.002)
+    assert isinstance(error.__cause__, np.linalg.LinAlgError)
+    assert "raised LinAlgError at t = 0.002 s: Singular matrix" in str(error)
+    line = singular_after_two_ms.__code__.co_firstlineno + 2
+    assert str(error).endswith(f"(at {__file__}:{line}, in singular_after_two_ms)")

@@ -227,7 +227,7 @@ def test_a_near_miss_of_a_declaration_is_refused_with_the_name_meant(typo: str, 
 
 
 def test_a_law_that_raises_gets_one_line_naming_where_in_the_users_code(tmp_path: Path) -> None:
-    """A plain step that raises: exit 2 and one line with the exception and the user's file and line, no traceback."""
+    """A plain step that raises: exit 2, one line with the law, the time, the exception and the user's file and line."""
     import subprocess
 
     (tmp_path / "broken.py").write_text(
@@ -253,8 +253,8 @@ def test_a_law_that_raises_gets_one_line_naming_where_in_the_users_code(tmp_path
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1, out.stderr
-    assert lines[0].startswith("mm-pin: error: your code raised ZeroDivisionError: float division by zero")
-    assert f"{tmp_path / 'broken.py'}:16, in helper" in lines[0]
+    assert lines[0].startswith("mm-pin: error: law 'broken' raised ZeroDivisionError at t = 0 s: float division by ")
+    assert lines[0].endswith(f"(at {tmp_path / 'broken.py'}:16, in helper)")
 
 
 def nan_signal_step(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]

@@ -14,15 +14,13 @@ import contextlib
 import os
 import signal
 import sys
-import traceback
 import warnings
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, NoReturn
 
 from mm_pin.cli import compare, info, margins, simulate, tune, view
 from mm_pin.cli.common import add_robot_options, add_urdf
-from mm_pin.errors import MMPinError, RunWarning, URDFWarning, one_line
+from mm_pin.errors import MMPinError, RunWarning, URDFWarning, one_line, user_frame
 
 #: The commands, in the order ``mm-pin --help`` lists them.
 COMMANDS = (info, simulate, compare, tune, margins, view)
@@ -63,28 +61,6 @@ def _interrupt(signum: int, frame: Any) -> None:
     raise _Terminated
 
 
-def _user_frame(exc: BaseException) -> traceback.FrameSummary | None:
-    """The innermost frame of ``exc`` in the user's own code (a law file), or None when it is not there.
-
-    Frames of mm_pin itself and of the installed libraries (under ``sys.prefix``,
-    ``sys.base_prefix``, the user's site-packages or any of ``sysconfig``'s paths) are not the user's.
-    """
-    import site
-    import sysconfig
-
-    package = Path(__file__).resolve().parent.parent
-    places = [sys.prefix, sys.base_prefix, site.getusersitepackages(), *sysconfig.get_paths().values()]
-    libraries = {Path(p).resolve() for p in places if p}
-    for frame in reversed(traceback.extract_tb(exc.__traceback__)):
-        if frame.filename.startswith("<"):
-            continue
-        path = Path(frame.filename).resolve()
-        if path.is_relative_to(package) or any(path.is_relative_to(lib) for lib in libraries):
-            continue
-        return frame
-    return None
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``mm-pin``; returns the exit code.
 
@@ -120,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mm-pin: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except Exception as exc:
-        frame = _user_frame(exc)
+        frame = user_frame(exc)
         if frame is None:
             raise  # a fault of mm_pin or of a library: its traceback is the report
         print(

@@ -10,8 +10,9 @@ constants, so that naming costs nothing at run time::
               float64* p, int64 n_p, float64* tau_out, float64* x_next_out, float64* sig_out,
               int64 n_sig)
 
-which returns 0, or 1 when the step's outputs do not have the declared sizes. No
-``fastmath``: the compiled and plain forms must agree to round-off.
+which returns 0, or 1 when the step raised or its outputs do not have the declared sizes
+(the caller then runs the plain step on the same inputs, which raises with the step's own
+message). No ``fastmath``: the compiled and plain forms must agree to round-off.
 
 Caching: the adapter is a small module generated on disk (:func:`cache_dir`), named by a
 digest of the step's own file, of every file of mm_pin's jitable helpers, of the layout
@@ -100,7 +101,7 @@ def _register_helpers() -> None:
             _REGISTERED.add(id(fn))
 
 
-_ADAPTER_VERSION = "4"
+_ADAPTER_VERSION = "5"
 #: The generated module's docstring: written into its source as a string literal (``repr``), never as text,
 #: so that no path or name (a folder named with three quotes, a URDF joint name) can become code.
 _ADAPTER_DOC = (
@@ -131,14 +132,17 @@ def adapter(t, y, mq, ref, x, n_x, p, n_p, tau_out, x_next_out, sig_out, n_sig):
     M = carray(mq, ({n_mq},))
     R = carray(ref, ({n_ref},))
     P = carray(p, ({n_p},))
-    tau, x_next, sig = step(
-        t,
-        Measured({y_views}),
-        ModelQuantities({mq_views}),
-        TaskTarget({ref_views}),
-        carray(x, (n_x,)),
-        Parameters({p_views}),
-    )
+    try:
+        tau, x_next, sig = step(
+            t,
+            Measured({y_views}),
+            ModelQuantities({mq_views}),
+            TaskTarget({ref_views}),
+            carray(x, (n_x,)),
+            Parameters({p_views}),
+        )
+    except Exception:  # a C function cannot pass it on: the caller reruns the plain step for its message
+        return 1
     if tau.shape[0] != {n_tau} or x_next.shape[0] != n_x or sig.shape[0] != n_sig:
         return 1
     for i in range({n_tau}):
@@ -355,11 +359,10 @@ class FlatStep:
     RAC-AFC): for code that calls one law many times at one layout, such as central
     differences. One instance holds its buffers: use it from one thread at a time.
 
-    The outputs are set to NaN before each call, so a step that fails inside numba (a
-    singular solve) leaves them NaN; ``__call__`` then returns None, as it does when the
-    adapter reports outputs of the wrong size, and the caller uses the plain step, which
-    raises with its message (numba itself prints its error as "Exception ignored", since a
-    C function cannot pass it on).
+    A step that raises inside numba (a singular solve) or returns outputs of the wrong size
+    makes the adapter return 1, and ``__call__`` None (the outputs are also set to NaN before
+    each call, so none is stale); the caller then uses the plain step, which raises with its
+    message.
 
     Parameters
     ----------

@@ -38,9 +38,10 @@ from typing import Any
 import numpy as np
 
 from mm_pin.disturbances.base import Disturbance
+from mm_pin.errors import LawStepError, MMPinError
 from mm_pin.laws import compile as law_compile
 from mm_pin.laws.controller import Controller
-from mm_pin.laws.protocol import Law, LawSpec, is_law, param_view, split_signals, views
+from mm_pin.laws.protocol import Law, LawSpec, check_outputs, is_law, param_view, split_signals, views
 from mm_pin.model.layout import Layout
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.plants import compiled
@@ -269,7 +270,12 @@ def _python_step(law: Law, spec: LawSpec, buffers: dict[str, Any]) -> Callable[.
     step = type(law).step
 
     def call(t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray) -> Any:
-        return step(t, yv, mqv, refv, x, pv)
+        try:
+            return step(t, yv, mqv, refv, x, pv)
+        except MMPinError:
+            raise
+        except Exception as exc:  # the law's own failure: named, with its time (its traceback kept)
+            raise LawStepError.from_exception(spec.name, t, exc) from exc
 
     return call
 
@@ -391,6 +397,12 @@ def run(
     inputs: dict[str, Any] = {"ref": ref, "d_mid": d_mid, "d_end": d_end, "d_log": d_log, "noise": noise}
     inputs["refill"] = refill if chunk < n else None
     status, k = compiled.extension.run_loop(twin, law_model, config, buffers, inputs, {**logs, **extra}, callback)
+    if status == LAW_BAD_OUTPUT and compiled_step is not None:
+        # The compiled step raised or returned other sizes: the plain step on the same inputs (the loop left
+        # them in the buffers) raises LawStepError with the exception's own message, or the sizes are checked.
+        out = _python_step(law, spec, buffers)(float(k * dt), *(buffers[key] for key in ("y", "mq", "ref", "x", "p")))
+        if isinstance(out, tuple) and len(out) == 3:
+            check_outputs(spec, *out)
     if bad and status == COMPLETED:
         checked(bad[0][1], bad[0][0] * dt)  # raises, as the Python loop does after step bad - 1
     # Leave the law as the Python loop leaves it: its last state and signals.

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin.disturbances.base import Disturbance, NoDisturbance
-from mm_pin.errors import InvalidInputError, RunWarning, SimulationDivergedError
+from mm_pin.errors import InvalidInputError, LawStepError, MMPinError, RunWarning, SimulationDivergedError
 from mm_pin.laws.controller import Controller
 from mm_pin.laws.protocol import (
     MODEL_QUANTITIES,
@@ -420,7 +420,12 @@ class Simulator:
                 truth = Measurement(t, np.array(values), nu.copy(), plant.measured_acceleration().copy(), tau.copy())
                 if law is not None and spec is not None:
                     y = measurement_vector(sensors.measure(truth))
-                    new_tau, x_next, sig = call_step(law, spec, t, y, x, p, kernel=kernel)
+                    try:
+                        new_tau, x_next, sig = call_step(law, spec, t, y, x, p, kernel=kernel)
+                    except MMPinError:
+                        raise
+                    except Exception as exc:  # the law's own failure: named, with its time (its traceback kept)
+                        raise LawStepError.from_exception(spec.name, t, exc) from exc
                 else:
                     new_tau = controller.compute(t, sensors.measure(truth))
                 if type(new_tau) is not np.ndarray or new_tau.dtype != np.float64:
