@@ -301,3 +301,22 @@ def test_a_law_reading_an_undeclared_quantity_is_told_about_needs(robot: mp.Mobi
     reason = result.metadata["reason"]
     assert "is not finite (law 'undeclared-dynamics' declares needs = {J, Jdot_nu, task_position}" in reason
     assert "['M_r', 'h_r'], is NaN" in reason
+
+
+def test_a_law_file_imports_the_modules_beside_it_and_the_path_is_restored(tmp_path: Path) -> None:
+    from mm_pin.experiments.scenarios import load_object
+
+    (tmp_path / "law_constants.py").write_text("GAIN = 2.5\n")
+    (tmp_path / "sibling_law.py").write_text("from law_constants import GAIN\n\n\ndef gain():\n    return GAIN\n")
+    before = list(sys.path)
+    gain = load_object(f"{tmp_path / 'sibling_law.py'}:gain")
+    assert gain() == 2.5
+    assert sys.path == before
+
+
+def test_a_law_file_that_exits_on_import_is_refused_not_obeyed(tmp_path: Path) -> None:
+    from mm_pin.experiments.scenarios import load_object
+
+    (tmp_path / "quits.py").write_text("import sys\nsys.exit(0)\n")
+    with pytest.raises(InvalidInputError, match=r"called sys.exit\(0\); a law file should define the law"):
+        load_object(f"{tmp_path / 'quits.py'}:Law")

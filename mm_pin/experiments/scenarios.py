@@ -375,6 +375,9 @@ def _named(controller: Controller, name: str) -> Controller:
 def load_object(spec: str) -> Any:
     """The object ``Name`` of ``"path/to/file.py:Name"`` or ``"package.module:Name"``.
 
+    A file is imported with its own folder first on ``sys.path`` (restored after), so that it
+    may import the modules beside it.
+
     Raises
     ------
     InvalidInputError
@@ -395,13 +398,24 @@ def load_object(spec: str) -> Any:
                 raise InvalidInputError(f"controller {spec!r}: {str(path)!r} is not a Python file")
             module = importlib.util.module_from_spec(loader_spec)
             sys.modules[key] = module  # numba's cache and pickling find the module by this name
+            # As `python file.py` does, the file's folder comes first on the path while it is imported, so
+            # that it can import the modules beside it; the path is restored after (they stay imported).
+            saved = list(sys.path)
+            sys.path.insert(0, str(path.parent))
             try:
                 loader_spec.loader.exec_module(module)
             except BaseException as exc:
                 del sys.modules[key]
+                if isinstance(exc, SystemExit):
+                    raise InvalidInputError(
+                        f"controller {spec!r}: importing {str(path)!r} called sys.exit({exc.code!r}); "
+                        "a law file should define the law, not run a program"
+                    ) from exc
                 if not isinstance(exc, Exception):
                     raise
                 raise InvalidInputError(f"controller {spec!r}: importing {str(path)!r} failed: {exc!r}") from exc
+            finally:
+                sys.path[:] = saved
     else:
         try:
             module = importlib.import_module(where)
