@@ -209,3 +209,26 @@ def test_a_compiled_step_that_raises_stops_the_run_with_the_plain_steps_message(
     assert "raised LinAlgError at t = 0.002 s: Singular matrix" in str(error)
     line = singular_after_two_ms.__code__.co_firstlineno + 2
     assert str(error).endswith(f"(at {__file__}:{line}, in singular_after_two_ms)")
+
+
+def complex_torque(t, y, mq, ref, x, p):  # type: ignore[no-untyped-def]
+    return np.zeros(4) + 1j, x, np.zeros(0)
+
+
+@pytest.mark.parametrize("backend", ["auto", "python"])
+def test_a_complex_torque_is_refused_not_cast(robot: mp.MobileManipulator, backend: str) -> None:
+    q0, nu0 = mp.paper_initial_state(robot)
+    with pytest.raises(mp.MMPinError, match=r"law 'user-law' returned a complex tau = .*expected a real array"):
+        mp.Simulator(robot).run(_law(complex_torque, jit=False), q0, nu0, 0.005, backend=backend)
+
+
+def test_a_law_without_a_step_is_refused_with_what_to_define(robot: mp.MobileManipulator) -> None:
+    class NoStep(mp.Law):
+        name = "no-step"
+        parameters: dict = {}
+
+        def params(self) -> dict:
+            return {}
+
+    with pytest.raises(mp.MMPinError, match=r"law 'no-step' \(NoStep\) has no step: define .*staticmethod"):
+        NoStep().spec_for(robot.layout)

@@ -646,3 +646,12 @@ def test_tune_certifies_a_real_robot_around_its_task_and_its_design_runs_stable(
     outcome = run_one(robot, "rac-afc", config.scenario("none", duration=4.0, settle=3.0), gains=gains)
     assert outcome.result.metadata["status"] == "completed"
     assert outcome.metrics.valid_fraction == 1.0 and outcome.metrics.tip_error_max_m < 1e-4
+
+
+def test_a_grid_too_fine_to_hold_is_refused_before_it_is_built(robot: mp.MobileManipulator) -> None:
+    """grid^n_arm corners above MAX_CORNERS: a sentence at once (it was minutes, then a MemoryError)."""
+    from mm_pin.design.certificate import MAX_CORNERS, certified_set
+
+    too_fine = int(np.sqrt(MAX_CORNERS)) + 1  # the packaged robot has two arm coordinates
+    with pytest.raises(InvalidInputError, match=rf"grid = {too_fine} makes .* corners over 2 arm coordinate"):
+        certified_set(robot, grid=too_fine)

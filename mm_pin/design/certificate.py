@@ -35,6 +35,7 @@ each with its corners' pairs holding, certifies the box: that is a proof, not sa
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -69,6 +70,8 @@ DEFAULT_CELL_MARGIN = 2e-3
 DEFAULT_SLACK = 0.02
 #: The default largest number of cells before branch and bound gives up.
 DEFAULT_MAX_CELLS = 200_000
+#: The most corners a grid design takes (``grid^n_arm``): 1e8 would not fit in memory.
+MAX_CORNERS = 1_000_000
 #: Finest subdivision level per coordinate: cells' corners are integers in units of width / 2^LEVELS.
 LEVELS = 60
 
@@ -151,6 +154,13 @@ def certified_set(
     counts = (grid,) * len(box) if isinstance(grid, int) else tuple(grid)
     if len(counts) != len(box) or any(not isinstance(c, int) or c < 2 for c in counts):
         raise InvalidInputError(f"grid = {grid!r}, expected an integer >= 2 or {len(box)} of them")
+    total = math.prod(counts)
+    if total > MAX_CORNERS:
+        raise InvalidInputError(
+            f"grid = {grid!r} makes {total:.3g} corners over {len(box)} arm coordinate(s), expected at most "
+            f"{MAX_CORNERS:.0e} (each is one inertia matrix in memory and one constraint of the program); "
+            "use a coarser grid or method='branch-and-bound', which refines only where it must"
+        )
     low, high, residual = set_extremes(robot, payload_kg, inertia_error)
     # The corners of an even partition of the box, and the cells' widths.
     axes = [np.linspace(lo, hi, c) for (lo, hi), c in zip(box, counts, strict=True)]

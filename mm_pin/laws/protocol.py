@@ -404,6 +404,12 @@ def check_protocol(law: Law) -> None:
     cls = type(law)
     if cls.parameters is not None:
         _check_declaration_names(law)
+        if not callable(getattr(cls, "step", None)):
+            raise InvalidInputError(
+                f"law {law.name!r} ({cls.__name__}) has no step: define the one-sample function "
+                "step(t, y, mq, ref, x, p) -> (tau, x_next, sig) and set step = staticmethod(that function) "
+                "on the class (see examples/sliding_mode.py)"
+            )
         return
     raise InvalidInputError(
         f"law {law.name!r} ({cls.__name__}) is written against the flat protocol of mm_pin 0.1, which fixed the "
@@ -657,6 +663,8 @@ def check_outputs(spec: LawSpec, tau: Any, x_next: Any, sig: Any) -> tuple[Float
     """The step's outputs as float arrays of the declared sizes, or an error naming the law."""
     out = []
     for what, value, size in (("tau", tau, spec.n_tau), ("x_next", x_next, spec.n_state), ("sig", sig, spec.n_signals)):
+        if np.iscomplexobj(value):  # a float cast would drop the imaginary part without a word
+            raise InvalidInputError(f"law {spec.name!r} returned a complex {what} = {value!r}, expected a real array")
         try:
             array = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError) as exc:

@@ -271,11 +271,14 @@ def _python_step(law: Law, spec: LawSpec, buffers: dict[str, Any]) -> Callable[.
 
     def call(t: float, y: FloatArray, mq: FloatArray, ref: FloatArray, x: FloatArray, p: FloatArray) -> Any:
         try:
-            return step(t, yv, mqv, refv, x, pv)
+            out = step(t, yv, mqv, refv, x, pv)
         except MMPinError:
             raise
         except Exception as exc:  # the law's own failure: named, with its time (its traceback kept)
             raise LawStepError.from_exception(spec.name, t, exc) from exc
+        if isinstance(out, tuple) and len(out) == 3 and any(np.iscomplexobj(v) for v in out):
+            check_outputs(spec, *out)  # refuses it, where the loop's float cast would drop the imaginary part
+        return out
 
     return call
 
