@@ -232,3 +232,33 @@ def test_a_law_without_a_step_is_refused_with_what_to_define(robot: mp.MobileMan
 
     with pytest.raises(mp.MMPinError, match=r"law 'no-step' \(NoStep\) has no step: define .*staticmethod"):
         NoStep().spec_for(robot.layout)
+
+
+def test_a_cold_compile_says_so_and_a_cached_load_does_not(tmp_path: Path) -> None:
+    """INFO on mm_pin's logger (mm-pin shows it on a terminal): the first process compiles, the next loads."""
+    import os
+    import subprocess
+
+    (tmp_path / "hold_law.py").write_text(
+        "import numpy as np\nimport mm_pin as mp\n\n\n"
+        "def hold_step(t, y, mq, ref, x, p):\n    return -p.gain * y.nu, x, np.zeros(0)\n\n\n"
+        "class Hold(mp.Law):\n    name = 'hold'\n    parameters = {'gain': 1}\n    step = staticmethod(hold_step)\n\n"
+        "    def params(self):\n        return {'gain': 2.0}\n"
+    )
+    code = (
+        "import logging, sys\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "logging.basicConfig(level=logging.INFO, format='%(name)s: %(message)s')\n"
+        "import mm_pin as mp\nfrom mm_pin.laws import compile as c\nfrom hold_law import Hold\n"
+        "robot = mp.MobileManipulator.from_urdf()\n"
+        "assert c.compiled_step(Hold.step, Hold().spec_for(robot.layout), required=True) is not None\n"
+    )
+    env = {**os.environ, "MM_PIN_CACHE_DIR": str(tmp_path / "cache")}
+    runs = [
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+        for _ in range(2)
+    ]
+    assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
+    notice = "mm_pin.laws.compile: compiling law 'hold' with numba for 4 actuators"
+    assert notice in runs[0].stderr and "(cached after)" in runs[0].stderr
+    assert "compiling law" not in runs[1].stderr

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import os
 import signal
 import sys
@@ -20,6 +21,7 @@ from typing import Any, NoReturn
 
 from mm_pin.cli import compare, info, margins, simulate, tune, view
 from mm_pin.cli.common import add_robot_options, add_urdf
+from mm_pin.cli.progress import progress_enabled
 from mm_pin.errors import MMPinError, RunWarning, URDFWarning, one_line, user_frame
 
 #: The commands, in the order ``mm-pin --help`` lists them.
@@ -81,6 +83,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             shown(message, category, *args, **kwargs)
 
     warnings.showwarning = show
+    # mm_pin's notices (a law being compiled) as ``mm-pin:`` lines on stderr: progress, so as the progress
+    # bars, only on a terminal and not with --quiet.
+    notices = logging.StreamHandler(sys.stderr)
+    notices.setFormatter(logging.Formatter("mm-pin: %(message)s"))
+    logger = logging.getLogger("mm_pin")
+    level = logger.level
+    logger.addHandler(notices)
+    logger.setLevel(logging.INFO if progress_enabled(getattr(args, "quiet", False)) else logging.WARNING)
     try:
         code = int(args.func(args))
         sys.stdout.flush()  # so that a closed pipe is reported here, not at exit
@@ -111,5 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 143 if terminated else 130
     finally:
         warnings.showwarning = shown
+        logger.removeHandler(notices)
+        logger.setLevel(level)
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

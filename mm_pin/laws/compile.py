@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
+import logging
 import marshal
 import os
 import sys
@@ -56,6 +57,9 @@ try:  # pragma: no cover - depends on the environment
 except ImportError as exc:  # pragma: no cover
     numba = None
     _NUMBA_ERROR = f"numba is not installed ({exc})"
+
+#: Says when a law is compiled rather than loaded from the cache (INFO; ``mm-pin`` shows it on stderr).
+LOG = logging.getLogger(__name__)
 
 _REGISTERED: set[int] = set()
 _LOCK = threading.RLock()  # one build at a time: registration, the generated module and the memo
@@ -266,6 +270,7 @@ def _build(step: StepFunction, spec: LawSpec) -> CompiledStep:
     _register_helpers()
     folder = cache_dir()
     digest = _digest(step, spec)
+    persistent = folder is not None and digest is not None
     if folder is None or digest is None:
         folder = Path(tempfile.mkdtemp(prefix="mm_pin_laws_"))
         digest = digest or hashlib.sha256(f"{id(step)} {os.getpid()}".encode()).hexdigest()[:20]
@@ -283,6 +288,13 @@ def _build(step: StepFunction, spec: LawSpec) -> CompiledStep:
     name = f"mm_pin_law_{digest}"
     module = sys.modules.get(name)
     if module is None:
+        if not any((folder / "__pycache__").glob(f"law_{digest}.*.nbi")):  # numba's cache index: none yet
+            LOG.info(
+                "compiling law %r with numba for %d actuators: its first use here takes 5-20 s (%s)",
+                spec.name,
+                spec.layout.n,
+                "cached after" if persistent else "not cached: no writable cache folder or no source file",
+            )
         _PENDING[digest] = step
         module_spec = importlib.util.spec_from_file_location(name, path)
         assert module_spec is not None and module_spec.loader is not None
