@@ -67,3 +67,15 @@ def test_margins_along_a_point_to_point_run_freeze_the_world_frame(robot: mp.Mob
     run = mp.Simulator(robot).run(law, q0, nu0, 1.0)
     rows = margins_along(run, law, robot, times=[0.5, 1.0])
     assert all(r.stable for r in rows) and rows[0].drift_nu_dot > 0
+
+
+def test_margins_along_a_slip_plant_run_is_refused(robot: mp.MobileManipulator, paper_run) -> None:  # type: ignore[no-untyped-def]
+    """The linear model is the rolling plant's: along a run that slips it would describe another robot."""
+    from mm_pin.plants.slip import SlipModel, SlipPlant
+
+    law, _ = paper_run
+    q0, nu0 = mp.paper_initial_state(robot)
+    slipping = mp.Simulator(SlipPlant(robot, SlipModel(1e5)), dt=1e-4, Ts=1e-3).run(law, q0, nu0, 0.002)
+    assert slipping.metadata["plant"] == "slip"
+    with pytest.raises(mp.MMPinError, match="the run is of the slip plant, and the linear model is the rolling"):
+        margins_along(slipping, law, robot)

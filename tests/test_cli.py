@@ -466,3 +466,12 @@ def test_strict_exits_3_on_a_run_that_is_not_physical(tmp_path: Path) -> None:
     ramped = run("simulate", "--duration", "0.3", "-q", "--strict", "--start", "ramped", cwd=tmp_path)
     assert ramped.returncode == 0, ramped.stderr
     assert "(physical throughout)" in ramped.stdout
+
+
+def test_margins_analyse_the_control_period_the_run_file_simulates(tmp_path: Path) -> None:
+    """A run file with dt = 2 ms and no Ts simulates at Ts = dt: margins linearise at that period, not at 1 ms."""
+    config = tmp_path / "coarse.toml"
+    config.write_text("[scenario]\ndt = 0.002\nduration = 1.0\n")
+    out = run("margins", "--config", str(config), "--controllers", "rac-afc")
+    assert out.returncode == 0, out.stderr
+    assert "Ts = 0.002 s" in out.stdout

@@ -55,7 +55,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--gains", nargs="+", default=None, help=f"gain sets from {gains} (default: the config's, or paper tuned)"
     )
     parser.add_argument(
-        "--Ts", type=positive_float, default=None, help="control period in s (default: the config's, or 0.001)"
+        "--Ts",
+        type=positive_float,
+        default=None,
+        help="control period in s (default: the config's Ts, else its dt, else 0.001)",
     )
     parser.add_argument("--config", default=None, metavar="FILE.toml", help=CONFIG_HELP)
     parser.add_argument(
@@ -92,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
         gain_sets = [config.gain_set("default", robot)]
     else:
         gain_sets = [GAIN_SETS["paper"], GAIN_SETS["tuned"]]
-    Ts = args.Ts if args.Ts is not None else (config.Ts if config.Ts is not None else 1e-3)
+    # The control period the run file's simulation uses: its Ts, else its dt (simulate's default), else 1 ms.
+    Ts = next(v for v in (args.Ts, config.Ts, config.dt, 1e-3) if v is not None)
     if args.prototype_sensors:
         sensors = SENSOR_PRESETS["prototype"]()
     elif config.sensors is not None:

@@ -144,6 +144,12 @@ def margins_along(
     robot = law.model if robot is None else robot
     if robot is None:
         raise InvalidInputError("margins_along needs the plant: pass robot=")
+    plant = run.metadata.get("plant", "rolling")
+    if plant != "rolling":
+        raise InvalidInputError(
+            f"the run is of the {plant} plant, and the linear model is the rolling plant's (no slip): its margins "
+            "along this run would describe another robot; simulate it with the rolling plant to analyse it"
+        )
     if int(run.metadata.get("log_every", 1)) != 1:
         raise InvalidInputError(
             f"the run was logged every {run.metadata['log_every']} steps; the linearisation along a run needs every "
