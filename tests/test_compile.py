@@ -234,17 +234,21 @@ def test_a_law_without_a_step_is_refused_with_what_to_define(robot: mp.MobileMan
         NoStep().spec_for(robot.layout)
 
 
+#: A law file small enough to compile in a few seconds.
+HOLD_LAW = (
+    "import numpy as np\nimport mm_pin as mp\n\n\n"
+    "def hold_step(t, y, mq, ref, x, p):\n    return -p.gain * y.nu, x, np.zeros(0)\n\n\n"
+    "class Hold(mp.Law):\n    name = 'hold'\n    parameters = {'gain': 1}\n    step = staticmethod(hold_step)\n\n"
+    "    def params(self):\n        return {'gain': 2.0}\n"
+)
+
+
 def test_a_cold_compile_says_so_and_a_cached_load_does_not(tmp_path: Path) -> None:
     """INFO on mm_pin's logger (mm-pin shows it on a terminal): the first process compiles, the next loads."""
     import os
     import subprocess
 
-    (tmp_path / "hold_law.py").write_text(
-        "import numpy as np\nimport mm_pin as mp\n\n\n"
-        "def hold_step(t, y, mq, ref, x, p):\n    return -p.gain * y.nu, x, np.zeros(0)\n\n\n"
-        "class Hold(mp.Law):\n    name = 'hold'\n    parameters = {'gain': 1}\n    step = staticmethod(hold_step)\n\n"
-        "    def params(self):\n        return {'gain': 2.0}\n"
-    )
+    (tmp_path / "hold_law.py").write_text(HOLD_LAW)
     code = (
         "import logging, sys\n"
         f"sys.path.insert(0, {str(tmp_path)!r})\n"
@@ -262,3 +266,29 @@ def test_a_cold_compile_says_so_and_a_cached_load_does_not(tmp_path: Path) -> No
     notice = "mm_pin.laws.compile: compiling law 'hold' with numba for 4 actuators"
     assert notice in runs[0].stderr and "(cached after)" in runs[0].stderr
     assert "compiling law" not in runs[1].stderr
+
+
+def test_without_a_writable_cache_the_temporary_folder_goes_with_the_process(tmp_path: Path) -> None:
+    """No cache folder (its path runs through a file): compiled in a folder of the process, removed at its exit."""
+    import os
+    import subprocess
+
+    (tmp_path / "a_file").write_text("not a folder\n")
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    (tmp_path / "hold_law.py").write_text(HOLD_LAW)
+    code = (
+        "import logging, sys\nlogging.basicConfig(level=logging.INFO, format='%(message)s')\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "import mm_pin as mp\nfrom mm_pin.laws import compile as c\nfrom hold_law import Hold\n"
+        "assert c.cache_dir() is None\n"
+        "robot = mp.MobileManipulator.from_urdf()\n"
+        "assert c.compiled_step(Hold.step, Hold().spec_for(robot.layout), required=True) is not None\n"
+        "import tempfile, pathlib\n"
+        "assert list(pathlib.Path(tempfile.gettempdir()).glob('mm_pin_laws_*'))\n"
+    )
+    env = {**os.environ, "MM_PIN_CACHE_DIR": str(tmp_path / "a_file" / "cache"), "TMPDIR": str(temporary)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert "not cached: no writable cache folder" in out.stderr
+    assert list(temporary.glob("mm_pin_laws_*")) == []

@@ -28,12 +28,14 @@ numba is optional: without it every law runs as plain Python (:func:`available`)
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import importlib.util
 import inspect
 import logging
 import marshal
 import os
+import shutil
 import sys
 import tempfile
 import threading
@@ -62,6 +64,7 @@ except ImportError as exc:  # pragma: no cover
 LOG = logging.getLogger(__name__)
 
 _REGISTERED: set[int] = set()
+_PROCESS_FOLDER: dict[str, Any] = {}  # {"pid", "folder"} of _process_folder
 _LOCK = threading.RLock()  # one build at a time: registration, the generated module and the memo
 _COMPILED: dict[tuple[StepFunction, str], CompiledStep | str] = {}
 
@@ -261,18 +264,34 @@ def _digest(step: StepFunction, spec: LawSpec) -> str | None:
     return h.hexdigest()[:20]
 
 
+def _process_folder() -> Path:
+    """This process's folder for the adapters that cannot be cached: one per process, removed at its exit."""
+    pid = os.getpid()
+    if _PROCESS_FOLDER.get("pid") != pid:  # a forked child makes its own (and never removes its parent's)
+        folder = Path(tempfile.mkdtemp(prefix="mm_pin_laws_"))
+        atexit.register(_remove_folder, folder, pid)
+        _PROCESS_FOLDER.update(pid=pid, folder=folder)
+    return Path(_PROCESS_FOLDER["folder"])
+
+
+def _remove_folder(folder: Path, pid: int) -> None:
+    if os.getpid() == pid:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def _build(step: StepFunction, spec: LawSpec) -> CompiledStep:
     """The adapter from a generated module, so that numba compiles (and caches) step and adapter as one.
 
     Where no cache folder is writable, or the step has no source file, the module goes to a
-    temporary folder of this process (compiled once per process).
+    temporary folder of this process (compiled once per process; the folder is removed when the
+    process exits).
     """
     _register_helpers()
     folder = cache_dir()
     digest = _digest(step, spec)
     persistent = folder is not None and digest is not None
     if folder is None or digest is None:
-        folder = Path(tempfile.mkdtemp(prefix="mm_pin_laws_"))
+        folder = _process_folder()
         digest = digest or hashlib.sha256(f"{id(step)} {os.getpid()}".encode()).hexdigest()[:20]
     path = folder / f"law_{digest}.py"
     if not path.is_file():
