@@ -320,3 +320,19 @@ def test_a_law_file_that_exits_on_import_is_refused_not_obeyed(tmp_path: Path) -
     (tmp_path / "quits.py").write_text("import sys\nsys.exit(0)\n")
     with pytest.raises(InvalidInputError, match=r"called sys.exit\(0\); a law file should define the law"):
         load_object(f"{tmp_path / 'quits.py'}:Law")
+
+
+def test_a_law_file_under_a_folder_whose_name_is_not_utf8_loads(tmp_path: Path) -> None:
+    """POSIX names are bytes: a folder named b'\\xff' (surrogate-escaped in Python) is a path like any other."""
+    import os
+
+    from mm_pin.experiments.scenarios import load_object
+
+    folder = os.path.join(os.fsencode(tmp_path), b"\xffdir")
+    try:
+        os.mkdir(folder)
+    except OSError as exc:  # a file system that only takes UTF-8 names
+        pytest.skip(f"this file system refuses the name: {exc}")
+    law_file = Path(os.fsdecode(folder)) / "named_law.py"
+    law_file.write_text("def answer():\n    return 42\n")
+    assert load_object(f"{law_file}:answer")() == 42

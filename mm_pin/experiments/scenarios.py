@@ -390,7 +390,7 @@ def load_object(spec: str) -> Any:
         path = Path(where).expanduser().resolve()
         if not path.is_file():
             raise InvalidInputError(f"controller {spec!r}: no such file {str(path)!r}")
-        key = "mm_pin_user_" + hashlib.sha1(str(path).encode()).hexdigest()[:12] + "_" + path.stem.replace("-", "_")
+        key = "mm_pin_user_" + hashlib.sha1(os.fsencode(path)).hexdigest()[:12] + "_" + path.stem.replace("-", "_")
         module = sys.modules.get(key)
         if module is None or getattr(module, "__file__", None) != str(path):
             loader_spec = importlib.util.spec_from_file_location(key, path)
