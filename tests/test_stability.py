@@ -526,3 +526,19 @@ def test_a_map_on_two_processes_is_the_map_on_one(robot: MobileManipulator, circ
     for bad in (0, 1.5, True):
         with pytest.raises(InvalidInputError, match=f"workers = {bad!r}, expected an integer >= 1"):
             stability_map(circle_plant, law_at, xs, ys, Ts=Ts, workers=bad)  # type: ignore[arg-type]
+
+
+def test_the_mu_bound_is_above_slycots_mu_and_below_the_largest_singular_value() -> None:
+    """mu <= sigma_max(D M D^-1) for any positive diagonal D: the disk margin's frequency pruning rests on it."""
+    from slycot import ab13md
+
+    from mm_pin.stability.margins import mu_upper_bound
+
+    rng = np.random.default_rng(11)
+    M = rng.standard_normal((40, 4, 4)) + 1j * rng.standard_normal((40, 4, 4))
+    M *= np.exp(rng.uniform(-3, 3, (40, 4, 1))) * np.exp(rng.uniform(-3, 3, (40, 1, 4)))  # badly scaled rows, columns
+    bound = mu_upper_bound(M)
+    sigma = np.linalg.svd(M, compute_uv=False)[:, 0]
+    mu = np.array([ab13md(m, np.ones(4, dtype=int), np.full(4, 2, dtype=int))[0] for m in M])
+    assert np.all(mu <= bound * (1 + 1e-6)) and np.all(bound <= sigma * (1 + 1e-12))
+    assert np.median(bound / mu) < np.median(sigma / mu)  # the Perron scaling tightens it on such matrices

@@ -313,8 +313,25 @@ def mu_upper_bound(M: ComplexArray) -> FloatArray:
         return np.maximum(v, 1e-12 * v.max(axis=-1, keepdims=True) + 1e-300)
 
     d = np.sqrt(perron(np.swapaxes(A, -1, -2)) / perron(A))
-    scaled = np.linalg.svd(d[:, :, None] * M / d[:, None, :], compute_uv=False)[:, 0]
-    return np.asarray(np.minimum(sigma, scaled), dtype=np.float64)
+    return np.asarray(np.fmin(sigma, scaled_sigma(M, d)), dtype=np.float64)
+
+
+def scaled_sigma(M: ComplexArray, d: FloatArray) -> FloatArray:
+    """``sigma_max(D M D^-1)`` of each ``M[k]`` (n_omega, n, n), ``D = diag(d)`` (d: (n,) or (n_omega, n)).
+
+    The scaling is normalised and kept within 1e-8 of its largest entry, so that it is a
+    positive diagonal (a valid bound) that cannot overflow; where it still gives a matrix
+    that is not finite, the bound is inf (no information).
+    """
+    d = np.broadcast_to(np.asarray(d, dtype=float), M.shape[:-1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.clip(d / d.max(axis=-1, keepdims=True), 1e-8, 1.0)
+        X = d[..., :, None] * M / d[..., None, :]
+    out = np.full(M.shape[0], np.inf)
+    finite = np.isfinite(X).all(axis=(-2, -1))
+    if finite.any():
+        out[finite] = np.linalg.svd(X[finite], compute_uv=False)[:, 0]
+    return out
 
 
 def disk_margins(model: ClosedLoopModel, S_jw: ComplexArray, omega: FloatArray) -> tuple[float, float, float]:
@@ -360,9 +377,7 @@ def disk_margins(model: ClosedLoopModel, S_jw: ComplexArray, omega: FloatArray) 
         # tightly, mu being smooth in omega.
         near = np.flatnonzero(open_ & (bound * (1.0 + slack) >= best_mu))
         if near.size:
-            d = np.asarray(d, dtype=float)
-            scaled = np.linalg.svd(d[:, None] * M[near] / d[None, :], compute_uv=False)[:, 0]
-            bound[near] = np.minimum(bound[near], scaled)
+            bound[near] = np.fmin(bound[near], scaled_sigma(M[near], np.asarray(d, dtype=float)))
     grid = omega if best_mu <= 0.5 else omega[[k_best]]
     dm, dgm, dpm = control.disk_margins(model.open_loop, grid)
     return float(dm), float(dgm), float(dpm)
