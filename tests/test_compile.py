@@ -292,3 +292,33 @@ def test_without_a_writable_cache_the_temporary_folder_goes_with_the_process(tmp
     assert out.returncode == 0, out.stderr
     assert "not cached: no writable cache folder" in out.stderr
     assert list(temporary.glob("mm_pin_laws_*")) == []
+
+
+def test_the_bounds_checked_development_mode_names_an_index_past_the_end(tmp_path: Path) -> None:
+    """Compiled, y.nu[40] reads past the array silently; with NUMBA_BOUNDSCHECK=1 (own cache entry) the run stops."""
+    import os
+    import subprocess
+
+    (tmp_path / "oob_law.py").write_text(
+        "import numpy as np\nimport mm_pin as mp\n\n\n"
+        "def oob_step(t, y, mq, ref, x, p):\n    return -p.gain * y.nu + 0.0 * y.nu[int(p.index)], x, np.zeros(0)\n\n\n"
+        "class OOB(mp.Law):\n    name = 'oob'\n    parameters = {'gain': 1, 'index': 1}\n"
+        "    step = staticmethod(oob_step)\n\n    def params(self):\n        return {'gain': 2.0, 'index': 40.0}\n"
+    )
+    code = (
+        f"import sys\nsys.path.insert(0, {str(tmp_path)!r})\n"
+        "import mm_pin as mp\nfrom mm_pin.errors import LawStepError\nfrom oob_law import OOB\n"
+        "robot = mp.MobileManipulator.from_urdf()\nq0, nu0 = mp.paper_initial_state(robot)\n"
+        "try:\n    run = mp.Simulator(robot).run(OOB(), q0, nu0, 0.005)\n"
+        "    print('completed', run.metadata['law_mode'])\n"
+        "except LawStepError as e:\n    print('stopped:', e)\n"
+    )
+    env = {**os.environ, "MM_PIN_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("NUMBA_BOUNDSCHECK", None)
+    plain = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    checked = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**env, "NUMBA_BOUNDSCHECK": "1"}, timeout=600
+    )
+    assert plain.returncode == 0 and checked.returncode == 0, (plain.stderr, checked.stderr)
+    assert plain.stdout.strip() == "completed compiled"
+    assert checked.stdout.startswith("stopped: law 'oob' raised IndexError at t = 0 s: index 40 is out of bounds")

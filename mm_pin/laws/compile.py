@@ -24,6 +24,10 @@ file of the user's is not covered: :func:`clear_cache` then. Where no cache fold
 writable, the adapter is built in memory each process.
 
 numba is optional: without it every law runs as plain Python (:func:`available`).
+
+Development mode: ``NUMBA_BOUNDSCHECK=1`` compiles every law with bounds checks (a separate cache
+entry): an index past the end of an array, which compiled code otherwise reads silently, raises,
+and the run stops with :class:`mm_pin.errors.LawStepError` naming it.
 """
 
 from __future__ import annotations
@@ -240,11 +244,14 @@ def _digest(step: StepFunction, spec: LawSpec) -> str | None:
     It covers the code objects of the step and of every registered helper (what this process
     imported, even if a file has changed since), the files they come from (module-level
     constants and other functions), the layout and the parameter blocks' sizes
-    (:attr:`LawSpec.digest`), and numba's and Python's versions.
+    (:attr:`LawSpec.digest`), numba's and Python's versions and numba's bounds-check setting.
     """
     fns = (step, *jitable_helpers(), *(f for pair in compiled_forms() for f in pair))
     h = hashlib.sha256()
-    h.update(f"{_ADAPTER_VERSION} {numba.__version__} {sys.version} {step.__module__}.{step.__qualname__}".encode())
+    # NUMBA_BOUNDSCHECK=1 (the development mode: an index past an array's end raises) compiles other code.
+    checks = numba.config.BOUNDSCHECK
+    h.update(f"{_ADAPTER_VERSION} {numba.__version__} {sys.version} boundscheck={checks}".encode())
+    h.update(f"{step.__module__}.{step.__qualname__}".encode())
     h.update(spec.digest.encode())
     files = set()
     for fn in fns:
