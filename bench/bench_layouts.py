@@ -40,7 +40,7 @@ from sliding_mode import SlidingMode  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
 from mm_pin.errors import URDFWarning  # noqa: E402
-from mm_pin.experiments.config import load_config  # noqa: E402
+from mm_pin.experiments.config import RunConfig, load_config  # noqa: E402
 from mm_pin.experiments.scenarios import CONTROLLERS, default_gains, make_controller, paper_initial_state  # noqa: E402
 from mm_pin.model.generated import ArmLink, generated_robot, planar_arm, spatial_arm  # noqa: E402
 from mm_pin.plants import compiled  # noqa: E402
@@ -74,13 +74,20 @@ def robots(which: str = "generated") -> dict[str, tuple[mp.MobileManipulator, np
         }.items():
             out[label] = (robot, *paper_initial_state(robot))
     if which in ("real", "all"):
-        for path in sorted(EXAMPLES.glob("*.toml")):
-            config = load_config(path)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", URDFWarning)
-                robot = mp.MobileManipulator.from_urdf(config.urdf, **config.robot_options)
+        for stem, (robot, config) in example_robots().items():
             assert config.task is not None
-            out[f"{path.stem} (examples/)"] = (robot, *config.task.start(robot))
+            out[f"{stem} (examples/)"] = (robot, *config.task.start(robot))
+    return out
+
+
+def example_robots() -> dict[str, tuple[mp.MobileManipulator, RunConfig]]:
+    """The real robots of ``examples/*.toml`` (their URDF warnings silenced), each with its run file, by file stem."""
+    out = {}
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        config = load_config(path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", URDFWarning)
+            out[path.stem] = (mp.MobileManipulator.from_urdf(config.urdf, **config.robot_options), config)
     return out
 
 

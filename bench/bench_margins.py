@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -34,15 +33,14 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from _protocol import environment, render, write_json  # noqa: E402
+from bench_layouts import example_robots  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
-from mm_pin.errors import NoEquilibriumError, URDFWarning  # noqa: E402
-from mm_pin.experiments.config import load_config  # noqa: E402
+from mm_pin.errors import NoEquilibriumError  # noqa: E402
 from mm_pin.experiments.scenarios import TUNED_GAINS, default_gains, resolve_law, task_reference  # noqa: E402
 from mm_pin.stability.linearise import ClosedLoopModel, closed_loop, linear_plant, operating_point  # noqa: E402
 from mm_pin.stability.margins import analyse, frequency_grid, gain_interval, loop_at  # noqa: E402
 
-EXAMPLES = HERE.parent / "examples"
 LAWS = ("rac-afc", "rac-piafc", "computed-torque")
 #: The fields compared, and the relative tolerance of the comparison.
 FIELDS = ("disk_margin", "disk_gain_margin_dB", "disk_phase_margin_deg", "sensitivity_peak", "complementary_peak")
@@ -106,13 +104,9 @@ def models() -> dict[str, ClosedLoopModel]:
     cases: list[tuple[str, mp.MobileManipulator, Any, Any]] = []
     packaged = mp.MobileManipulator.from_urdf()
     cases.append(("packaged", packaged, task_reference(packaged), TUNED_GAINS))
-    for path in sorted(EXAMPLES.glob("*.toml")):
-        config = load_config(path)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", URDFWarning)
-            robot = mp.MobileManipulator.from_urdf(config.urdf, **config.robot_options)
+    for stem, (robot, config) in example_robots().items():
         assert config.task is not None
-        cases.append((path.stem, robot, config.task.circle(robot), default_gains(robot)))
+        cases.append((stem, robot, config.task.circle(robot), default_gains(robot)))
     out = {}
     for label, robot, reference, gains in cases:
         for name in LAWS:

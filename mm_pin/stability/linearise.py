@@ -335,8 +335,7 @@ class LinearPlant:
         """All model quantities of ``model`` at the perturbed state ``s`` (keyed by (i, sign)), kept."""
         if model is None:  # a law that needs no model quantities
             return np.full(self.layout.mq_size, np.nan)
-        key = (id(model), i, sign)
-        mq = self._mq.get(key)
+        mq = self._mq.get((id(model), i, sign))  # known: the state need not be rebuilt
         if mq is None:
             q, nu = self.point.world(s)
             mq = self.model_quantities_of(model, (i, sign), np.concatenate((q, nu, np.zeros(2 * self.layout.n))))
@@ -417,8 +416,8 @@ def _law_call(
     """(tau, x_next) of the law's step at one input, concatenated.
 
     ``compiled``: the law's compiled step and its reference sample at ``t``, called first
-    (the same arithmetic, a hundred times faster from Python); where it gives no finite
-    answer, the plain step is called and says why.
+    (the same arithmetic, about twenty times faster from Python: :class:`mm_pin.laws.compile.FlatStep`); where it
+    gives no finite answer, the plain step is called and says why.
     """
     y = np.concatenate((q, nu, a_m, tau_m))
     mq = _masked(mq, spec.needs, spec.layout)
