@@ -2,16 +2,27 @@
 
 A plain script, not a test. One point of :func:`mm_pin.experiments.sweep.simulate_point`
 (RAC-PIAFC, tuned gains, the paper's vibration, ``--duration`` seconds), and its parts timed
-alone on the process's CPU clock (minimum over ``--repeats``): the run (``Simulator.run``,
-compiled loop), :func:`mm_pin.experiments.support.support_loads` at the metrics' stride, and
+alone on the process's CPU clock (minimum over ``--repeats``): the run as a sweep point runs it
+(``Simulator.run`` on ``RollingPlant(robot, loads=True)``, compiled loop: the support loads and
+constraint forces logged at every step), :func:`mm_pin.experiments.support.support_loads` read
+from that run (every sample), the same recomputed in Python at the old stride (every 10th
+sample, what a point cost before the loads were logged) and
 :func:`mm_pin.experiments.metrics.track_errors`.
 
-    python bench/bench_sweep_point.py [--duration 10] [--repeats 5] [--json bench/results/sweep_point-DATE.json]
+``--baseline CHECKOUT`` also times ``simulate_point`` of the same point in another checkout
+(its own compiled extension built in place), interleaved with this one's, and compares the
+rows: every field must be equal but those judged from the support loads, which are now
+judged at every sample instead of every 10th (those are reported, and compared at stride 10).
+
+    python bench/bench_sweep_point.py [--duration 10] [--repeats 5] [--baseline CHECKOUT]
+                                      [--json bench/results/sweep_point-DATE.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -25,8 +36,58 @@ from _protocol import environment, render, write_json  # noqa: E402
 
 import mm_pin as mp  # noqa: E402
 from mm_pin.experiments.metrics import LOAD_STRIDE, track_errors  # noqa: E402
-from mm_pin.experiments.support import support_loads  # noqa: E402
+from mm_pin.experiments.support import load_history, support_loads  # noqa: E402
 from mm_pin.experiments.sweep import simulate_point  # noqa: E402
+from mm_pin.plants.loads import SupportLoads  # noqa: E402
+from mm_pin.plants.rolling import RollingPlant  # noqa: E402
+
+#: The fields of a sweep row judged from the support loads (the rest must not change).
+LOAD_FIELDS = (
+    "friction_ratio_max",
+    "friction_ratio_settled_max",
+    "slip",
+    "normal_load_min_N",
+    "tip_margin_min_m",
+    "valid_fraction",
+    "valid_intervals",
+    "physical_until_s",
+    "conditions",
+)
+
+#: Run in the baseline checkout: ``simulate_point`` of the point, timed (process CPU), ``repeats`` times.
+BASELINE = """
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+from mm_pin.experiments.sweep import simulate_point
+point, repeats = json.loads(sys.argv[2]), int(sys.argv[3])
+row = simulate_point(point)
+times = []
+for _ in range(repeats):
+    t0 = time.process_time()
+    row = simulate_point(point)
+    times.append(time.process_time() - t0)
+print(json.dumps({"times": times, "row": row}, default=str))
+"""
+
+
+def baseline(root: Path, point: dict[str, Any], repeats: int) -> tuple[list[float], dict[str, Any]]:
+    """The CPU times of ``repeats`` sweep points and the row, in the checkout at ``root``."""
+    done = subprocess.run(
+        [sys.executable, "-c", BASELINE, str(root.resolve()), json.dumps(point), str(repeats)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if done.returncode != 0:
+        raise SystemExit(f"bench_sweep_point.py: the baseline at {root} failed:\n{done.stderr}")
+    out = json.loads(done.stdout.splitlines()[-1])
+    return out["times"], out["row"]
+
+
+def same_rows(now: dict[str, Any], before: dict[str, Any]) -> list[str]:
+    """The fields other than :data:`LOAD_FIELDS` where the rows differ (both as JSON)."""
+    a, b = json.loads(json.dumps(now, default=str)), json.loads(json.dumps(before, default=str))
+    return sorted(k for k in set(a) | set(b) if k not in LOAD_FIELDS and a.get(k) != b.get(k))
 
 
 def best(fn: Callable[[], Any], repeats: int) -> float:
@@ -44,6 +105,7 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10)")
     parser.add_argument("--repeats", type=int, default=5, help="repeats, the minimum is kept (default 5)")
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers as JSON here")
+    parser.add_argument("--baseline", type=Path, default=None, help="another checkout to time the same point in")
     args = parser.parse_args()
     robot = mp.MobileManipulator.from_urdf()
     q0, nu0 = mp.paper_initial_state(robot)
@@ -51,39 +113,63 @@ def main() -> int:
     law = mp.RACPIAFC(robot, reference, g.rac, g.IN_P, g.IN_I, 1e-3)
 
     def run() -> mp.SimResult:
-        return mp.Simulator(robot).run(law, q0, nu0, args.duration, disturbance=mp.Vibration.paper())
+        plant = RollingPlant(robot, loads=True)
+        return mp.Simulator(plant).run(law, q0, nu0, args.duration, disturbance=mp.Vibration.paper())
 
     point = {"controller": "rac-piafc", "disturbance": "vibration", "duration": args.duration}
     result = run()
-    simulate_point(point)  # compile (or load) outside the timing
+    row = simulate_point(point)  # compile (or load) outside the timing
+    unlogged = mp.Simulator(robot).run(law, q0, nu0, args.duration, disturbance=mp.Vibration.paper())
+    loads = SupportLoads(robot)
     times = {
         "simulate_point_s": best(lambda: simulate_point(point), args.repeats),
         "run_s": best(run, args.repeats),
-        "support_loads_s": best(lambda: support_loads(robot, result, stride=LOAD_STRIDE), args.repeats),
+        "support_loads_s": best(lambda: support_loads(robot, result), args.repeats),
+        "recomputed_loads_s": best(lambda: load_history(loads, unlogged, stride=LOAD_STRIDE), args.repeats),
         "track_errors_s": best(lambda: track_errors(robot, result, reference), args.repeats),
     }
-    samples = len(range(0, len(result), LOAD_STRIDE))
-    print(
-        render(
-            [
-                ("sweep point (simulate_point)", f"{times['simulate_point_s']:.3f} s"),
-                ("  the compiled run", f"{times['run_s']:.3f} s"),
-                (f"  support loads at {samples} samples", f"{times['support_loads_s']:.3f} s"),
-                ("  track errors", f"{times['track_errors_s']:.3f} s"),
-            ]
-        )
-    )
-    write_json(
-        args.json,
-        {
-            **environment(),
-            "clock": "process CPU time, minimum over repeats",
-            "repeats": args.repeats,
-            "duration_s": args.duration,
-            "load_samples": samples,
-            **times,
-        },
-    )
+    rows = [
+        ("sweep point (simulate_point)", f"{times['simulate_point_s']:.3f} s"),
+        ("  the compiled run, loads logged at every step", f"{times['run_s']:.3f} s"),
+        (f"  support loads read at {len(result)} samples", f"{times['support_loads_s']:.4f} s"),
+        (
+            f"  (recomputed at {len(range(0, len(result), LOAD_STRIDE))} samples, as before)",
+            f"{times['recomputed_loads_s']:.3f} s",
+        ),
+        ("  track errors", f"{times['track_errors_s']:.3f} s"),
+    ]
+    report: dict[str, Any] = {
+        **environment(),
+        "clock": "process CPU time, minimum over repeats",
+        "repeats": args.repeats,
+        "duration_s": args.duration,
+        "samples": len(result),
+        **times,
+    }
+    if args.baseline is not None:
+        before_times, before_row = baseline(args.baseline, point, args.repeats)
+        now_times = []  # this checkout's, measured after the baseline's on the same machine state
+        for _ in range(args.repeats):
+            t0 = time.process_time()
+            simulate_point(point)
+            now_times.append(time.process_time() - t0)
+        before_s, now_s = min(before_times), min([*now_times, times["simulate_point_s"]])
+        differing = same_rows(row, before_row)
+        report["baseline"] = {
+            "checkout": str(args.baseline),
+            "simulate_point_s": before_s,
+            "speed_up": before_s / now_s,
+            "fields_differing_but_the_loads": differing,
+            "load_fields_now": {k: row.get(k) for k in LOAD_FIELDS if k in row},
+            "load_fields_before": {k: before_row.get(k) for k in LOAD_FIELDS if k in before_row},
+        }
+        rows += [
+            (f"baseline {args.baseline}: simulate_point", f"{before_s:.3f} s"),
+            ("  speed-up", f"{before_s / now_s:.2f}x"),
+            ("  fields that differ (but the loads')", ", ".join(differing) or "none"),
+        ]
+    print(render(rows))
+    write_json(args.json, report)
     return 0
 
 

@@ -429,6 +429,88 @@ struct Plant {
   virtual void signals(double* /*out*/) const {}
 };
 
+// mm_pin.plants.loads.SupportLoads.normal_forces_full: the normal loads (n_contacts) of the robot at a planar
+// motion, by Pinocchio's rnea on the robot rebuilt on a free-flyer root (built here from its joints). One definition
+// for both plants: the slip plant's friction reads them, the rolling plant logs them.
+struct GroundLoads {
+  pin::Model ff;
+  pin::Data ff_data;
+  Mat distribute;                // (n_contacts, 3): N from (sum N, sum x N, sum y N)
+  std::vector<int> ff_iq, ff_iv;  // free-flyer q and v index of each actuated joint
+  std::vector<char> ff_angle;    // whether it is stored as (cos, sin) there
+  std::vector<Slot> act_slot;    // its slot in the plant's Pinocchio q
+  std::vector<char> act_angle;
+  double r = 0.0;                // height of the platform frame above the ground
+  Vec qf, vf, af, N;             // the free-flyer state, reused from call to call, and the loads
+
+  GroundLoads(const RobotModel& km, const std::vector<py::tuple>& ff_joints, const RowArray& ff_armature,
+              const RowArray& ff_gravity, const RowArray& distribute_, const std::vector<int>& ff_iq_,
+              const std::vector<int>& ff_iv_, const std::vector<bool>& ff_angle_, double r_) {
+    build_model(ff, ff_joints, ff_armature, ff_gravity);
+    const int n = km.n;
+    if (ff.nv != km.nv + 3) throw std::invalid_argument("the loads' model must be the robot on a free-flyer (nv + 3)");
+    ff_data = pin::Data(ff);
+    qf = Vec::Zero(ff.nq);
+    vf = Vec::Zero(ff.nv);
+    af = Vec::Zero(ff.nv);
+    if (distribute_.ndim() != 2 || distribute_.shape(1) != 3) throw std::invalid_argument("distribute is (n, 3)");
+    distribute = matrix_from(distribute_, static_cast<int>(distribute_.shape(0)), 3, "distribute");
+    if (static_cast<int>(ff_iq_.size()) != n || static_cast<int>(ff_iv_.size()) != n ||
+        static_cast<int>(ff_angle_.size()) != n)
+      throw std::invalid_argument("free-flyer indices: one per actuator");
+    ff_iq = ff_iq_;
+    ff_iv = ff_iv_;
+    ff_angle.assign(ff_angle_.begin(), ff_angle_.end());
+    // Each actuated joint's slot in the plant's q (physical index 3 + j).
+    act_slot.assign(n, Slot(-1, -1));
+    act_angle.assign(n, 0);
+    for (const auto& s : km.linear)
+      if (s.first >= 3) act_slot[s.first - 3] = s;
+    for (const auto& s : km.angles)
+      if (s.first >= 3) {
+        act_slot[s.first - 3] = s;
+        act_angle[s.first - 3] = 1;
+      }
+    r = r_;
+    N = Vec::Zero(distribute.rows());
+  }
+
+  int contacts() const { return static_cast<int>(distribute.rows()); }
+
+  // N at the state q, v and acceleration a (Pinocchio's order) of the robot km.
+  void at(const RobotModel& km, const Vec& q, const Vec& v, const Vec& a) {
+    const auto& perm = km.v_perm;
+    const int ip = km.iq_root;
+    const double phi = std::atan2(q(ip + 3), q(ip + 2));
+    // Every entry the rnea reads is set below but the free-flyer's roll, pitch, height and their rates, which stay 0.
+    qf(0) = q(ip);
+    qf(1) = q(ip + 1);
+    qf(5) = std::sin(0.5 * phi);
+    qf(6) = std::cos(0.5 * phi);
+    vf(0) = v(perm[0]);
+    vf(1) = v(perm[1]);
+    vf(5) = v(perm[2]);
+    af(0) = a(perm[0]);
+    af(1) = a(perm[1]);
+    af(5) = a(perm[2]);
+    for (int j = 0; j < km.n; ++j) {
+      const Slot& s = act_slot[j];
+      const double value = act_angle[j] ? std::atan2(q(s.second + 1), q(s.second)) : q(s.second);
+      if (ff_angle[j]) {
+        qf(ff_iq[j]) = std::cos(value);
+        qf(ff_iq[j] + 1) = std::sin(value);
+      } else {
+        qf(ff_iq[j]) = value;
+      }
+      vf(ff_iv[j]) = v(perm[3 + j]);
+      af(ff_iv[j]) = a(perm[3 + j]);
+    }
+    const Eigen::Matrix<double, 6, 1> W = pin::rnea(ff, ff_data, qf, vf, af).head<6>();
+    const Eigen::Vector3d resultant(W(2), -W(4) - r * W(0), W(3) - r * W(1));
+    N.noalias() = distribute * resultant;
+  }
+};
+
 // mm_pin.plants.rolling.RollingPlant: the commutator-free RK4 of mm_pin.plants.kernels.PlantKernel.
 struct RollingPlant : Plant {
   std::shared_ptr<RobotModel> km;
@@ -441,6 +523,28 @@ struct RollingPlant : Plant {
   Vec inc1, v2, v3, v4, nu2, nu3, nu4, a2, a3, a4, q2, q3, q4, qa, w1, w2, dq, tmp_n;
   Mat M_r_stage;
   Solvers solvers;
+  // The support loads and constraint forces logged at every step (mm_pin.plants.rolling.RollingPlant(loads=...)),
+  // or none: N by GroundLoads; lambda (lateral, long L, long R) = (A A^T)^-1 A (M S nu_dot + h - B tau_total)
+  // (mm_pin.model.dynamics.constraint_forces), with M S and h those of the step's start (the last accel).
+  std::unique_ptr<GroundLoads> loads;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> A;
+  Mat B;
+  Eigen::PartialPivLU<Eigen::Matrix3d> AAT;
+  Vec v_load, a_load, residual;
+  Eigen::Vector3d lam = Eigen::Vector3d::Zero();
+
+  RollingPlant(std::shared_ptr<RobotModel> model, const std::vector<py::tuple>& ff_joints,
+               const RowArray& ff_armature, const RowArray& ff_gravity, const RowArray& A_pin, const RowArray& B_pin,
+               const RowArray& distribute_, const std::vector<int>& ff_iq_, const std::vector<int>& ff_iv_,
+               const std::vector<bool>& ff_angle_, double r_)
+      : RollingPlant(std::move(model)) {
+    loads = std::make_unique<GroundLoads>(*km, ff_joints, ff_armature, ff_gravity, distribute_, ff_iq_, ff_iv_,
+                                          ff_angle_, r_);
+    A = matrix_from(A_pin, 3, km->nv, "A_pin");
+    B = matrix_from(B_pin, km->nv, km->n, "B_pin");
+    AAT.compute(A * A.transpose());
+    for (Vec* x : {&v_load, &a_load, &residual}) *x = Vec::Zero(km->nv);
+  }
 
   explicit RollingPlant(std::shared_ptr<RobotModel> model) : km(std::move(model)) {
     const int n = km->n, nv = km->nv, nqp = km->model.nq;
@@ -454,6 +558,14 @@ struct RollingPlant : Plant {
   }
 
   RobotModel& robot() override { return *km; }
+  int n_signals() const override { return loads ? loads->contacts() + 3 : 0; }
+
+  void signals(double* out) const override {
+    if (!loads) return;
+    const int c = loads->contacts();
+    for (int i = 0; i < c; ++i) out[i] = loads->N(i);
+    for (int i = 0; i < 3; ++i) out[c + i] = lam(i);
+  }
 
   void start(const double* q, const Vec& nu0, const Vec& tau_total, double dt) override {
     h = dt;
@@ -481,11 +593,20 @@ struct RollingPlant : Plant {
     commanded = true;
   }
 
-  void advance(const Vec& tau, const Vec& /*tau_d*/, const double* d_mid, const double* d_end, bool last,
+  void advance(const Vec& tau, const Vec& tau_d, const double* d_mid, const double* d_end, bool last,
                Vec& a_log) override {
     if (!commanded) a1 = nu_dot;
     commanded = false;
     a_log = a1;
+    if (loads) {
+      v_load.noalias() = km->S * nu;
+      a_load.noalias() = km->S * a1;
+      loads->at(*km, q_pin, v_load, a_load);
+      residual = km->h;  // M S and h at (q_pin, S nu): the accel of start or settle, the last before this step
+      residual.noalias() += km->MS * a1;
+      residual.noalias() -= B * (tau + tau_d);
+      lam = AAT.solve(A * residual);
+    }
     if (last) return;
     const int n = km->n;
     total_mid = tau + Eigen::Map<const Vec>(d_mid, n);
@@ -552,18 +673,11 @@ struct RollingPlant : Plant {
 // friction. The same formulas in the same order; the loads' free-flyer model is built here.
 struct SlipPlant : Plant {
   std::shared_ptr<RobotModel> km;
-  pin::Model ff;
-  pin::Data ff_data;
+  GroundLoads loads;
   Eigen::Matrix<double, 3, Eigen::Dynamic> A;  // slip velocities (lateral, long L, long R) from v, Pinocchio's order
   Mat AT, B;                                    // B: actuators -> generalised forces, Pinocchio's order
-  Mat distribute;                               // (n_contacts, 3): N from (sum N, sum x N, sum y N)
-  std::vector<int> ff_iq, ff_iv;                // free-flyer q and v index of each actuated joint
-  std::vector<char> ff_angle;                   // whether it is stored as (cos, sin) there
-  std::vector<Slot> act_slot;                   // its slot in the plant's Pinocchio q
-  std::vector<char> act_angle;
-  double r = 0.0, mu = 0.0, k = 0.0, h = 0.0;
-  Vec qf, vf, af;  // the loads' free-flyer state, reused from step to step
-  Vec q_pin, v_pin, a_pin, q_next, v_next, a_next, nu, a_meas, N, rhs, dv, dq;
+  double mu = 0.0, k = 0.0, h = 0.0;
+  Vec q_pin, v_pin, a_pin, q_next, v_next, a_next, nu, a_meas, rhs, dv, dq;
   Eigen::Vector3d s_now = Eigen::Vector3d::Zero(), vp_now = Eigen::Vector3d::Zero();
   Mat lhs;
   Eigen::PartialPivLU<Mat> lu;
@@ -573,36 +687,12 @@ struct SlipPlant : Plant {
             const RowArray& ff_gravity, const RowArray& A_pin, const RowArray& B_pin, const RowArray& distribute_,
             const std::vector<int>& ff_iq_, const std::vector<int>& ff_iv_, const std::vector<bool>& ff_angle_,
             double r_, double mu_, double k_)
-      : km(std::move(model)) {
-    build_model(ff, ff_joints, ff_armature, ff_gravity);
+      : km(std::move(model)),
+        loads(*km, ff_joints, ff_armature, ff_gravity, distribute_, ff_iq_, ff_iv_, ff_angle_, r_) {
     const int nv = km->nv, n = km->n;
-    if (ff.nv != nv + 3) throw std::invalid_argument("the loads' model must be the robot on a free-flyer (nv + 3)");
-    ff_data = pin::Data(ff);
-    qf = Vec::Zero(ff.nq);
-    vf = Vec::Zero(ff.nv);
-    af = Vec::Zero(ff.nv);
     A = matrix_from(A_pin, 3, nv, "A_pin");
     AT = A.transpose();
     B = matrix_from(B_pin, nv, n, "B_pin");
-    if (distribute_.ndim() != 2 || distribute_.shape(1) != 3) throw std::invalid_argument("distribute is (n, 3)");
-    distribute = matrix_from(distribute_, static_cast<int>(distribute_.shape(0)), 3, "distribute");
-    if (static_cast<int>(ff_iq_.size()) != n || static_cast<int>(ff_iv_.size()) != n ||
-        static_cast<int>(ff_angle_.size()) != n)
-      throw std::invalid_argument("free-flyer indices: one per actuator");
-    ff_iq = ff_iq_;
-    ff_iv = ff_iv_;
-    ff_angle.assign(ff_angle_.begin(), ff_angle_.end());
-    // Each actuated joint's slot in the plant's q (physical index 3 + j).
-    act_slot.assign(n, Slot(-1, -1));
-    act_angle.assign(n, 0);
-    for (const auto& s : km->linear)
-      if (s.first >= 3) act_slot[s.first - 3] = s;
-    for (const auto& s : km->angles)
-      if (s.first >= 3) {
-        act_slot[s.first - 3] = s;
-        act_angle[s.first - 3] = 1;
-      }
-    r = r_;
     mu = mu_;
     k = k_;
     for (Vec* x : {&v_pin, &a_pin, &v_next, &a_next, &rhs, &dv, &dq}) *x = Vec::Zero(nv);
@@ -610,14 +700,13 @@ struct SlipPlant : Plant {
     q_next = Vec::Zero(km->model.nq);
     nu = Vec::Zero(n);
     a_meas = Vec::Zero(n);
-    N = Vec::Zero(distribute.rows());
     lhs = Mat::Zero(nv, nv);
     lu = Eigen::PartialPivLU<Mat>(nv);
     phys.assign(km->nq, 0.0);
   }
 
   RobotModel& robot() override { return *km; }
-  int contacts() const { return static_cast<int>(distribute.rows()); }
+  int contacts() const { return loads.contacts(); }
   int n_signals() const override { return 6 + contacts(); }
 
   void signals(double* out) const override {
@@ -625,40 +714,7 @@ struct SlipPlant : Plant {
       out[i] = vp_now(i);
       out[3 + i] = s_now(i);
     }
-    for (int i = 0; i < contacts(); ++i) out[6 + i] = N(i);
-  }
-
-  // SupportLoads.normal_forces_full at the plant state (Pinocchio's order) and acceleration a.
-  void normal_loads(const Vec& q, const Vec& v, const Vec& a) {
-    const auto& perm = km->v_perm;
-    const int ip = km->iq_root;
-    const double phi = std::atan2(q(ip + 3), q(ip + 2));
-    // Every entry the rnea reads is set below but the free-flyer's roll, pitch, height and their rates, which stay 0.
-    qf(0) = q(ip);
-    qf(1) = q(ip + 1);
-    qf(5) = std::sin(0.5 * phi);
-    qf(6) = std::cos(0.5 * phi);
-    vf(0) = v(perm[0]);
-    vf(1) = v(perm[1]);
-    vf(5) = v(perm[2]);
-    af(0) = a(perm[0]);
-    af(1) = a(perm[1]);
-    af(5) = a(perm[2]);
-    for (int j = 0; j < km->n; ++j) {
-      const Slot& s = act_slot[j];
-      const double value = act_angle[j] ? std::atan2(q(s.second + 1), q(s.second)) : q(s.second);
-      if (ff_angle[j]) {
-        qf(ff_iq[j]) = std::cos(value);
-        qf(ff_iq[j] + 1) = std::sin(value);
-      } else {
-        qf(ff_iq[j]) = value;
-      }
-      vf(ff_iv[j]) = v(perm[3 + j]);
-      af(ff_iv[j]) = a(perm[3 + j]);
-    }
-    const Eigen::Matrix<double, 6, 1> W = pin::rnea(ff, ff_data, qf, vf, af).head<6>();
-    const Eigen::Vector3d resultant(W(2), -W(4) - r * W(0), W(3) - r * W(1));
-    N.noalias() = distribute * resultant;
+    for (int i = 0; i < contacts(); ++i) out[6 + i] = loads.N(i);
   }
 
   // SlipModel.wheel_force: the force (2,) at slip s (2,) and load N, and its Jacobian (2, 2).
@@ -704,7 +760,8 @@ struct SlipPlant : Plant {
                Vec& a_log) override {
     const Mat& Mq = km->mass_matrix(q_pin);
     const Vec& hq = km->nonlinear_effects(q_pin, v_pin);
-    normal_loads(q_pin, v_pin, a_pin);
+    loads.at(*km, q_pin, v_pin, a_pin);
+    const Vec& N = loads.N;
     s_now.noalias() = A * v_pin;
     Eigen::Vector2d FL, FR;
     Eigen::Matrix2d JL, JR;
@@ -1227,7 +1284,14 @@ PYBIND11_MODULE(_closed_loop, m) {
       .def_readonly("n_task", &RobotModel::n_task)
       .def_readonly("fixed_sizes", &RobotModel::fixed_sizes);
   py::class_<Plant>(m, "Plant").def_property_readonly("n_signals", &Plant::n_signals);
-  py::class_<RollingPlant, Plant>(m, "RollingPlant").def(py::init<std::shared_ptr<RobotModel>>(), py::arg("model"));
+  py::class_<RollingPlant, Plant>(m, "RollingPlant")
+      .def(py::init<std::shared_ptr<RobotModel>>(), py::arg("model"))
+      .def(py::init<std::shared_ptr<RobotModel>, const std::vector<py::tuple>&, const RowArray&, const RowArray&,
+                    const RowArray&, const RowArray&, const RowArray&, const std::vector<int>&, const std::vector<int>&,
+                    const std::vector<bool>&, double>(),
+           py::arg("model"), py::arg("ff_joints"), py::arg("ff_armature"), py::arg("ff_gravity"), py::arg("A_pin"),
+           py::arg("B_pin"), py::arg("distribute"), py::arg("ff_iq"), py::arg("ff_iv"), py::arg("ff_angle"),
+           py::arg("r"));
   py::class_<SlipPlant, Plant>(m, "SlipPlant")
       .def(py::init<std::shared_ptr<RobotModel>, const std::vector<py::tuple>&, const RowArray&, const RowArray&,
                     const RowArray&, const RowArray&, const RowArray&, const std::vector<int>&, const std::vector<int>&,

@@ -194,3 +194,74 @@ def test_a_run_is_physical_only_up_to_its_first_invalid_sample() -> None:
     N[2, 1] = 10.0
     use[4, 0] = 0.5
     assert LoadHistory(t, ("a", "b", "c"), N, np.full(6, 0.1), use, 0.6).physical_until() == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("backend", ["auto", "python"])
+def test_the_loads_a_rolling_plant_logs_equal_the_recomputed_ones(robot: mp.MobileManipulator, backend: str) -> None:
+    """Logged at every step, on either loop, they are the per-sample recomputation (forward dynamics, rnea,
+    the constraint's multipliers), through the torque's changes at the control instants, the drive limits and an
+    impact; so the history read from the run is the recomputed one."""
+    from mm_pin.experiments import support
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.scenarios import Scenario
+
+    impact = mp.Impact(amplitude=[5.0, 5.0, 0.9, 0.9], start=[0.05, 0.06, 0.07, 0.08], width=0.03)
+    scenario = Scenario("impact", impact, duration=0.2, settle=0.1, limits=True, start="paper", Ts=2e-3)
+    result = run_one(robot, "rac-piafc", scenario, backend=backend).result
+    assert result.metadata["backend"] == ("python" if backend == "python" else "native")
+    loads = SupportLoads(robot)
+    assert support.logged_loads(loads, result)
+    N, lam = support._computed_loads(loads, result, range(len(result)))
+    assert np.abs(result.signals["N"] - N).max() <= 1e-9 * np.abs(N).max()
+    assert np.abs(result.signals["lambda"] - lam).max() <= 1e-9 * np.abs(lam).max()
+    logged = support_loads(robot, result)
+    recomputed = support.load_history(loads, _without_loads(result))
+    assert np.array_equal(logged.t, recomputed.t)
+    np.testing.assert_allclose(logged.tip_margin, recomputed.tip_margin, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(logged.friction_use, recomputed.friction_use, rtol=1e-9, atol=1e-12)
+    assert np.array_equal(logged.valid, recomputed.valid)
+
+
+def _without_loads(result):  # type: ignore[no-untyped-def]
+    """The run as one that did not log its loads."""
+    from dataclasses import replace
+
+    signals = {k: v for k, v in result.signals.items() if k not in ("N", "lambda")}
+    return replace(result, signals=signals)
+
+
+def test_a_run_that_logs_its_loads_is_judged_at_every_sample(robot: mp.MobileManipulator) -> None:
+    """The paper's unlimited start is invalid from its first millisecond: judged at every sample, the record says
+    so (physical until 0, at the latest 12 ms), finds the true least load between the 10th samples, and costs no
+    recomputation."""
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.metrics import compute_metrics
+    from mm_pin.experiments.scenarios import Scenario, scenario_reference
+
+    scenario = Scenario("none", duration=0.1, settle=0.05, limits=False, start="paper")
+    outcome = run_one(robot, "rac", scenario)
+    every, result = outcome.metrics, outcome.result
+    assert every.conditions["load_stride"] == 1
+    assert every.physical_until_s <= 0.012
+    tenth = compute_metrics(robot, result, scenario_reference(robot, scenario), settle=0.05, load_stride=10)
+    assert tenth.conditions["load_stride"] == 10
+    history = support_loads(robot, result)
+    assert len(history.t) == len(result)
+    for i in range(4):
+        assert every.normal_load_min_N[i] == pytest.approx(history.N[:, i].min(), rel=1e-12)
+        assert every.normal_load_min_N[i] <= tenth.normal_load_min_N[i]
+    assert every.valid_fraction == pytest.approx(history.valid.mean())
+
+
+def test_the_rolling_plants_loads_option_is_checked(robot: mp.MobileManipulator) -> None:
+    from mm_pin.plants.rolling import RollingPlant
+
+    with pytest.raises(InvalidInputError, match=r"loads = 'yes', expected True, False or a SupportLoads"):
+        RollingPlant(robot, loads="yes")  # type: ignore[arg-type]
+    other = mp.MobileManipulator.from_urdf()
+    with pytest.raises(InvalidInputError, match="loads are of the robot"):
+        RollingPlant(robot, loads=SupportLoads(other))
+    plant = RollingPlant(robot, loads=SupportLoads(robot, stiffness=[1.0, 1.0, 2.0, 2.0]))
+    assert dict(plant.signal_sizes()) == {"N": 4, "lambda": 3}
+    assert plant.metadata()["load_stiffness"] == [1.0, 1.0, 2.0, 2.0]
+    assert dict(RollingPlant(robot).signal_sizes()) == {}

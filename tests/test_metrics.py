@@ -67,8 +67,8 @@ def test_a_record_says_what_was_run_and_how_it_was_judged(robot: MobileManipulat
     assert (unlimited["limits"], unlimited["start"], unlimited["actuator_limits"]) == (False, "paper", None)
     assert (ramped["limits"], ramped["start"]) == (True, "ramped")
     assert ramped["actuator_limits"]["effort"] == robot.effort_limits.tolist()
-    for c in (unlimited, ramped):
-        assert (c["dt"], c["Ts"], c["plant"], c["mu"], c["load_stride"]) == (1e-3, 2e-3, "rolling", 0.6, 10)
+    for c in (unlimited, ramped):  # the runs logged their loads: judged at every sample
+        assert (c["dt"], c["Ts"], c["plant"], c["mu"], c["load_stride"]) == (1e-3, 2e-3, "rolling", 0.6, 1)
 
 
 def test_the_torque_speed_line_counts_as_drive_limited(robot: MobileManipulator) -> None:

@@ -27,6 +27,10 @@ from tests.fixtures import make_regression_plants as fixtures
 REL_RUN = 1e-12
 REL_RUN_ACROSS_MACHINES = {("rolling-computed-torque-ramped-impact", "python"): 1e-11}
 REL_RECORD = 1e-6
+# The metrics of the fixtures judged the support loads at every 10th logged sample (the metrics' only stride
+# then); runs now log their loads and are judged at every sample, so the stored records are compared with the
+# same runs judged at the fixtures' stride.
+FIXTURE_LOAD_STRIDE = 10
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +92,26 @@ def test_every_logged_array_and_load_equals_the_stored_run(
     for key in sorted(keys):
         rel = REL_RUN_ACROSS_MACHINES.get((name, backend), REL_RUN)
         _same_array(now[key], stored_runs[f"{name}/{key}"], f"{name}/{key}", rel)
-    _close(json.loads(json.dumps(outcome.metrics.as_dict())), stored_records["metrics"][name], f"{name}.metrics")
+    metrics = _metrics_at_the_fixtures_stride(robot, fixtures.cases()[name], outcome)
+    _close(json.loads(json.dumps(metrics.as_dict())), stored_records["metrics"][name], f"{name}.metrics")
+
+
+def _metrics_at_the_fixtures_stride(robot: MobileManipulator, case: dict[str, Any], outcome: Any) -> Any:
+    """``outcome``'s metrics as ``run_one`` computed them, with the loads judged at :data:`FIXTURE_LOAD_STRIDE`."""
+    from mm_pin.experiments.metrics import compute_metrics
+    from mm_pin.experiments.scenarios import scenario_reference
+
+    scenario = fixtures.scenario_for(case)
+    m = outcome.metrics
+    return compute_metrics(
+        robot,
+        outcome.result,
+        scenario_reference(robot, scenario),
+        controller=m.controller,
+        disturbance=m.disturbance,
+        settle=scenario.settle,
+        load_stride=FIXTURE_LOAD_STRIDE,
+    )
 
 
 def test_the_margins_along_a_run_equal_the_stored_ones(robot: MobileManipulator, stored_records: dict) -> None:

@@ -174,19 +174,25 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _support_line(m: RunMetrics) -> str:
-    """The loads, the tip-over margin and the validity of a run, in one line (evaluated every LOAD_STRIDE-th step)."""
-    from mm_pin.experiments.metrics import LOAD_STRIDE
-
+    """The loads, the tip-over margin and the validity of a run, in one line (at the samples they were evaluated)."""
     if not m.contacts:
         return "  support: not evaluated"
     least = min(range(len(m.contacts)), key=lambda i: m.normal_load_min_N[i])
     loads = f"least normal load {m.normal_load_min_N[least]:.4g} N ({m.contacts[least]})"
     verdict = "physical throughout" if m.physical else f"physical until {m.physical_until_s:.3f} s"
+    where = _samples(m.conditions.get("load_stride"))
     return (
-        f"  support (every {LOAD_STRIDE}th step): {loads}, tip-over margin >= {100 * m.tip_margin_min_m:.3g} cm, "
+        f"  support ({where}): {loads}, tip-over margin >= {100 * m.tip_margin_min_m:.3g} cm, "
         f"friction use <= {m.friction_ratio_max:.3g}, valid {100 * m.valid_fraction:.4g} % ({verdict}); "
         f"on the drive limits {max(m.drive_limited_s, default=0.0):.3g} s (the most of any drive, in total)"
     )
+
+
+def _samples(stride: object) -> str:
+    """Which logged samples the support was evaluated at: "every sample", "every 10th sample"."""
+    if stride == 1:
+        return "every sample"
+    return f"every {stride}th sample"
 
 
 def _callbacks(*functions: Callable[[float, FloatArray, FloatArray], None] | None) -> Any:

@@ -131,7 +131,9 @@ def run_one(
     With ``scenario.limits`` the plant's drives clip the torque to the URDF's effort and
     torque-speed line (:mod:`mm_pin.model.actuators`), and the built-in laws saturate at the
     effort (``gains.torque_limit``). The scenario's disturbance is carried to the robot's
-    actuators by kind (:meth:`mm_pin.disturbances.Disturbance.for_layout`).
+    actuators by kind (:meth:`mm_pin.disturbances.Disturbance.for_layout`). The rolling plant
+    logs the support loads and constraint forces at every step, so the metrics judge the
+    support and the rolling at every logged sample.
     """
     reference = scenario_reference(robot, scenario) if reference is None else reference
     gains = default_gains(robot) if gains is None else gains
@@ -154,7 +156,7 @@ def run_one(
     plant: Plant = (
         SlipPlant(plant_robot, SlipModel(stiffness=scenario.slip_stiffness))
         if scenario.plant == "slip"
-        else RollingPlant(plant_robot)
+        else RollingPlant(plant_robot, loads=True)
     )
     try:
         sim = Simulator(plant, dt=scenario.dt, Ts=scenario.Ts, actuators=actuators)

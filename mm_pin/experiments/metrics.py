@@ -45,9 +45,9 @@ class TrackErrors:
     t : ndarray, shape (N,)
         Time in [s].
     tip : ndarray, shape (N,)
-        |E - E_ref| in [m].
+        ``|E - E_ref|`` in [m].
     F : ndarray, shape (N,)
-        |F - F_ref| in [m].
+        ``|F - F_ref|`` in [m].
     heading : ndarray, shape (N,)
         phi_ref - phi in [rad], wrapped to (-pi, pi].
     """
@@ -85,7 +85,7 @@ def static_normal_forces(robot: MobileManipulator, q: FloatArray) -> FloatArray:
 def friction_ratio(
     robot: MobileManipulator, result: SimResult, mu: float = 0.6, stride: int = LOAD_STRIDE
 ) -> FloatArray:
-    """Per-sample max over the wheels of |ground force| / (mu N), every ``stride`` samples, with dynamic N.
+    """Per-sample max over the wheels of ``|ground force| / (mu N)``, every ``stride`` samples, with dynamic N.
 
     Above 1, the rolling-without-slip assumption is violated (inf: a wheel unloaded).
     """
@@ -134,7 +134,7 @@ class RunMetrics:
     (``contacts``) and per actuator (wheel L, wheel R, joint 1, joint 2);
     ``valid_intervals`` are the ``(start, end)`` times in [s] where the run is valid.
     ``physical_until_s`` is the time of the first sample that is not valid (the last
-    evaluated sample's if there is none; samples every :data:`LOAD_STRIDE`-th step): the run
+    evaluated sample's if there is none; samples every ``load_stride``-th logged step): the run
     is a trajectory the robot can make only up to there. What follows an invalid sample (a
     contact lifting, a wheel skidding) is the rolling model's, not the robot's, however
     valid its later samples look. ``saturation_s`` is, per
@@ -191,6 +191,7 @@ def compute_metrics(
     disturbance: str | None = None,
     settle: float = 5.0,
     mu: float = 0.6,
+    load_stride: int | None = None,
 ) -> RunMetrics:
     """Metrics of ``result`` after ``settle`` seconds; a diverged run gives NaN errors.
 
@@ -208,10 +209,18 @@ def compute_metrics(
         Settling window in [s] excluded from the error statistics.
     mu : float
         Friction coefficient of the wheels on the ground (0.6: rubber on concrete).
+    load_stride : int, optional
+        Evaluate the support loads and the validity at every ``load_stride``-th logged
+        sample. Default: every sample of a run that logged its loads (a rolling plant with
+        ``loads``, or the slip plant: no cost), every :data:`LOAD_STRIDE`-th of any other
+        (each recomputed sample costs about 0.1 ms).
     """
     settle = as_positive(settle, "settle", allow_zero=True)
+    if load_stride is None:
+        logged = result.metadata.get("plant") == "slip" or {"N", "lambda"} <= set(result.signals)
+        load_stride = 1 if logged else LOAD_STRIDE
     conditions = {key: result.metadata.get(key) for key in _CONDITIONS}
-    conditions.update(mu=float(mu), load_stride=LOAD_STRIDE)
+    conditions.update(mu=float(mu), load_stride=load_stride)
     controller = controller or str(result.metadata.get("controller", "?"))
     disturbance = disturbance or str(result.metadata.get("disturbance") or "none")
     power = np.einsum("ij,ij->i", result.tau, result.nu)
@@ -247,7 +256,7 @@ def compute_metrics(
     if not window.any():
         raise InvalidInputError(f"settle = {settle} s leaves no sample of a run of {result.t[-1]:.3f} s")
     tip, F = errors.tip[window], errors.F[window]
-    loads = support_loads(robot, result, mu=mu, stride=LOAD_STRIDE)
+    loads = support_loads(robot, result, mu=mu, stride=load_stride)
     ratios = loads.friction_use.max(axis=1)
     settled = ratios[loads.t >= settle]
     return RunMetrics(

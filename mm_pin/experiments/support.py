@@ -1,7 +1,10 @@
 """Support loads, tip-over margin and friction use along a run (the physics of :mod:`mm_pin.plants.loads`).
 
-For a rolling run the loads are evaluated at each logged sample from its state, torque and
-disturbance; for a slip-plant run they are the loads and slips the plant logged.
+For a slip-plant run they are the loads and slips the plant logged; for a rolling run, the
+loads and constraint forces its plant logged at every step (``RollingPlant(robot, loads=True)``,
+as :func:`mm_pin.experiments.compare.run_one` runs it, on either loop), else recomputed at each
+evaluated sample from its state, torque and disturbance (the reference the logged ones are
+tested against).
 """
 
 from __future__ import annotations
@@ -97,22 +100,48 @@ def load_history(loads: SupportLoads, result: SimResult, mu: float = 0.6, stride
         raise InvalidInputError(f"stride = {stride!r}, expected an integer >= 1")
     if result.metadata.get("plant") == "slip":
         return _slip_history(loads, result, stride)
+    if logged_loads(loads, result):
+        N = np.asarray(result.signals["N"])[::stride]
+        lam = np.asarray(result.signals["lambda"])[::stride]
+    else:
+        N, lam = _computed_loads(loads, result, range(0, len(result), stride))
+    sums = np.column_stack([N.sum(axis=1), N @ loads.positions[:, 0], N @ loads.positions[:, 1]])
+    use = np.column_stack(friction_use(lam[:, 1], lam[:, 2], lam[:, 0], N[:, 0], N[:, 1], mu))
+    return LoadHistory(result.t[::stride].copy(), loads.contacts, N, loads.margins(sums), use, mu)
+
+
+def logged_loads(loads: SupportLoads, result: SimResult) -> bool:
+    """Whether a rolling run logged the loads and constraint forces of ``loads`` at every sample.
+
+    (A run of ``RollingPlant(robot, loads=...)`` with the default, equal contact stiffness:
+    others are recomputed, as are the loads of a run that did not log them.)
+    """
+    signals = result.signals
+    return (
+        "N" in signals
+        and "lambda" in signals
+        and np.shape(signals["N"])[1:] == (len(loads.contacts),)
+        and result.metadata.get("load_stiffness") == loads.stiffness.tolist()
+    )
+
+
+def _computed_loads(loads: SupportLoads, result: SimResult, rows: range) -> tuple[FloatArray, FloatArray]:
+    """The normal loads (k, n_contacts) and constraint forces (k, 3) at the samples ``rows``, recomputed.
+
+    The reference of the loads a rolling plant logs (:class:`mm_pin.plants.rolling.RollingPlant`):
+    each sample's acceleration from the forward dynamics under its total torque ``tau + tau_d``.
+    """
     robot = loads.robot
-    rows = range(0, len(result), stride)
     N = np.zeros((len(rows), len(loads.contacts)))
-    margin, use = np.zeros(len(rows)), np.zeros((len(rows), 2))
+    lam = np.zeros((len(rows), 3))
     model, data = robot.model, robot.model.createData()
     S, A, B, coordinates = robot.S_pin, robot.A_pin, robot.B_pin, robot.coordinates
     for out, k in enumerate(rows):
         q, nu = result.q[k], result.nu[k]
         total_tau = result.tau[k] + result.tau_d[k]
-        nu_dot = robot.forward_dynamics(q, nu, total_tau)
-        sums = loads.resultant(loads.wrench(q, nu, nu_dot))
-        N[out] = loads.distribution @ sums
-        margin[out] = loads.margin(*sums)
-        lateral, long_L, long_R = dynamics.constraint_forces(model, data, S, A, B, coordinates.to_pin(q), nu, total_tau)
-        use[out] = friction_use(long_L, long_R, lateral, N[out, 0], N[out, 1], mu)
-    return LoadHistory(result.t[::stride].copy(), loads.contacts, N, margin, use, mu)
+        N[out] = loads.normal_forces(q, nu, robot.forward_dynamics(q, nu, total_tau))
+        lam[out] = dynamics.constraint_forces(model, data, S, A, B, coordinates.to_pin(q), nu, total_tau)
+    return N, lam
 
 
 def _slip_history(loads: SupportLoads, result: SimResult, stride: int) -> LoadHistory:

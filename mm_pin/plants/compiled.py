@@ -121,6 +121,28 @@ def robot_model(robot: MobileManipulator, fixed_sizes: bool = True) -> Any:
     return extension.RobotModel(*_arguments(robot), bool(fixed_sizes))
 
 
+def loads_arguments(robot: MobileManipulator, loads: Any) -> tuple[Any, ...]:
+    """The arguments after the model of a compiled plant that computes ``loads`` (a SupportLoads of ``robot``).
+
+    ``(ff_joints, ff_armature, ff_gravity, A_pin, B_pin, distribute, ff_iq, ff_iv, ff_angle, r)``: the
+    free-flyer rebuild, the constraint's A and the actuators' B, the load distribution, where each
+    actuated joint sits in the free-flyer's q and v, and the platform frame's height.
+    """
+    ff = loads.free_flyer
+    return (
+        joint_tuples(ff),
+        np.asarray(ff.armature, dtype=np.float64),
+        np.asarray(ff.gravity.vector, dtype=np.float64),
+        np.ascontiguousarray(robot.A_pin),
+        np.ascontiguousarray(robot.B_pin),
+        np.ascontiguousarray(loads.distribution),
+        list(loads.ff_q),
+        list(loads.ff_v),
+        list(loads.ff_angle),
+        float(robot.geometry.root_height),
+    )
+
+
 def floor_step_seconds(robot: MobileManipulator, q: FloatArray, nu: FloatArray, calls: int) -> float:
     """The Pinocchio floor of one closed-loop step, timed in C++: mean wall time in [s] over ``calls``.
 

@@ -13,7 +13,7 @@ checks 1e-12). What is done, and why (``.notes/bench.md`` has the numbers):
   the routine ``numpy.linalg.solve`` itself calls: for the same M_r, the same solution
   to the last bit), skipping ``numpy.linalg.solve``'s Python-side checks, which cost several
   times the factorisation. A Cholesky solve (``dposv``) is as fast but rounds
-  differently: at |nu_dot| ~ 1e3 rad/s^2 it departs from the LU solution by up to
+  differently: at ``|nu_dot| ~ 1e3`` rad/s^2 it departs from the LU solution by up to
   ~2e-12, too close to the 1e-12 agreement the tests require. If ``dgesv`` reports an
   exactly singular M_r (a state that has already gone wrong), ``numpy.linalg.solve`` is
   called instead, so such states behave exactly as before;

@@ -77,6 +77,9 @@ class SupportLoads:
             raise InvalidInputError(
                 f"stiffness = {k.tolist()}, expected {n} positive values ({', '.join(self.contacts)})"
             )
+        #: The relative contact stiffness (n_contacts,) the loads are distributed with.
+        self.stiffness: FloatArray = np.array(k, dtype=np.float64)
+        self.stiffness.setflags(write=False)
         basis = np.column_stack([np.ones(n), self.positions[:, 0], self.positions[:, 1]])
         moments = basis.T @ (k[:, None] * basis)  # rows: sum N, sum x N, sum y N of N = k (basis c)
         if np.linalg.matrix_rank(moments) < 3:
@@ -153,20 +156,38 @@ class SupportLoads:
 
     def margin(self, total: float, mx: float, my: float) -> float:
         """The tip-over margin [m] of normal forces of total ``total`` and moments ``mx``, ``my`` (sums x N, y N)."""
-        if total <= 0:
-            return -np.inf  # the ground would have to pull
-        cop = np.array([mx, my]) / total
-        return float(min(n @ cop + c for n, c in self._hull))
+        return float(self.margins(np.array([[total, mx, my]], dtype=np.float64))[0])
+
+    def margins(self, sums: ArrayLike) -> FloatArray:
+        """:meth:`margin` of each row ``(sum N, sum x N, sum y N)`` of ``sums`` (k, 3): shape (k,), [m].
+
+        ``-inf`` where the total is not positive (the ground would have to pull).
+        """
+        sums = np.asarray(sums, dtype=np.float64).reshape(-1, 3)
+        total = sums[:, 0]
+        positive = total > 0
+        cop = sums[:, 1:3] / np.where(positive, total, 1.0)[:, None]
+        normals = np.array([n for n, _ in self._hull])
+        offsets = np.array([c for _, c in self._hull])
+        distance = (cop @ normals.T + offsets).min(axis=1)
+        return np.where(positive, distance, -np.inf)
 
 
 def friction_use(
-    long_L: float, long_R: float, lateral: float, N_L: float, N_R: float, mu: float
-) -> tuple[float, float]:
-    """Each wheel's ``|F_t| / (mu N)``, the lateral force split in proportion to the normal loads (inf if N <= 0)."""
-    if N_L <= 0 or N_R <= 0:
-        return np.inf, np.inf
-    lat_L = lateral * N_L / (N_L + N_R)
-    return float(np.hypot(long_L, lat_L) / (mu * N_L)), float(np.hypot(long_R, lateral - lat_L) / (mu * N_R))
+    long_L: ArrayLike, long_R: ArrayLike, lateral: ArrayLike, N_L: ArrayLike, N_R: ArrayLike, mu: float
+) -> tuple[FloatArray, FloatArray]:
+    """Each wheel's ``|F_t| / (mu N)``, the lateral force split in proportion to the normal loads.
+
+    Element by element over arrays of equal shape (or scalars): both wheels' use is inf
+    wherever either wheel's normal load is not positive (its support is lost).
+    """
+    long_L, long_R, lateral, N_L, N_R = (np.asarray(x, dtype=np.float64) for x in (long_L, long_R, lateral, N_L, N_R))
+    loaded = (N_L > 0) & (N_R > 0)
+    safe_L, safe_R = np.where(loaded, N_L, 1.0), np.where(loaded, N_R, 1.0)
+    lat_L = lateral * safe_L / (safe_L + safe_R)
+    use_L = np.where(loaded, np.hypot(long_L, lat_L) / (mu * safe_L), np.inf)
+    use_R = np.where(loaded, np.hypot(long_R, lateral - lat_L) / (mu * safe_R), np.inf)
+    return use_L, use_R
 
 
 def _convex_hull(points: FloatArray) -> list[tuple[FloatArray, float]]:

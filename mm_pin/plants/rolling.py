@@ -24,23 +24,57 @@ from typing import Any
 
 import numpy as np
 
+from mm_pin.errors import InvalidInputError
+from mm_pin.model import dynamics
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.plants import compiled
 from mm_pin.plants.base import DisturbanceFn, Plant
 from mm_pin.plants.kernels import PlantKernel, solve
+from mm_pin.plants.loads import SupportLoads
 from mm_pin.validation import FloatArray
 
 
 class RollingPlant(Plant):
-    """The rolling plant of one robot (module docstring): exact while friction suffices."""
+    """The rolling plant of one robot (module docstring): exact while friction suffices.
+
+    Parameters
+    ----------
+    robot : MobileManipulator
+        The robot.
+    loads : SupportLoads or bool, optional
+        Log, at every step, the support loads ``N`` (n_contacts,) in [N] of these
+        :class:`~mm_pin.plants.loads.SupportLoads` (True: the robot's, with equal contact
+        stiffness) and the rolling constraint's forces ``lambda`` (3,) in [N]: lateral, long
+        left, long right (:func:`mm_pin.model.dynamics.constraint_forces`), at the step's state
+        under its total torque ``tau + tau_d``. :func:`mm_pin.experiments.support.load_history`
+        then reads them instead of recomputing them. Default False: nothing logged.
+    """
 
     name = "rolling"
 
-    def __init__(self, robot: MobileManipulator) -> None:
+    def __init__(self, robot: MobileManipulator, loads: SupportLoads | bool = False) -> None:
         super().__init__(robot)
         self._data = robot.model.createData()
         self._kernel: PlantKernel | None = None
         self._empty: Mapping[str, FloatArray] = {}
+        if loads is True:
+            loads = SupportLoads(robot)
+        elif loads is not False and not isinstance(loads, SupportLoads):
+            raise InvalidInputError(f"loads = {loads!r}, expected True, False or a SupportLoads")
+        elif isinstance(loads, SupportLoads) and loads.robot is not robot:
+            raise InvalidInputError(f"loads are of the robot {loads.robot.source}, not of the plant's {robot.source}")
+        self.loads: SupportLoads | None = loads or None
+        self._loads_data = robot.model.createData() if self.loads is not None else None
+
+    def signal_sizes(self) -> Mapping[str, int]:
+        if self.loads is None:
+            return {}
+        return {"N": len(self.loads.contacts), "lambda": 3}
+
+    def metadata(self) -> dict[str, Any]:
+        if self.loads is None:
+            return {"plant": self.name}
+        return {"plant": self.name, "load_stiffness": self.loads.stiffness.tolist()}
 
     def start(self, q: FloatArray, nu: FloatArray, tau: FloatArray, tau_d: FloatArray, dt: float) -> None:
         robot = self.robot
@@ -73,6 +107,7 @@ class RollingPlant(Plant):
     ) -> tuple[FloatArray, Mapping[str, FloatArray]]:
         a1 = self._nu_dot if self._a1 is None else self._a1
         self._a1 = None
+        signals = self._empty if self.loads is None else self._load_signals(a1, tau + tau_d)
         if not last:
             h = self._dt
             if disturbance is None:
@@ -81,7 +116,16 @@ class RollingPlant(Plant):
                 d_mid = disturbance(t + 0.5 * h)
                 d_end = disturbance(t + h)
                 self._next = self._step(self._q_pin, self._nu, a1, tau + d_mid, tau + d_end)
-        return a1, self._empty
+        return a1, signals
+
+    def _load_signals(self, nu_dot: FloatArray, total: FloatArray) -> Mapping[str, FloatArray]:
+        """The logged ``N`` and ``lambda`` at the current state, acceleration ``nu_dot`` and torque ``total``."""
+        assert self.loads is not None and self._loads_data is not None
+        robot = self.robot
+        lam = dynamics.constraint_forces(
+            robot.model, self._loads_data, robot.S_pin, robot.A_pin, robot.B_pin, self._q_pin, self._nu, total
+        )
+        return {"N": self.loads.normal_forces(self._q, self._nu, nu_dot), "lambda": lam}
 
     def finite(self) -> bool:
         q_pin, nu = self._next
@@ -93,4 +137,7 @@ class RollingPlant(Plant):
         self._nu_dot, self._M_r = self._accel(self._q_pin, self._nu, total)
 
     def native(self) -> Any:
-        return compiled.extension.RollingPlant(compiled.robot_model(self.robot))  # robot_model raises without it
+        model = compiled.robot_model(self.robot)  # raises when the extension is not built
+        if self.loads is None:
+            return compiled.extension.RollingPlant(model)
+        return compiled.extension.RollingPlant(model, *compiled.loads_arguments(self.robot, self.loads))

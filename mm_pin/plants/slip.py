@@ -9,7 +9,7 @@ omega) of the platform frame, the two wheel spins and the two arm joints, and
 with ``A`` the rolling constraint's rows (:func:`mm_pin.model.constraints.constraint_matrix`):
 ``A v`` are now the slip velocities, lateral at the contact line and longitudinal at each
 wheel's contact. ``lambda`` are the ground's forces along those rows, from a regularised
-Coulomb law per wheel on the slip vector ``s_i = (s_long_i, s_lat)``:
+Coulomb law per wheel on the slip vector ``s_i = (s_long_i, s_lat)``::
 
     F_i = -mu N_i s_i / sqrt(|s_i|^2 + (mu N_i / k)^2)
 
@@ -221,20 +221,10 @@ class SlipPlant(Plant):
         self._q, self._v = self.physical(self._q_pin, self._v_pin, self._q)
 
     def native(self) -> Any:
-        robot, loads, ff = self.robot, self.loads, self.loads.free_flyer
-        model = compiled.robot_model(robot)  # raises when the extension is not built
+        model = compiled.robot_model(self.robot)  # raises when the extension is not built
         return compiled.extension.SlipPlant(
             model,
-            compiled.joint_tuples(ff),
-            np.asarray(ff.armature, dtype=np.float64),
-            np.asarray(ff.gravity.vector, dtype=np.float64),
-            np.ascontiguousarray(robot.A_pin),
-            np.ascontiguousarray(robot.B_pin),
-            np.ascontiguousarray(loads.distribution),
-            list(loads.ff_q),
-            list(loads.ff_v),
-            list(loads.ff_angle),
-            float(robot.geometry.root_height),
+            *compiled.loads_arguments(self.robot, self.loads),
             float(self.model.mu),
             float(self.model.stiffness),
         )
