@@ -1,5 +1,6 @@
 # make run         : create .venv, install mm_pin, run the main job on the packaged robot
 # make test        : create .venv if needed, install, lint (ruff, mypy), run the whole test suite
+# make docs        : build the manual (Sphinx, docs/) into docs/_build/html, every warning an error
 # make test-latest : the same on a copy of this checkout, with the newest releases instead of constraints.txt
 # make constraints : write constraints.txt from .venv (after the suite passed in it)
 PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
@@ -7,13 +8,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_STAMP := $(VENV)/.installed-run
+DOCS_STAMP := $(VENV)/.installed-docs
 # The versions with which the suite last passed, for the install and for the build of the compiled loop.
 # CONSTRAINTS= (empty) installs the newest releases instead: that is what test-latest does.
 CONSTRAINTS ?= constraints.txt
 PINS := $(if $(CONSTRAINTS),-c $(CONSTRAINTS) --build-constraint $(CONSTRAINTS))
 LATEST := .latest
 
-.PHONY: run test test-latest lint constraints clean
+.PHONY: run test docs test-latest lint constraints clean
 
 # The compiled loop (csrc/) is built by the install: a change to it reinstalls. `make run` installs mm_pin and
 # what it needs at run time only; `make test` adds the dev extras (test tools, the peers drake and mujoco) on top,
@@ -28,6 +30,17 @@ $(STAMP): $(RUN_STAMP)
 	$(BIN)/python -c "import tomllib; print('\\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['dev']))" > $(VENV)/dev-requirements.txt
 	$(BIN)/python -m pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -r $(VENV)/dev-requirements.txt
 	touch $(STAMP)
+
+$(DOCS_STAMP): $(RUN_STAMP)
+	$(BIN)/python -c "import tomllib; print('\\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['docs']))" > $(VENV)/docs-requirements.txt
+	$(BIN)/python -m pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) -r $(VENV)/docs-requirements.txt
+	touch $(DOCS_STAMP)
+
+# The manual: the guide (docs/*.md), the validation pages and the API reference generated from the docstrings
+# (docs/apigen.py), built from scratch with every warning an error.
+docs: $(DOCS_STAMP)
+	$(BIN)/python -m sphinx -W --keep-going -E -q -b html docs docs/_build/html
+	@echo "the manual is in docs/_build/html/index.html"
 
 # The main job: every controller on the feasible start (the circle entered at rest, within the drives'
 # limits), then the paper's own unlimited run beside it.

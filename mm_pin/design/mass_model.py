@@ -20,7 +20,7 @@ Pinocchio at random configurations (1e-10 relative): a robot whose M_r is not ca
 refused, naming the coordinate when one is at fault.
 
 From the coefficients, since ``|exp(1j k theta)| = 1`` and ``|u^k| <= 1`` in the box, every
-entry's derivatives are bounded over the whole box by
+entry's derivatives are bounded over the whole box by::
 
     |d M_ab / dx_i|     <= sum_k |C_k,ab| w1_i(k_i),   w1 = |k|  (revolute),  k / half_i      (prismatic)
     |d2 M_ab / dx_i^2|  <= sum_k |C_k,ab| w2_i(k_i),   w2 = k^2  (revolute),  k (k-1) / half_i^2 (prismatic)
@@ -32,7 +32,7 @@ packaged two-joint arm the model and its curvature bounds are those of the origi
 The same holds in the positive semi-definite order, matrix by matrix: with ``psi`` the
 coordinate's derivative of a basis function (``|psi| <= w``) and ``|A|`` the matrix absolute
 value of a symmetric ``A`` (``-|A| <= a A <= |A|`` for ``|a| <= 1``),
-``Re(C_k psi) = Re C_k Re psi - Im C_k Im psi`` lies between ``-+ w (|Re C_k| + |Im C_k|)``, so
+``Re(C_k psi) = Re C_k Re psi - Im C_k Im psi`` lies between ``-+ w (|Re C_k| + |Im C_k|)``, so::
 
     -G_i <= d M / dx_i <= G_i,      G_i = sum_k w1_i(k_i) (|Re C_k| + |Im C_k|)
     -H_i <= d2 M / dx_i^2 <= H_i,   H_i = sum_k w2_i(k_i) (|Re C_k| + |Im C_k|)

@@ -22,7 +22,7 @@ from mm_pin.plants.slip import SlipModel
 from mm_pin.sim.result import SimResult
 from mm_pin.validation import FloatArray, as_positive
 
-__all__ = ["LoadHistory", "load_history", "support_loads"]
+__all__ = ["LoadHistory", "load_history", "logged_loads", "support_loads"]
 
 
 @dataclass(frozen=True)

@@ -290,7 +290,7 @@ class RACLaw(Law):
     gains : RACGains
         RAC gains, one per task row.
     torque_limit : array_like, shape (n,), optional
-        Saturation |tau_i| <= limit_i in [N m].
+        Saturation ``|tau_i| <= limit_i`` in [N m].
     """
 
     needs = KINEMATIC_QUANTITIES
@@ -364,7 +364,7 @@ class RAC(RACLaw):
         Diagonal inertia in [kg m^2], actuator order (for the packaged robot wheel L,
         wheel R, joint 1, joint 2).
     torque_limit : array_like, shape (n,), optional
-        Saturation |tau_i| <= limit_i in [N m].
+        Saturation ``|tau_i| <= limit_i`` in [N m].
     """
 
     name = "rac"

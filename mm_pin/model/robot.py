@@ -61,7 +61,7 @@ from mm_pin.validation import FloatArray, IntArray, as_vector, check_overflow
 _ROOT_JOINT = "root_joint"
 #: The frame Pinocchio's model gets for F when the robot is given a ``platform_point``.
 PLATFORM_POINT = "platform_point"
-#: Longest dimension (r, b, |d|, link lengths) accepted from a URDF, in [m].
+#: Longest dimension (r, b, ``|d|``, link lengths) accepted from a URDF, in [m].
 MAX_LENGTH = 1000.0
 
 

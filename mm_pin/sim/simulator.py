@@ -70,7 +70,7 @@ class Bounds:
     Attributes
     ----------
     nu_max : float
-        Largest admissible |nu_i| in [rad/s].
+        Largest admissible ``|nu_i|`` in [rad/s].
     joint_limits : bool
         Stop when an arm joint leaves its URDF position limits (the model has no
         mechanical stops, so the run would no longer be physical).

@@ -44,7 +44,7 @@ class MarginsAt:
     stable : bool
         Every non-structural pole of the frozen-time model inside the unit circle.
     spectral_radius : float
-        Largest |z| of the non-structural poles.
+        Largest ``|z|`` of the non-structural poles.
     disk_margin, disk_gain_margin, disk_phase_margin_deg : float
         Disk margins at the plant input (NaN where unstable).
     critical_loop : str
@@ -52,9 +52,9 @@ class MarginsAt:
     gain_interval : tuple of float
         That loop's gain interval.
     drift_nu_dot : float
-        |nu_dot| in [rad/s^2] at the point (0 at an equilibrium).
+        ``|nu_dot|`` in [rad/s^2] at the point (0 at an equilibrium).
     drift_tau : float
-        |tau_cmd - tau_m| in [N m]: how far the law's command is from the measured torque.
+        ``|tau_cmd - tau_m|`` in [N m]: how far the law's command is from the measured torque.
     """
 
     t: float

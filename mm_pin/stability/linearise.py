@@ -831,7 +831,7 @@ class ClosedLoopModel:
         return np.asarray(np.linalg.eigvals(self.A_cl), dtype=np.complex128)
 
     def spectral_radius(self) -> float:
-        """Largest |z| over all poles."""
+        """Largest ``|z|`` over all poles."""
         return float(np.abs(self.poles()).max())
 
     def marginal_poles(self, tol: float = POLE_TOL) -> int:
@@ -848,7 +848,7 @@ class ClosedLoopModel:
         return int(np.sum(structural(self.poles())))
 
     def growth_radius(self) -> float:
-        """Largest |z| over the poles that are not structural (z = 1)."""
+        """Largest ``|z|`` over the poles that are not structural (z = 1)."""
         z = self.poles()
         return float(np.abs(z[~structural(z)]).max(initial=0.0))
 

@@ -94,7 +94,7 @@ class StabilityReport:
     ``verdict`` is ``"stable"`` (every pole but the structural ones at z = 1 inside
     ``|z| < 1 - POLE_TOL``), ``"marginal"`` (the largest of them within ``POLE_TOL`` of the
     unit circle: round-off decides its side, so no margin is claimed) or ``"unstable"``;
-    ``stable`` is ``verdict == "stable"``. ``spectral_radius`` is the largest |z| of the
+    ``stable`` is ``verdict == "stable"``. ``spectral_radius`` is the largest ``|z|`` of the
     non-structural poles; ``marginal_poles`` counts the poles within ``POLE_TOL`` of the
     circle (the structural ones at z = 1 among them) and ``unstable_poles`` those beyond
     it (:mod:`mm_pin.stability.poles`). Rates are ``-Re(ln z)/Ts`` in [rad/s].

@@ -120,7 +120,7 @@ def afc_estimate_figure(run: SimResult, title: str = "AFC estimate against the d
 
 
 def stability_map_figure(stability_map: StabilityMap, marks: Mapping[str, tuple[float, float]] | None = None) -> Figure:
-    """A :class:`~mm_pin.stability.maps.StabilityMap`: its margin as colour, the boundary |z| = 1 in red.
+    """A :class:`~mm_pin.stability.maps.StabilityMap`: its margin as colour, the boundary ``|z| = 1`` in red.
 
     ``marks`` maps a label (``"paper"``, ``"tuned"``) to a point (x, y) to mark.
     """

@@ -1,0 +1,70 @@
+"""The manual: every public name has one place in the API reference, and it builds without a warning."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "docs"))
+
+import apigen  # noqa: E402
+
+
+def test_every_public_name_is_documented_once_where_it_is_defined() -> None:
+    """Each name of each public module (its __all__, else what it defines) resolves to one documented entry."""
+    places = apigen.documented()
+    targets = [e.target for e in places.values()]
+    assert len(targets) == len(set(targets))
+    modules = apigen.public_modules()
+    assert {m.__name__ for m in modules} >= {"mm_pin", "mm_pin.plants.rolling", "mm_pin.stability.margins"}
+    missing = [
+        f"{m.__name__}.{name}"
+        for m in modules
+        for name in apigen.public_names(m)
+        if apigen.home_of(m, name, places) is None
+    ]
+    assert missing == []
+    # mm_pin's own names are all re-exports, each linked to the module that defines it
+    top = importlib.import_module("mm_pin")
+    for name in top.__all__:
+        home = apigen.home_of(top, name, places)
+        assert home is not None and home.module != "mm_pin"
+        assert getattr(importlib.import_module(home.module), name) is getattr(top, name)
+
+
+def test_a_private_helper_is_not_a_public_name() -> None:
+    from mm_pin.experiments import support
+
+    names = apigen.public_names(support)
+    assert "load_history" in names and "_computed_loads" not in names
+    assert "FloatArray" not in names  # imported there, documented where it is defined
+
+
+@pytest.mark.skipif(importlib.util.find_spec("sphinx") is None, reason="sphinx is not installed (the docs extra)")
+def test_the_manual_builds_without_a_warning_and_indexes_every_public_name(tmp_path: Path) -> None:
+    """`make docs`'s build (every warning an error), then its inventory holds every documented entry."""
+    out = tmp_path / "html"
+    done = subprocess.run(
+        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-E", "-q", "-b", "html", "docs", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-4000:]
+    from sphinx.util.inventory import InventoryFile
+
+    with open(out / "objects.inv", "rb") as f:
+        inventory = InventoryFile.load(f, "", lambda base, uri: uri)
+    indexed = {name for kind, objects in inventory.items() if kind.startswith("py:") for name in objects}
+    unindexed = sorted(e.target for e in apigen.documented().values() if e.target not in indexed)
+    assert unindexed == []
+    for page in ("index", "simulation", "cli", "configuration", "examples", "api/mm_pin"):
+        assert (out / f"{page}.html").exists(), page
+    assert "mm-pin simulate" in (out / "cli.html").read_text()
