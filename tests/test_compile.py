@@ -322,3 +322,125 @@ def test_the_bounds_checked_development_mode_names_an_index_past_the_end(tmp_pat
     assert plain.returncode == 0 and checked.returncode == 0, (plain.stderr, checked.stderr)
     assert plain.stdout.strip() == "completed compiled"
     assert checked.stdout.startswith("stopped: law 'oob' raised IndexError at t = 0 s: index 40 is out of bounds")
+
+
+# ---------------------------------------------------------------------------------------------- the cache key
+
+WRAP_LAW = (
+    "import numpy as np\nimport mm_pin as mp\n\n\n"
+    "def wrap_step(t, y, mq, ref, x, p):\n    return -p.gain * mp.wrap_angle(y.nu), x, np.zeros(0)\n\n\n"
+    "class Wrap(mp.Law):\n    name = 'wrap'\n    parameters = {'gain': 1}\n    step = staticmethod(wrap_step)\n\n"
+    "    def params(self):\n        return {'gain': 2.0}\n"
+)
+
+
+def test_the_key_is_the_same_whatever_was_compiled_or_imported_before(
+    tmp_path: Path, robot: mp.MobileManipulator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The key of a law depends on what it calls, not on what the process did: compiling a law that calls
+    wrap_angle (numba then holds it), or importing a file with an unrelated jitable helper, changes nothing."""
+    monkeypatch.setenv("MM_PIN_CACHE_DIR", str(tmp_path / "cache"))
+    g = mp.TUNED_GAINS
+    rac = mp.RACAFC(robot, mp.paper_reference(), g.rac, g.IN)
+    spec = rac.spec_for(robot.layout)
+    before = _compile._digest(type(rac).step, spec)
+    wrap = _module(tmp_path / "wrap_law.py", WRAP_LAW.replace("import numpy as np\n", "", 1)).Wrap()
+    assert _compile.compiled_step(type(wrap).step, wrap.spec_for(robot.layout), required=True) is not None
+    helper = "import mm_pin as mp\n\n\n@mp.jitable\ndef unrelated(x):\n    return 3.0 * x\n"
+    _module(tmp_path / "other_helpers.py", helper)
+    assert _compile._digest(type(rac).step, spec) == before
+    assert "unrelated" not in [f.__name__ for f in _compile.dependencies(type(rac).step)[0]]
+
+
+def test_a_helper_without_a_source_file_is_keyed_by_its_code(tmp_path: Path, robot: mp.MobileManipulator) -> None:
+    """A helper made by exec (a notebook's, a generated one): the law is still cached, keyed by the helper's code."""
+    law = (
+        "import mm_pin as mp\n\nns = {}\nexec('def twice(v):\\n    return FACTOR * v\\n', {'FACTOR': 2.0}, ns)\n"
+        "twice = mp.jitable(ns['twice'])\n\n\n"
+        "def step(t, y, mq, ref, x, p):\n    return twice(y.nu), x, np.zeros(0)\n"
+    )
+    module = _module(tmp_path / "exec_law.py", law)
+    spec = _law(module.step).spec_for(robot.layout)
+    first = _compile._digest(module.step, spec)
+    assert first is not None
+    assert [f.__name__ for f in _compile.dependencies(module.step)[0]] == ["twice"]
+    changed = _module(tmp_path / "exec_law2.py", law.replace("return FACTOR * v", "return FACTOR * v + 0.0"))
+    assert _compile._digest(changed.step, spec) != first  # (another file too: the helper's code differs)
+
+
+def test_a_numba_helper_in_another_file_is_in_the_key(tmp_path: Path, robot: mp.MobileManipulator) -> None:
+    """An @numba.njit helper beside the law: editing its file changes the key (the old machine code never runs)."""
+    (tmp_path / "njit_helper.py").write_text("import numba\n\n\n@numba.njit\ndef scale(v):\n    return -1.5 * v\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        module = _module(
+            tmp_path / "njit_law.py",
+            "from njit_helper import scale\n\n\n"
+            "def step(t, y, mq, ref, x, p):\n    return scale(y.nu), x, np.zeros(0)\n",
+        )
+    finally:
+        sys.path.remove(str(tmp_path))
+    spec = _law(module.step).spec_for(robot.layout)
+    first = _compile._digest(module.step, spec)
+    assert [f.__name__ for f in _compile.dependencies(module.step)[0]] == ["scale"]
+    (tmp_path / "njit_helper.py").write_text("import numba\n\n\n@numba.njit\ndef scale(v):\n    return -0.5 * v\n")
+    assert _compile._digest(module.step, spec) != first
+    sys.modules.pop("njit_helper", None)
+
+
+def test_one_file_compiles_once_however_it_was_imported(
+    tmp_path: Path, robot: mp.MobileManipulator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """As a module (``sliding_mode``) and as ``file.py:Name``: one key, one compile, one adapter."""
+    from mm_pin.experiments.scenarios import load_object
+
+    monkeypatch.setenv("MM_PIN_CACHE_DIR", str(tmp_path / "cache"))
+    path = tmp_path / "once_law.py"
+    path.write_text(WRAP_LAW.replace("'wrap'", "'once'"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    as_module = importlib.import_module("once_law").Wrap
+    as_file = load_object(f"{path}:Wrap")
+    assert as_module is not as_file
+    specs = [cls().spec_for(robot.layout) for cls in (as_module, as_file)]
+    assert _compile._digest(as_module.step, specs[0]) == _compile._digest(as_file.step, specs[1])
+    first = _compile.compiled_step(as_module.step, specs[0], required=True)
+    second = _compile.compiled_step(as_file.step, specs[1], required=True)
+    assert first is not None and second is not None and first.address == second.address
+    sys.modules.pop("once_law", None)
+
+
+def test_two_laws_compiled_in_either_order_in_fresh_processes_hit_the_cache(tmp_path: Path) -> None:
+    """The issue's criterion: a process compiles a built-in law and a user's (both call wrap_angle), a fresh one
+    using them in the other order, with another user file imported first, compiles none."""
+    import os
+    import subprocess
+
+    (tmp_path / "wrap_law.py").write_text(WRAP_LAW)
+    (tmp_path / "other_helpers.py").write_text("import mm_pin as mp\n\n\n@mp.jitable\ndef other(x):\n    return x\n")
+    code = (
+        "import logging, sys\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "logging.basicConfig(level=logging.INFO, format='%(name)s: %(message)s')\n"
+        "import mm_pin as mp\nfrom mm_pin.laws import compile as c\n"
+        "robot = mp.MobileManipulator.from_urdf()\n"
+        "g = mp.TUNED_GAINS\n"
+        "for name in sys.argv[1:]:\n"
+        "    if name.startswith('import '):\n"
+        "        __import__(name.split()[1])\n"
+        "        continue\n"
+        "    if name == 'rac-afc':\n"
+        "        law = mp.RACAFC(robot, mp.paper_reference(), g.rac, g.IN)\n"
+        "    else:\n"
+        "        module, cls = name.split(':')\n"
+        "        law = getattr(__import__(module), cls)()\n"
+        "    assert c.compiled_step(type(law).step, law.spec_for(robot.layout), required=True) is not None\n"
+    )
+    env = {**os.environ, "MM_PIN_CACHE_DIR": str(tmp_path / "cache")}
+    orders = (("rac-afc", "wrap_law:Wrap"), ("import other_helpers", "wrap_law:Wrap", "rac-afc"))
+    runs = [
+        subprocess.run([sys.executable, "-c", code, *order], capture_output=True, text=True, env=env, timeout=900)
+        for order in orders
+    ]
+    assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
+    assert runs[0].stderr.count("compiling law") == 2
+    assert "compiling law" not in runs[1].stderr, runs[1].stderr

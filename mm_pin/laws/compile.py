@@ -15,13 +15,16 @@ which returns 0, or 1 when the step raised or its outputs do not have the declar
 message). No ``fastmath``: the compiled and plain forms must agree to round-off.
 
 Caching: the adapter is a small module generated on disk (:func:`cache_dir`), named by a
-digest of the step's own file, of every file of mm_pin's jitable helpers, of the layout
-and the parameter blocks' sizes and of numba's and Python's versions, and compiled with
-numba's ``cache=True``; a later process loads
-the machine code instead of compiling (about 5-10 s the first time per law). A change to
-any of those files makes a new digest, so a stale cache is never used. A helper in another
-file of the user's is not covered: :func:`clear_cache` then. Where no cache folder is
-writable, the adapter is built in memory each process.
+digest (:func:`_digest`) of the step's code and file, of the code and files of the helpers it
+calls (jitable, compiled-form and ``@numba.njit`` functions, found from its code:
+:func:`dependencies`), of the constants they read, of the layout and the parameter blocks'
+sizes and of numba's and Python's versions, and compiled with numba's ``cache=True``; a later
+process loads the machine code instead of compiling (about 5-10 s the first time per law).
+The digest is the same whatever the process compiled or imported before, and however the
+step's file was imported; a change to any of those files makes a new digest, so a stale cache
+is never used. A helper reached in a way the digest cannot see (through an object's attribute
+or a function argument) is not covered: :func:`clear_cache` then. Where no cache folder is
+writable, the adapter is built in a temporary folder each process.
 
 numba is optional: without it every law runs as plain Python (:func:`available`).
 
@@ -37,7 +40,6 @@ import hashlib
 import importlib.util
 import inspect
 import logging
-import marshal
 import os
 import shutil
 import sys
@@ -232,42 +234,136 @@ def cache_dir() -> Path | None:
     return path if os.access(path, os.W_OK) else None
 
 
-def _code_bytes(fn: Any) -> bytes:
-    """The function's compiled code as bytes (what runs, whatever its file now says)."""
-    code = getattr(fn, "__code__", None)
-    return b"" if code is None else marshal.dumps(code)
+def _fingerprint(h: Any, value: Any) -> None:
+    """Feed ``value`` into the hash ``h`` canonically: a code object by what it executes, not by ``marshal``.
+
+    (``marshal`` writes back-references where an object's reference count is above one, so one
+    function's bytes change once numba has compiled it.) Line numbers and file names are left out:
+    the files are hashed whole where they exist.
+    """
+    if isinstance(value, type(_fingerprint.__code__)):
+        h.update(b"code:")
+        for attr in ("co_argcount", "co_posonlyargcount", "co_kwonlyargcount", "co_nlocals", "co_flags"):
+            h.update(str(getattr(value, attr)).encode())
+        h.update(value.co_code)
+        for attr in ("co_qualname", "co_names", "co_varnames", "co_freevars", "co_cellvars"):
+            h.update(repr(getattr(value, attr)).encode())
+        for const in value.co_consts:
+            _fingerprint(h, const)
+    elif isinstance(value, (tuple, frozenset)):
+        h.update(f"{type(value).__name__}({len(value)}):".encode())
+        for item in sorted(value, key=repr) if isinstance(value, frozenset) else value:
+            _fingerprint(h, item)
+    elif isinstance(value, np.ndarray):
+        h.update(f"ndarray{value.dtype.str}{value.shape}:".encode())
+        h.update(np.ascontiguousarray(value).tobytes())
+    else:
+        h.update(f"{type(value).__name__}:{value!r};".encode())
+
+
+def _names(code: Any) -> set[str]:
+    """Every global and attribute name a code object and the code objects nested in it read."""
+    out = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, type(code)):
+            out |= _names(const)
+    return out
+
+
+def _python_function(obj: Any) -> Any:
+    """The Python function behind ``obj`` (a numba dispatcher's ``py_func``), or None."""
+    fn = getattr(obj, "py_func", obj)
+    return fn if inspect.isfunction(fn) else None
+
+
+def dependencies(step: StepFunction) -> tuple[tuple[Any, ...], dict[str, Any]]:
+    """The compiled helpers ``step`` calls, transitively, and the global constants they all read.
+
+    A helper is a :func:`~mm_pin.laws.linalg.jitable` function, a primitive with a
+    :func:`~mm_pin.laws.linalg.compiled_form` (its numba form included) or a numba-compiled
+    function (``@numba.njit``), reached by name from the step's globals, directly or as an
+    attribute of a module it names (``mp.task_error``). What else the process has imported
+    or compiled plays no part. Constants: numbers, strings, tuples and arrays named by the
+    code, keyed ``module.name``.
+    """
+    helpers = {id(f): f for f in jitable_helpers()}
+    forms = dict(compiled_forms())
+    helpers.update({id(f): f for f in forms})
+    found: dict[int, Any] = {}
+    constants: dict[str, Any] = {}
+    todo = [step]
+    while todo:
+        fn = todo.pop()
+        names = _names(fn.__code__)
+        scope = getattr(fn, "__globals__", {})
+        candidates = []
+        for name in names:
+            obj = scope.get(name)
+            if inspect.ismodule(obj):
+                candidates += [getattr(obj, attr, None) for attr in names]
+            elif isinstance(obj, (bool, int, float, complex, str, bytes, tuple, np.ndarray)):
+                constants[f"{getattr(fn, '__module__', '?')}.{name}"] = obj
+            else:
+                candidates.append(obj)
+        for cell in fn.__closure__ or ():
+            try:
+                candidates.append(cell.cell_contents)
+            except ValueError:  # an empty cell
+                continue
+        for obj in candidates:
+            helper = _python_function(obj)
+            if helper is None or id(helper) in found or helper is step:
+                continue
+            if id(helper) in helpers or helper is not obj:  # a registered helper, or a numba dispatcher's
+                found[id(helper)] = helper
+                todo.append(helper)
+                if helper in forms:
+                    found[id(forms[helper])] = forms[helper]
+                    todo.append(forms[helper])
+    return tuple(sorted(found.values(), key=lambda f: f"{f.__module__}.{f.__qualname__}")), constants
 
 
 def _digest(step: StepFunction, spec: LawSpec) -> str | None:
-    """A digest of everything the compiled step depends on, or None when its source file is unknown.
+    """A digest of everything the compiled step depends on, or None when the step's source file is unknown.
 
-    It covers the code objects of the step and of every registered helper (what this process
-    imported, even if a file has changed since), the files they come from (module-level
-    constants and other functions), the layout and the parameter blocks' sizes
+    It covers the step's code and the code of every helper it calls (:func:`dependencies`: what
+    this process imported, even if a file has changed since), the files they come from
+    (module-level constants and other functions), the global constants they read, the
+    step's file and qualified name (not its module's name: one file compiles once, whether
+    imported as a module or as ``file.py:Name``), the layout and the parameter blocks' sizes
     (:attr:`LawSpec.digest`), numba's and Python's versions and numba's bounds-check setting.
+    A helper without a source file (defined in a notebook or by ``exec``) is keyed by its code
+    and constants alone.
     """
-    fns = (step, *jitable_helpers(), *(f for pair in compiled_forms() for f in pair))
+    try:
+        step_file = inspect.getsourcefile(step)
+    except TypeError:
+        return None
+    if step_file is None or not Path(step_file).is_file():
+        return None  # a source known only to linecache (an IPython cell): no disk cache
+    helpers, constants = dependencies(step)
     h = hashlib.sha256()
     # NUMBA_BOUNDSCHECK=1 (the development mode: an index past an array's end raises) compiles other code.
     checks = numba.config.BOUNDSCHECK
     h.update(f"{_ADAPTER_VERSION} {numba.__version__} {sys.version} boundscheck={checks}".encode())
-    h.update(f"{step.__module__}.{step.__qualname__}".encode())
+    h.update(f"{Path(step_file).resolve()}:{step.__qualname__}".encode())
     h.update(spec.digest.encode())
-    files = set()
-    for fn in fns:
-        h.update(_code_bytes(fn))
+    files = {str(Path(step_file).resolve())}
+    for fn in (step, *helpers):
+        h.update(f"{fn.__qualname__}:".encode())
+        _fingerprint(h, fn.__code__)
         try:
-            files.add(inspect.getsourcefile(fn))
+            source = inspect.getsourcefile(fn)
         except TypeError:
-            return None
-    if None in files:
-        return None
-    for name in sorted(str(f) for f in files):
+            source = None
+        if source is not None and Path(source).is_file():
+            files.add(str(Path(source).resolve()))
+    for key in sorted(constants):
+        h.update(key.encode())
+        _fingerprint(h, constants[key])
+    for name in sorted(files):
         h.update(name.encode())
-        try:
-            h.update(Path(name).read_bytes())
-        except OSError:  # a source known only to linecache (an IPython cell): no disk cache
-            return None
+        h.update(Path(name).read_bytes())
     return h.hexdigest()[:20]
 
 
