@@ -393,18 +393,26 @@ struct RobotModel {
         for (int c = 0; c < r.count; ++c) Jdot_nu(r.row + c) = a(r.comp + c);
       }
     });
+    frame_positions(phys, p);
+    if (heading >= 0) J.row(heading) = heading_row.transpose();
+    for (const auto& r : posture) J(r[0], r[1]) = 1.0;
+  }
+
+  // The task position alone (mm_pin.model.dynamics.task_position) at Pinocchio's q and the physical phys.
+  void task_position(const Vec& q, const double* phys, Vec& p) {
+    pin::forwardKinematics(model, data, q);
+    frame_positions(phys, p);
+  }
+
+  // The task rows of p from the joint placements of the last forward kinematics: the frames' origins, the
+  // heading and the posture rows (read from the physical configuration phys).
+  void frame_positions(const double* phys, Vec& p) {
     for (const auto& r : frames) {
       const Eigen::Vector3d x = pin::updateFramePlacement(model, data, r.fid).translation();
       for (int c = 0; c < r.count; ++c) p(r.row + c) = x(r.comp + c);
     }
-    if (heading >= 0) {
-      J.row(heading) = heading_row.transpose();
-      p(heading) = phys[2];
-    }
-    for (const auto& r : posture) {
-      J(r[0], r[1]) = 1.0;
-      p(r[0]) = phys[r[2]];
-    }
+    if (heading >= 0) p(heading) = phys[2];
+    for (const auto& r : posture) p(r[0]) = phys[r[2]];
   }
 };
 
@@ -1232,6 +1240,22 @@ py::tuple task_kinematics(RobotModel& km, const RowArray& q, const RowArray& nu)
   return py::make_tuple(po, Jo, ao);
 }
 
+// RobotModel::task_position of every row of the physical configurations Q (N, nq): (N, n_task).
+OutArray task_positions(RobotModel& km, const RowArray& Q) {
+  if (Q.ndim() != 2 || Q.shape(1) != km.nq) throw std::invalid_argument("Q must be (N, nq)");
+  const py::ssize_t rows = Q.shape(0);
+  OutArray out({rows, static_cast<py::ssize_t>(km.n_task)});
+  Vec q_pin = Vec::Zero(km.model.nq), p(km.n_task);
+  const double* q = Q.data();
+  double* o = out.mutable_data();
+  for (py::ssize_t k = 0; k < rows; ++k, q += km.nq, o += km.n_task) {
+    km.to_pin(q, q_pin);
+    km.task_position(q_pin, q, p);
+    std::copy(p.data(), p.data() + km.n_task, o);
+  }
+  return out;
+}
+
 // The floor of bench/bench_closed_loop.py called from C++: mean wall time in [s] of `calls`
 // repetitions of 4 x (crba + nonLinearEffects) + the task kinematics' Pinocchio calls at
 // Pinocchio's (q, v). Pinocchio's own work per closed-loop step, without any call overhead.
@@ -1302,6 +1326,7 @@ PYBIND11_MODULE(_closed_loop, m) {
       .def_property_readonly("contacts", &SlipPlant::contacts);
   m.def("crba_nle", &crba_nle, py::arg("model"), py::arg("q"), py::arg("v"));
   m.def("task_kinematics", &task_kinematics, py::arg("model"), py::arg("q"), py::arg("nu"));
+  m.def("task_positions", &task_positions, py::arg("model"), py::arg("Q"));
   m.def("floor_step_seconds", &floor_step_seconds, py::arg("model"), py::arg("q"), py::arg("v"), py::arg("calls"));
   m.def("run_loop", &run_loop, py::arg("plant"), py::arg("law_model"), py::arg("config"), py::arg("law"),
         py::arg("inputs"), py::arg("logs"), py::arg("callback"));

@@ -528,3 +528,14 @@ def test_log_every_is_validated(robot: MobileManipulator) -> None:
     for bad in (0, -1, 2.5, True):
         with pytest.raises(InvalidInputError, match="log_every"):
             Simulator(robot).run(controller, q0, nu0, 0.01, log_every=bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("which", ["robot", "flipped_robot"])
+def test_the_compiled_task_positions_are_pythons(which: str, request: Any) -> None:
+    """One C++ call over a run's configurations gives Python's task positions (the track errors read them)."""
+    robot: MobileManipulator = request.getfixturevalue(which)
+    q = np.array([state[0] for state in random_states(7, 50, robot)])
+    q[:, 0:2] *= 100.0  # far from the origin, as after a long run
+    p = compiled.task_positions(robot, q)
+    assert p.shape == (50, robot.layout.task.size)
+    np.testing.assert_allclose(p, robot.task_positions(q), rtol=0, atol=1e-12)

@@ -66,7 +66,7 @@ def track_errors(robot: MobileManipulator, result: SimResult, reference: TaskRef
     t = result.t[::stride]
     q = result.q[::stride]
     ref = reference.path(t)
-    pos = robot.task_positions(q) if len(q) else np.zeros((0, task.size))
+    pos = _task_positions(robot, q) if len(q) else np.zeros((0, task.size))
     E = [task.index(r) for r in ("x_E", "y_E", "z_E") if r in task.rows]
     F_rows = [task.index("x_F"), task.index("y_F")]
     phi = task.index("phi")
@@ -74,6 +74,15 @@ def track_errors(robot: MobileManipulator, result: SimResult, reference: TaskRef
     F = np.linalg.norm(pos[:, F_rows] - ref[:, F_rows], axis=1)
     heading = (ref[:, phi] - pos[:, phi] + np.pi) % (2 * np.pi) - np.pi
     return TrackErrors(t, tip, F, heading)
+
+
+def _task_positions(robot: MobileManipulator, q: FloatArray) -> FloatArray:
+    """The task positions of the rows of ``q``: the compiled loop's in one call where it is built, else Python's."""
+    from mm_pin.plants import compiled
+
+    if compiled.available() and q.ndim == 2 and q.shape[1] == robot.layout.nq and np.isfinite(q).all():
+        return compiled.task_positions(robot, q)
+    return robot.task_positions(q)  # the reference, and what refuses (naming a bad row)
 
 
 def static_normal_forces(robot: MobileManipulator, q: FloatArray) -> FloatArray:
