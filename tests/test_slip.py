@@ -235,3 +235,21 @@ def test_a_slip_run_too_long_for_the_memory_is_refused_before_it_starts(
     q0, nu0 = paper_initial_state(robot)
     with pytest.raises(InvalidInputError, match=r"a run of 1000 s at dt = 0.0001 s .* needs about .* GB of memory"):
         simulate_slip(robot, _ramped_law(robot, "rac"), q0, nu0, 1000.0)
+
+
+def test_a_stiffness_beyond_what_the_arithmetic_resolves_is_refused(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """1e30 ran to a 0.5 mm wrong answer without a word, 1e300 'diverged' at t = 0: refused, saying why, everywhere."""
+    from mm_pin.errors import InvalidInputError
+    from mm_pin.experiments.config import load_config
+    from mm_pin.experiments.scenarios import Scenario
+    from mm_pin.plants.slip import MAX_STIFFNESS
+
+    assert SlipModel(MAX_STIFFNESS).stiffness == MAX_STIFFNESS
+    with pytest.raises(InvalidInputError, match=r"stiffness = 1e\+30 N s/m, expected at most 1e\+12: .*rolling"):
+        SlipModel(1e30)
+    with pytest.raises(InvalidInputError, match=r"slip_stiffness = 1e\+300 N s/m, expected at most 1e\+12"):
+        Scenario("none", plant="slip", slip_stiffness=1e300)
+    config = tmp_path / "stiff.toml"
+    config.write_text('[scenario]\nplant = "slip"\nslip_stiffness = 1e19\n')
+    with pytest.raises(InvalidInputError, match=r"config key \[scenario\]\.slip_stiffness = 1e\+19 N s/m"):
+        load_config(config)

@@ -49,7 +49,7 @@ Example (every key shown)::
     start = "paper"            # "paper" (the paper's start) or "ramped" (entered from rest; with a [task]: its default)
     ramp_time = 3.0            # s, > 0: T of the ramped start (and of a [task]'s)
     plant = "rolling"          # "rolling" or "slip" (the plant that can slip; dt 0.1 ms by default)
-    slip_stiffness = 1e5       # N s/m, > 0: the slip plant's friction slope at zero slip
+    slip_stiffness = 1e5       # N s/m, in (0, 1e12]: the slip plant's friction slope at zero slip
 
 Every unknown key, wrong type or out-of-range value raises
 :class:`~mm_pin.errors.InvalidInputError` naming the key, for example
@@ -83,6 +83,7 @@ from mm_pin.experiments.scenarios import (
 from mm_pin.experiments.tasks import CircleTask
 from mm_pin.laws import RACGains
 from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants.slip import check_stiffness
 from mm_pin.sensors import SensorSpec
 
 #: The gain set names: the packaged robot's two, and the default for any robot (:func:`default_gains`:
@@ -359,7 +360,10 @@ def parse_config(data: Mapping[str, Any], *, source: str | Path | None = None) -
     if "ramp_time" in scenario:
         values["ramp_time"] = _number(scenario["ramp_time"], "[scenario].ramp_time", allow_zero=False)
     if "slip_stiffness" in scenario:
-        values["slip_stiffness"] = _number(scenario["slip_stiffness"], "[scenario].slip_stiffness", allow_zero=False)
+        values["slip_stiffness"] = check_stiffness(
+            _number(scenario["slip_stiffness"], "[scenario].slip_stiffness", allow_zero=False),
+            "config key [scenario].slip_stiffness",
+        )
     if "plant" in scenario:
         values["plant"] = _choice(scenario["plant"], "plant", PLANTS)
     if "limits" in scenario:

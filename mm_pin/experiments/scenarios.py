@@ -44,6 +44,7 @@ from mm_pin.laws import RAC, RACAFC, RACPIAFC, ComputedTorque, Controller, Decen
 from mm_pin.laws.rac import check_gain_vector
 from mm_pin.model.layout import Layout
 from mm_pin.model.robot import MobileManipulator
+from mm_pin.plants.slip import check_stiffness
 from mm_pin.references import CircleReference, TaskReference
 from mm_pin.references.ramped import RampedReference
 from mm_pin.sensors import SensorSpec
@@ -302,7 +303,7 @@ class Scenario:
             )
         if self.plant not in PLANTS:
             raise InvalidInputError(f"plant = {self.plant!r}, expected one of {', '.join(PLANTS)}")
-        as_positive(self.slip_stiffness, "slip_stiffness")
+        check_stiffness(self.slip_stiffness, "slip_stiffness")
         if self.settle >= self.duration:
             raise InvalidInputError(f"settle = {self.settle} s must be shorter than duration = {self.duration} s")
 

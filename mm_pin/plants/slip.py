@@ -58,9 +58,29 @@ from mm_pin.validation import FloatArray, as_positive
 
 __all__ = ["MAX_DT", "SlipModel", "SlipPlant"]
 
+#: The stiffest friction law accepted, in [N s/m]. Its regularisation ``mu N / k`` (6e-11 m/s at 100 N) stays
+#: six orders of magnitude above the round-off of a slip velocity (about 1e-16 m/s): measured on the ramped
+#: start (RAC, 1 s, dt = 0.1 ms), the gap to the rolling plant is 2.09 um from k = 1e7 to 1e18 and jumps to
+#: 198 um at 1e19 and 497 um at 1e30, with no warning; at 1e300 the first step overflows. By 1e7 the plant has
+#: converged onto the rolling plant (the limit k -> inf, ``analysis/slip_convergence.py``).
+MAX_STIFFNESS = 1e12
+
 #: The largest plant step of the slip plant in [s]. At 1 ms, RAC on the paper's start made the
 #: wheel torque alternate +/-57.6 N m every sample; at 0.1 ms it is 0.22 N m, steady.
 MAX_DT = 1e-4
+
+
+def check_stiffness(k: float, name: str) -> float:
+    """``k`` as a slip stiffness in (0, :data:`MAX_STIFFNESS`] N s/m, or InvalidInputError naming ``name``."""
+    k = as_positive(k, name)
+    if k > MAX_STIFFNESS:
+        raise InvalidInputError(
+            f"{name} = {k:g} N s/m, expected at most {MAX_STIFFNESS:g}: stiffer, the friction law's regularisation "
+            "mu N / k nears the round-off of the slip velocities and the slip plant's runs go wrong without a "
+            "warning (from about 1e19); it has converged onto the rolling plant by 1e7: for rolling without "
+            'slip use plant = "rolling"'
+        )
+    return k
 
 
 @dataclass(frozen=True)
@@ -70,7 +90,7 @@ class SlipModel:
     Attributes
     ----------
     stiffness : float
-        ``k``, the force per slip velocity at small slip in [N s/m], > 0.
+        ``k``, the force per slip velocity at small slip in [N s/m], in (0, :data:`MAX_STIFFNESS`].
     mu : float
         Friction coefficient, > 0 (0.6: rubber on concrete, as the metrics).
     """
@@ -79,7 +99,7 @@ class SlipModel:
     mu: float = 0.6
 
     def __post_init__(self) -> None:
-        as_positive(self.stiffness, "stiffness")
+        check_stiffness(self.stiffness, "stiffness")
         as_positive(self.mu, "mu")
 
     def wheel_force(self, s: FloatArray, N: float) -> tuple[FloatArray, FloatArray]:
