@@ -542,3 +542,23 @@ def test_the_mu_bound_is_above_slycots_mu_and_below_the_largest_singular_value()
     mu = np.array([ab13md(m, np.ones(4, dtype=int), np.full(4, 2, dtype=int))[0] for m in M])
     assert np.all(mu <= bound * (1 + 1e-6)) and np.all(bound <= sigma * (1 + 1e-12))
     assert np.median(bound / mu) < np.median(sigma / mu)  # the Perron scaling tightens it on such matrices
+
+
+def test_a_law_invariant_to_first_order_only_is_linearised(robot: MobileManipulator) -> None:
+    """The sliding-mode example with a narrow boundary layer (componentwise tanh: invariant under the rotation to
+    first order, not beyond) was refused by a probe that saw tanh's cubic term; lopsided gains still are refused."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+    try:
+        from sliding_mode import SlidingMode
+    finally:
+        sys.path.pop(0)
+    for phi in (0.001, 0.0005):
+        law = SlidingMode(robot, paper_reference(), phi=phi)
+        point = operating_point(robot, paper_reference(), law)
+        assert point.residual < 1e-8
+    lopsided = dataclasses.replace(TUNED_GAINS.rac, Kp=[450, 449, 0.004, 325, 325])  # 0.2 % apart
+    with pytest.raises(InvalidInputError, match=r"not invariant under the reference's rotation to first order"):
+        operating_point(robot, paper_reference(), RACAFC(robot, paper_reference(), lopsided, TUNED_GAINS.IN))

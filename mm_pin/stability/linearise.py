@@ -533,20 +533,46 @@ def operating_point(
     if residual > 1e-8:
         raise NoEquilibriumError(f"equilibrium solve for {spec.name!r} left a residual of {residual:.3g}")
     if moving:  # the moving-frame model needs a law that is invariant under the reference's symmetry
-        # A small probe: the law's linearisation at the point must be invariant (a law with kinks or
-        # saturations, such as a componentwise tanh, need be so only near the point).
-        probe = z + 1e-6 * np.random.default_rng(0).standard_normal(z.size) * np.maximum(1.0, np.abs(z))
-        here, _ = output(probe, t0)
-        later, _ = output(probe, t0 + 0.37)
-        if np.abs(here - later).max() > 1e-9 * max(1.0, float(np.abs(here).max())):
-            raise InvalidInputError(
-                f"law {spec.name!r} is not invariant under the reference's rotation (e.g. unequal gains within the "
-                "x/y pairs): no time-invariant model in the rotating frame describes it; use margins_along on a run"
-            )
+        _check_invariance(spec.name, output, z, t0)
     q, nu = world_state(z[:ns], rate, t0, velocity)
     _, h_r = robot.reduced_dynamics(q, nu)
     return OperatingPoint(
         s=z[:ns], tau=h_r, rate=rate, t0=float(t0), residual=residual, x=z[ns:], law=spec.name, velocity=velocity
+    )
+
+
+#: The probe sizes of :func:`_check_invariance`, relative to each coordinate (at least 1).
+INVARIANCE_PROBES = (1e-4, 1e-5)
+
+
+def _check_invariance(name: str, output: Callable[[FloatArray, float], Any], z: FloatArray, t0: float) -> None:
+    """Refuse a law whose linearisation at the relative equilibrium ``z`` is not invariant under the rotation.
+
+    What the moving-frame model needs is the law's first-order response near the point, the
+    same at every phase of the circle. Probed: the law's output at ``z + e p`` at ``t0`` and at a
+    later phase, for two probe sizes ``e`` ten times apart (random direction ``p``). The
+    difference of the two is first order in ``e`` for a law that is not invariant (unequal gains
+    within an x/y pair: it shrinks ten-fold), and second order or higher for one whose first
+    order is invariant while its higher orders are not (a componentwise tanh, a saturation near
+    the point: a hundred-fold or more). The law passes when the difference shrinks at least 30-fold,
+    or stays at round-off (1e-10 of its output), as the package's laws are exactly invariant.
+    """
+    direction = np.random.default_rng(0).standard_normal(z.size) * np.maximum(1.0, np.abs(z))
+    differences, scale = [], 1.0
+    for size in INVARIANCE_PROBES:
+        here, _ = output(z + size * direction, t0)
+        later, _ = output(z + size * direction, t0 + 0.37)
+        differences.append(float(np.abs(here - later).max()))
+        scale = max(scale, float(np.abs(here).max()))
+    coarse, fine = differences
+    floor = 1e-10 * scale
+    if coarse <= floor or fine <= floor or fine * 30.0 <= coarse:
+        return
+    raise InvalidInputError(
+        f"law {name!r} is not invariant under the reference's rotation to first order (its output at a point and "
+        f"at the same point 0.37 s later on the circle differ by {coarse:.3g} and {fine:.3g} at probes "
+        f"{INVARIANCE_PROBES[0]:g} and {INVARIANCE_PROBES[1]:g}: first order; e.g. unequal gains within the x/y "
+        "pairs): no time-invariant model in the rotating frame describes it; use margins_along on a run"
     )
 
 
