@@ -79,9 +79,9 @@ class SensorSpec:
     extra_delay_samples : int
         Further delay of both measurements, in control samples (>= 0).
     Ktn : float
-        Motor torque constant in [N m/A] (PARAMETERS.md: 0.0625).
+        Motor torque constant in [N m/A] (the authors' models, docs/parameters.md: 0.0625).
     gear_ratio : float
-        Gear ratio between motor and joint (PARAMETERS.md: 100). The torque sensor is a
+        Gear ratio between motor and joint (docs/parameters.md: 100). The torque sensor is a
         current sensor: ``tau_meas = Ktn * gear_ratio * i_meas``.
     current_noise_A : float
         Standard deviation of the current sensor's noise in [A].

@@ -24,7 +24,7 @@ from mm_pin.errors import InvalidInputError
 from mm_pin.model.layout import Layout
 from mm_pin.validation import FloatArray, as_vector
 
-#: The paper's order of per-actuator values (section 5, PARAMETERS.md).
+#: The paper's order of per-actuator values (section 5; docs/parameters.md).
 PAPER_ORDER: tuple[str, ...] = ("arm_joint_1", "arm_joint_2", "wheel_left", "wheel_right")
 #: The paper's robot's actuators (wheel L, wheel R, joint 1, joint 2): the size of the paper's values.
 PAPER_ACTUATORS: tuple[str, ...] = ("wheel_left", "wheel_right", "arm_joint_1", "arm_joint_2")

@@ -111,7 +111,7 @@ class CircleReference(TaskReference):
 
     @classmethod
     def paper(cls) -> CircleReference:
-        """The paper's task (section 4 and PARAMETERS.md)."""
+        """The paper's task (section 4; docs/parameters.md)."""
         return cls()
 
     def sample(self, t: float) -> TaskSample:

@@ -5,11 +5,12 @@
 
   Single source of truth for the robot. The wheel radius r, half track b, the distance d
   from the axle midpoint G to the arm base F, and the link lengths l1, l2 are read from
-  this file by mm_pin; every value and its source is tabulated in README.md.
+  this file by mm_pin; every value and its source is tabulated in docs/model.md (docs/parameters.md).
 
   Actuator limits (<limit effort velocity>, applied by default: mm_pin.actuators): every drive
-  is the prototype's, Ktn = 0.0625 N m/A through a 100:1 gear (PARAMETERS.md), whose current
-  sensor reads +/-10 A: effort 62.5 N m. The velocity is each drive's no-load speed (its
+  is the prototype's motor, Ktn = 0.0625 N m/A through a 100:1 gear (the authors' Simulink
+  models, docs/parameters.md), with a current limit of +/-10 A that is our assumption (no
+  source gives the drives' limits): effort 62.5 N m. The velocity is each drive's no-load speed (its
   torque falls linearly to zero there): 10 rad/s at the wheels (1.1 m/s of platform speed)
   and 3 rad/s at the arm joints, our choice (a 10 rad/s no-load speed at this Ktn and gear
   means a 62.5 V supply).
@@ -18,7 +19,7 @@
   The ground is the plane z = -r of base_link. Wheel joints rotate about +y, so a
   positive wheel rate drives the platform forward.
   Platform (chassis + casters) totals m0 = 40 kg with its centre of mass at G and a yaw
-  inertia I0 = 11.525 kg m^2 about G (PARAMETERS.md). The two casters of 0.25 kg sit at
+  inertia I0 = 11.525 kg m^2 about G (the authors' Simulink models). The two casters of 0.25 kg sit at
   x = +/-0.35 m, so the chassis' COM is at G and its yaw inertia is I0 less the casters'
   (11.525 - 2 (0.00016 + 0.25 0.35^2) = 11.46343). Planar mass, COM and yaw inertia are
   those of the earlier one-caster layout (0.5 kg at +0.35 m, chassis COM 4.43 mm behind G):
