@@ -85,3 +85,24 @@ def test_the_torque_speed_line_counts_as_drive_limited(robot: MobileManipulator)
     assert expected >= 0.004
     assert m.drive_limited_s[0] == pytest.approx(expected, abs=1.5e-3)  # plus the samples at -effort, if any
     assert m.saturation_s[0] < m.drive_limited_s[0]
+
+
+def test_a_record_names_its_gains_sensors_stiffness_and_robot(robot: MobileManipulator) -> None:
+    """The rest of what a run was made under: the gain set, the sensors' specification, the slip plant's stiffness,
+    the contact stiffness of its loads and the robot's URDF digest; each as JSON."""
+    import hashlib
+    import json
+
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.scenarios import Scenario
+    from mm_pin.sensors import SensorSpec
+
+    prototype = Scenario("none", duration=0.02, settle=0.01, sensors=SensorSpec.prototype())
+    c = json.loads(json.dumps(run_one(robot, "rac-afc", prototype).metrics.as_dict()))["conditions"]
+    assert c["gains"] == "tuned"
+    assert c["sensor_spec"]["current_range_A"] == 10.0 and c["sensor_spec"]["Ts"] == 1e-3
+    assert c["load_stiffness"] == [1.0, 1.0, 1.0, 1.0] and c["slip_stiffness"] is None
+    assert c["robot_sha256"] == hashlib.sha256(robot.urdf_xml.encode()).hexdigest()
+    slip = Scenario("none", duration=0.002, settle=0.001, dt=1e-4, plant="slip", slip_stiffness=2e5)
+    c = run_one(robot, "pd", slip).metrics.conditions
+    assert (c["plant"], c["slip_stiffness"], c["sensor_spec"]["current_noise_A"]) == ("slip", 2e5, 0.0)

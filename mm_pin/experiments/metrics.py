@@ -33,7 +33,22 @@ GRAVITY = 9.81
 #: Every how many logged samples the support loads and the validity are evaluated.
 LOAD_STRIDE = 10
 #: The run's metadata keys a :class:`RunMetrics` repeats as its ``conditions``.
-_CONDITIONS = ("dt", "Ts", "start", "task", "plant", "limits", "actuator_limits", "payload_kg", "log_every")
+_CONDITIONS = (
+    "dt",
+    "Ts",
+    "start",
+    "task",
+    "plant",
+    "limits",
+    "actuator_limits",
+    "payload_kg",
+    "log_every",
+    "gains",
+    "sensor_spec",
+    "slip_stiffness",
+    "load_stiffness",
+    "robot_sha256",
+)
 
 
 @dataclass(frozen=True)
@@ -151,8 +166,10 @@ class RunMetrics:
     ``drive_limited_s`` the total time it is on its drive's bound, the effort or the
     torque-speed line (:func:`drive_limited_time`). ``conditions`` says what was run
     and how it was judged: the run's dt, Ts, start, task, plant, limits (and the drives'
-    values), payload and log stride from its metadata, and the friction coefficient ``mu``
-    and the stride ``load_stride`` the support loads were evaluated at.
+    values), payload, log stride, gain set, sensors (their specification; None for sensors without one),
+    the slip plant's friction stiffness, the support loads' contact stiffness and the
+    robot's URDF digest from its metadata, and the friction coefficient ``mu`` and the
+    stride ``load_stride`` the support loads were evaluated at.
     """
 
     controller: str

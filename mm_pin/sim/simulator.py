@@ -17,6 +17,7 @@ they know the :class:`~mm_pin.plants.base.Plant` interface and the law protocol 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 import warnings
@@ -588,6 +589,7 @@ def run_metadata(
         },
         "disturbance": getattr(disturbance, "name", None if disturbance is None else type(disturbance).__name__),
         "sensors": type(sensors).__name__,
+        "sensor_spec": _sensor_spec(sensors),
         "backend": "python",
         "q_names": list(layout.q_names),
         "actuator_names": list(layout.actuator_names),
@@ -595,6 +597,15 @@ def run_metadata(
         if actuators is None
         else {"effort": [float(v) for v in actuators.effort], "speed": [float(v) for v in actuators.speed]},
     }
+
+
+def _sensor_spec(sensors: Any) -> dict[str, Any] | None:
+    """The sensors' specification as plain data (ActuatorSensors' SensorSpec and Ts), None for ideal sensors."""
+    spec = getattr(sensors, "spec", None)
+    if spec is None or not dataclasses.is_dataclass(spec):
+        return None
+    fields = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(spec).items()}
+    return {**fields, "Ts": float(getattr(sensors, "Ts", float("nan")))}
 
 
 def _warn_of_bad_signals(result: SimResult, law: str, plant_keys: set[str]) -> None:
