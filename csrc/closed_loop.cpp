@@ -952,7 +952,8 @@ double* buffer_of(const py::array& a, std::int64_t size, const char* name) {
 // Simulator.run's loop. Returns (status, k) where k is the step at which the run stopped
 // (see Status). `callback` (None or callback(t, q, nu)) is called every `callback_every`
 // steps where the Python loop calls it; pending signals (Ctrl-C) are checked every 4096
-// steps. Either, or a Python law, may raise: the exception leaves the loop and reaches the
+// steps, and at the step after a law's sample once 50 ms have passed since the last check (a
+// slow law). Either, or a Python law, may raise: the exception leaves the loop and reaches the
 // caller.
 //
 // `law` holds the law's buffers y, mq, ref, x (the law's state, initial on entry, final on
@@ -1042,6 +1043,11 @@ py::tuple run_loop(Plant& plant, RobotModel& ctrl, const py::dict& cfg, const py
     throw std::invalid_argument("unknown sensor kind");
   }
 
+  // When pending signals (Ctrl-C, SIGTERM) were last checked; see the loop.
+  constexpr std::chrono::milliseconds SIGNAL_CHECK_PERIOD{50};
+  auto signals_checked = std::chrono::steady_clock::now();
+  bool slow_since_check = false;
+
   // Inputs of one chunk, indexed from its first step k0 (refill rewrites them in place).
   const double* R = entry(inputs, "ref", chunk_samples, ref_size);
   const double* Dm = entry(inputs, "d_mid", chunk, n);
@@ -1114,7 +1120,9 @@ py::tuple run_loop(Plant& plant, RobotModel& ctrl, const py::dict& cfg, const py
         std::copy(LAST_STATE + nq, LAST_STATE + nq + n, nu_copy.mutable_data());
         callback(t_k, q_copy, nu_copy);
       }
-      if ((k & 4095) == 4095) {
+      if ((k & 4095) == 4095 || slow_since_check) {
+        slow_since_check = false;
+        signals_checked = std::chrono::steady_clock::now();
         py::gil_scoped_acquire acquire;
         if (PyErr_CheckSignals() != 0) throw py::error_already_set();
       }
@@ -1158,6 +1166,9 @@ py::tuple run_loop(Plant& plant, RobotModel& ctrl, const py::dict& cfg, const py
         // The law (its outputs start as NaN: a compiled step that raised leaves them so).
         new_tau.setConstant(std::numeric_limits<double>::quiet_NaN());
         const int law_status = law.call(t_k, Y, MQ, REFB, X, P, new_tau.data(), x_next.data(), signals.data());
+        // A slow law (milliseconds a sample) would leave Ctrl-C unread for 4096 of its samples: the clock,
+        // read once per sample (about 20 ns), asks for the check at the next step once 50 ms have passed.
+        slow_since_check = std::chrono::steady_clock::now() - signals_checked > SIGNAL_CHECK_PERIOD;
         if (law_status != COMPLETED) {
           status = law_status;
           stop = k;

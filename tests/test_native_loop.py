@@ -15,6 +15,7 @@ loop on Pinocchio's C++ algorithms. Checked here:
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -539,3 +540,72 @@ def test_the_compiled_task_positions_are_pythons(which: str, request: Any) -> No
     p = compiled.task_positions(robot, q)
     assert p.shape == (50, robot.layout.task.size)
     np.testing.assert_allclose(p, robot.task_positions(q), rtol=0, atol=1e-12)
+
+
+SLOW_LAW = """
+import os, signal, sys, threading, time
+import numpy as np
+import mm_pin as mp
+from mm_pin.sim import native
+
+
+def slow_step(t, y, mq, ref, x, p):
+    acc = 0.0
+    for i in range(int(p.work)):  # about 0.1 s of arithmetic a sample
+        acc += i * 1e-12
+    return -1.0 * y.nu + 0.0 * acc, x, np.zeros(0)
+
+
+class Slow(mp.Law):
+    name = "slow"
+    jit = True
+    parameters = {"work": 1}
+    step = staticmethod(slow_step)
+
+    def __init__(self, work):
+        self.work = work
+
+    def params(self):
+        return {"work": float(self.work)}
+
+
+robot = mp.MobileManipulator.from_urdf()
+q0, nu0 = mp.paper_initial_state(robot)
+sim = mp.Simulator(robot)
+sim.run(Slow(1), q0, nu0, 0.002)  # compiles (or loads) the law first
+main = threading.main_thread().ident
+
+
+def interrupt_inside_the_loop():
+    while True:  # until the main thread is in the compiled loop's call
+        frame = sys._current_frames().get(main)
+        if frame is not None and frame.f_code is native.run.__code__:
+            break
+        time.sleep(0.005)
+    print("sent", flush=True)
+    os.kill(os.getpid(), signal.SIGINT)
+
+
+threading.Thread(target=interrupt_inside_the_loop, daemon=True).start()
+try:
+    sim.run(Slow(100_000_000), q0, nu0, 1000.0)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+"""
+
+
+def test_ctrl_c_stops_a_compiled_run_of_a_slow_law_at_once(tmp_path: Path) -> None:
+    """A law of about 0.1 s a sample: the compiled loop reads Ctrl-C within about 50 ms, not after 4096 samples
+    (about 7 minutes here). The child interrupts itself once its main thread is inside the loop."""
+    import os
+    import subprocess
+    import sys
+
+    if not _native_loop.available():
+        pytest.skip(_native_loop.unavailable_reason())
+    script = tmp_path / "slow.py"
+    script.write_text(SLOW_LAW)
+    env = {**os.environ, "MM_PIN_CACHE_DIR": str(tmp_path / "cache")}
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=240)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["sent", "interrupted"]
