@@ -444,3 +444,32 @@ def test_two_laws_compiled_in_either_order_in_fresh_processes_hit_the_cache(tmp_
     assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
     assert runs[0].stderr.count("compiling law") == 2
     assert "compiling law" not in runs[1].stderr, runs[1].stderr
+
+
+def test_a_helper_without_its_jitable_mark_is_an_error_naming_it(
+    tmp_path: Path, robot: mp.MobileManipulator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """It ran the whole law as plain Python (about 3 times slower) after one RuntimeWarning; now it says which helper
+    lacks its mark and where it is called; jit = False still runs the law as plain Python, and the mark compiles it."""
+    monkeypatch.setenv("MM_PIN_CACHE_DIR", str(tmp_path / "cache"))
+    law_source = (
+        "import mm_pin as mp\n\n\ndef {helper_decorator}scale(v):\n    return 2.0 * v\n\n\n"
+        "def step(t, y, mq, ref, x, p):\n    return -scale(y.nu), x, np.zeros(0)\n\n\n"
+        "class Needs(mp.Law):\n    name = 'needs-jitable'\n    parameters = {{}}\n    jit = {jit}\n"
+        "    step = staticmethod(step)\n\n    def params(self):\n        return {{}}\n"
+    )
+    q0, nu0 = mp.paper_initial_state(robot)
+    plain = _module(tmp_path / "needs_law.py", law_source.format(helper_decorator="", jit="None")).Needs()
+    with pytest.raises(
+        mp.MMPinError, match=r"law 'needs-jitable': its step calls scale\(\) \(at .*needs_law\.py:\d+\), a plain"
+    ):
+        mp.Simulator(robot).run(plain, q0, nu0, 0.002)
+    # the Python loop, the reference, calls the plain step as it always does
+    assert mp.Simulator(robot).run(plain, q0, nu0, 0.002, backend="python").metadata["law_mode"] == "python"
+    opted = _module(tmp_path / "opted_law.py", law_source.format(helper_decorator="", jit="False")).Needs()
+    assert mp.Simulator(robot).run(opted, q0, nu0, 0.002).metadata["law_mode"] == "python"
+    marked = _module(
+        tmp_path / "marked_law.py",
+        law_source.format(helper_decorator="", jit="None").replace("def scale", "@mp.jitable\ndef scale"),
+    ).Needs()
+    assert mp.Simulator(robot).run(marked, q0, nu0, 0.002).metadata["law_mode"] == "compiled"

@@ -41,6 +41,7 @@ import importlib.util
 import inspect
 import logging
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -464,6 +465,14 @@ def _compiled_step_locked(step: StepFunction, spec: LawSpec, required: bool) -> 
         except Exception as exc:  # numba's errors have no common base class worth naming
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             known = f"{type(exc).__name__}: {first}"
+            helper = missing_jitable(str(exc))
+            if helper is not None:  # not a law numba cannot compile: a helper that lacks its mark
+                _COMPILED[key] = known = (
+                    f"its step calls {helper}, a plain Python function numba cannot compile into it: mark it "
+                    "@mp.jitable (mm_pin.jitable), or set jit = False on the law to run all of it as plain Python "
+                    "(about 3 times slower)"
+                )
+                raise InvalidInputError(f"law {name!r}: {known}") from exc
             if not required:
                 warnings.warn(
                     f"law {name!r}: numba cannot compile its step ({known}); it runs as plain Python "
@@ -473,10 +482,28 @@ def _compiled_step_locked(step: StepFunction, spec: LawSpec, required: bool) -> 
                 )
         _COMPILED[key] = known
     if isinstance(known, str):
+        if known.startswith("its step calls "):
+            raise InvalidInputError(f"law {name!r}: {known}")
         if required:
             raise InvalidInputError(f"law {name!r}: numba cannot compile its step ({known})")
         return None
     return known
+
+
+_UNTYPED_FUNCTION = re.compile(
+    r"Untyped global name '(?P<name>\w+)': Cannot determine Numba type of <class 'function'>"
+    r"(?:.*?\nFile \"(?P<file>[^\"]+)\", line (?P<line>\d+))?",
+    re.S,
+)
+
+
+def missing_jitable(message: str) -> str | None:
+    """``helper() (at file.py:line)`` when numba's error says a step calls an unmarked Python function, else None."""
+    found = _UNTYPED_FUNCTION.search(message)
+    if found is None:
+        return None
+    where = f" (at {found['file']}:{found['line']})" if found["file"] else ""
+    return f"{found['name']}(){where}"
 
 
 def built_step(step: StepFunction, spec: LawSpec) -> CompiledStep | None:

@@ -130,7 +130,8 @@ class LawSpec:
         says so (it holds only where no branch switches).
     jit : bool or None
         Compile the step with numba: True (required), False (never: plain Python),
-        None (when numba is available and compiles it; otherwise plain, with a warning).
+        None (when numba is available and compiles it; otherwise plain, with a warning;
+        but a step calling a helper that lacks ``@jitable`` is an error naming the helper).
     """
 
     name: str
