@@ -602,7 +602,7 @@ def run_metadata(
 def _sensor_spec(sensors: Any) -> dict[str, Any] | None:
     """The sensors' specification as plain data (ActuatorSensors' SensorSpec and Ts), None for ideal sensors."""
     spec = getattr(sensors, "spec", None)
-    if spec is None or not dataclasses.is_dataclass(spec):
+    if spec is None or not dataclasses.is_dataclass(spec) or isinstance(spec, type):
         return None
     fields = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(spec).items()}
     return {**fields, "Ts": float(getattr(sensors, "Ts", float("nan")))}
