@@ -106,3 +106,32 @@ def test_a_record_names_its_gains_sensors_stiffness_and_robot(robot: MobileManip
     slip = Scenario("none", duration=0.002, settle=0.001, dt=1e-4, plant="slip", slip_stiffness=2e5)
     c = run_one(robot, "pd", slip).metrics.conditions
     assert (c["plant"], c["slip_stiffness"], c["sensor_spec"]["current_noise_A"]) == ("slip", 2e5, 0.0)
+
+
+def test_the_table_never_rounds_an_invalid_run_to_100_and_says_until_when_it_was_physical() -> None:
+    """RAC under the paper's impacts, ramped: one invalid sample of 15 001 (friction use 1.0015 at 10.300 s) read
+    '100.0' valid; the row now reads 99.9 and physical until 10.3; a valid run reads 100.0 and 'all'."""
+    from mm_pin.experiments.compare import ComparisonTable
+    from mm_pin.experiments.metrics import RunMetrics
+
+    common = dict(
+        controller="rac", diverged=False, settle_s=5.0, tip_error_mean_m=1e-3, tip_error_rms_m=1e-3,
+        tip_error_max_m=1e-3, F_error_mean_m=1e-3, F_error_rms_m=1e-3, F_error_max_m=1e-3,
+        heading_error_mean_rad=0.0, energy_J=1.0, peak_torque_Nm=5.0, friction_ratio_max=1.0015,
+        friction_ratio_settled_max=1.0015, slip=True, contacts=("a", "b", "c"), normal_load_min_N=(80.0, 90.0, 85.0),
+        tip_margin_min_m=0.23, saturation_s=(0.0,) * 4,
+    )  # fmt: skip
+    one_bad = RunMetrics(
+        disturbance="impact",
+        valid_fraction=1.0 - 1.0 / 15001,
+        valid_intervals=((0.0, 10.299), (10.301, 15.0)),
+        physical_until_s=10.3,
+        **common,  # type: ignore[arg-type]
+    )
+    valid = RunMetrics(
+        disturbance="none", valid_fraction=1.0, valid_intervals=((0.0, 15.0),), physical_until_s=15.0, **common
+    )  # type: ignore[arg-type]
+    rows = ComparisonTable((one_bad, valid), "tuned").to_markdown().splitlines()[2:4]
+    cells = [[c.strip() for c in row.split("|")[1:-1]] for row in rows]
+    assert cells[0][12:14] == ["99.9", "10.3"]
+    assert cells[1][12:14] == ["100.0", "all"]

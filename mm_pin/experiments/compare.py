@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -70,20 +71,22 @@ class ComparisonTable:
         head = (
             "| controller | disturbance | tip mean [mm] | tip RMS [mm] | tip max [mm] | F mean [mm] | F max [mm] "
             "| peak tau [N m] | energy [J] | friction use all / settled | min load [N] | tip margin [m] "
-            "| valid [%] | saturated [s] | diverged |"
+            "| valid [%] | physical until [s] | saturated [s] | diverged |"
         )
-        lines = [head, "|" + "---|" * 15]
+        lines = [head, "|" + "---|" * 16]
         for r in self.rows:
             mm = _dash if r.diverged else _millimetres
             friction = "—" if r.diverged else f"{r.friction_ratio_max:.2f} / {r.friction_ratio_settled_max:.2f}"
             load = "—" if r.diverged else f"{min(r.normal_load_min_N):.4g}"
             margin = "—" if r.diverged else f"{r.tip_margin_min_m:.3g}"
-            valid = "—" if r.diverged else f"{100 * r.valid_fraction:.1f}"
+            # rounded down: one invalid sample in 15 001 is 99.9, never 100.0
+            valid = "—" if r.diverged else f"{math.floor(1000 * r.valid_fraction) / 10:.1f}"
+            physical = "—" if r.diverged else ("all" if r.physical else f"{r.physical_until_s:.3g}")
             saturated = f"{max(r.saturation_s, default=0.0):.3g}"
             lines.append(
                 f"| {r.controller} | {r.disturbance} | {mm(r.tip_error_mean_m)} | {mm(r.tip_error_rms_m)} | "
                 f"{mm(r.tip_error_max_m)} | {mm(r.F_error_mean_m)} | {mm(r.F_error_max_m)} | {r.peak_torque_Nm:.4g} | "
-                f"{r.energy_J:.4g} | {friction} | {load} | {margin} | {valid} | {saturated} | "
+                f"{r.energy_J:.4g} | {friction} | {load} | {margin} | {valid} | {physical} | {saturated} | "
                 f"{'yes' if r.diverged else 'no'} |"
             )
         lines.append("")
@@ -91,7 +94,9 @@ class ComparisonTable:
             "min load: the least normal force at any ground contact (3-D Newton-Euler, mm_pin.plants.loads); "
             "tip margin: "
             "the centre of pressure's least distance inside the support polygon; valid: share of the run with "
-            "every contact loaded and both wheels within friction; saturated: the most time any one actuator's "
+            "every contact loaded and both wheels within friction, judged at every sample (rounded down); "
+            "physical until: the first sample that is not valid (all: none), after which the run is the rolling "
+            "model's continuation of a trajectory no robot could make; saturated: the most time any one actuator's "
             "torque spends at or beyond its URDF effort limit, in total (the JSON's drive_limited_s adds the "
             "time on the torque-speed line)."
         )
