@@ -473,3 +473,23 @@ def test_a_helper_without_its_jitable_mark_is_an_error_naming_it(
         law_source.format(helper_decorator="", jit="None").replace("def scale", "@mp.jitable\ndef scale"),
     ).Needs()
     assert mp.Simulator(robot).run(marked, q0, nu0, 0.002).metadata["law_mode"] == "compiled"
+
+
+def test_the_key_of_a_law_reading_a_tuple_of_functions_is_the_same_in_every_process(tmp_path: Path) -> None:
+    """A global constant holding functions is keyed by their names, not by a repr with a per-process address."""
+    import subprocess
+
+    (tmp_path / "table_law.py").write_text(
+        "import numpy as np\nimport mm_pin as mp\n\n\ndef one(v):\n    return v\n\n\nTABLE = (one, 2.0)\n\n\n"
+        "def table_step(t, y, mq, ref, x, p):\n    return TABLE[1] * y.nu, x, np.zeros(0)\n\n\n"
+        "class Table(mp.Law):\n    name = 'table'\n    parameters = {}\n    step = staticmethod(table_step)\n\n"
+        "    def params(self):\n        return {}\n"
+    )
+    code = (
+        f"import sys\nsys.path.insert(0, {str(tmp_path)!r})\n"
+        "import mm_pin as mp\nfrom mm_pin.laws import compile as c\nfrom table_law import Table\n"
+        "robot = mp.MobileManipulator.from_urdf()\nprint(c._digest(Table.step, Table().spec_for(robot.layout)))\n"
+    )
+    keys = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300) for _ in range(2)]
+    assert all(k.returncode == 0 for k in keys), [k.stderr for k in keys]
+    assert keys[0].stdout == keys[1].stdout and len(keys[0].stdout.strip()) == 20

@@ -258,6 +258,9 @@ def _fingerprint(h: Any, value: Any) -> None:
     elif isinstance(value, np.ndarray):
         h.update(f"ndarray{value.dtype.str}{value.shape}:".encode())
         h.update(np.ascontiguousarray(value).tobytes())
+    elif callable(value) or inspect.ismodule(value):  # by name: a repr with an address would change per process
+        name = getattr(value, "__qualname__", None) or getattr(value, "__name__", "")
+        h.update(f"{type(value).__name__}:{getattr(value, '__module__', '')}.{name};".encode())
     else:
         h.update(f"{type(value).__name__}:{value!r};".encode())
 
