@@ -336,3 +336,41 @@ def test_a_law_file_under_a_folder_whose_name_is_not_utf8_loads(tmp_path: Path) 
     law_file = Path(os.fsdecode(folder)) / "named_law.py"
     law_file.write_text("def answer():\n    return 42\n")
     assert load_object(f"{law_file}:answer")() == 42
+
+
+@pytest.mark.parametrize("name", ["law_state", "N", "lambda", "slip", "v_platform"])
+def test_a_signal_named_as_one_the_simulator_logs_is_refused(robot: mp.MobileManipulator, name: str) -> None:
+    """The law's own state and the plants' signals (loads, constraint forces, slips) would collide in the run."""
+
+    class Clashing(mp.Law):
+        parameters: dict = {}
+        signal_sizes = {name: "actuator"}
+        step = staticmethod(lambda t, y, mq, ref, x, p: (np.zeros(4), x, np.zeros(4)))
+
+        def params(self) -> dict:
+            return {}
+
+    with pytest.raises(InvalidInputError, match=rf"declares the signal\(s\) \['{name}'\], which the simulator logs"):
+        Clashing().spec_for(robot.layout)
+
+
+def test_a_signal_a_users_plant_logs_is_refused_when_the_run_starts(robot: mp.MobileManipulator) -> None:
+    from mm_pin.plants.rolling import RollingPlant
+
+    class LoggingPlant(RollingPlant):
+        def signal_sizes(self):  # type: ignore[no-untyped-def]
+            return {"extra": 1}
+
+    class Clashing(mp.Law):
+        name = "clashing"
+        parameters: dict = {}
+        signal_sizes = {"extra": 1}
+        jit = False
+        step = staticmethod(lambda t, y, mq, ref, x, p: (np.zeros(4), x, np.zeros(1)))
+
+        def params(self) -> dict:
+            return {}
+
+    q0, nu0 = mp.paper_initial_state(robot)
+    with pytest.raises(InvalidInputError, match=r"law 'clashing' declares the signal\(s\) \['extra'\], which the"):
+        mp.Simulator(LoggingPlant(robot)).run(Clashing(), q0, nu0, 0.002)

@@ -85,8 +85,8 @@ DYNAMIC_QUANTITIES: frozenset[str] = frozenset({"M_r", "h_r"})
 Y_FIELDS: tuple[str, ...] = ("q", "nu", "nu_dot", "tau")
 MQ_FIELDS: tuple[str, ...] = MODEL_QUANTITIES
 REF_FIELDS: tuple[str, ...] = ("position", "velocity", "acceleration")
-#: Signal names the simulator itself logs: a law may not declare them.
-RESERVED_SIGNALS: frozenset[str] = frozenset({"law_state", "v_platform", "slip", "N"})
+#: Signal names the simulator itself logs (its law state, the plants' signals): a law may not declare them.
+RESERVED_SIGNALS: frozenset[str] = frozenset({"law_state", "v_platform", "slip", "N", "lambda"})
 
 #: ``step(t, y, mq, ref, x, p) -> (tau, x_next, sig)``.
 StepFunction = Callable[..., tuple[FloatArray, FloatArray, FloatArray]]

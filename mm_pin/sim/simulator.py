@@ -247,6 +247,11 @@ class Simulator:
         log_every = min(every, n)  # any larger value logs the first and the last step, as n does
         n_log = native.log_rows(n, log_every)
         plant_sizes = dict(plant.signal_sizes())
+        clash = [] if spec is None else sorted(set(plant_sizes) & set(spec.signals))
+        if spec is not None and clash:  # a plant of the user's may log what RESERVED_SIGNALS does not know
+            raise InvalidInputError(
+                f"law {spec.name!r} declares the signal(s) {clash}, which the {plant.name} plant logs; rename them"
+            )
         n_sig = sum(plant_sizes.values()) + (0 if spec is None else spec.n_signals + spec.n_state)
         check_memory(
             run_bytes(
