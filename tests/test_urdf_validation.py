@@ -373,3 +373,17 @@ def test_concurrent_loads_keep_their_own_urdfdom_reason(capfd: pytest.CaptureFix
         assert f"Joint [j{k}] is of type REVOLUTE" in message
         assert sum(f"[j{i}]" in message for i in range(8)) == 1
     assert capfd.readouterr().err == ""
+
+
+def test_a_massless_last_link_is_refused_naming_its_actuator() -> None:
+    """It loaded, then every run, margin and design died on numpy's 'Singular matrix' traceback."""
+    xml = PACKAGED
+    for link, mass, inertia in (
+        ("arm_link_2", "0.35", 'ixx="0.00004447916666666667" ixy="0" ixz="0" iyy="0.0035911458333333336" iyz="0" '
+         'izz="0.0035991666666666667"'),
+        ("tip", "0.1", 'ixx="0.000036" ixy="0" ixz="0" iyy="0.000036" iyz="0" izz="0.000036"'),
+    ):  # fmt: skip
+        xml = edit_link(link, f'<mass value="{mass}"/>', '<mass value="0.0"/>', xml)
+        xml = edit_link(link, inertia, 'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"', xml)
+    with pytest.raises(URDFError, match=r"actuator 'arm_joint_2' moves no mass or inertia .* M_r is 0 kg m\^2"):
+        MobileManipulator.from_urdf_string(xml)

@@ -209,6 +209,34 @@ class MobileManipulator:
                 raise URDFError(
                     f"{source}: l{i + 1} = {length:g} m read from the URDF, expected a length in (0, {MAX_LENGTH:g}) m"
                 )
+        self._check_reduced_inertia()
+
+    def _check_reduced_inertia(self) -> None:
+        """Refuse a robot whose reduced mass matrix is singular: an actuator that moves no mass or inertia.
+
+        A massless last link (and nothing carried after it, no armature) leaves its joint's row of
+        M_r zero: the dynamics have no solution. Checked at the neutral configuration, where the
+        diagonal entry of such a joint is zero whatever the pose.
+        """
+        model, data = self._model, self._data
+        M = pin.crba(model, data, pin.neutral(model))
+        M = np.triu(M) + np.triu(M, 1).T
+        M_r = self._S_pin.T @ M @ self._S_pin
+        scale = float(np.abs(np.diag(M_r)).max(initial=0.0))
+        names = self._layout.actuator_names
+        for j, name in enumerate(names):
+            if not M_r[j, j] > 1e-12 * max(scale, 1e-300):
+                raise URDFError(
+                    f"{self._source}: actuator {name!r} moves no mass or inertia (its entry of the reduced mass "
+                    f"matrix M_r is {M_r[j, j]:.3g} kg m^2): the links it drives, and what they carry, are massless, "
+                    "so the dynamics have no solution; give them a mass and inertia in the URDF (or an armature)"
+                )
+        if np.linalg.eigvalsh(M_r).min() <= 1e-12 * scale:
+            raise URDFError(
+                f"{self._source}: the reduced mass matrix M_r is singular at the neutral configuration "
+                f"(eigenvalues {np.linalg.eigvalsh(M_r).round(12).tolist()} kg m^2): some motion of the actuators "
+                "moves no mass; check the URDF's inertials"
+            )
 
     def _check_platform_point(self, geometry: RobotGeometry, arm_base: int) -> None:
         """Refuse a geometry whose F is not where the model has it; warn of an F on or behind the axle."""
