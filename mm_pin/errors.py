@@ -116,6 +116,10 @@ def _rebuild_law_step(message: str, law: str, t: float) -> LawStepError:
     return LawStepError(message, law=law, t=t)
 
 
+class DesignSolverError(MMPinError, RuntimeError):
+    """The design's convex program could not be solved (solver failure, or cvxpy missing): its answer is unknown."""
+
+
 class SimulationDivergedError(MMPinError, RuntimeError):
     """The simulated state became non-finite or left its admissible bounds.
 

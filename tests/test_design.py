@@ -51,6 +51,30 @@ def test_a_gamma_below_the_optimum_is_infeasible_with_the_reason() -> None:
         design_inertia([A, B], [A, B], gamma=0.05)
 
 
+def test_a_solver_failure_or_missing_cvxpy_is_said_as_such_not_as_no_solution(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A SolverError was read as an infeasible program ('the design has no solution'); a missing cvxpy was an
+    ImportError traceback. Each is now a DesignSolverError that says what happened."""
+    import sys
+
+    import cvxpy
+
+    from mm_pin.errors import DesignSolverError
+
+    J = np.diag([0.4, 0.4, 0.2, 0.03])
+
+    def fail(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        raise cvxpy.error.SolverError("Solver 'CLARABEL' failed. Try another solver.")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(cvxpy.Problem, "solve", fail)
+        with pytest.raises(DesignSolverError, match=r"Clarabel, through cvxpy\) failed: .*not an infeasible design"):
+            design_inertia([J], [J])
+    with monkeypatch.context() as patch:
+        patch.setitem(sys.modules, "cvxpy", None)  # import cvxpy raises ImportError
+        with pytest.raises(DesignSolverError, match=r"need cvxpy .* pip install 'cvxpy>=1\.9'"):
+            design_inertia([J], [J])
+
+
 def test_reduced_inertia_depends_on_the_arm_angles_only(robot: mp.MobileManipulator) -> None:
     rng = np.random.default_rng(1)
     for _ in range(10):

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
 
-from mm_pin.errors import InvalidInputError, MMPinError
+from mm_pin.errors import DesignSolverError, InvalidInputError, MMPinError
 from mm_pin.validation import FloatArray, as_positive
 
 __all__ = [
@@ -113,7 +113,7 @@ def afc_program(
     """
 
     def solve(active: Sequence[int]) -> tuple[FloatArray, float] | None:
-        import cvxpy as cp
+        cp = _cvxpy()
 
         n = lo[0].shape[0]
         d = cp.Variable(n)
@@ -141,7 +141,7 @@ def piafc_program(
     """
 
     def solve(active: Sequence[int]) -> tuple[FloatArray, FloatArray] | None:
-        import cvxpy as cp
+        cp = _cvxpy()
 
         n = lo[0].shape[0]
         p, q = cp.Variable(n), cp.Variable(n)
@@ -179,16 +179,34 @@ def _psd(expression: Any) -> Any:
 
 
 def _solved(problem: Any) -> bool:
-    """Solve with Clarabel; whether a solution came back (accuracy is verified by the caller)."""
-    import cvxpy as cp
+    """Solve with Clarabel; whether a solution came back (accuracy is verified by the caller).
+
+    A solver failure is not an infeasible program: it raises DesignSolverError (the answer is unknown).
+    """
+    cp = _cvxpy()
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "may be inaccurate": every answer is verified
         try:
             problem.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError:
-            return False
+        except cp.error.SolverError as exc:
+            raise DesignSolverError(
+                f"the semidefinite program's solver (Clarabel, through cvxpy) failed: {exc}; whether the design has "
+                "a solution is unknown (this is not an infeasible design)"
+            ) from exc
     return problem.status in ("optimal", "optimal_inaccurate")
+
+
+def _cvxpy() -> Any:
+    """cvxpy, or DesignSolverError saying that this environment lacks it (a dependency of mm_pin's design)."""
+    try:
+        import cvxpy
+    except ImportError as exc:
+        raise DesignSolverError(
+            f"the design's semidefinite programs need cvxpy (with its Clarabel solver), a dependency of mm_pin that "
+            f"this environment lacks ({exc}); install it: pip install 'cvxpy>=1.9'"
+        ) from exc
+    return cvxpy
 
 
 def _with_cuts(
