@@ -312,6 +312,7 @@ def test_the_bounds_checked_development_mode_names_an_index_past_the_end(tmp_pat
         "try:\n    run = mp.Simulator(robot).run(OOB(), q0, nu0, 0.005)\n"
         "    print('completed', run.metadata['law_mode'])\n"
         "except LawStepError as e:\n    print('stopped:', e)\n"
+        "except mp.MMPinError as e:\n    print('went wrong later:', type(e).__name__)\n"
     )
     env = {**os.environ, "MM_PIN_CACHE_DIR": str(tmp_path / "cache")}
     env.pop("NUMBA_BOUNDSCHECK", None)
@@ -320,7 +321,9 @@ def test_the_bounds_checked_development_mode_names_an_index_past_the_end(tmp_pat
         [sys.executable, "-c", code], capture_output=True, text=True, env={**env, "NUMBA_BOUNDSCHECK": "1"}, timeout=600
     )
     assert plain.returncode == 0 and checked.returncode == 0, (plain.stderr, checked.stderr)
-    assert plain.stdout.strip() == "completed compiled"
+    # Unchecked, the read is silent: whatever lies past the array is used (a finite value: the run completes; a
+    # NaN found there on another machine: the run diverges later). Never the IndexError the checked mode raises.
+    assert plain.stdout.strip() in ("completed compiled", "went wrong later: SimulationDivergedError"), plain.stdout
     assert checked.stdout.startswith("stopped: law 'oob' raised IndexError at t = 0 s: index 40 is out of bounds")
 
 
