@@ -475,3 +475,18 @@ def test_margins_analyse_the_control_period_the_run_file_simulates(tmp_path: Pat
     out = run("margins", "--config", str(config), "--controllers", "rac-afc")
     assert out.returncode == 0, out.stderr
     assert "Ts = 0.002 s" in out.stdout
+
+
+def test_a_robot_that_tips_over_is_warned_about_with_the_reason_and_strict_fails(tmp_path: Path) -> None:
+    """20 kg at the tip, entered from rest within the drives' limits: the robot tips over from its first sample
+    (MuJoCo agrees). The run used to end 'valid 0.0 %', exit 0, no warning."""
+    config = tmp_path / "heavy.toml"
+    config.write_text('[scenario]\npayload_kg = 20.0\nstart = "ramped"\nduration = 0.3\n')
+    out = run("simulate", "--config", str(config), "--controller", "rac-afc", "-q", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    warning = [line for line in out.stderr.splitlines() if "warning: the run is physical only until" in line]
+    assert len(warning) == 1
+    assert "t = 0.000 s (the robot tips over: its centre of pressure leaves the support polygon, by up to" in warning[0]
+    assert "valid 0 %" in out.stdout and "(physical until 0.000 s)" in out.stdout
+    strict = run("simulate", "--config", str(config), "--controller", "rac-afc", "-q", "--strict", cwd=tmp_path)
+    assert strict.returncode == 3

@@ -158,9 +158,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"saved {path}")
         if not m.diverged and not m.physical:  # after the save: a refused save is then the one line
             print(
-                f"mm-pin: warning: the run is physical only until t = {m.physical_until_s:.3f} s (a contact "
-                "unloads or a wheel needs more than friction gives there); what follows is the rolling "
-                "model's, not the robot's",
+                f"mm-pin: warning: the run is physical only until t = {m.physical_until_s:.3f} s ({_why(m)}); what "
+                "follows is the rolling model's, not the robot's",
                 file=sys.stderr,
             )
         if m.diverged:
@@ -186,6 +185,18 @@ def _support_line(m: RunMetrics) -> str:
         f"friction use <= {m.friction_ratio_max:.3g}, valid {100 * m.valid_fraction:.4g} % ({verdict}); "
         f"on the drive limits {max(m.drive_limited_s, default=0.0):.3g} s (the most of any drive, in total)"
     )
+
+
+def _why(m: RunMetrics) -> str:
+    """What made a run leave the physical range, worst first: tipping, a contact unloading, friction."""
+    if m.tip_margin_min_m < 0:
+        return (
+            f"the robot tips over: its centre of pressure leaves the support polygon, by up to "
+            f"{-100 * m.tip_margin_min_m:.3g} cm"
+        )
+    if m.normal_load_min_N and min(m.normal_load_min_N) <= 0:
+        return "a contact unloads: four-point support is lost"
+    return "a wheel needs more than friction gives: it would skid"
 
 
 def _samples(stride: object) -> str:
