@@ -53,7 +53,9 @@ def test_a_gamma_below_the_optimum_is_infeasible_with_the_reason() -> None:
 
 def test_a_solver_failure_or_missing_cvxpy_is_said_as_such_not_as_no_solution(monkeypatch: pytest.MonkeyPatch) -> None:
     """A SolverError was read as an infeasible program ('the design has no solution'); a missing cvxpy was an
-    ImportError traceback. Each is now a DesignSolverError that says what happened."""
+    ImportError traceback. A design that ends without a solution now says when the solver failed on the way
+    (the searches still step past a failure: near the edge of feasibility Clarabel fails now and then), and a
+    missing cvxpy is a DesignSolverError."""
     import sys
 
     import cvxpy
@@ -67,12 +69,17 @@ def test_a_solver_failure_or_missing_cvxpy_is_said_as_such_not_as_no_solution(mo
 
     with monkeypatch.context() as patch:
         patch.setattr(cvxpy.Problem, "solve", fail)
-        with pytest.raises(DesignSolverError, match=r"Clarabel, through cvxpy\) failed: .*not an infeasible design"):
+        with pytest.raises(
+            InfeasibleDesignError, match=r"no solution, as far as the solver found: it failed on 1 of the programs"
+        ):
             design_inertia([J], [J])
     with monkeypatch.context() as patch:
         patch.setitem(sys.modules, "cvxpy", None)  # import cvxpy raises ImportError
         with pytest.raises(DesignSolverError, match=r"need cvxpy .* pip install 'cvxpy>=1\.9'"):
             design_inertia([J], [J])
+    with pytest.raises(InfeasibleDesignError, match=r"is not achievable .* the least is 0\.16\d*$"):
+        A, B = np.diag([0.40, 0.42, 0.15, 0.027]), np.diag([0.45, 0.41, 0.21, 0.026])
+        design_inertia([A, B], [A, B], gamma=0.05)  # a plain infeasible program says nothing of the solver
 
 
 def test_reduced_inertia_depends_on_the_arm_angles_only(robot: mp.MobileManipulator) -> None:

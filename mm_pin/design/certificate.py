@@ -46,6 +46,7 @@ from mm_pin.design.mass_model import MassMatrixModel, joint_box, set_extremes
 from mm_pin.design.programs import (
     InfeasibleDesignError,
     afc_program,
+    infeasible,
     pair_gamma,
     piafc_pair_excess,
     piafc_pair_radius,
@@ -214,9 +215,10 @@ class AFCLaw:
     gamma: float = float("nan")
 
     def solve(self, lo: FloatArray, hi: FloatArray) -> None:
-        solution = afc_program(list(lo), list(hi), ceiling=self.ceiling)(range(len(lo)))
+        failures: list[str] = []
+        solution = afc_program(list(lo), list(hi), ceiling=self.ceiling, failures=failures)(range(len(lo)))
         if solution is None:
-            raise InfeasibleDesignError("the inertia design program has no solution")
+            raise infeasible("the inertia design program has no solution", failures)
         self.IN = solution[0]
         self.gamma = float(pair_gamma(self.IN, lo, hi)[0].max())
 
@@ -258,10 +260,12 @@ class PIAFCLaw:
     def solve(self, lo: FloatArray, hi: FloatArray) -> None:
         pairs_lo, pairs_hi, every = list(lo), list(hi), range(len(lo))
 
-        def feasible(radius: float) -> tuple[FloatArray, FloatArray] | None:
-            return piafc_program(pairs_lo, pairs_hi, radius, ceiling=self.ceiling)(every)
+        failures: list[str] = []
 
-        (self.P, self.Q), self.hint = piafc_radius_search(feasible, tol=self.tol, lower=self.hint)
+        def feasible(radius: float) -> tuple[FloatArray, FloatArray] | None:
+            return piafc_program(pairs_lo, pairs_hi, radius, ceiling=self.ceiling, failures=failures)(every)
+
+        (self.P, self.Q), self.hint = piafc_radius_search(feasible, tol=self.tol, lower=self.hint, failures=failures)
         self.rho = piafc_pair_radius(self.P, self.Q, lo, hi)
         if not self.bound < 1.0:
             raise InfeasibleDesignError("no diagonal IN_P, IN_I certifies a PIAFC estimator radius below 1 here")

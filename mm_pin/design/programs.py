@@ -80,7 +80,8 @@ def design_inertia(
         raise InvalidInputError(f"M_lo and M_hi must be equally long and not empty, got {len(M_lo)} and {len(M_hi)}")
     lo, hi = with_margins(M_lo, M_hi, margins)
 
-    solve = afc_program(lo, hi, gamma=gamma, ceiling=ceiling)
+    failures: list[str] = []
+    solve = afc_program(lo, hi, gamma=gamma, ceiling=ceiling, failures=failures)
 
     def excess(solution: tuple[FloatArray, float]) -> FloatArray:
         IN, g = solution
@@ -94,22 +95,28 @@ def design_inertia(
     if solution is None:
         if gamma is not None:
             _, best = design_inertia(M_lo, M_hi, margins, ceiling=ceiling)
-            raise InfeasibleDesignError(
-                f"gamma = {gamma:g} is not achievable by a diagonal IN over this set: the least is {best:.6g}"
+            raise infeasible(
+                f"gamma = {gamma:g} is not achievable by a diagonal IN over this set: the least is {best:.6g}", failures
             )
-        raise InfeasibleDesignError("the inertia design program has no solution")
+        raise infeasible("the inertia design program has no solution", failures)
     IN = solution[0]
     return IN, certified_gamma(IN, lo, hi)
 
 
 def afc_program(
-    lo: Sequence[FloatArray], hi: Sequence[FloatArray], *, gamma: float | None = None, ceiling: float | None = None
+    lo: Sequence[FloatArray],
+    hi: Sequence[FloatArray],
+    *,
+    gamma: float | None = None,
+    ceiling: float | None = None,
+    failures: list[str] | None = None,
 ) -> Callable[[Sequence[int]], tuple[FloatArray, float] | None]:
     """The RAC-AFC program over the pairs ``active`` of ``lo``, ``hi`` (margins included): ``(IN, gamma)`` or None.
 
     Minimises gamma subject to ``IN <= (1+gamma) lo_g``, ``(1-gamma) hi_g <= IN`` (and
     ``IN <= ceiling lo_g``) at each active pair; with ``gamma`` given, any feasible IN. The
-    gamma returned is the solver's (verify it with :func:`certified_gamma`).
+    gamma returned is the solver's (verify it with :func:`certified_gamma`). Solver failures
+    (None too) are appended to ``failures``.
     """
 
     def solve(active: Sequence[int]) -> tuple[FloatArray, float] | None:
@@ -124,7 +131,7 @@ def afc_program(
                 constraints.append(_psd(ceiling * lo[i] - cp.diag(d)))
             constraints += [_psd((1 + g) * lo[i] - cp.diag(d)), _psd(cp.diag(d) - (1 - g) * hi[i])]
         problem = cp.Problem(cp.Minimize(g if gamma is None else 0), constraints)
-        if not _solved(problem):
+        if not _solved(problem, failures):
             return None
         return np.asarray(d.value, dtype=float), float(np.asarray(g.value))
 
@@ -132,12 +139,17 @@ def afc_program(
 
 
 def piafc_program(
-    lo: Sequence[FloatArray], hi: Sequence[FloatArray], radius: float, *, ceiling: float | None = None
+    lo: Sequence[FloatArray],
+    hi: Sequence[FloatArray],
+    radius: float,
+    *,
+    ceiling: float | None = None,
+    failures: list[str] | None = None,
 ) -> Callable[[Sequence[int]], tuple[FloatArray, FloatArray] | None]:
     """The RAC-PIAFC feasibility program at ``radius`` over the pairs ``active``: ``(P, Q)`` or None.
 
     :func:`piafc_lmis` at every active pair (and ``2 P + Q <= 2 ceiling lo_g``), with
-    ``P = IN_P`` and ``Q = Ts IN_I`` positive.
+    ``P = IN_P`` and ``Q = Ts IN_I`` positive. Solver failures (None too) are appended to ``failures``.
     """
 
     def solve(active: Sequence[int]) -> tuple[FloatArray, FloatArray] | None:
@@ -151,7 +163,8 @@ def piafc_program(
             if ceiling is not None:
                 constraints.append(_psd(2 * ceiling * lo[i] - 2 * cp.diag(p) - cp.diag(q)))
         problem = cp.Problem(cp.Minimize(0), constraints)
-        return (np.asarray(p.value, dtype=float), np.asarray(q.value, dtype=float)) if _solved(problem) else None
+        solved = _solved(problem, failures)
+        return (np.asarray(p.value, dtype=float), np.asarray(q.value, dtype=float)) if solved else None
 
     return solve
 
@@ -178,10 +191,13 @@ def _psd(expression: Any) -> Any:
     return 0.5 * (expression + expression.T) >> 0
 
 
-def _solved(problem: Any) -> bool:
+def _solved(problem: Any, failures: list[str] | None = None) -> bool:
     """Solve with Clarabel; whether a solution came back (accuracy is verified by the caller).
 
-    A solver failure is not an infeasible program: it raises DesignSolverError (the answer is unknown).
+    A solver failure counts as no solution here (the searches step past it: near the edge of
+    feasibility Clarabel fails now and then), and its message goes to ``failures``, so that a
+    design that ends without a solution says the solver failed rather than that none exists
+    (:func:`infeasible`).
     """
     cp = _cvxpy()
 
@@ -190,11 +206,25 @@ def _solved(problem: Any) -> bool:
         try:
             problem.solve(solver=cp.CLARABEL)
         except cp.error.SolverError as exc:
-            raise DesignSolverError(
-                f"the semidefinite program's solver (Clarabel, through cvxpy) failed: {exc}; whether the design has "
-                "a solution is unknown (this is not an infeasible design)"
-            ) from exc
+            if failures is not None:
+                failures.append(str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
+            return False
     return problem.status in ("optimal", "optimal_inaccurate")
+
+
+def infeasible(message: str, failures: Sequence[str] = ()) -> InfeasibleDesignError:
+    """The error of a design without a solution, saying so when the solver failed on the way.
+
+    Where the solver failed, "no solution" is not established: the message says how often it failed
+    and its first message, and that a solution it could not find may exist.
+    """
+    if not failures:
+        return InfeasibleDesignError(message)
+    return InfeasibleDesignError(
+        f"{message}, as far as the solver found: it failed on {len(failures)} of the programs on the way "
+        f"({failures[0]!r}), so a solution it could not find may exist; a finer or coarser grid, or another box, "
+        "changes the programs"
+    )
 
 
 def _cvxpy() -> Any:
@@ -410,8 +440,10 @@ def design_piafc(
         raise InvalidInputError(f"M_lo and M_hi must be equally long and not empty, got {len(M_lo)} and {len(M_hi)}")
     lo, hi = with_margins(M_lo, M_hi, margins)
 
+    failures: list[str] = []
+
     def at(radius: float) -> tuple[FloatArray, FloatArray] | None:
-        solve = piafc_program(lo, hi, radius, ceiling=ceiling)
+        solve = piafc_program(lo, hi, radius, ceiling=ceiling, failures=failures)
 
         def excess(solution: tuple[FloatArray, FloatArray]) -> FloatArray:
             P, Q = np.diag(solution[0]), np.diag(solution[1])
@@ -430,14 +462,15 @@ def design_piafc(
         found = at(float(rho))
         if found is None:
             _, _, best = design_piafc(M_lo, M_hi, margins, Ts=Ts, ceiling=ceiling, tol=tol)
-            raise InfeasibleDesignError(
+            raise infeasible(
                 f"rho = {rho:g} is not certifiable for PIAFC by diagonal IN_P, IN_I over this set: the least "
-                f"is {best:.6g}"
+                f"is {best:.6g}",
+                failures,
             )
     else:
         found = at(1.0 - tol)
         if found is None:
-            raise InfeasibleDesignError("no diagonal IN_P, IN_I certifies a PIAFC estimator radius below 1 here")
+            raise infeasible("no diagonal IN_P, IN_I certifies a PIAFC estimator radius below 1 here", failures)
         lo_r, hi_r = 0.0, 1.0 - tol
         while hi_r - lo_r > tol:
             mid = 0.5 * (lo_r + hi_r)
@@ -522,13 +555,18 @@ def piafc_pair_radius(P: ArrayLike, Q: ArrayLike, lo: FloatArray, hi: FloatArray
 
 
 def piafc_radius_search(
-    feasible: Callable[[float], tuple[FloatArray, FloatArray] | None], *, tol: float, lower: float | None = None
+    feasible: Callable[[float], tuple[FloatArray, FloatArray] | None],
+    *,
+    tol: float,
+    lower: float | None = None,
+    failures: Sequence[str] = (),
 ) -> tuple[tuple[FloatArray, FloatArray], float]:
     """The least radius (to ``tol``) at which ``feasible`` has a solution, by bisection: ``(solution, radius)``.
 
     ``lower``, when given, is a radius known to be within ``tol`` of the least or below it
     (the previous answer of a program that has since only gained constraints): it is tried
-    first, and the bisection starts from it.
+    first, and the bisection starts from it. ``failures``: the solver failures ``feasible`` collects
+    (said in the error when no radius is found).
 
     Raises
     ------
@@ -542,7 +580,7 @@ def piafc_radius_search(
     top = 1.0 - tol
     found = feasible(top)
     if found is None:
-        raise InfeasibleDesignError("no diagonal IN_P, IN_I certifies a PIAFC estimator radius below 1 here")
+        raise infeasible("no diagonal IN_P, IN_I certifies a PIAFC estimator radius below 1 here", failures)
     lo_r, hi_r = (0.0 if lower is None else lower), top
     while hi_r - lo_r > tol:
         mid = 0.5 * (lo_r + hi_r)
