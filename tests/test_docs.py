@@ -68,3 +68,28 @@ def test_the_manual_builds_without_a_warning_and_indexes_every_public_name(tmp_p
     for page in ("index", "simulation", "cli", "configuration", "examples", "api/mm_pin"):
         assert (out / f"{page}.html").exists(), page
     assert "mm-pin simulate" in (out / "cli.html").read_text()
+
+
+def _python_blocks(path: Path) -> list[str]:
+    """The ```python blocks of a Markdown file, in order."""
+    blocks, block, inside = [], [], False
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.startswith("```python"):
+            inside, block = True, []
+        elif line.startswith("```") and inside:
+            inside = False
+            blocks.append("\n".join(block))
+        elif inside:
+            block.append(line)
+    return blocks
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/simulation.md", "docs/stability.md"])
+def test_the_self_contained_snippets_of_the_pages_run(page: str, tmp_path: Path) -> None:
+    """Every ```python block that is whole (no '...' in its code left for the reader) runs as printed, in a fresh
+    process."""
+    blocks = [b for b in _python_blocks(ROOT / page) if not any("..." in line.split("#")[0] for line in b.splitlines())]
+    assert blocks, f"{page} has no whole python block"
+    for block in blocks:
+        done = subprocess.run([sys.executable, "-c", block], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+        assert done.returncode == 0, f"{page}:\n{block}\n{done.stderr[-2000:]}"
