@@ -93,3 +93,20 @@ def test_the_self_contained_snippets_of_the_pages_run(page: str, tmp_path: Path)
     for block in blocks:
         done = subprocess.run([sys.executable, "-c", block], capture_output=True, text=True, cwd=tmp_path, timeout=300)
         assert done.returncode == 0, f"{page}:\n{block}\n{done.stderr[-2000:]}"
+
+
+def test_every_relative_link_of_the_readme_and_the_guide_names_a_file_of_the_repository() -> None:
+    """The README once cited PARAMETERS.md twelve times, a file the repository does not have."""
+    import re
+
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    broken = []
+    for page in pages:
+        for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", page.read_text(encoding="utf-8")):
+            if "://" in target or target.startswith("mailto:"):
+                continue
+            if not (page.parent / target).exists():
+                broken.append(f"{page.relative_to(ROOT)}: {target}")
+    assert broken == []
+    cited = [p.name for p in pages if "PARAMETERS.md" in p.read_text(encoding="utf-8")]
+    assert cited == []
