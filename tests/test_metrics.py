@@ -135,3 +135,27 @@ def test_the_table_never_rounds_an_invalid_run_to_100_and_says_until_when_it_was
     cells = [[c.strip() for c in row.split("|")[1:-1]] for row in rows]
     assert cells[0][12:14] == ["99.9", "10.3"]
     assert cells[1][12:14] == ["100.0", "all"]
+
+
+def test_the_error_figures_dash_a_run_after_its_first_invalid_sample() -> None:
+    """Figs. 7-9: what follows a run's first invalid sample is drawn dashed (the rolling model's continuation)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mm_pin.experiments.metrics import TrackErrors
+    from mm_pin.viz.plots import track_error_figure
+
+    t = np.linspace(0.0, 1.0, 11)
+    e = TrackErrors(t, np.full(11, 1e-3), np.full(11, 2e-3), np.zeros(11))
+    fig = track_error_figure(
+        {"paper": e, "ramped": e}, "x", point="tip", physical_until={"paper": t[3], "ramped": t[-1]}
+    )
+    lines = fig.axes[0].get_lines()
+    solid = [ln for ln in lines if ln.get_linestyle() == "-"]
+    dashed = [ln for ln in lines if ln.get_linestyle() == "--" and len(ln.get_xdata())]
+    assert [len(ln.get_xdata()) for ln in solid] == [4, 11]  # paper through t = 0.3 s, ramped whole
+    assert len(dashed) == 1 and dashed[0].get_xdata()[0] == pytest.approx(0.3)
+    assert "first invalid sample" in " ".join(text.get_text() for text in fig.axes[0].get_legend().get_texts())
+    plt.close(fig)

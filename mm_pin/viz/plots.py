@@ -30,7 +30,12 @@ if TYPE_CHECKING:
     from mm_pin.stability.maps import StabilityMap
 
 
-def track_error_figure(errors: Mapping[str, TrackErrors], title: str, point: str = "both") -> Figure:
+def track_error_figure(
+    errors: Mapping[str, TrackErrors],
+    title: str,
+    point: str = "both",
+    physical_until: Mapping[str, float] | None = None,
+) -> Figure:
     """Track error vs time per controller (the paper's figs. 7-9), in [mm].
 
     Parameters
@@ -41,12 +46,27 @@ def track_error_figure(errors: Mapping[str, TrackErrors], title: str, point: str
         Figure title.
     point : {"tip", "F", "both"}
         Which error to draw.
+    physical_until : mapping of label to float, optional
+        Each run's ``RunMetrics.physical_until_s``: its curve is dashed after that time, the
+        rolling model's continuation of a trajectory no robot could make.
     """
     panels = ["tip", "F"] if point == "both" else [point]
+    physical_until = {} if physical_until is None else physical_until
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.2 * len(panels)), sharex=True, squeeze=False)
     for ax, which in zip(axes[:, 0], panels, strict=True):
-        for label, e in errors.items():
-            ax.plot(e.t, 1e3 * getattr(e, which), label=label, lw=1.0)
+        dashed = False
+        for i, (label, e) in enumerate(errors.items()):
+            y = 1e3 * getattr(e, which)
+            until = physical_until.get(label, float("inf"))
+            if until < e.t[-1]:
+                k = int(np.searchsorted(e.t, until, side="right"))  # solid through the last valid sample
+                ax.plot(e.t[:k], y[:k], label=label, lw=1.0, color=f"C{i}")
+                ax.plot(e.t[max(k - 1, 0) :], y[max(k - 1, 0) :], lw=1.0, ls="--", color=f"C{i}")
+                dashed = True
+            else:
+                ax.plot(e.t, y, label=label, lw=1.0, color=f"C{i}")
+        if dashed:
+            ax.plot([], [], ls="--", color="0.4", lw=1.0, label="dashed: after the run's first invalid sample")
         ax.set_ylabel(f"{'tip E' if which == 'tip' else 'point F'} error [mm]")
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)

@@ -75,8 +75,9 @@ def write_report(
         if not runs:
             continue
         errors = {c: track_errors(robot, r, reference, stride=5) for c, r in runs.items()}
+        until = {row.controller: row.physical_until_s for row in table.rows if row.disturbance == scenario}
         name, title = FIGURES[scenario]
-        fig = track_error_figure(errors, title)
+        fig = track_error_figure(errors, title, physical_until=until)
         save_figure(fig, folder / name, overwrite=overwrite)
         plt.close(fig)
         written.append(folder / name)
