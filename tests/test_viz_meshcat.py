@@ -416,3 +416,27 @@ def test_offline_viewer_matches_meshcats_server(robot: MobileManipulator, run: S
     finally:
         vz.shutdown_viewer(server)
     assert server.window.server_proc.poll() is not None
+
+
+def test_a_run_is_marked_from_its_first_unphysical_sample_and_a_physical_one_is_not(robot: MobileManipulator) -> None:
+    """The paper's unlimited start is not physical from t = 0: a red ball rides over the robot, visible from the
+    first frame; the ramped start is physical throughout: no ball. The marker follows the platform."""
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.scenarios import Scenario
+
+    paper = run_one(robot, "rac-afc", Scenario("none", duration=0.3, settle=0.1, limits=False)).result
+    ramped = run_one(robot, "rac-afc", Scenario("none", duration=0.3, settle=0.1, start="ramped")).result
+    from mm_pin.viz.replays import physical_until
+
+    assert physical_until(paper, robot) == 0.0 and physical_until(ramped, robot) is None
+    vis = offline()
+    rep = vz.replay([paper, ramped], [robot, robot], viewer=vis, names=["paper", "ramped"])
+    clips = lowered_clips(vis)
+    mark = clips[f"{ROOT}/paper/not_physical"]
+    assert [key["value"] for key in mark[".visible"]] == [True] * rep.n_frames
+    xy = np.array([key["value"][:2] for key in mark[".position"]])
+    np.testing.assert_allclose(xy, paper.q[rep.sample_indices[0], :2], atol=1e-12)
+    assert not any(path.startswith(f"{ROOT}/ramped/not_physical") for path in clips)
+    vis = offline()
+    vz.replay(paper, robot, viewer=vis, mark_unphysical=False)
+    assert not any("not_physical" in path for path in lowered_clips(vis))

@@ -108,6 +108,12 @@ class ReplayOptions:
         purpose.
     package_path : tuple of str
         Folders searched for ``package://`` meshes first (:class:`~mm_pin.viz.visual.RobotVisual`).
+    mark_unphysical : bool
+        Show a red ball over a run's robot from its first sample that is not physical on (a
+        contact unloaded, a wheel beyond friction: :attr:`LoadHistory.valid
+        <mm_pin.experiments.support.LoadHistory.valid>`): what follows is the rolling model's
+        continuation of a trajectory no robot could make. Judged from the loads the run logged
+        (else recomputed); a robot without casters is not judged.
     """
 
     speed: float = 1.0
@@ -124,6 +130,7 @@ class ReplayOptions:
     reference_colors: tuple[int, int] = (0x444444, 0x000000)
     meshes: bool = True
     package_path: tuple[str, ...] = ()
+    mark_unphysical: bool = True
 
     def __post_init__(self) -> None:
         for name in ("speed", "fps", "line_width"):
@@ -413,11 +420,26 @@ def replay(
     xy = np.vstack(xy_all)
     frame_scene(vis, root, xy, ground_z=-min(bot.geometry.root_height for bot in robots), opts=opts)
 
+    marks: list[tuple[str, float, float] | None] = []  # (meshcat path, first unphysical time, height) per run
+    for scene, run, bot, name in zip(scenes, runs, robots, run_names, strict=True):
+        until = physical_until(run, bot) if opts.mark_unphysical else None
+        if until is None:
+            marks.append(None)
+            continue
+        path = f"{root}/{name}/not_physical"
+        vis[path].set_object(mg.Sphere(0.06), mg.MeshLambertMaterial(color=0xD62728, opacity=0.9))
+        marks.append((path, until, max(scene.frame_heights()) + 0.25))
+
     animation = meshcat.animation.Animation(default_framerate=opts.fps)
     for k in range(n_frames):
         frame = animation.at_frame(vis, k)
-        for scene, run, idx in zip(scenes, runs, samples, strict=True):
-            scene.write_frame(frame, run.q[idx[k]])
+        for scene, run, idx, mark in zip(scenes, runs, samples, marks, strict=True):
+            q = run.q[idx[k]]
+            scene.write_frame(frame, q)
+            if mark is not None:
+                path, until, height = mark
+                frame[path].set_transform(mtf.translation_matrix([float(q[0]), float(q[1]), height]))
+                frame[path].set_property("visible", "boolean", bool(run.t[idx[k]] >= until))
     vis.set_animation(animation, play=opts.play, repetitions=opts.repetitions)
     return Replay(
         viewer=vis,
@@ -430,6 +452,28 @@ def replay(
         sample_indices=samples,
         options=opts,
     )
+
+
+def physical_until(run: SimResult, robot: MobileManipulator) -> float | None:
+    """The time [s] of ``run``'s first sample that is not physical, or None (physical throughout, or not judged).
+
+    From the loads the run logged, else recomputed at about 2000 of its samples; None for a
+    robot whose support loads cannot be computed (no casters).
+    """
+    from mm_pin.errors import MMPinError
+    from mm_pin.experiments.support import load_history, logged_loads
+    from mm_pin.plants.loads import SupportLoads
+
+    if len(run) == 0:
+        return None
+    try:
+        loads = SupportLoads(robot)
+    except MMPinError:
+        return None
+    logged = run.metadata.get("plant") == "slip" or logged_loads(loads, run)
+    history = load_history(loads, run, stride=1 if logged else max(1, len(run) // 2000))
+    bad = np.flatnonzero(~history.valid)
+    return float(history.t[bad[0]]) if bad.size else None
 
 
 #: Most ground-grid lines along each axis of a replay.
