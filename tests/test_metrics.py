@@ -159,3 +159,27 @@ def test_the_error_figures_dash_a_run_after_its_first_invalid_sample() -> None:
     assert len(dashed) == 1 and dashed[0].get_xdata()[0] == pytest.approx(0.3)
     assert "first invalid sample" in " ".join(text.get_text() for text in fig.axes[0].get_legend().get_texts())
     plt.close(fig)
+
+
+def test_the_time_on_the_limits_is_given_in_total_and_as_the_longest_stretch() -> None:
+    """By hand: on for samples 1-3 and 6-7 of a 0.1 s grid: 0.5 s in total, 0.3 s at the longest."""
+    from mm_pin.experiments.metrics import _time_on
+
+    t = np.arange(10) * 0.1
+    flags = np.zeros((10, 2), dtype=bool)
+    flags[1:4, 0] = True
+    flags[6:8, 0] = True
+    flags[9, 1] = True  # the last sample counts for nothing: no time follows it
+    np.testing.assert_allclose(_time_on(flags, t), [0.5, 0.0], atol=1e-15)
+    np.testing.assert_allclose(_time_on(flags, t, longest=True), [0.3, 0.0], atol=1e-15)
+
+
+def test_a_record_gives_the_longest_stretch_on_the_drives_bound(robot: MobileManipulator) -> None:
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.scenarios import Scenario
+
+    m = run_one(robot, "rac", Scenario("none", duration=0.05, settle=0.02)).metrics
+    assert len(m.drive_limited_longest_s) == 4 and len(m.saturation_longest_s) == 4
+    for longest, total in zip(m.drive_limited_longest_s, m.drive_limited_s, strict=True):
+        assert 0.0 <= longest <= total + 1e-15
+    assert m.drive_limited_longest_s[0] >= 0.004  # the paper's start rides the torque-speed line for 6 ms

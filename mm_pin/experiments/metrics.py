@@ -116,26 +116,43 @@ def friction_ratio(
     return support_loads(robot, result, mu=mu, stride=stride).friction_use.max(axis=1)
 
 
-def saturation_time(robot: MobileManipulator, result: SimResult) -> FloatArray:
-    """Per actuator, the time in [s] its torque is at or beyond the URDF ``effort`` limit, shape (n,)."""
+def saturation_time(robot: MobileManipulator, result: SimResult, longest: bool = False) -> FloatArray:
+    """Per actuator, the total time in [s] its torque is at or beyond the URDF ``effort`` limit, shape (n,).
+
+    ``longest``: the longest single stretch instead of the total.
+    """
     if len(result) < 2:
         return np.zeros(robot.layout.n)
-    return _time_on(np.abs(result.tau) >= robot.effort_limits * (1.0 - 1e-9), result.t)
+    return _time_on(np.abs(result.tau) >= robot.effort_limits * (1.0 - 1e-9), result.t, longest)
 
 
-def _time_on(flags: np.ndarray, t: FloatArray) -> FloatArray:
-    """Per column of ``flags`` (N, n), the total time [s] it holds, each sample counting until the next."""
-    return (flags[:-1] * np.diff(t)[:, None]).sum(axis=0)
+def _time_on(flags: np.ndarray, t: FloatArray, longest: bool = False) -> FloatArray:
+    """Per column of ``flags`` (N, n), the time [s] it holds, each sample counting until the next.
+
+    The total, or with ``longest`` the longest stretch of consecutive samples.
+    """
+    dt = np.diff(t)
+    if not longest:
+        return (flags[:-1] * dt[:, None]).sum(axis=0)
+    out = np.zeros(flags.shape[1])
+    for j in range(flags.shape[1]):
+        on = flags[:-1, j]
+        # cumulative time, restarted at every sample where the flag is off
+        run = np.cumsum(np.where(on, dt, 0.0))
+        base = np.maximum.accumulate(np.where(on, 0.0, run))
+        out[j] = float((run - base).max(initial=0.0))
+    return out
 
 
-def drive_limited_time(result: SimResult) -> FloatArray:
+def drive_limited_time(result: SimResult, longest: bool = False) -> FloatArray:
     """Per actuator, the total time in [s] its torque sits on what its drive can give, shape (n,).
 
     On the effort limit or on the torque-speed line at the logged speed
     (:meth:`mm_pin.model.actuators.ActuatorLimits.bounds`), with the drives the run was made
     with (its ``actuator_limits``); zeros for a run without limits. This counts what
     :func:`saturation_time` misses: a drive near its no-load speed gives far less than its
-    effort, and a start that rides the torque-speed line is limited all along it.
+    effort, and a start that rides the torque-speed line is limited all along it. ``longest``:
+    the longest single stretch instead of the total.
     """
     from mm_pin.model.actuators import ActuatorLimits
 
@@ -145,7 +162,7 @@ def drive_limited_time(result: SimResult) -> FloatArray:
         return np.zeros(n)
     lo, hi = ActuatorLimits(drives["effort"], drives["speed"]).bounds(result.nu)
     tol = 1e-9 * np.maximum(1.0, np.abs(result.tau))
-    return _time_on((result.tau >= hi - tol) | (result.tau <= lo + tol), result.t)
+    return _time_on((result.tau >= hi - tol) | (result.tau <= lo + tol), result.t, longest)
 
 
 @dataclass(frozen=True)
@@ -164,7 +181,8 @@ class RunMetrics:
     valid its later samples look. ``saturation_s`` is, per
     actuator, the total time its torque is at or beyond its URDF effort;
     ``drive_limited_s`` the total time it is on its drive's bound, the effort or the
-    torque-speed line (:func:`drive_limited_time`). ``conditions`` says what was run
+    torque-speed line (:func:`drive_limited_time`); ``saturation_longest_s`` and
+    ``drive_limited_longest_s`` the longest single stretch of each. ``conditions`` says what was run
     and how it was judged: the run's dt, Ts, start, task, plant, limits (and the drives'
     values), payload, log stride, gain set, sensors (their specification; None for sensors without one),
     the slip plant's friction stiffness, the support loads' contact stiffness and the
@@ -197,6 +215,8 @@ class RunMetrics:
     physical_until_s: float = float("nan")
     drive_limited_s: tuple[float, ...] = ()
     conditions: dict[str, Any] = field(default_factory=dict)
+    saturation_longest_s: tuple[float, ...] = ()
+    drive_limited_longest_s: tuple[float, ...] = ()
 
     @property
     def physical(self) -> bool:
@@ -254,6 +274,8 @@ def compute_metrics(
     peak = float(np.abs(result.tau).max(initial=0.0))
     saturated = tuple(float(x) for x in saturation_time(robot, result))
     limited = tuple(float(x) for x in drive_limited_time(result))
+    saturated_longest = tuple(float(x) for x in saturation_time(robot, result, longest=True))
+    limited_longest = tuple(float(x) for x in drive_limited_time(result, longest=True))
     if result.diverged:
         nan = float("nan")
         return RunMetrics(
@@ -276,6 +298,8 @@ def compute_metrics(
             saturation_s=saturated,
             drive_limited_s=limited,
             conditions=conditions,
+            saturation_longest_s=saturated_longest,
+            drive_limited_longest_s=limited_longest,
         )
     errors = track_errors(robot, result, reference)
     window = errors.t >= settle
@@ -311,4 +335,6 @@ def compute_metrics(
         physical_until_s=loads.physical_until(),
         drive_limited_s=limited,
         conditions=conditions,
+        saturation_longest_s=saturated_longest,
+        drive_limited_longest_s=limited_longest,
     )
