@@ -10,7 +10,7 @@ sample, what a point cost before the loads were logged) and
 :func:`mm_pin.experiments.metrics.track_errors`.
 
 ``--baseline CHECKOUT`` also times ``simulate_point`` of the same point in another checkout
-(its own compiled extension built in place), interleaved with this one's, and compares the
+(its own compiled extension built in place), alternating point by point with this one's, and compares the
 rows: every field must be equal but those judged from the support loads, which are now
 judged at every sample instead of every 10th (those are reported, and compared at stride 10).
 
@@ -54,34 +54,52 @@ LOAD_FIELDS = (
     "conditions",
 )
 
-#: Run in the baseline checkout: ``simulate_point`` of the point, timed (process CPU), ``repeats`` times.
+#: Run in the baseline checkout: ``simulate_point`` of the point once per line read from stdin, its process CPU
+#: time printed for each (so that the two checkouts' points interleave); the row last, as JSON.
 BASELINE = """
 import json, sys, time
 sys.path.insert(0, sys.argv[1])
 from mm_pin.experiments.sweep import simulate_point
-point, repeats = json.loads(sys.argv[2]), int(sys.argv[3])
+point = json.loads(sys.argv[2])
 row = simulate_point(point)
-times = []
-for _ in range(repeats):
+print("ready", flush=True)
+for line in sys.stdin:
+    if line.strip() == "row":
+        print(json.dumps(row, default=str), flush=True)
+        break
     t0 = time.process_time()
     row = simulate_point(point)
-    times.append(time.process_time() - t0)
-print(json.dumps({"times": times, "row": row}, default=str))
+    print(time.process_time() - t0, flush=True)
 """
 
 
-def baseline(root: Path, point: dict[str, Any], repeats: int) -> tuple[list[float], dict[str, Any]]:
-    """The CPU times of ``repeats`` sweep points and the row, in the checkout at ``root``."""
-    done = subprocess.run(
-        [sys.executable, "-c", BASELINE, str(root.resolve()), json.dumps(point), str(repeats)],
-        capture_output=True,
+def interleaved(
+    root: Path, point: dict[str, Any], repeats: int, here: Callable[[], Any]
+) -> tuple[list[float], list[float], dict[str, Any]]:
+    """CPU times of ``repeats`` points in the checkout at ``root`` and of ``here()``, alternating; its row."""
+    child = subprocess.Popen(
+        [sys.executable, "-c", BASELINE, str(root.resolve()), json.dumps(point)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        check=False,
     )
-    if done.returncode != 0:
-        raise SystemExit(f"bench_sweep_point.py: the baseline at {root} failed:\n{done.stderr}")
-    out = json.loads(done.stdout.splitlines()[-1])
-    return out["times"], out["row"]
+    assert child.stdin is not None and child.stdout is not None
+    if child.stdout.readline().strip() != "ready":
+        raise SystemExit(f"bench_sweep_point.py: the baseline at {root} failed:\n{child.communicate()[1]}")
+    before, now = [], []
+    for _ in range(repeats):
+        child.stdin.write("go\n")
+        child.stdin.flush()
+        before.append(float(child.stdout.readline()))
+        t0 = time.process_time()
+        here()
+        now.append(time.process_time() - t0)
+    child.stdin.write("row\n")
+    child.stdin.flush()
+    row = json.loads(child.stdout.readline())
+    child.communicate()
+    return before, now, row
 
 
 def same_rows(now: dict[str, Any], before: dict[str, Any]) -> list[str]:
@@ -147,17 +165,20 @@ def main() -> int:
         **times,
     }
     if args.baseline is not None:
-        before_times, before_row = baseline(args.baseline, point, args.repeats)
-        now_times = []  # this checkout's, measured after the baseline's on the same machine state
-        for _ in range(args.repeats):
-            t0 = time.process_time()
-            simulate_point(point)
-            now_times.append(time.process_time() - t0)
-        before_s, now_s = min(before_times), min([*now_times, times["simulate_point_s"]])
+        before_times, now_times, before_row = interleaved(
+            args.baseline, point, args.repeats, lambda: simulate_point(point)
+        )
+        before_s, now_s = min(before_times), min(now_times)
         differing = same_rows(row, before_row)
+        commit = subprocess.run(
+            ["git", "-C", str(args.baseline), "rev-parse", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
         report["baseline"] = {
             "checkout": str(args.baseline),
+            "commit": commit or None,
+            "clock": "process CPU time, minimum over repeats, the two checkouts' points alternating",
             "simulate_point_s": before_s,
+            "simulate_point_here_s": now_s,
             "speed_up": before_s / now_s,
             "fields_differing_but_the_loads": differing,
             "load_fields_now": {k: row.get(k) for k in LOAD_FIELDS if k in row},
@@ -165,6 +186,7 @@ def main() -> int:
         }
         rows += [
             (f"baseline {args.baseline}: simulate_point", f"{before_s:.3f} s"),
+            ("  this checkout, alternating with it", f"{now_s:.3f} s"),
             ("  speed-up", f"{before_s / now_s:.2f}x"),
             ("  fields that differ (but the loads')", ", ".join(differing) or "none"),
         ]
