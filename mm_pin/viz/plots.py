@@ -19,7 +19,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from mm_pin.experiments.metrics import TrackErrors
-from mm_pin.experiments.support import load_history
+from mm_pin.experiments.support import load_history, logged_loads
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.plants.loads import SupportLoads
 from mm_pin.references.base import TaskReference
@@ -218,7 +218,9 @@ def loads_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], title:
     fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex="col", gridspec_kw={"width_ratios": [1, 2]})
     rows = (("least normal load [N]", "N"), ("friction use |F_t| / (mu N)", "use"), ("tip-over margin [m]", "tip"))
     for i, (name, run) in enumerate(runs.items()):
-        history = load_history(SupportLoads(robot), run, mu=mu, stride=1 if len(run) < 2000 else 2)
+        loads = SupportLoads(robot)
+        every = len(run) < 2000 or run.metadata.get("plant") == "slip" or logged_loads(loads, run)
+        history = load_history(loads, run, mu=mu, stride=1 if every else 2)  # logged loads cost nothing
         series = {"N": history.N.min(axis=1), "use": history.friction_use.max(axis=1), "tip": history.tip_margin}
         for col, window in enumerate((history.t <= 0.2, np.ones_like(history.t, dtype=bool))):
             for row, (_, key) in enumerate(rows):
