@@ -496,3 +496,49 @@ def test_the_key_of_a_law_reading_a_tuple_of_functions_is_the_same_in_every_proc
     keys = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300) for _ in range(2)]
     assert all(k.returncode == 0 for k in keys), [k.stderr for k in keys]
     assert keys[0].stdout == keys[1].stdout and len(keys[0].stdout.strip()) == 20
+
+
+def test_what_numba_freezes_into_the_code_is_in_the_key(tmp_path: Path, robot: mp.MobileManipulator) -> None:
+    """A closure's numbers, default arguments, and a constant read as a module's attribute are compiled into the
+    machine code: each must change the key (a closure of gain 2 ran the cached code of gain 1)."""
+    (tmp_path / "gains_mod.py").write_text("KP = 2.0\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        module = _module(
+            tmp_path / "frozen_law.py",
+            "import gains_mod\n\n\ndef make(g):\n    def step(t, y, mq, ref, x, p):\n"
+            "        return -g * y.nu, x, np.zeros(0)\n    return step\n\n\n"
+            "def with_default(t, y, mq, ref, x, p, k=3.0):\n    return -k * y.nu, x, np.zeros(0)\n\n\n"
+            "def from_module(t, y, mq, ref, x, p):\n    return -gains_mod.KP * y.nu, x, np.zeros(0)\n",
+        )
+    finally:
+        sys.path.remove(str(tmp_path))
+    spec = _law(module.make(1.0)).spec_for(robot.layout)
+    assert _compile._digest(module.make(1.0), spec) == _compile._digest(module.make(1.0), spec)
+    assert _compile._digest(module.make(1.0), spec) != _compile._digest(module.make(2.0), spec)
+    first = _compile._digest(module.with_default, spec)
+    module.with_default.__defaults__ = (4.0,)
+    assert _compile._digest(module.with_default, spec) != first
+    before = _compile._digest(module.from_module, spec)
+    sys.modules["gains_mod"].KP = 5.0
+    assert _compile._digest(module.from_module, spec) != before
+    sys.modules.pop("gains_mod", None)
+
+
+def test_a_law_file_with_constants_compiles_once_however_it_was_imported(
+    tmp_path: Path, robot: mp.MobileManipulator
+) -> None:
+    """Constants are keyed by the file they come from, not by the module name an import gave it."""
+    from mm_pin.experiments.scenarios import load_object
+
+    path = tmp_path / "const_law.py"
+    path.write_text(WRAP_LAW.replace("'wrap'", "'const'").replace("-p.gain", "-GAIN * p.gain") + "\nGAIN = 2.0\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        as_module = importlib.import_module("const_law").Wrap
+    finally:
+        sys.path.remove(str(tmp_path))
+    as_file = load_object(f"{path}:Wrap")
+    spec = as_module().spec_for(robot.layout)
+    assert _compile._digest(as_module.step, spec) == _compile._digest(as_file.step, spec)
+    sys.modules.pop("const_law", None)
