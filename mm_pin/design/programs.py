@@ -209,6 +209,8 @@ def _solved(problem: Any, failures: list[str] | None = None) -> bool:
             if failures is not None:
                 failures.append(str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
             return False
+    if failures is not None and problem.status not in ("optimal", "optimal_inaccurate", "infeasible", "unbounded"):
+        failures.append(f"status {problem.status}")  # user_limit (iterations, time), infeasible_inaccurate, ...
     return problem.status in ("optimal", "optimal_inaccurate")
 
 
