@@ -183,3 +183,15 @@ def test_a_record_gives_the_longest_stretch_on_the_drives_bound(robot: MobileMan
     for longest, total in zip(m.drive_limited_longest_s, m.drive_limited_s, strict=True):
         assert 0.0 <= longest <= total + 1e-15
     assert m.drive_limited_longest_s[0] >= 0.004  # the paper's start rides the torque-speed line for 6 ms
+
+
+def test_the_load_stride_is_checked_by_its_own_name(robot: MobileManipulator) -> None:
+    from mm_pin.errors import InvalidInputError
+    from mm_pin.experiments.compare import run_one
+    from mm_pin.experiments.metrics import compute_metrics
+    from mm_pin.experiments.scenarios import Scenario, scenario_reference
+
+    scenario = Scenario("none", duration=0.02, settle=0.01)
+    result = run_one(robot, "pd", scenario).result
+    with pytest.raises(InvalidInputError, match=r"load_stride = 0, expected an integer >= 1"):
+        compute_metrics(robot, result, scenario_reference(robot, scenario), settle=0.01, load_stride=0)

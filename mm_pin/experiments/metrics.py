@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.experiments.support import support_loads
+from mm_pin.experiments.support import logged_loads, support_loads
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.plants.loads import SupportLoads
 from mm_pin.references.base import TaskReference
@@ -263,8 +263,10 @@ def compute_metrics(
     """
     settle = as_positive(settle, "settle", allow_zero=True)
     if load_stride is None:
-        logged = result.metadata.get("plant") == "slip" or {"N", "lambda"} <= set(result.signals)
+        logged = result.metadata.get("plant") == "slip" or logged_loads(SupportLoads(robot), result)
         load_stride = 1 if logged else LOAD_STRIDE
+    elif isinstance(load_stride, bool) or not isinstance(load_stride, int) or load_stride < 1:
+        raise InvalidInputError(f"load_stride = {load_stride!r}, expected an integer >= 1 (1: every logged sample)")
     conditions = {key: result.metadata.get(key) for key in _CONDITIONS}
     conditions.update(mu=float(mu), load_stride=load_stride)
     controller = controller or str(result.metadata.get("controller", "?"))
