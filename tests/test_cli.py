@@ -486,7 +486,22 @@ def test_a_robot_that_tips_over_is_warned_about_with_the_reason_and_strict_fails
     assert out.returncode == 0, out.stderr
     warning = [line for line in out.stderr.splitlines() if "warning: the run is physical only until" in line]
     assert len(warning) == 1
-    assert "t = 0.000 s (the robot tips over: its centre of pressure leaves the support polygon, by up to" in warning[0]
+    assert "t = 0.000 s (the robot tips over: its centre of pressure is outside the support polygon, by" in warning[0]
     assert "valid 0 %" in out.stdout and "(physical until 0.000 s)" in out.stdout
     strict = run("simulate", "--config", str(config), "--controller", "rac-afc", "-q", "--strict", cwd=tmp_path)
     assert strict.returncode == 3
+
+
+def test_the_support_line_names_its_sampling_in_words() -> None:
+    from mm_pin.cli.simulate import _samples
+
+    assert [_samples(k) for k in (1, 2, 3, 10, 11, 12, 22)] == [
+        "every sample",
+        "every 2nd sample",
+        "every 3rd sample",
+        "every 10th sample",
+        "every 11th sample",
+        "every 12th sample",
+        "every 22nd sample",
+    ]
+    assert _samples(None) == "at the samples it was evaluated"

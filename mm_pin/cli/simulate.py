@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -38,6 +39,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from mm_pin.experiments.metrics import RunMetrics
     from mm_pin.experiments.scenarios import Scenario
+    from mm_pin.sim.result import SimResult
     from mm_pin.validation import FloatArray
     from mm_pin.viz.live import LiveViewer
 
@@ -158,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"saved {path}")
         if not m.diverged and not m.physical:  # after the save: a refused save is then the one line
             print(
-                f"mm-pin: warning: the run is physical only until t = {m.physical_until_s:.3f} s ({_why(m)}); what "
+                f"mm-pin: warning: the run is physical only until t = {m.physical_until_s:.3f} s "
+                f"({_why(robot, outcome.result, m)}); what "
                 "follows is the rolling model's, not the robot's",
                 file=sys.stderr,
             )
@@ -182,28 +185,42 @@ def _support_line(m: RunMetrics) -> str:
     where = _samples(m.conditions.get("load_stride"))
     return (
         f"  support ({where}): {loads}, tip-over margin >= {100 * m.tip_margin_min_m:.3g} cm, "
-        f"friction use <= {m.friction_ratio_max:.3g}, valid {100 * m.valid_fraction:.4g} % ({verdict}); "
+        f"friction use <= {m.friction_ratio_max:.3g}, valid {math.floor(1e5 * m.valid_fraction) / 1e3:g} % "
+        f"({verdict}); "
         f"on the drive limits {max(m.drive_limited_s, default=0.0):.3g} s (the most of any drive, in total)"
     )
 
 
-def _why(m: RunMetrics) -> str:
-    """What made a run leave the physical range, worst first: tipping, a contact unloading, friction."""
-    if m.tip_margin_min_m < 0:
+def _why(robot: MobileManipulator, result: SimResult, m: RunMetrics) -> str:
+    """Why the run left the physical range at its first invalid sample: tipping, an unloaded contact, friction."""
+    import numpy as np
+
+    from mm_pin.experiments.support import support_loads
+
+    stride = m.conditions.get("load_stride")
+    history = support_loads(robot, result, stride=stride if isinstance(stride, int) and stride >= 1 else 1)
+    bad = np.flatnonzero(~history.valid)
+    if not bad.size:
+        return "a contact unloads or a wheel needs more than friction gives"
+    k = int(bad[0])
+    if history.tip_margin[k] < 0:
         return (
-            f"the robot tips over: its centre of pressure leaves the support polygon, by up to "
-            f"{-100 * m.tip_margin_min_m:.3g} cm"
+            "the robot tips over: its centre of pressure is outside the support polygon, by "
+            f"{-100 * history.tip_margin[k]:.3g} cm"
         )
-    if m.normal_load_min_N and min(m.normal_load_min_N) <= 0:
-        return "a contact unloads: four-point support is lost"
-    return "a wheel needs more than friction gives: it would skid"
+    if not history.supported[k]:
+        return f"a contact unloads: {history.contacts[int(np.argmin(history.N[k]))]} carries {history.N[k].min():.3g} N"
+    return f"a wheel needs more than friction gives: friction use {history.friction_use[k].max():.3g}"
 
 
 def _samples(stride: object) -> str:
-    """Which logged samples the support was evaluated at: "every sample", "every 10th sample"."""
+    """Which logged samples the support was evaluated at: "every sample", "every 2nd sample", "every 10th sample"."""
     if stride == 1:
         return "every sample"
-    return f"every {stride}th sample"
+    if not isinstance(stride, int):
+        return "at the samples it was evaluated"
+    suffix = "th" if 10 <= stride % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(stride % 10, "th")
+    return f"every {stride}{suffix} sample"
 
 
 def _callbacks(*functions: Callable[[float, FloatArray, FloatArray], None] | None) -> Any:
