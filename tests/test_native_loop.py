@@ -543,7 +543,7 @@ def test_the_compiled_task_positions_are_pythons(which: str, request: Any) -> No
 
 
 SLOW_LAW = """
-import os, signal, sys, threading, time
+import inspect, os, signal, sys, threading, time
 import numpy as np
 import mm_pin as mp
 from mm_pin.sim import native
@@ -574,12 +574,14 @@ q0, nu0 = mp.paper_initial_state(robot)
 sim = mp.Simulator(robot)
 sim.run(Slow(1), q0, nu0, 0.002)  # compiles (or loads) the law first
 main = threading.main_thread().ident
+lines, first = inspect.getsourcelines(native.run)
+LOOP_LINE = first + next(i for i, line in enumerate(lines) if "extension.run_loop(" in line)
 
 
 def interrupt_inside_the_loop():
-    while True:  # until the main thread is in the compiled loop's call
+    while True:  # until the main thread is in the compiled loop's call itself (not native.run's other lines)
         frame = sys._current_frames().get(main)
-        if frame is not None and frame.f_code is native.run.__code__:
+        if frame is not None and frame.f_code is native.run.__code__ and frame.f_lineno == LOOP_LINE:
             break
         time.sleep(0.005)
     print("sent", flush=True)
