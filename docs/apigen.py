@@ -17,6 +17,7 @@ import ast
 import importlib
 import inspect
 import pkgutil
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -77,25 +78,35 @@ def _assigned(module: ModuleType) -> set[str]:
     except (OSError, TypeError):
         return set()
     out: set[str] = set()
-    for node in tree.body:
+    todo = list(tree.body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.If, ast.Try, ast.With)):  # assignments under a guard: try/except ImportError
+            todo += [*node.body, *getattr(node, "orelse", []), *getattr(node, "finalbody", [])]
+            todo += [n for handler in getattr(node, "handlers", []) for n in handler.body]
+            continue
         if isinstance(node, ast.Assign):
-            targets = node.targets
-        elif isinstance(node, ast.AnnAssign):
+            targets = list(node.targets)
+        elif isinstance(node, (ast.AnnAssign, ast.AugAssign)):
             targets = [node.target]
         else:
             continue
-        for t in targets:
+        while targets:
+            t = targets.pop()
             if isinstance(t, ast.Name):
                 out.add(t.id)
+            elif isinstance(t, (ast.Tuple, ast.List)):  # a, b = ...
+                targets += t.elts
     return out
 
 
 def _kind(obj: object) -> str:
+    """``class``, ``exception``, ``function`` (a routine, or a numba dispatcher's) or ``data`` (type aliases too)."""
     if inspect.isclass(obj):
         return "exception" if issubclass(obj, BaseException) else "class"
-    if callable(obj) and hasattr(obj, "__module__") and not isinstance(obj, type):
+    if inspect.isroutine(obj) or inspect.isfunction(getattr(obj, "py_func", None)):
         return "function"
-    return "data"
+    return "data"  # constants, and aliases such as NDArray[np.float64] or Callable[..., X] (callable, not routines)
 
 
 def entries(module: ModuleType) -> list[Entry]:
@@ -140,6 +151,16 @@ def _shadowed(module: ModuleType) -> bool:
     return bool(package) and getattr(importlib.import_module(package), name, module) is not module
 
 
+def _is_alias(value: object) -> bool:
+    """Whether ``value`` is a type alias (``NDArray[np.float64]``, ``Callable[..., X]``, ``int | None``)."""
+    return typing.get_origin(value) is not None
+
+
+def _alias_text(value: object) -> str:
+    """The alias as written in annotations, without the ``typing.`` prefixes."""
+    return repr(value).replace("typing.", "").replace("collections.abc.", "")
+
+
 def _title(text: str, mark: str = "=") -> str:
     return f"{text}\n{mark * len(text)}\n"
 
@@ -152,6 +173,17 @@ def page(module: ModuleType, places: dict[int | str, Entry]) -> str:
     lines.append("")
     own = entries(module)
     for e in own:
+        value = getattr(module, e.name)
+        if e.kind == "data" and _is_alias(value):  # autodoc cannot format a generic alias: say what it is
+            # the module is current (automodule): the short name, or Sphinx would prefix it twice
+            lines += [
+                f".. py:data:: {e.name}",
+                "   :module: " + e.module,
+                "",
+                f"   Type alias: ``{_alias_text(value)}``.",
+                "",
+            ]
+            continue
         directive = {"class": "autoclass", "exception": "autoexception", "function": "autofunction"}.get(
             e.kind, "autodata"
         )

@@ -38,12 +38,25 @@ def test_every_public_name_is_documented_once_where_it_is_defined() -> None:
         assert getattr(importlib.import_module(home.module), name) is getattr(top, name)
 
 
+def test_type_aliases_and_guarded_constants_are_documented_where_they_are_assigned() -> None:
+    """Names the generator once dropped: aliases (callable, not routines), a constant assigned under try/except."""
+    places = {e.target for e in apigen.documented().values()}
+    expected = {
+        "mm_pin.validation.FloatArray",
+        "mm_pin.laws.protocol.StepFunction",
+        "mm_pin.plants.base.DisturbanceFn",
+        "mm_pin.plants.compiled.IMPORT_ERROR",
+        "mm_pin.plants.slip.MAX_STIFFNESS",
+    }
+    assert expected <= places, sorted(expected - places)
+
+
 def test_a_private_helper_is_not_a_public_name() -> None:
     from mm_pin.experiments import support
 
     names = apigen.public_names(support)
     assert "load_history" in names and "_computed_loads" not in names
-    assert "FloatArray" not in names  # imported there, documented where it is defined
+    assert "FloatArray" not in names  # imported there, documented where it is assigned (mm_pin.validation)
 
 
 @pytest.mark.skipif(importlib.util.find_spec("sphinx") is None, reason="sphinx is not installed (the docs extra)")

@@ -56,7 +56,7 @@ from mm_pin.plants.base import DisturbanceFn, Plant
 from mm_pin.plants.loads import SupportLoads
 from mm_pin.validation import FloatArray, as_positive
 
-__all__ = ["MAX_DT", "SlipModel", "SlipPlant"]
+__all__ = ["MAX_DT", "MAX_STIFFNESS", "SlipModel", "SlipPlant", "check_stiffness"]
 
 #: The stiffest friction law accepted, in [N s/m]. Its regularisation ``mu N / k`` (6e-11 m/s at 100 N) stays
 #: six orders of magnitude above the round-off of a slip velocity (about 1e-16 m/s): measured on the ramped
