@@ -73,6 +73,7 @@ def test_a_solver_failure_or_missing_cvxpy_is_said_as_such_not_as_no_solution(mo
             InfeasibleDesignError, match=r"no solution, as far as the solver found: it failed on 1 of the programs"
         ):
             design_inertia([J], [J])
+
     def stop_at_the_limit(self, *args, **kwargs):  # type: ignore[no-untyped-def]
         self._status = "user_limit"  # Clarabel's MaxIterations / MaxTime: returned, not raised
         return None
