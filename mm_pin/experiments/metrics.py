@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.experiments.support import logged_loads, support_loads
+from mm_pin.experiments.support import load_history, logged_loads, support_loads
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.plants.loads import SupportLoads
 from mm_pin.references.base import TaskReference
@@ -262,9 +262,9 @@ def compute_metrics(
         (each recomputed sample costs about 0.1 ms).
     """
     settle = as_positive(settle, "settle", allow_zero=True)
+    support = SupportLoads(robot)
     if load_stride is None:
-        logged = result.metadata.get("plant") == "slip" or logged_loads(SupportLoads(robot), result)
-        load_stride = 1 if logged else LOAD_STRIDE
+        load_stride = 1 if logged_loads(support, result) else LOAD_STRIDE
     elif isinstance(load_stride, bool) or not isinstance(load_stride, int) or load_stride < 1:
         raise InvalidInputError(f"load_stride = {load_stride!r}, expected an integer >= 1 (1: every logged sample)")
     conditions = {key: result.metadata.get(key) for key in _CONDITIONS}
@@ -308,7 +308,7 @@ def compute_metrics(
     if not window.any():
         raise InvalidInputError(f"settle = {settle} s leaves no sample of a run of {result.t[-1]:.3f} s")
     tip, F = errors.tip[window], errors.F[window]
-    loads = support_loads(robot, result, mu=mu, stride=load_stride)
+    loads = load_history(support, result, mu=mu, stride=load_stride)
     ratios = loads.friction_use.max(axis=1)
     settled = ratios[loads.t >= settle]
     return RunMetrics(

@@ -111,11 +111,14 @@ def load_history(loads: SupportLoads, result: SimResult, mu: float = 0.6, stride
 
 
 def logged_loads(loads: SupportLoads, result: SimResult) -> bool:
-    """Whether a rolling run logged the loads and constraint forces of ``loads`` at every sample.
+    """Whether a run logged its loads at every sample, so that :func:`load_history` reads them.
 
-    (A run of ``RollingPlant(robot, loads=...)`` with the default, equal contact stiffness:
-    others are recomputed, as are the loads of a run that did not log them.)
+    A slip-plant run always does; a rolling run when its plant was ``RollingPlant(robot,
+    loads=...)`` with the contact stiffness of ``loads`` (others are recomputed, as are the
+    loads of a run that did not log them).
     """
+    if result.metadata.get("plant") == "slip":
+        return True
     signals = result.signals
     return (
         "N" in signals

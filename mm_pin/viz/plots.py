@@ -219,7 +219,7 @@ def loads_figure(robot: MobileManipulator, runs: Mapping[str, SimResult], title:
     rows = (("least normal load [N]", "N"), ("friction use |F_t| / (mu N)", "use"), ("tip-over margin [m]", "tip"))
     for i, (name, run) in enumerate(runs.items()):
         loads = SupportLoads(robot)
-        every = len(run) < 2000 or run.metadata.get("plant") == "slip" or logged_loads(loads, run)
+        every = len(run) < 2000 or logged_loads(loads, run)
         history = load_history(loads, run, mu=mu, stride=1 if every else 2)  # logged loads cost nothing
         series = {"N": history.N.min(axis=1), "use": history.friction_use.max(axis=1), "tip": history.tip_margin}
         for col, window in enumerate((history.t <= 0.2, np.ones_like(history.t, dtype=bool))):

@@ -470,10 +470,8 @@ def physical_until(run: SimResult, robot: MobileManipulator) -> float | None:
         loads = SupportLoads(robot)
     except MMPinError:
         return None
-    logged = run.metadata.get("plant") == "slip" or logged_loads(loads, run)
-    history = load_history(loads, run, stride=1 if logged else max(1, len(run) // 2000))
-    bad = np.flatnonzero(~history.valid)
-    return float(history.t[bad[0]]) if bad.size else None
+    history = load_history(loads, run, stride=1 if logged_loads(loads, run) else max(1, len(run) // 2000))
+    return None if history.valid.all() else history.physical_until()
 
 
 #: Most ground-grid lines along each axis of a replay.
