@@ -17,13 +17,20 @@ from mm_pin.laws import compile as _compile
 pytestmark = pytest.mark.skipif(not _compile.available(), reason="numba is not installed")
 
 
-def _module(path: Path, body: str):  # type: ignore[no-untyped-def]
+def _module(path: Path, body: str, beside: bool = False):  # type: ignore[no-untyped-def]
+    """``body`` written to ``path`` and imported; ``beside``: with its folder on sys.path (it imports a sibling)."""
     path.write_text("import numpy as np\n\n" + body)
     spec = importlib.util.spec_from_file_location(f"user_{path.stem}", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
+    if beside:
+        sys.path.insert(0, str(path.parent))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        if beside:
+            sys.path.remove(str(path.parent))
     return module
 
 
@@ -374,15 +381,11 @@ def test_a_helper_without_a_source_file_is_keyed_by_its_code(tmp_path: Path, rob
 def test_a_numba_helper_in_another_file_is_in_the_key(tmp_path: Path, robot: mp.MobileManipulator) -> None:
     """An @numba.njit helper beside the law: editing its file changes the key (the old machine code never runs)."""
     (tmp_path / "njit_helper.py").write_text("import numba\n\n\n@numba.njit\ndef scale(v):\n    return -1.5 * v\n")
-    sys.path.insert(0, str(tmp_path))
-    try:
-        module = _module(
-            tmp_path / "njit_law.py",
-            "from njit_helper import scale\n\n\n"
-            "def step(t, y, mq, ref, x, p):\n    return scale(y.nu), x, np.zeros(0)\n",
-        )
-    finally:
-        sys.path.remove(str(tmp_path))
+    module = _module(
+        tmp_path / "njit_law.py",
+        "from njit_helper import scale\n\n\ndef step(t, y, mq, ref, x, p):\n    return scale(y.nu), x, np.zeros(0)\n",
+        beside=True,
+    )
     spec = _law(module.step).spec_for(robot.layout)
     first = _compile._digest(module.step, spec)
     assert [f.__name__ for f in _compile.dependencies(module.step)[0]] == ["scale"]
@@ -502,17 +505,14 @@ def test_what_numba_freezes_into_the_code_is_in_the_key(tmp_path: Path, robot: m
     """A closure's numbers, default arguments, and a constant read as a module's attribute are compiled into the
     machine code: each must change the key (a closure of gain 2 ran the cached code of gain 1)."""
     (tmp_path / "gains_mod.py").write_text("KP = 2.0\n")
-    sys.path.insert(0, str(tmp_path))
-    try:
-        module = _module(
-            tmp_path / "frozen_law.py",
-            "import gains_mod\n\n\ndef make(g):\n    def step(t, y, mq, ref, x, p):\n"
-            "        return -g * y.nu, x, np.zeros(0)\n    return step\n\n\n"
-            "def with_default(t, y, mq, ref, x, p, k=3.0):\n    return -k * y.nu, x, np.zeros(0)\n\n\n"
-            "def from_module(t, y, mq, ref, x, p):\n    return -gains_mod.KP * y.nu, x, np.zeros(0)\n",
-        )
-    finally:
-        sys.path.remove(str(tmp_path))
+    module = _module(
+        tmp_path / "frozen_law.py",
+        "import gains_mod\n\n\ndef make(g):\n    def step(t, y, mq, ref, x, p):\n"
+        "        return -g * y.nu, x, np.zeros(0)\n    return step\n\n\n"
+        "def with_default(t, y, mq, ref, x, p, k=3.0):\n    return -k * y.nu, x, np.zeros(0)\n\n\n"
+        "def from_module(t, y, mq, ref, x, p):\n    return -gains_mod.KP * y.nu, x, np.zeros(0)\n",
+        beside=True,
+    )
     spec = _law(module.make(1.0)).spec_for(robot.layout)
     assert _compile._digest(module.make(1.0), spec) == _compile._digest(module.make(1.0), spec)
     assert _compile._digest(module.make(1.0), spec) != _compile._digest(module.make(2.0), spec)
@@ -526,18 +526,15 @@ def test_what_numba_freezes_into_the_code_is_in_the_key(tmp_path: Path, robot: m
 
 
 def test_a_law_file_with_constants_compiles_once_however_it_was_imported(
-    tmp_path: Path, robot: mp.MobileManipulator
+    tmp_path: Path, robot: mp.MobileManipulator, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Constants are keyed by the file they come from, not by the module name an import gave it."""
     from mm_pin.experiments.scenarios import load_object
 
     path = tmp_path / "const_law.py"
     path.write_text(WRAP_LAW.replace("'wrap'", "'const'").replace("-p.gain", "-GAIN * p.gain") + "\nGAIN = 2.0\n")
-    sys.path.insert(0, str(tmp_path))
-    try:
-        as_module = importlib.import_module("const_law").Wrap
-    finally:
-        sys.path.remove(str(tmp_path))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    as_module = importlib.import_module("const_law").Wrap
     as_file = load_object(f"{path}:Wrap")
     spec = as_module().spec_for(robot.layout)
     assert _compile._digest(as_module.step, spec) == _compile._digest(as_file.step, spec)
