@@ -15,7 +15,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.model import dynamics
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.plants.loads import SupportLoads, friction_use
 from mm_pin.plants.slip import SlipModel
@@ -137,13 +136,10 @@ def _computed_loads(loads: SupportLoads, result: SimResult, rows: range) -> tupl
     robot = loads.robot
     N = np.zeros((len(rows), len(loads.contacts)))
     lam = np.zeros((len(rows), 3))
-    model, data = robot.model, robot.model.createData()
-    S, A, B, coordinates = robot.S_pin, robot.A_pin, robot.B_pin, robot.coordinates
     for out, k in enumerate(rows):
         q, nu = result.q[k], result.nu[k]
         total_tau = result.tau[k] + result.tau_d[k]
-        N[out] = loads.normal_forces(q, nu, robot.forward_dynamics(q, nu, total_tau))
-        lam[out] = dynamics.constraint_forces(model, data, S, A, B, coordinates.to_pin(q), nu, total_tau)
+        N[out], lam[out] = loads.rolling_signals(q, nu, robot.forward_dynamics(q, nu, total_tau), total_tau)
     return N, lam
 
 

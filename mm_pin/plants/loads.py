@@ -144,6 +144,19 @@ class SupportLoads:
         """``N_i`` (n_contacts,) in [N] at the motion ``(q, nu, nu_dot)``, in :attr:`contacts` order."""
         return self.distribution @ self.resultant(self.wrench(q, nu, nu_dot))
 
+    def rolling_signals(
+        self, q: ArrayLike, nu: ArrayLike, nu_dot: ArrayLike, tau_total: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """What a rolling run logs at a sample: ``N`` (n_contacts,) and the constraint's ``lambda`` (3,), in [N].
+
+        At the motion ``(q, nu, nu_dot)`` under the total torque ``tau_total`` (n,): the normal
+        loads (:meth:`normal_forces`) and the multipliers (lateral, long left, long right) of
+        :meth:`MobileManipulator.constraint_forces`. The one definition the Python rolling plant
+        logs and :func:`mm_pin.experiments.support.load_history` recomputes (the compiled plant's
+        twin is tested against it).
+        """
+        return self.normal_forces(q, nu, nu_dot), self._robot.constraint_forces(q, nu, tau_total)
+
     def resultant(self, W: FloatArray) -> FloatArray:
         """(sum N, sum x N, sum y N) of the normal forces that carry the wrench ``W``."""
         h = self._robot.geometry.root_height  # the moments about the ground, below the platform frame

@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 
 from mm_pin.errors import InvalidInputError
-from mm_pin.model import dynamics
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.plants import compiled
 from mm_pin.plants.base import DisturbanceFn, Plant
@@ -64,7 +63,6 @@ class RollingPlant(Plant):
         elif isinstance(loads, SupportLoads) and loads.robot is not robot:
             raise InvalidInputError(f"loads are of the robot {loads.robot.source}, not of the plant's {robot.source}")
         self.loads: SupportLoads | None = loads or None
-        self._loads_data = robot.model.createData() if self.loads is not None else None
 
     def signal_sizes(self) -> Mapping[str, int]:
         if self.loads is None:
@@ -120,12 +118,9 @@ class RollingPlant(Plant):
 
     def _load_signals(self, nu_dot: FloatArray, total: FloatArray) -> Mapping[str, FloatArray]:
         """The logged ``N`` and ``lambda`` at the current state, acceleration ``nu_dot`` and torque ``total``."""
-        assert self.loads is not None and self._loads_data is not None
-        robot = self.robot
-        lam = dynamics.constraint_forces(
-            robot.model, self._loads_data, robot.S_pin, robot.A_pin, robot.B_pin, self._q_pin, self._nu, total
-        )
-        return {"N": self.loads.normal_forces(self._q, self._nu, nu_dot), "lambda": lam}
+        assert self.loads is not None
+        N, lam = self.loads.rolling_signals(self._q, self._nu, nu_dot, total)
+        return {"N": N, "lambda": lam}
 
     def finite(self) -> bool:
         q_pin, nu = self._next
