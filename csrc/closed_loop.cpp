@@ -907,9 +907,9 @@ double* entry(const py::dict& d, const char* key, std::int64_t rows, std::int64_
 }
 
 // The law protocol's C ABI (mm_pin/laws/compile.py): returns 0, or 1 when the step's
-// outputs do not have the declared sizes.
+// outputs do not have the declared sizes. p is the parameters, then the law's workspace, which it writes.
 using LawFn = std::int32_t (*)(double t, const double* y, const double* mq, const double* ref, const double* x,
-                               std::int64_t n_x, const double* p, std::int64_t n_p, double* tau, double* x_next,
+                               std::int64_t n_x, double* p, std::int64_t n_p, double* tau, double* x_next,
                                double* sig, std::int64_t n_sig);
 
 // A law: a function pointer, or a Python callable (the protocol's call on the flat buffers,
@@ -921,7 +921,7 @@ struct LawCall {
   std::int64_t n_tau = 0, n_x = 0, n_p = 0, n_sig = 0;
 
   // Fills tau, x_next and sig; returns the status (COMPLETED or LAW_BAD_OUTPUT). Without the GIL.
-  int call(double t, const double* y, const double* mq, const double* ref, const double* x, const double* p,
+  int call(double t, const double* y, const double* mq, const double* ref, const double* x, double* p,
            double* tau, double* x_next, double* sig) {
     if (fn != nullptr) return fn(t, y, mq, ref, x, n_x, p, n_p, tau, x_next, sig, n_sig) == 0 ? COMPLETED : LAW_BAD_OUTPUT;
     py::gil_scoped_acquire acquire;
@@ -1010,7 +1010,7 @@ py::tuple run_loop(Plant& plant, RobotModel& ctrl, const py::dict& cfg, const py
   double* MQ = buffer_of(mq_buf, mq_size, "mq");
   double* REFB = buffer_of(ref_buf, ref_size, "ref");
   double* X = buffer_of(x_buf, law.n_x, "x");
-  const double* P = buffer_of(p_buf, law.n_p, "p");
+  double* P = buffer_of(p_buf, law.n_p, "p");  // the law writes its workspace (after the parameters)
   const auto law_address = law_buffers["address"].cast<std::uintptr_t>();
   if (law_address != 0) {
     law.fn = reinterpret_cast<LawFn>(law_address);

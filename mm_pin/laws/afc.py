@@ -33,9 +33,11 @@ memory is the *measured* torque, so it never winds up, and the PIAFC integral is
 frozen (conditional integration) on any actuator whose command is saturated in the
 direction the error pushes.
 
-Each law is a pure step (:mod:`mm_pin.laws.protocol`); the estimate and the force
-loop are helpers (:func:`afc_estimate`, :func:`afc_torque`), so a variant that changes
-one of them (a filtered estimate, say) reuses the rest.
+Each law is a pure step (:mod:`mm_pin.laws.protocol`) that writes into its workspace and
+allocates nothing; the estimate and the force loop are helpers, per actuator
+(:func:`afc_estimate_entry`, :func:`afc_torque_entry`) and per vector (:func:`afc_estimate`,
+:func:`afc_torque`), so a variant that changes one of them (a filtered estimate, say) reuses
+the rest.
 """
 
 from __future__ import annotations
@@ -45,48 +47,87 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin.laws.linalg import jitable
-from mm_pin.laws.rac import RAC, RACGains, RACLaw, check_gain_vector, resolved_acceleration, saturate
+from mm_pin.laws.linalg import jitable, saturated
+from mm_pin.laws.rac import (
+    RAC,
+    RAC_WORKSPACE,
+    RACGains,
+    RACLaw,
+    check_gain_vector,
+    rac_signals,
+    resolved_acceleration_into,
+)
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.validation import FloatArray
 
 
 @jitable
+def afc_estimate_entry(tau_m: float, a_m: float, IN: float) -> float:
+    """``Q_hat = tau_m - IN a_m`` in [N m] (eq. 18b), for one actuator."""
+    return tau_m - IN * a_m
+
+
+@jitable
+def afc_torque_entry(nu_dot_ref: float, Q_hat: float, IN: float, limit: float) -> float:
+    """``tau = IN nu_dot_ref + Q_hat`` (eq. 19), clipped to ``limit``, for one actuator."""
+    return saturated(IN * nu_dot_ref + Q_hat, limit)
+
+
+@jitable
 def afc_estimate(y: Any, IN: FloatArray) -> FloatArray:
     """``Q_hat = tau_m - IN a_m`` (n,) in [N m] (eq. 18b), from the measurement view ``y``."""
-    return y.tau - IN * y.nu_dot
+    out = np.empty(IN.shape[0])
+    for i in range(IN.shape[0]):
+        out[i] = afc_estimate_entry(y.tau[i], y.nu_dot[i], IN[i])
+    return out
 
 
 @jitable
 def afc_torque(nu_dot_ref: FloatArray, Q_hat: FloatArray, IN: FloatArray, limit: FloatArray) -> FloatArray:
-    """``tau = IN nu_dot_ref + Q_hat`` (eq. 19), clipped to ``limit``."""
-    return saturate(IN * nu_dot_ref + Q_hat, limit)
+    """``tau = IN nu_dot_ref + Q_hat`` (n,) (eq. 19), clipped to ``limit``."""
+    out = np.empty(IN.shape[0])
+    for i in range(IN.shape[0]):
+        out[i] = afc_torque_entry(nu_dot_ref[i], Q_hat[i], IN[i], limit[i])
+    return out
 
 
 def rac_afc_step(
     t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """RAC-AFC (eqs. 18-19)."""
-    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
-    Q_hat = afc_estimate(y, p.IN)
-    tau = afc_torque(nu_dot_ref, Q_hat, p.IN, p.limit)
-    return tau, x, np.concatenate((nu_dot_ref, error, Q_hat))
+    """RAC-AFC (eqs. 18-19), into the workspace."""
+    nu_dot_ref, error, Q_hat = rac_signals(y, ref, p)
+    resolved_acceleration_into(y, mq, ref, p.Kp, p.Kd, p.w, p.angle, nu_dot_ref, error, p.a, p.normal)
+    for i in range(p.tau.shape[0]):
+        Q_hat[i] = afc_estimate_entry(y.tau[i], y.nu_dot[i], p.IN[i])
+        p.tau[i] = afc_torque_entry(nu_dot_ref[i], Q_hat[i], p.IN[i], p.limit[i])
+    return p.tau, x, p.sig
 
 
 def rac_piafc_step(
     t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """RAC-PIAFC (eq. 21); x = sigma (n)."""
-    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
-    tau_m, a_m = y.tau, y.nu_dot
-    e = nu_dot_ref - a_m
-    sigma = x + p.Ts * e
-    command = tau_m + p.IN_P * e + p.IN_I * sigma
-    tau = saturate(command, p.limit)
-    pushing = (command != tau) & (np.sign(e) == np.sign(command))
-    sigma = np.where(pushing, x, sigma)
-    return tau, sigma, np.concatenate((nu_dot_ref, error, tau_m - p.IN_P * a_m, sigma))
+    """RAC-PIAFC (eq. 21); x = sigma (n), the integral of the acceleration error.
+
+    ``tau = tau_m + IN_P e + IN_I sigma`` with ``e = nu_dot_ref - a_m`` and ``sigma_k =
+    sigma_(k-1) + Ts e``; the integral holds (conditional integration) while the torque is
+    clipped and ``e`` pushes it further into the limit.
+    """
+    nu_dot_ref, error, rest = rac_signals(y, ref, p)
+    resolved_acceleration_into(y, mq, ref, p.Kp, p.Kd, p.w, p.angle, nu_dot_ref, error, p.a, p.normal)
+    n = p.tau.shape[0]
+    for i in range(n):
+        tau_m, a_m = y.tau[i], y.nu_dot[i]
+        e = nu_dot_ref[i] - a_m
+        sigma = x[i] + p.Ts * e
+        command = tau_m + p.IN_P[i] * e + p.IN_I[i] * sigma
+        p.tau[i] = saturated(command, p.limit[i])
+        if command != p.tau[i] and np.sign(e) == np.sign(command):  # pushing into the limit: hold
+            sigma = x[i]
+        p.sigma[i] = sigma
+        rest[i] = afc_estimate_entry(tau_m, a_m, p.IN_P[i])  # the signal Q_hat
+        rest[n + i] = sigma  # the signal integral
+    return p.tau, p.sigma, p.sig
 
 
 class RACAFC(RAC):
@@ -120,6 +161,7 @@ class RACPIAFC(RACLaw):
     parameters = {**RACLaw.parameters, "IN_P": "actuator", "IN_I": "actuator", "Ts": 1}
     state = {"sigma": "actuator"}
     signal_sizes = {"nu_dot_ref": "actuator", "task_error": "task", "Q_hat": "actuator", "integral": "actuator"}
+    workspace = {**RAC_WORKSPACE, "sigma": "actuator"}
     step = staticmethod(rac_piafc_step)
 
     def __init__(

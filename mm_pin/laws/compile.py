@@ -115,7 +115,7 @@ def _register_helpers() -> None:
             _REGISTERED.add(id(fn))
 
 
-_ADAPTER_VERSION = "6"
+_ADAPTER_VERSION = "7"
 #: The generated module's docstring: written into its source as a string literal (``repr``), never as text,
 #: so that no path or name (a folder named with three quotes, a URDF joint name) can become code.
 _ADAPTER_DOC = (
@@ -179,7 +179,10 @@ def adapter_source(step: StepFunction, spec: LawSpec, digest: str, origin: str |
     layout = spec.layout
     shapes = layout.mq_shapes
     params = spec.param_slices()
-    p_views = ", ".join(f"P[{sl.start}]" if k in spec.scalars else _slice("P", sl) for k, sl in params.items())
+    p_views = ", ".join(
+        [f"P[{sl.start}]" if k in spec.scalars else _slice("P", sl) for k, sl in params.items()]
+        + [_slice("P", sl, spec.workspace[k]) for k, sl in spec.work_slices().items()]
+    )
     doc = _ADAPTER_DOC.format(
         version=_ADAPTER_VERSION, qualname=step.__qualname__, origin=origin, layout=layout.describe()
     )
@@ -189,16 +192,16 @@ def adapter_source(step: StepFunction, spec: LawSpec, digest: str, origin: str |
         y_fields=repr(Y_FIELDS),
         mq_fields=repr(MQ_FIELDS),
         ref_fields=repr(REF_FIELDS),
-        p_fields=repr(tuple(params)),
+        p_fields=repr(spec.view_fields),
         n_y=layout.y_size,
         n_mq=layout.mq_size,
         n_ref=layout.ref_size,
-        n_p=spec.n_params,
+        n_p=spec.n_p,
         n_tau=spec.n_tau,
         y_views=", ".join(_slice("Y", layout.y_slice(k)) for k in Y_FIELDS),
         mq_views=", ".join(_slice("M", layout.mq_slice(k), shapes[k]) for k in MQ_FIELDS),
         ref_views=", ".join(_slice("R", layout.ref_slice(k)) for k in REF_FIELDS),
-        p_views=p_views + ("," if len(params) == 1 else ""),
+        p_views=p_views + ("," if len(spec.view_fields) == 1 else ""),
     )
 
 
@@ -575,7 +578,7 @@ class FlatStep:
         layout = spec.layout
         self._compiled = compiled  # keeps the adapter alive
         self._fn = compiled.adapter.ctypes
-        self.n_x, self.n_p, self.n_sig = spec.n_state, spec.n_params, spec.n_signals
+        self.n_x, self.n_p, self.n_sig = spec.n_state, spec.n_p, spec.n_signals
         sizes = (layout.y_size, layout.mq_size, layout.ref_size, self.n_x, self.n_p, spec.n_tau, self.n_x, self.n_sig)
         self._sizes = sizes[:5]
         self._buffers = [np.zeros(max(size, 1)) for size in sizes]  # no zero-size buffer: its address is arbitrary

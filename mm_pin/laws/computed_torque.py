@@ -12,12 +12,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 from numpy.typing import ArrayLike
 
-from mm_pin.laws.linalg import matvec
+from mm_pin.laws.linalg import saturated
 from mm_pin.laws.protocol import DYNAMIC_QUANTITIES, KINEMATIC_QUANTITIES
-from mm_pin.laws.rac import RACGains, RACLaw, resolved_acceleration, saturate
+from mm_pin.laws.rac import RACGains, RACLaw, rac_signals, resolved_acceleration_into
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.validation import FloatArray, as_positive
@@ -26,10 +25,16 @@ from mm_pin.validation import FloatArray, as_positive
 def computed_torque_step(
     t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``tau = s (M_r nu_dot_ref + h_r)`` with s the model's inertia scale."""
-    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
-    tau = saturate(p.inertia_scale * (matvec(mq.M_r, nu_dot_ref) + mq.h_r), p.limit)
-    return tau, x, np.concatenate((nu_dot_ref, error))
+    """``tau = s (M_r nu_dot_ref + h_r)`` with s the model's inertia scale, into the workspace."""
+    nu_dot_ref, error, _ = rac_signals(y, ref, p)
+    resolved_acceleration_into(y, mq, ref, p.Kp, p.Kd, p.w, p.angle, nu_dot_ref, error, p.a, p.normal)
+    M_r = mq.M_r
+    for i in range(p.tau.shape[0]):
+        acc = 0.0  # (M_r nu_dot_ref)_i
+        for j in range(M_r.shape[1]):
+            acc += M_r[i, j] * nu_dot_ref[j]
+        p.tau[i] = saturated(p.inertia_scale * (acc + mq.h_r[i]), p.limit[i])
+    return p.tau, x, p.sig
 
 
 class ComputedTorque(RACLaw):

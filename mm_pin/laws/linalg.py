@@ -119,6 +119,47 @@ def _solve_loops(A: FloatArray, b: FloatArray) -> FloatArray:
     return x
 
 
+def _weighted_resolution_loops(J: FloatArray, w: FloatArray, b: FloatArray, out: FloatArray, A: FloatArray) -> None:
+    """The NumPy form's arithmetic in the compiled forms' order (``J^T W`` entry by entry, then
+    :func:`_matmul_loops`, :func:`_matvec_loops` and :func:`_solve_loops`), in place: no allocation."""
+    n, m = J.shape[1], J.shape[0]
+    for r in range(n):
+        for c in range(n):
+            acc = 0.0
+            for i in range(m):
+                acc += (J[i, r] * w[i]) * J[i, c]
+            A[r, c] = acc
+        acc = 0.0
+        for i in range(m):
+            acc += (J[i, r] * w[i]) * b[i]
+        out[r] = acc
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        if big == 0.0 or big != big:
+            for i in range(n):
+                out[i] = np.nan
+            return
+        if p != k:
+            for j in range(n):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+            out[k], out[p] = out[p], out[k]
+        for i in range(k + 1, n):
+            f = A[i, k] / A[k, k]
+            for j in range(k + 1, n):
+                A[i, j] -= f * A[k, j]
+            out[i] -= f * out[k]
+    for i in range(n - 1, -1, -1):
+        acc = out[i]
+        for j in range(i + 1, n):
+            acc -= A[i, j] * out[j]
+        out[i] = acc / A[i, i]
+
+
 @compiled_form(_matvec_loops)
 def matvec(A: FloatArray, b: FloatArray) -> FloatArray:
     """``A b`` for a small matrix and a vector (NumPy's ``dot``; plain loops when compiled)."""
@@ -141,6 +182,31 @@ def solve_linear(A: FloatArray, b: FloatArray) -> FloatArray:
     return _fast_solve(A, b)
 
 
+@compiled_form(_weighted_resolution_loops)
+def weighted_resolution_into(J: FloatArray, w: FloatArray, b: FloatArray, out: FloatArray, A: FloatArray) -> None:
+    """``out = argmin || W^(1/2) (J x - b) ||^2`` (n,) by the normal equations ``J^T W J x = J^T W b``.
+
+    ``J`` (m, n), ``w`` (m,) the diagonal of W, ``b`` (m,); ``A`` (n, n) is scratch (overwritten).
+    In plain Python NumPy's products and LAPACK's solve (a singular system raises
+    ``LinAlgError``); compiled, the same arithmetic as loops in place, allocating nothing
+    (a singular system gives NaN, which stops the run as diverged).
+    """
+    JW = J.T * w
+    out[:] = solve_linear(matmul(JW, J), matvec(JW, b))
+
+
+@jitable
+def saturated(value: float, limit: float) -> float:
+    """``value`` clipped to ``[-limit, limit]`` (an infinite limit leaves it as it is); NaN when it is not finite.
+
+    A torque that is not finite (an overflow to inf) becomes NaN rather than the limit: the
+    simulator then stops the run and says so, where a clipped inf would run on as bang-bang.
+    """
+    if not math.isfinite(value):
+        return math.nan
+    return min(max(value, -limit), limit)
+
+
 @jitable
 def wrap_angle(angle: float) -> float:
     """``angle`` wrapped to [-pi, pi) (Python's float modulo, as numba compiles it)."""
@@ -154,6 +220,8 @@ __all__ = [
     "jitable_helpers",
     "matmul",
     "matvec",
+    "saturated",
     "solve_linear",
+    "weighted_resolution_into",
     "wrap_angle",
 ]

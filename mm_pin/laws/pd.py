@@ -13,18 +13,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mm_pin.laws.linalg import weighted_resolution_into
 from mm_pin.laws.protocol import Law, check_reference
-from mm_pin.laws.rac import check_gain_vector, task_error, task_weights, weighted_resolution
+from mm_pin.laws.rac import check_gain_vector, task_error_into, task_weights
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.references.base import TaskReference
 from mm_pin.validation import FloatArray
 
 
 def pd_step(t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Resolved rate + velocity loop."""
-    error = task_error(mq, ref, p.angle)
-    nu_cmd = weighted_resolution(mq.J, p.w, ref.velocity + p.Kp * error)
-    return p.Kv * (nu_cmd - y.nu), x, np.concatenate((nu_cmd, error))
+    """Resolved rate + velocity loop, into the workspace."""
+    n = y.nu.shape[0]
+    nu_cmd, error = p.sig[:n], p.sig[n:]
+    task_error_into(mq, ref, p.angle, error)
+    for i in range(error.shape[0]):
+        p.b[i] = ref.velocity[i] + p.Kp[i] * error[i]
+    weighted_resolution_into(mq.J, p.w, p.b, nu_cmd, p.normal)
+    for i in range(n):
+        p.tau[i] = p.Kv[i] * (nu_cmd[i] - y.nu[i])
+    return p.tau, x, p.sig
 
 
 class DecentralisedPD(Law):
@@ -50,6 +57,7 @@ class DecentralisedPD(Law):
     needs = frozenset({"task_position", "J"})
     parameters = {"Kp": "task", "w": "task", "angle": "task", "Kv": "actuator"}
     signal_sizes = {"nu_cmd": "actuator", "task_error": "task"}
+    workspace = {"tau": "actuator", "sig": "signals", "b": "task", "normal": ("actuator", "actuator")}
     step = staticmethod(pd_step)
 
     def __init__(

@@ -21,7 +21,9 @@ argument   content (n actuators, n_task task rows, nq configuration coordinates)
            ``ref.acceleration`` (n_task each), rows :attr:`Layout.task_names`
 ``x``      the law's own state (n_x,), flat, in :attr:`Law.state` order
 ``p``      its parameters, one view per declared block: ``p.Kp``, ``p.IN``, ...; a block
-           declared of size 1 is a float
+           declared of size 1 is a float. Then the law's workspace (:attr:`Law.workspace`):
+           one writable array per declared block (``p.error``, ``p.normal``), scratch
+           whose contents on entry are undefined
 =========  =========================================================================
 
 It returns the torque (n,) in [N m] to hold until the next sample, the next state (n_x,)
@@ -30,6 +32,15 @@ and the signals to log (n_sig,), concatenated in :attr:`Law.signal_sizes` order.
 Sizes are declared by kind (:meth:`Layout.size_of`): ``"actuator"`` (n), ``"task"``
 (n_task), ``"joint"`` (the arm's joints), ``"wheel"`` (2), or a number. The same source
 then runs on the packaged two-joint arm and on a seven-joint one.
+
+A step that writes its intermediate results and its outputs into workspace blocks and
+returns views of them allocates nothing: compiled, it then costs its arithmetic alone
+(every NumPy expression in a compiled step allocates an array, some 50 ns each; RAC-PIAFC's
+28 took 1.2 us of an 8 us closed-loop step). The workspace is sized like the rest, with
+two more kinds, ``"signals"`` (n_sig) and ``"state"`` (n_x), and 2-D blocks as pairs
+(``("actuator", "actuator")``). The callers copy the outputs, so returning views of the
+workspace is safe; a law that allocates (any law written with NumPy expressions) is as
+welcome, and runs a little slower.
 
 ``step`` is a module-level function using NumPy only (no dataclasses, dicts or Python
 objects; gains in ``p``, never in globals or closures), so that the same source runs:
@@ -56,6 +67,7 @@ the packaged robot's sizes written into the step) is refused with the changes to
 from __future__ import annotations
 
 import difflib
+import math
 from abc import abstractmethod
 from collections import namedtuple
 from collections.abc import Callable, Mapping
@@ -132,6 +144,8 @@ class LawSpec:
         Compile the step with numba: True (required), False (never: plain Python),
         None (when numba is available and compiles it; otherwise plain, with a warning;
         but a step calling a helper that lacks ``@jitable`` is an error naming the helper).
+    workspace : mapping of str to tuple of int
+        The workspace blocks and their shapes, after the parameters in the flat ``p``.
     """
 
     name: str
@@ -145,6 +159,7 @@ class LawSpec:
     Ts: float | None = None
     smooth: bool = True
     jit: bool | None = None
+    workspace: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         unknown = sorted(set(self.needs) - set(MODEL_QUANTITIES))
@@ -160,8 +175,19 @@ class LawSpec:
             raise InvalidInputError(
                 f"law {self.name!r} declares the signal(s) {reserved}, which the simulator logs itself; rename them"
             )
+        clash = sorted(set(self.workspace) & set(self.params))
+        if clash:
+            raise InvalidInputError(
+                f"law {self.name!r} names {clash} both a parameter block and a workspace block; rename one"
+            )
+        for key, shape in self.workspace.items():
+            if not shape or any(not isinstance(d, int) or d < 1 for d in shape):
+                raise InvalidInputError(
+                    f"law {self.name!r}: workspace block {key!r} has shape {shape!r}, expected integers >= 1"
+                )
         object.__setattr__(self, "signals", dict(self.signals))
         object.__setattr__(self, "params", dict(self.params))
+        object.__setattr__(self, "workspace", {k: tuple(v) for k, v in self.workspace.items()})
         object.__setattr__(self, "needs", frozenset(self.needs))
 
     @property
@@ -175,7 +201,18 @@ class LawSpec:
 
     @property
     def n_params(self) -> int:
+        """Entries of the declared parameter blocks."""
         return sum(self.params.values())
+
+    @property
+    def n_work(self) -> int:
+        """Entries of the workspace blocks."""
+        return sum(math.prod(shape) for shape in self.workspace.values())
+
+    @property
+    def n_p(self) -> int:
+        """Length of the flat ``p`` the step gets: the parameters, then the workspace."""
+        return self.n_params + self.n_work
 
     @property
     def n_signals(self) -> int:
@@ -197,16 +234,31 @@ class LawSpec:
             start += size
         return out
 
+    def work_slices(self) -> dict[str, slice]:
+        """Each workspace block's slice of the flat ``p`` (after the parameters)."""
+        out, start = {}, self.n_params
+        for name, shape in self.workspace.items():
+            size = math.prod(shape)
+            out[name] = slice(start, start + size)
+            start += size
+        return out
+
     @cached_property
     def param_blocks(self) -> tuple[tuple[slice, bool], ...]:
         """(slice of the flat ``p``, whether it is a scalar) of each block, in order (computed once per spec)."""
         return tuple((sl, k in self.scalars) for k, sl in self.param_slices().items())
 
+    @cached_property
+    def view_fields(self) -> tuple[str, ...]:
+        """The fields of the step's ``p``: the parameter blocks, then the workspace blocks."""
+        return (*self.params, *self.workspace)
+
     @property
     def digest(self) -> str:
         """What the compiled adapter depends on besides the step's code: the layout and the blocks' sizes."""
         blocks = ",".join(f"{k}:{v}{'s' if k in self.scalars else ''}" for k, v in self.params.items())
-        return f"{self.layout.digest}|{blocks}|x{self.n_state}|sig{self.n_signals}"
+        work = ",".join(f"{k}:{'x'.join(map(str, v))}" for k, v in self.workspace.items())
+        return f"{self.layout.digest}|{blocks}|w{work}|x{self.n_state}|sig{self.n_signals}"
 
 
 def _resolve(layout: Layout, sizes: Mapping[str, Size], what: str, law: str) -> dict[str, int]:
@@ -217,6 +269,25 @@ def _resolve(layout: Layout, sizes: Mapping[str, Size], what: str, law: str) -> 
         except InvalidInputError as exc:
             raise InvalidInputError(f"law {law!r}: {what} {key!r}: {exc}") from None
     return out
+
+
+def _shape(layout: Layout, size: Size | tuple[Size, ...], extra: Mapping[str, int], what: str) -> tuple[int, ...]:
+    """A workspace block's shape: each size by kind or number, ``"signals"`` and ``"state"`` from ``extra``."""
+    dims = size if isinstance(size, tuple) else (size,)
+    if not 1 <= len(dims) <= 2:
+        raise InvalidInputError(f"{what} has size {size!r}, expected a size or a pair of sizes")
+    shape = []
+    for d in dims:
+        if isinstance(d, str) and d in extra:
+            if extra[d] < 1:
+                raise InvalidInputError(f"{what} is sized {d!r}, but the law has no {d}")
+            shape.append(extra[d])
+            continue
+        try:
+            shape.append(layout.size_of(d))
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"{what}: {exc} (or 'signals', 'state')") from None
+    return tuple(shape)
 
 
 def _labelled(layout: Layout, sizes: Mapping[str, Size]) -> tuple[str, ...]:
@@ -249,6 +320,11 @@ class Law(Controller):
         The state's blocks, in order (default none): ``{"sigma": "actuator"}``.
     signal_sizes : mapping of str to size
         The logged signals, in the order ``step`` concatenates them.
+    workspace : mapping of str to size or tuple of sizes
+        Scratch arrays the step may write into (default none), each a size or a pair of
+        sizes (2-D), by kind or number, and also ``"signals"`` (n_sig) and ``"state"``
+        (n_x): ``{"tau": "actuator", "normal": ("actuator", "actuator"), "sig": "signals"}``.
+        They reach the step as fields of ``p`` after the parameters (module docstring).
     needs, smooth, jit
         See :class:`LawSpec`.
     step : staticmethod
@@ -265,6 +341,7 @@ class Law(Controller):
     parameters: ClassVar[Mapping[str, Size] | None] = None
     state: ClassVar[Mapping[str, Size]] = {}
     signal_sizes: ClassVar[Mapping[str, Size]] = {}
+    workspace: ClassVar[Mapping[str, Size | tuple[Size, ...]]] = {}
     needs: ClassVar[frozenset[str]] = frozenset()
     smooth: ClassVar[bool] = True
     jit: ClassVar[bool | None] = None
@@ -313,8 +390,13 @@ class Law(Controller):
         cls = type(self)
         assert cls.parameters is not None
         params = _resolve(layout, cls.parameters, "parameter block", self.name)
-        _resolve(layout, cls.state, "state block", self.name)
+        state = _resolve(layout, cls.state, "state block", self.name)
         signals = _resolve(layout, cls.signal_sizes, "signal", self.name)
+        extra = {"signals": sum(signals.values()), "state": sum(state.values())}
+        workspace = {
+            key: _shape(layout, size, extra, f"law {self.name!r}: workspace block {key!r}")
+            for key, size in cls.workspace.items()
+        }
         return LawSpec(
             name=self.name,
             layout=layout,
@@ -327,6 +409,7 @@ class Law(Controller):
             Ts=self.control_period(),
             smooth=self.is_smooth(),
             jit=cls.jit,
+            workspace=workspace,
         )
 
     @property
@@ -428,6 +511,7 @@ DECLARATIONS: tuple[str, ...] = (
     "parameters",
     "state",
     "signal_sizes",
+    "workspace",
     "needs",
     "smooth",
     "jit",
@@ -460,10 +544,12 @@ def _check_declaration_names(law: Law) -> None:
 
 # ----------------------------------------------------------------------------- flat arrays and their views
 def flat_params(law: Law, spec: LawSpec) -> FloatArray:
-    """The flat ``p`` (n_p,) of ``law.params()``: a mapping by block, or a flat vector of n_p values."""
+    """The flat ``p`` (n_p,) of ``law.params()`` (a mapping by block, or a flat vector of the n_params
+    values), followed by the law's workspace (zeros)."""
     values = law.params()
     if not isinstance(values, Mapping):
-        return _block(values, spec.n_params, f"parameters of law {spec.name!r}")
+        flat = _block(values, spec.n_params, f"parameters of law {spec.name!r}")
+        return np.concatenate((flat, np.zeros(spec.n_work))) if spec.n_work else flat
     unknown = sorted(set(values) - set(spec.params))
     missing = [k for k in spec.params if k not in values]
     if unknown or missing:
@@ -472,7 +558,7 @@ def flat_params(law: Law, spec: LawSpec) -> FloatArray:
             + (f" (unknown {unknown})" if unknown else "")
             + (f" (missing {missing})" if missing else "")
         )
-    out = np.empty(spec.n_params)
+    out = np.zeros(spec.n_p)
     for key, sl in spec.param_slices().items():
         out[sl] = _block(values[key], sl.stop - sl.start, f"law {spec.name!r} parameter {key!r}")
     return out
@@ -490,9 +576,17 @@ def _block(value: Any, size: int, name: str) -> FloatArray:
 
 
 def param_view(spec: LawSpec, p: FloatArray) -> Any:
-    """The parameters' named view: one field per block (a float for a block of size 1)."""
-    cls = _params_class(tuple(spec.params))
-    return cls(*(float(p[sl.start]) if scalar else p[sl] for sl, scalar in spec.param_blocks))
+    """The parameters' named view: one field per block (a float for a block of size 1), then one
+    writable view per workspace block (of its shape)."""
+    if p.shape != (spec.n_p,):
+        raise InvalidInputError(
+            f"law {spec.name!r}: p has shape {p.shape}, expected ({spec.n_p},) "
+            f"({spec.n_params} parameters, {spec.n_work} workspace)"
+        )
+    cls = _params_class(spec.view_fields)
+    params = (float(p[sl.start]) if scalar else p[sl] for sl, scalar in spec.param_blocks)
+    work = (p[sl].reshape(spec.workspace[k]) for k, sl in spec.work_slices().items())
+    return cls(*params, *work)
 
 
 def _params_class(fields: tuple[str, ...]) -> Any:
@@ -666,8 +760,8 @@ def check_outputs(spec: LawSpec, tau: Any, x_next: Any, sig: Any) -> tuple[Float
     for what, value, size in (("tau", tau, spec.n_tau), ("x_next", x_next, spec.n_state), ("sig", sig, spec.n_signals)):
         if np.iscomplexobj(value):  # a float cast would drop the imaginary part without a word
             raise InvalidInputError(f"law {spec.name!r} returned a complex {what} = {value!r}, expected a real array")
-        try:
-            array = np.asarray(value, dtype=np.float64)
+        try:  # a copy: a step may return views of its workspace, which its next call overwrites
+            array = np.array(value, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise InvalidInputError(f"law {spec.name!r} returned {what} = {value!r}, expected a float array") from exc
         if array.shape != (size,):

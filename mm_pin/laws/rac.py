@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mm_pin.errors import InvalidGainsError
-from mm_pin.laws.linalg import jitable, matmul, matvec, solve_linear, wrap_angle
+from mm_pin.laws.linalg import jitable, saturated, weighted_resolution_into, wrap_angle
 from mm_pin.laws.protocol import (
     KINEMATIC_QUANTITIES,
     Law,
@@ -188,21 +188,64 @@ class RACGains:
 
 
 # ----------------------------------------------------------------------------- the arithmetic, once
+# Each helper writes into arrays it is given (a law's workspace, :attr:`Law.workspace`), so that a
+# compiled step allocates nothing; the allocating forms (weighted_resolution, task_error,
+# resolved_acceleration, saturate) are these with fresh arrays, for laws written with NumPy expressions.
 @jitable
 def weighted_resolution(J: FloatArray, w: FloatArray, b: FloatArray) -> FloatArray:
     """``argmin || W^(1/2) (J x - b) ||^2`` (n,) by the normal equations ``J^T W J x = J^T W b``."""
-    JW = J.T * w
-    return solve_linear(matmul(JW, J), matvec(JW, b))
+    n = J.shape[1]
+    out = np.empty(n)
+    weighted_resolution_into(J, w, b, out, np.empty((n, n)))
+    return out
+
+
+@jitable
+def task_error_into(mq: Any, ref: Any, angle: FloatArray, error: FloatArray) -> None:
+    """``error = p_ref - p`` (n_task,), its angle rows wrapped to [-pi, pi) (``angle``: 1 on those rows)."""
+    for i in range(error.shape[0]):
+        e = ref.position[i] - mq.task_position[i]
+        error[i] = wrap_angle(e) if angle[i] != 0.0 else e
 
 
 @jitable
 def task_error(mq: Any, ref: Any, angle: FloatArray) -> FloatArray:
     """``p_ref - p`` (n_task,), its angle rows wrapped to [-pi, pi) (``angle``: 1 on those rows)."""
-    error = ref.position - mq.task_position
-    for i in range(error.shape[0]):
-        if angle[i] != 0.0:
-            error[i] = wrap_angle(error[i])
+    error = np.empty(ref.position.shape[0])
+    task_error_into(mq, ref, angle, error)
     return error
+
+
+@jitable
+def resolved_acceleration_into(
+    y: Any,
+    mq: Any,
+    ref: Any,
+    Kp: FloatArray,
+    Kd: FloatArray,
+    w: FloatArray,
+    angle: FloatArray,
+    nu_dot_ref: FloatArray,
+    error: FloatArray,
+    a: FloatArray,
+    A: FloatArray,
+) -> None:
+    """``nu_dot_ref`` (n,) in [rad/s^2] and the task error ``p_ref - p`` (n_task,) of eqs. 12-16, in place.
+
+    ``y``, ``mq`` and ``ref`` are the law protocol's views (needs task_position, J,
+    Jdot_nu); ``Kp``, ``Kd`` (n_task,) the task gains, ``w`` (n_task,) the diagonal of W,
+    ``angle`` (n_task,) 1 on the rows whose error wraps. ``a`` (n_task,) and ``A`` (n, n)
+    are scratch: ``a`` is left holding ``a_p - J_dot nu``.
+    """
+    J = mq.J
+    task_error_into(mq, ref, angle, error)
+    for i in range(error.shape[0]):
+        p_dot = 0.0  # (J nu)_i
+        for j in range(J.shape[1]):
+            p_dot += J[i, j] * y.nu[j]
+        a_p = ref.acceleration[i] + Kd[i] * (ref.velocity[i] - p_dot) + Kp[i] * error[i]  # eqs. 12-16
+        a[i] = a_p - mq.Jdot_nu[i]
+    weighted_resolution_into(J, w, a, nu_dot_ref, A)
 
 
 @jitable
@@ -211,32 +254,47 @@ def resolved_acceleration(
 ) -> tuple[FloatArray, FloatArray]:
     """``nu_dot_ref`` (n,) in [rad/s^2] and the task error ``p_ref - p`` (n_task,) of eqs. 12-16.
 
-    ``y``, ``mq`` and ``ref`` are the law protocol's views (needs task_position, J,
-    Jdot_nu); ``Kp``, ``Kd`` (n_task,) the task gains, ``w`` (n_task,) the diagonal of W,
-    ``angle`` (n_task,) 1 on the rows whose error wraps.
+    As :func:`resolved_acceleration_into`, into fresh arrays.
     """
-    J = mq.J
-    error = task_error(mq, ref, angle)
-    a = ref.acceleration + Kd * (ref.velocity - matvec(J, y.nu)) + Kp * error
-    return weighted_resolution(J, w, a - mq.Jdot_nu), error
+    n, n_task = y.nu.shape[0], ref.position.shape[0]
+    nu_dot_ref, error = np.empty(n), np.empty(n_task)
+    resolved_acceleration_into(y, mq, ref, Kp, Kd, w, angle, nu_dot_ref, error, np.empty(n_task), np.empty((n, n)))
+    return nu_dot_ref, error
 
 
 @jitable
 def saturate(tau: FloatArray, limit: FloatArray) -> FloatArray:
-    """``tau`` clipped to ``[-limit, limit]`` (an infinite limit leaves it as it is).
+    """``tau`` clipped to ``[-limit, limit]`` entry by entry (:func:`~mm_pin.laws.linalg.saturated`)."""
+    out = np.empty(tau.shape[0])
+    for i in range(tau.shape[0]):
+        out[i] = saturated(tau[i], limit[i])
+    return out
 
-    An entry that is not finite (an overflow to inf) becomes NaN rather than the limit: the
-    simulator then stops the run and says so, where a clipped inf would run on as bang-bang.
-    """
-    clipped = np.minimum(np.maximum(tau, -limit), limit)
-    return np.where(np.isfinite(tau), clipped, np.nan)
+
+#: The workspace of the RAC family's steps (:attr:`Law.workspace`): the torque, the signal vector
+#: (nu_dot_ref and the task error are its first blocks), the resolution's right side and matrix.
+RAC_WORKSPACE: Mapping[str, Size | tuple[Size, ...]] = {
+    "tau": "actuator",
+    "sig": "signals",
+    "a": "task",
+    "normal": ("actuator", "actuator"),
+}
+
+
+@jitable
+def rac_signals(y: Any, ref: Any, p: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(nu_dot_ref, error, rest)``: views of the workspace's signal vector ``p.sig`` by block."""
+    n, n_task = y.nu.shape[0], ref.position.shape[0]
+    return p.sig[:n], p.sig[n : n + n_task], p.sig[n + n_task :]
 
 
 def rac_step(t: float, y: Any, mq: Any, ref: Any, x: FloatArray, p: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
     """RAC only: ``tau = IN nu_dot_ref``, clipped to the torque limit."""
-    nu_dot_ref, error = resolved_acceleration(y, mq, ref, p.Kp, p.Kd, p.w, p.angle)
-    tau = saturate(p.IN * nu_dot_ref, p.limit)
-    return tau, x, np.concatenate((nu_dot_ref, error))
+    nu_dot_ref, error, _ = rac_signals(y, ref, p)
+    resolved_acceleration_into(y, mq, ref, p.Kp, p.Kd, p.w, p.angle, nu_dot_ref, error, p.a, p.normal)
+    for i in range(p.tau.shape[0]):
+        p.tau[i] = saturated(p.IN[i] * nu_dot_ref[i], p.limit[i])
+    return p.tau, x, p.sig
 
 
 def limit_vector(torque_limit: FloatArray | None, n: int) -> FloatArray:
@@ -302,6 +360,7 @@ class RACLaw(Law):
         "limit": "actuator",
     }
     signal_sizes = {"nu_dot_ref": "actuator", "task_error": "task"}
+    workspace = RAC_WORKSPACE
 
     def __init__(
         self,
