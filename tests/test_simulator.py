@@ -235,3 +235,32 @@ def test_a_result_as_named_columns_and_as_a_dataframe(robot: MobileManipulator) 
         frame = res.to_pandas()
         assert frame.shape == (len(res), len(cols) - 1)
         np.testing.assert_array_equal(frame.index.to_numpy(), res.t)
+
+
+@pytest.mark.parametrize("backend", ["auto", "python"])
+def test_a_run_keeps_its_logs_read_only_without_copies_a_users_arrays_are_copied(
+    robot: MobileManipulator, backend: str
+) -> None:
+    from mm_pin.experiments.scenarios import TUNED_GAINS, make_controller, paper_initial_state, paper_reference
+
+    q0, nu0 = paper_initial_state(robot)
+    law = make_controller("rac-piafc", robot, paper_reference(), TUNED_GAINS, 1e-3)
+    res = Simulator(robot).run(law, q0, nu0, 0.05, backend=backend)
+    arrays = [res.t, res.q, res.nu, res.nu_dot, res.tau, res.tau_d, res.signals["law_state"]]
+    blocks = set()
+    for array in arrays:  # views of one read-only block: nothing can write them, nothing was copied
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 0.0
+        base = array
+        while base.base is not None:
+            base = base.base
+            assert not base.flags.writeable
+        blocks.add(id(base))
+    assert len(blocks) == 1
+    # A result made from a user's writable arrays (or read-only views of them) copies them.
+    q = np.array(res.q)
+    view = q.view()
+    view.setflags(write=False)
+    mine = SimResult(t=res.t, q=view, nu=res.nu, nu_dot=res.nu_dot, tau=res.tau, tau_d=res.tau_d)
+    q[:, 0] += 1.0
+    assert np.array_equal(mine.q, res.q)

@@ -304,6 +304,7 @@ def run(
     checked: Callable[[Any, float], FloatArray],
     actuators: Any = None,
     logs: Mapping[str, FloatArray],
+    signal_logs: tuple[FloatArray, FloatArray, FloatArray] | None = None,
     log_every: int = 1,
     callback: Callable[[float, FloatArray, FloatArray], None] | None = None,
     callback_every: int = 1,
@@ -311,8 +312,9 @@ def run(
     """Run :meth:`Simulator.run`'s loop in the extension on ``models`` (:attr:`Plan.models`), writing into ``logs``.
 
     ``logs`` are the simulator's arrays ``t``, ``q``, ``nu``, ``nu_dot``, ``tau``, ``tau_d``
-    of :func:`log_rows` ``(n, log_every)`` rows; ``x0`` the law's initial state and ``p`` its
-    parameters; ``checked`` validates a disturbance sample as the Python loop does (a
+    of :func:`log_rows` ``(n, log_every)`` rows, and ``signal_logs`` those of the law's signals
+    (n_sig), its state (n_x) and the plant's signals, flat (made here when None); ``x0`` the
+    law's initial state and ``p`` its parameters; ``checked`` validates a disturbance sample as the Python loop does (a
     sample it refuses stops the run with its error at the same step as there);
     ``callback(t, q, nu)`` is called every ``callback_every`` steps, as by the Python loop.
     The reference, the disturbance and the sensor noise are sampled :func:`input_chunk`
@@ -373,8 +375,13 @@ def run(
     }
     n_sig, n_x = spec.n_signals, spec.n_state
     n_log = config["n_log"]
-    sig = np.zeros((n_log, n_sig))
-    states = np.zeros((n_log, n_x))
+    plant_sizes = dict(plant.signal_sizes())
+    n_plant = sum(plant_sizes.values())
+    if signal_logs is None:
+        signal_logs = (np.zeros((n_log, n_sig)), np.zeros((n_log, n_x)), np.zeros((n_log, n_plant)))
+    sig, states, plant_log = signal_logs
+    if sig.shape != (n_log, n_sig) or states.shape != (n_log, n_x) or plant_log.shape != (n_log, n_plant):
+        raise ValueError(f"signal logs of shapes {[a.shape for a in signal_logs]}, expected {n_log} rows")
     buffers: dict[str, Any] = {
         "y": np.zeros(layout.y_size),
         "mq": np.zeros(layout.mq_size),
@@ -387,12 +394,10 @@ def run(
     # step may write into them (as it may into the fresh arrays of the Python loop) without effect.
     buffers["address"] = 0 if compiled_step is None else compiled_step.address
     buffers["step"] = _python_step(law, spec, buffers) if compiled_step is None else None
-    plant_sizes = dict(plant.signal_sizes())
-    n_plant = sum(plant_sizes.values())
     extra = {
         "sig": sig,
         "x": states,
-        "plant": np.zeros((n_log, n_plant)),
+        "plant": plant_log,
         "bad_tau": np.zeros(n_act),
         "last_state": np.zeros(layout.nq + n_act),
         "last_sig": np.zeros(n_sig),

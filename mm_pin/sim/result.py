@@ -35,7 +35,49 @@ def _text_member(npz: Any, name: str, members: Mapping[str, tuple[tuple[int, ...
     return str(npz[name])
 
 
+def log_arrays(rows: int, widths: Mapping[str, int | None]) -> dict[str, FloatArray]:
+    """A run's logs, ``{name: (rows, width)}`` (``width`` None: shape ``(rows,)``), as C-ordered parts of one array.
+
+    One allocation instead of one per log: large enough for NumPy to ask the kernel for huge
+    pages, it costs a few page faults where a dozen arrays cost one per 4 kB page, every run
+    (on this machine 0.5-0.7 us per simulated step, about 8 % of a compiled run). Call
+    :func:`freeze` once the run has written them: :class:`SimResult` then keeps them without copying.
+    """
+    sizes = {key: rows * (1 if width is None else width) for key, width in widths.items()}
+    block = np.zeros(sum(sizes.values()))
+    out, start = {}, 0
+    for key, width in widths.items():
+        part = block[start : start + sizes[key]]
+        out[key] = part if width is None else part.reshape(rows, width)
+        start += sizes[key]
+    return out
+
+
+def freeze(arrays: Mapping[str, FloatArray]) -> None:
+    """Make ``arrays`` and every array they are views of read-only (the logs of :func:`log_arrays`, after a run)."""
+    for array in arrays.values():
+        a: Any = array
+        while isinstance(a, np.ndarray):
+            a.setflags(write=False)
+            a = a.base
+
+
+def _frozen(array: Any) -> bool:
+    """True for a float64 array that no one can write: it and every array it is a view of are read-only."""
+    if not (isinstance(array, np.ndarray) and array.dtype == np.float64):
+        return False
+    a: Any = array
+    while isinstance(a, np.ndarray):
+        if a.flags.writeable:
+            return False
+        a = a.base
+    return a is None
+
+
 def _readonly(array: FloatArray) -> FloatArray:
+    """``array`` as a read-only float64 array: itself when no one can write it (:func:`_frozen`), else a copy."""
+    if _frozen(array):
+        return array
     out = np.array(array, dtype=np.float64)
     out.setflags(write=False)
     return out

@@ -51,7 +51,7 @@ from mm_pin.plants.base import Plant
 from mm_pin.plants.rolling import RollingPlant
 from mm_pin.sensors import IdealSensors, Measurement, Sensors
 from mm_pin.sim import native
-from mm_pin.sim.result import SimResult, urdf_sha256
+from mm_pin.sim.result import SimResult, freeze, log_arrays, urdf_sha256
 from mm_pin.system import available_memory
 from mm_pin.validation import FloatArray, as_positive, as_vector
 
@@ -266,8 +266,13 @@ class Simulator:
         )
         controller.reset()
         sensors.reset()
-        logs: dict[str, FloatArray] = {key: np.zeros((n_log, size)) for key, size in _log_sizes(layout).items()}
-        logs["t"] = np.zeros(n_log)
+        widths: dict[str, int | None] = {"t": None, **_log_sizes(layout)}
+        widths["law_state"] = 0 if spec is None else spec.n_state
+        if is_native:  # the compiled loop's signal logs, flat: the law's, then the plant's
+            widths.update(sig=0 if spec is None else spec.n_signals, plant=sum(plant_sizes.values()))
+        block = log_arrays(n_log, widths)
+        logs = {key: block[key] for key in ("t", *_log_sizes(layout))}
+        state_log = block["law_state"]
         limits = robot.arm_joint_limits if self.bounds.joint_limits else None
         nu_max = self.bounds.nu_max
         problem = check_state(q, nu, nu_max, limits, layout)
@@ -286,7 +291,6 @@ class Simulator:
                 x = first_state(law, spec, 0.0, y0, kernel=kernel)
             else:
                 x = as_vector(law_state0, spec.n_state, f"initial state of law {spec.name!r}", spec.state_names)
-        state_log = np.zeros((n_log, 0 if spec is None else spec.n_state))
         sig_log: dict[str, FloatArray] = {}
         plant_log: dict[str, FloatArray] = {}
         mode = "python"
@@ -312,6 +316,7 @@ class Simulator:
                 tau_d0=tau_d0,
                 checked=lambda value, t: checked(value, t, layout),
                 logs=logs,
+                signal_logs=(block["sig"], state_log, block["plant"]),
                 log_every=log_every,
                 callback=callback,
                 callback_every=callback_every,
@@ -343,6 +348,7 @@ class Simulator:
             }
         )
         meta.update(dict(metadata or {}))
+        freeze({**logs, "law_state": state_log, **sig_log})  # the result keeps the logs without copying
         result = SimResult(
             t=logs["t"][keep],
             q=logs["q"][keep],
