@@ -417,7 +417,9 @@ def test_one_file_compiles_once_however_it_was_imported(
 
 def test_two_laws_compiled_in_either_order_in_fresh_processes_hit_the_cache(tmp_path: Path) -> None:
     """The issue's criterion: a process compiles a built-in law and a user's (both call wrap_angle), a fresh one
-    using them in the other order, with another user file imported first, compiles none."""
+    using them in the other order, with another user file imported first, compiles none. The first loads the
+    user's law as ``file.py:Name``, the second imports its module: the cache must not refer to the first's
+    module (it did: the second then failed with ModuleNotFoundError and ran the law as plain Python)."""
     import os
     import subprocess
 
@@ -436,13 +438,18 @@ def test_two_laws_compiled_in_either_order_in_fresh_processes_hit_the_cache(tmp_
         "        continue\n"
         "    if name == 'rac-afc':\n"
         "        law = mp.RACAFC(robot, mp.paper_reference(), g.rac, g.IN)\n"
+        "    elif name.startswith('file '):\n"
+        "        from mm_pin.experiments.scenarios import load_object\n"
+        "        law = load_object(name.split()[1])()\n"
         "    else:\n"
         "        module, cls = name.split(':')\n"
         "        law = getattr(__import__(module), cls)()\n"
         "    assert c.compiled_step(type(law).step, law.spec_for(robot.layout), required=True) is not None\n"
     )
     env = {**os.environ, "MM_PIN_CACHE_DIR": str(tmp_path / "cache")}
-    orders = (("rac-afc", "wrap_law:Wrap"), ("import other_helpers", "wrap_law:Wrap", "rac-afc"))
+    # The user's law loaded as a file first (a module of that load's name), then imported as a module.
+    as_file = f"file {tmp_path / 'wrap_law.py'}:Wrap"
+    orders = (("rac-afc", as_file), ("import other_helpers", "wrap_law:Wrap", "rac-afc"))
     runs = [
         subprocess.run([sys.executable, "-c", code, *order], capture_output=True, text=True, env=env, timeout=900)
         for order in orders

@@ -46,6 +46,7 @@ import shutil
 import sys
 import tempfile
 import threading
+import types
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,7 +116,7 @@ def _register_helpers() -> None:
             _REGISTERED.add(id(fn))
 
 
-_ADAPTER_VERSION = "7"
+_ADAPTER_VERSION = "8"
 #: The generated module's docstring: written into its source as a string literal (``repr``), never as text,
 #: so that no path or name (a folder named with three quotes, a URDF joint name) can become code.
 _ADAPTER_DOC = (
@@ -137,7 +138,8 @@ ModelQuantities = namedtuple("ModelQuantities", {mq_fields})
 TaskTarget = namedtuple("TaskTarget", {ref_fields})
 Parameters = namedtuple("Parameters", {p_fields})
 
-step = njit(nogil=True)(pending_step("{digest}"))
+step_source = pending_step("{digest}", __name__, "step_source")
+step = njit(nogil=True)(step_source)
 
 
 @cfunc(SIGNATURE, cache=True)
@@ -220,9 +222,22 @@ def _signature() -> Any:
 SIGNATURE: Any = None if numba is None else _signature()
 
 
-def pending_step(digest: str) -> StepFunction:
-    """The step a generated adapter module wraps (registered just before it is imported)."""
-    return _PENDING[digest]
+def pending_step(digest: str, module: str, name: str) -> StepFunction:
+    """The step a generated adapter module wraps (registered just before it is imported), as that module's ``name``.
+
+    A copy of the step's function (its code, globals, defaults and closure) that says it is
+    ``module.name``: numba's cache refers to the compiled function by where it lives, and the
+    step's own module may exist only in the process that compiled it (a law file loaded as
+    ``file.py:Name`` gets a name of that load), where the generated module is imported, under
+    one name, by every process that loads the cache.
+    """
+    step = _PENDING[digest]
+    fn = types.FunctionType(step.__code__, step.__globals__, step.__name__, step.__defaults__, step.__closure__)
+    fn.__kwdefaults__ = step.__kwdefaults__
+    fn.__doc__ = step.__doc__
+    fn.__module__ = module
+    fn.__qualname__ = name
+    return fn
 
 
 def cache_dir() -> Path | None:
