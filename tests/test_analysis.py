@@ -51,3 +51,18 @@ def test_analysis_scripts_do_not_overwrite_without_force(tmp_path: Path) -> None
     assert out.returncode != 0 and "already holds results" in out.stderr
     assert (tmp_path / "keep.md").read_text() == "a user's file"
     assert not list(tmp_path.glob("*.png"))
+
+
+def test_the_real_robot_robustness_script_shows_the_certificate_capping_the_disk_margin() -> None:
+    """docs/design.md's reading: the disk margin grows with IN, the certificate stops it at x 1, x 3 is unstable."""
+    import re
+
+    script = ROOT / "analysis" / "tune_robustness_real.py"
+    out = subprocess.run([sys.executable, str(script), "--samples", "2"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    rows = dict(re.findall(r"x ([\d.]+): gain margin [\d.]+, (.*)", out.stdout))
+    margins = [float(re.match(r"disk margin ([\d.]+)", rows[s])[1]) for s in ("0.5", "1", "1.5", "2")]  # type: ignore[index]
+    assert margins == sorted(margins) and margins[0] > 0
+    assert abs(margins[1] / margins[0] - 2.0) < 0.1  # in proportion to IN
+    assert rows["3"] == "not stable"
+    assert "x 1: gain margin 1.000" in out.stdout
