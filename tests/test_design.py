@@ -55,7 +55,8 @@ def test_a_solver_failure_or_missing_cvxpy_is_said_as_such_not_as_no_solution(mo
     """A SolverError was read as an infeasible program ('the design has no solution'); a missing cvxpy was an
     ImportError traceback. A design that ends without a solution now says when the solver failed on the way
     (the searches still step past a failure: near the edge of feasibility Clarabel fails now and then), and a
-    missing cvxpy is a DesignSolverError."""
+    missing cvxpy is a DesignSolverError naming the extra (cvxpy is the ``design`` extra, not a dependency)."""
+    import subprocess
     import sys
 
     import cvxpy
@@ -85,8 +86,13 @@ def test_a_solver_failure_or_missing_cvxpy_is_said_as_such_not_as_no_solution(mo
             design_inertia([J], [J])
     with monkeypatch.context() as patch:
         patch.setitem(sys.modules, "cvxpy", None)  # import cvxpy raises ImportError
-        with pytest.raises(DesignSolverError, match=r"need cvxpy .* pip install 'cvxpy>=1\.9'"):
+        with pytest.raises(DesignSolverError, match=r"need cvxpy .*'design' extra.* pip install 'mm_pin\[design\]'"):
             design_inertia([J], [J])
+    # Through the CLI: one line and exit 2 (the job cannot run here), not a traceback.
+    code = "import sys; sys.modules['cvxpy'] = None; from mm_pin.cli import main; sys.exit(main(['tune']))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 2, (out.returncode, out.stderr)
+    assert "pip install 'mm_pin[design]'" in out.stderr and "Traceback" not in out.stderr
     with pytest.raises(InfeasibleDesignError, match=r"is not achievable .* the least is 0\.16\d*$"):
         A, B = np.diag([0.40, 0.42, 0.15, 0.027]), np.diag([0.45, 0.41, 0.21, 0.026])
         design_inertia([A, B], [A, B], gamma=0.05)  # a plain infeasible program says nothing of the solver

@@ -230,13 +230,14 @@ def infeasible(message: str, failures: Sequence[str] = ()) -> InfeasibleDesignEr
 
 
 def _cvxpy() -> Any:
-    """cvxpy, or DesignSolverError saying that this environment lacks it (a dependency of mm_pin's design)."""
+    """cvxpy, or DesignSolverError saying that this environment lacks it (the ``design`` extra)."""
     try:
         import cvxpy
     except ImportError as exc:
         raise DesignSolverError(
-            f"the design's semidefinite programs need cvxpy (with its Clarabel solver), a dependency of mm_pin that "
-            f"this environment lacks ({exc}); install it: pip install 'cvxpy>=1.9'"
+            f"the design's semidefinite programs need cvxpy (with its Clarabel solver), mm_pin's 'design' extra, "
+            f"which this environment lacks ({exc}): pip install 'mm_pin[design]' (from a checkout: "
+            "pip install -e '.[design]')"
         ) from exc
     return cvxpy
 
