@@ -35,8 +35,8 @@ then runs on the packaged two-joint arm and on a seven-joint one.
 
 A step that writes its intermediate results and its outputs into workspace blocks and
 returns views of them allocates nothing: compiled, it then costs its arithmetic alone
-(every NumPy expression in a compiled step allocates an array, some 50 ns each; RAC-PIAFC's
-28 took 1.2 us of an 8 us closed-loop step). The workspace is sized like the rest, with
+(every NumPy expression in a compiled step allocates an array; RAC-PIAFC's 28 per step took
+0.9 us of its 7.6 us closed-loop step, about 30 ns each: ``bench/bench_run_ab.py``). The workspace is sized like the rest, with
 two more kinds, ``"signals"`` (n_sig) and ``"state"`` (n_x), and 2-D blocks as pairs
 (``("actuator", "actuator")``). The callers copy the outputs, so returning views of the
 workspace is safe; a law that allocates (any law written with NumPy expressions) is as
