@@ -36,11 +36,11 @@ then runs on the packaged two-joint arm and on a seven-joint one.
 A step that writes its intermediate results and its outputs into workspace blocks and
 returns views of them allocates nothing: compiled, it then costs its arithmetic alone
 (every NumPy expression in a compiled step allocates an array; RAC-PIAFC's 28 per step took
-0.9 us of its 7.6 us closed-loop step, about 30 ns each: ``bench/bench_run_ab.py``). The workspace is sized like the rest, with
-two more kinds, ``"signals"`` (n_sig) and ``"state"`` (n_x), and 2-D blocks as pairs
-(``("actuator", "actuator")``). The callers copy the outputs, so returning views of the
-workspace is safe; a law that allocates (any law written with NumPy expressions) is as
-welcome, and runs a little slower.
+0.9 us of its 7.6 us closed-loop step, about 30 ns each: ``bench/bench_run_ab.py``). The
+workspace is sized like the rest, with two more kinds, ``"signals"`` (n_sig) and
+``"state"`` (n_x), and 2-D blocks as pairs (``("actuator", "actuator")``). The callers
+copy the outputs, so returning views of the workspace is safe; a law that allocates (any
+law written with NumPy expressions) is as welcome, and runs a little slower.
 
 ``step`` is a module-level function using NumPy only (no dataclasses, dicts or Python
 objects; gains in ``p``, never in globals or closures), so that the same source runs:
