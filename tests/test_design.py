@@ -702,3 +702,31 @@ def test_a_grid_too_fine_to_hold_is_refused_before_it_is_built(robot: mp.MobileM
     too_fine = int(np.sqrt(MAX_CORNERS)) + 1  # the packaged robot has two arm coordinates
     with pytest.raises(InvalidInputError, match=rf"grid = {too_fine} makes .* corners over 2 arm coordinate"):
         certified_set(robot, grid=too_fine)
+
+
+def test_around_a_continuous_joints_posture_the_box_keeps_the_arc_through_pi(robot: mp.MobileManipulator) -> None:
+    """--around-task clipped a continuous joint to [-pi, pi]: at 3.0 rad +/- 0.4 it certified [2.6, pi] only.
+
+    The arc through pi is kept whole; the design over it holds where the clipped box did not reach (3.3 rad,
+    the same configuration as 3.3 - 2 pi), checked on M_r from Pinocchio there; a limited joint is still clipped.
+    """
+    from mm_pin.design.mass_model import box_around, continuous_joints, joint_box
+
+    xml = robot.urdf_xml.replace(
+        '<joint name="arm_joint_2" type="revolute">', '<joint name="arm_joint_2" type="continuous">'
+    )
+    xml = xml.replace(
+        '<limit lower="-2.6" upper="2.6" effort="62.5" velocity="3.0"/>', '<limit effort="62.5" velocity="3.0"/>'
+    )
+    free = mp.MobileManipulator.from_urdf_string(xml, "continuous_elbow.urdf")
+    assert continuous_joints(free) == (False, True)
+    box = box_around(free, [2.8, 3.0], 0.4)
+    assert box == ((2.4, 2.9), (2.6, 3.4))  # joint 1 clipped to its limit 2.9, joint 2 across pi
+    assert box_around(free, [0.0, 3.0], 4.0)[1] == (-np.pi, np.pi)  # a turn or more: every configuration
+    with pytest.raises(InvalidInputError, match=r"more than one turn of a continuous joint"):
+        joint_box(free, [(-1.0, 1.0), (0.0, 7.0)])
+    with pytest.raises(InvalidInputError, match=r"leaves the joint's limits \[-2\.9, 2\.9\]"):
+        joint_box(free, [(2.0, 3.0), (0.0, 1.0)])
+    design = afc_inertia(free, payload_kg=0.0, inertia_error=0.0, grid=5, box=box)
+    M_r = free.reduced_dynamics(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 2.8, 3.3]), np.zeros(4))[0]
+    assert estimator_radius(M_r, design.IN) <= design.gamma + 1e-9

@@ -69,8 +69,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=positive_float,
         default=None,
         metavar="HALF",
-        help="certify over the [task]'s start posture +/- HALF [rad or m] per arm coordinate (within the URDF's "
-        "limits) instead of the whole joint box: needs --config with a [task]",
+        help="certify over the [task]'s start posture +/- HALF [rad or m] per arm coordinate (clipped to the URDF's "
+        "limits; a continuous joint's arc may cross pi) instead of the whole joint box: needs --config with a [task]",
     )
     parser.add_argument(
         "--config",
@@ -111,7 +111,7 @@ def _loop_margins(robot: Any, design: Any, config: Any, Ts: float) -> dict[str, 
 def run(args: argparse.Namespace) -> int:
     """``mm-pin tune``: the AFC's diagonal IN, certified over the robot's joint box (mm_pin.design)."""
     from mm_pin.design import afc_inertia, piafc_inertia
-    from mm_pin.design.mass_model import joint_box
+    from mm_pin.design.mass_model import box_around
     from mm_pin.errors import InvalidInputError
     from mm_pin.files import write_bytes
 
@@ -123,11 +123,7 @@ def run(args: argparse.Namespace) -> int:
         if config.task is None:
             raise InvalidInputError("--around-task needs a run file with a [task] (--config FILE.toml)")
         q0, _ = config.task.start(robot)
-        half = args.around_task
-        box = [
-            (max(lo, float(x) - half), min(hi, float(x) + half))
-            for x, (lo, hi) in zip(q0[robot.layout.arm_q], joint_box(robot), strict=True)
-        ]
+        box = box_around(robot, q0[robot.layout.arm_q], args.around_task)
     common = {
         "payload_kg": args.payload,
         "inertia_error": args.inertia_error,

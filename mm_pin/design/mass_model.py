@@ -57,7 +57,15 @@ from mm_pin.model.payload import with_payload
 from mm_pin.model.robot import MobileManipulator
 from mm_pin.validation import FloatArray
 
-__all__ = ["MAX_DEGREE", "MassMatrixModel", "joint_box", "mass_matrix_model", "set_extremes"]
+__all__ = [
+    "MAX_DEGREE",
+    "MassMatrixModel",
+    "box_around",
+    "continuous_joints",
+    "joint_box",
+    "mass_matrix_model",
+    "set_extremes",
+]
 
 #: The largest degree sought along one coordinate, per joint kind.
 MAX_DEGREE: dict[str, int] = {"revolute": 4, "prismatic": 4}
@@ -79,7 +87,9 @@ def joint_box(
     An unbounded revolute joint (a continuous one) covers ``[-pi, pi]``: M_r is 2 pi-periodic
     in its angle, so that is every configuration. A given ``box`` (one ``(lo, hi)`` per arm
     coordinate) is checked to lie within that and returned: a certificate over part of
-    the joint space (the part a task uses).
+    the joint space (the part a task uses). A continuous joint's range may lie anywhere, at
+    most one turn wide (``[2.6, 3.4]`` is the arc through pi, the same configurations as
+    ``[2.6, pi]`` and ``[-pi, -2.88]`` together).
 
     Raises
     ------
@@ -97,12 +107,48 @@ def joint_box(
         raise InvalidInputError(f"box = {box!r}, expected one (lo, hi) per arm coordinate {list(names)}") from exc
     if len(given) != len(full):
         raise InvalidInputError(f"box has {len(given)} ranges, expected {len(full)} ({', '.join(names)})")
-    for name, (lo, hi), (a, b) in zip(names, given, full, strict=True):
+    for name, (lo, hi), (a, b), turn in zip(names, given, full, continuous_joints(robot), strict=True):
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise InvalidInputError(f"box range of {name} = [{lo:g}, {hi:g}], expected finite lo < hi")
-        if lo < a - 1e-12 or hi > b + 1e-12:
+        if turn:
+            if hi - lo > 2.0 * np.pi + 1e-12:
+                raise InvalidInputError(
+                    f"box range of {name} = [{lo:g}, {hi:g}] is more than one turn of a continuous joint; "
+                    "[-pi, pi] is every configuration"
+                )
+        elif lo < a - 1e-12 or hi > b + 1e-12:
             raise InvalidInputError(f"box range of {name} = [{lo:g}, {hi:g}] leaves the joint's limits [{a:g}, {b:g}]")
     return tuple(given)
+
+
+def continuous_joints(robot: MobileManipulator) -> tuple[bool, ...]:
+    """Per arm coordinate, whether it is an unbounded revolute joint (M_r is 2 pi-periodic in it)."""
+    return tuple(
+        joint.kind != "prismatic" and not (np.isfinite(float(lo)) and np.isfinite(float(hi)))
+        for joint, (lo, hi) in zip(robot.layout.arm, robot.arm_joint_limits, strict=True)
+    )
+
+
+def box_around(robot: MobileManipulator, q_arm: ArrayLike, half: float) -> tuple[tuple[float, float], ...]:
+    """The box ``q_arm +/- half`` per arm coordinate [rad or m], within the URDF's limits (:func:`joint_box`).
+
+    A limited joint's range is clipped to its limits; a continuous joint's is not (its angle
+    may cross pi: the arc is kept whole), and is the whole turn ``[-pi, pi]`` when ``2 half``
+    is a turn or more.
+    """
+    x = np.asarray(q_arm, dtype=float).reshape(-1)
+    limits = _urdf_box(robot)
+    if x.shape != (len(limits),) or not np.isfinite(x).all():
+        raise InvalidInputError(f"q_arm = {x.tolist()}, expected {len(limits)} finite arm coordinates")
+    if not (np.isfinite(half) and half > 0):
+        raise InvalidInputError(f"half = {half!r}, expected a positive half-width")
+    out = []
+    for xi, (lo, hi), turn in zip(x, limits, continuous_joints(robot), strict=True):
+        if turn:
+            out.append((-np.pi, np.pi) if 2.0 * half >= 2.0 * np.pi else (xi - half, xi + half))
+        else:
+            out.append((max(lo, xi - half), min(hi, xi + half)))
+    return joint_box(robot, out)
 
 
 def _urdf_box(robot: MobileManipulator) -> tuple[tuple[float, float], ...]:
