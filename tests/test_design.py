@@ -730,3 +730,27 @@ def test_around_a_continuous_joints_posture_the_box_keeps_the_arc_through_pi(rob
     design = afc_inertia(free, payload_kg=0.0, inertia_error=0.0, grid=5, box=box)
     M_r = free.reduced_dynamics(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 2.8, 3.3]), np.zeros(4))[0]
     assert estimator_radius(M_r, design.IN) <= design.gamma + 1e-9
+
+
+def test_the_grid_evaluation_of_the_mass_model_equals_the_pointwise_one_and_pinocchio() -> None:
+    """The corners of a grid certificate are contracted one coordinate at a time (TIAGo's 8 coordinates on a grid
+    of 3 took hours point by point): the same M_r as point by point to round-off, and as Pinocchio's at the corners."""
+    import itertools
+
+    from mm_pin.design.mass_model import set_extremes
+    from mm_pin.model.generated import generated_robot, spatial_arm
+
+    robot = generated_robot(spatial_arm())
+    low, _, residual = set_extremes(robot, 0.0, 0.0)
+    axes = [np.linspace(-1.0, 1.2, 3 + i) for i in range(robot.layout.n_arm)]
+    points = np.array(list(itertools.product(*axes)))
+    grid = low.evaluate_grid(axes)
+    assert grid.shape == (len(points), robot.layout.n, robot.layout.n)
+    pointwise = low.evaluate(points)
+    assert np.abs(grid - pointwise).max() <= 1e-13 * np.abs(pointwise).max()
+    for k in (0, len(points) // 2, len(points) - 1):
+        q = np.concatenate((np.zeros(5), points[k]))
+        M_r = robot.reduced_dynamics(q, np.zeros(robot.layout.n))[0]
+        assert np.abs(grid[k] - M_r).max() <= 1e-9 * np.abs(M_r).max() + residual
+    with pytest.raises(InvalidInputError, match=r"axes: 3 arrays, expected 4"):
+        low.evaluate_grid(axes[:3])

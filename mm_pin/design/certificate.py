@@ -167,8 +167,8 @@ def certified_set(
     axes = [np.linspace(lo, hi, c) for (lo, hi), c in zip(box, counts, strict=True)]
     widths = [(hi - lo) / (c - 1) for (lo, hi), c in zip(box, counts, strict=True)]
     points = [tuple(float(x) for x in p) for p in itertools.product(*axes)]
-    M_lo = list(low.evaluate(np.array(points)))
-    M_hi = list(high.evaluate(np.array(points)))
+    M_lo = list(low.evaluate_grid(axes))  # the corners in the order of points
+    M_hi = list(high.evaluate_grid(axes))
     # One diagonal margin for every corner: scaled by the least diagonal of M_lo over the corners.
     scale = np.min([np.diag(a) for a in M_lo], axis=0)
     margin = np.maximum(low.interpolation_bound(widths, scale), high.interpolation_bound(widths, scale))

@@ -249,6 +249,24 @@ class MassMatrixModel:
             out[start : start + chunk] = T.real
         return out
 
+    def evaluate_grid(self, axes: Sequence[ArrayLike]) -> FloatArray:
+        """M_r at every point of the tensor grid ``axes`` (one 1-D array per coordinate), shape (prod g_i, n, n).
+
+        The points in :func:`itertools.product` order (the last coordinate fastest), the same
+        numbers as :meth:`evaluate` on them to round-off, but the contraction is done one
+        coordinate at a time over the grid's own values: ``sum_i prod_(j<i) g_j prod_(j>=i) N_j``
+        products instead of ``prod g_i prod N_i``. For an arm of eight coordinates on a grid
+        of 3 that is seconds instead of hours: the whole cost of a grid certificate's corners.
+        """
+        values = [np.asarray(a, dtype=float).reshape(-1) for a in axes]
+        if len(values) != self.n_arm or any(v.size == 0 or not np.isfinite(v).all() for v in values):
+            raise InvalidInputError(f"axes: {len(values)} arrays, expected {self.n_arm} non-empty finite ones")
+        T = self.coefficients  # (N_1, ..., N_k, n, n)
+        for i, v in enumerate(values):  # axis i becomes the grid's (g_i), the axes before it already are
+            T = np.moveaxis(np.tensordot(T, self._basis(i, v), axes=([i], [1])), -1, i)
+        n = self.coefficients.shape[-1]
+        return np.ascontiguousarray(T.real.reshape(-1, n, n))
+
     def _basis(self, i: int, x: FloatArray, order: int = 0) -> ComplexArray:
         """Coordinate ``i``'s basis functions at ``x`` (p,), differentiated ``order`` times, shape (p, N_i)."""
         d = self.degrees[i]
