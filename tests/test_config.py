@@ -15,7 +15,7 @@ import mm_pin.experiments.config as config_module
 from mm_pin.errors import InvalidInputError
 from mm_pin.experiments.config import RunConfig, load_config, parse_config
 from mm_pin.experiments.scenarios import PAPER_GAINS, PAPER_SCENARIOS, TUNED_GAINS
-from mm_pin.model.robot import packaged_urdf_path
+from mm_pin.model.robot import MobileManipulator, packaged_urdf_path
 from mm_pin.sensors import SensorSpec
 
 
@@ -256,3 +256,23 @@ def test_a_scenario_needs_no_name_and_settles_as_a_run_file_does() -> None:
     assert parse_config({"scenario": {"duration": 1.0}}).scenario("none").settle == short.settle
     with pytest.raises(InvalidInputError, match=r"settle = 2\.0 s must be shorter than duration = 1\.0 s"):
         Scenario(duration=1.0, settle=2.0)
+
+
+def test_a_gains_table_of_in_alone_fits_any_robot(tmp_path: Path) -> None:
+    """mm-pin tune's snippet ([gains] with IN alone) on a robot of other sizes: its base was the packaged robot's
+    tuned set, so the file was refused (Kp of 5 values for another task); the base is now the default set."""
+    from mm_pin.experiments.scenarios import GainSet
+    from mm_pin.model.generated import arm_urdf, spatial_arm
+
+    (tmp_path / "arm.urdf").write_text(arm_urdf(spatial_arm()))
+    (tmp_path / "run.toml").write_text(
+        '[robot]\nurdf = "arm.urdf"\n\n[gains]\nIN = [0.2, 0.2, 0.01, 0.02, 0.01, 0.005]\n'
+    )
+    cfg = load_config(tmp_path / "run.toml")
+    robot = MobileManipulator.from_urdf(cfg.urdf, **cfg.robot_options)
+    gains = cfg.gain_set(None, robot)
+    np.testing.assert_array_equal(gains.IN, [0.2, 0.2, 0.01, 0.02, 0.01, 0.005])
+    np.testing.assert_array_equal(gains.rac.Kp, GainSet.for_robot(robot).rac.Kp)
+    assert (
+        parse_config({"gains": {"IN": [0.4, 0.4, 0.1, 0.02]}}).gain_set().name == "tuned+config"
+    )  # packaged: as before

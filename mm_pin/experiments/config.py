@@ -21,7 +21,7 @@ Example (every key shown)::
     # platform_point = [0.1, 0.0]  # m, F (the task's platform point) in the platform frame; default: the arm's base
 
     [gains]
-    base = "tuned"             # "tuned", "paper" or "default" (tuned here, GainSet.for_robot elsewhere), then override
+    base = "default"           # "default" (tuned here, GainSet.for_robot elsewhere; the default), "tuned", "paper"
     # task order (the robot's task rows): x_F, y_F, phi, x_E, y_E for the packaged robot
     Kp = [450.0, 450.0, 0.004, 325.0, 325.0]     # 1/s^2, >= 0
     Kd = [320.0, 320.0, 0.001, 260.0, 260.0]     # 1/s, >= 0
@@ -552,7 +552,7 @@ def _vector(value: Any, key: str, labels: tuple[str, ...], *, positive: bool) ->
 
 def _gain_set(table: Mapping[str, Any], source: Path | None, robot: MobileManipulator) -> GainSet:
     layout = robot.layout
-    base_name = table.get("base", "tuned")
+    base_name = table.get("base", "default")  # so that a [gains] of IN alone (mm-pin tune's) fits any robot
     if base_name not in GAIN_SET_NAMES:
         choices = ", ".join(repr(n) for n in sorted(GAIN_SET_NAMES))
         raise InvalidInputError(f"config key [gains].base = {_show(base_name)}, expected one of {choices}")
