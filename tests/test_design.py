@@ -657,8 +657,15 @@ def test_the_model_evaluates_alike_in_chunks(robot: mp.MobileManipulator, monkey
         np.testing.assert_allclose(whole[k], robot.reduced_dynamics(q, np.zeros(4))[0], atol=1e-12)
 
 
-def test_tune_certifies_a_real_robot_around_its_task_and_its_design_runs_stable(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    """TurtleBot3 + OpenMANIPULATOR-X: --around-task, the sampled margins stated, a stable run with the IN."""
+@pytest.mark.parametrize(
+    ("example", "half", "grid"),
+    [("turtlebot3_open_manipulator_x.toml", 0.2, 5), ("tiago.toml", 0.05, 3)],
+)
+def test_tune_certifies_a_real_robot_around_its_task_and_its_design_runs_stable(
+    example: str, half: float, grid: int
+) -> None:
+    """TurtleBot3 + OpenMANIPULATOR-X and TIAGo (eight arm coordinates: over 400 s before the corners were
+    contracted coordinate by coordinate): --around-task, the sampled margins stated, a stable run with the IN."""
     import json
     import subprocess
     import sys
@@ -670,10 +677,10 @@ def test_tune_certifies_a_real_robot_around_its_task_and_its_design_runs_stable(
     from mm_pin.experiments.compare import run_one
     from mm_pin.experiments.config import load_config
 
-    example = Path(__file__).resolve().parent.parent / "examples" / "turtlebot3_open_manipulator_x.toml"
-    args = ["tune", "--config", str(example), "--around-task", "0.2", "--payload", "0", "--method", "grid"]
+    path = Path(__file__).resolve().parent.parent / "examples" / example
+    args = ["tune", "--config", str(path), "--around-task", str(half), "--payload", "0", "--method", "grid"]
     out = subprocess.run(
-        [sys.executable, "-m", "mm_pin.cli", *args, "--grid", "5", "--json"],
+        [sys.executable, "-m", "mm_pin.cli", *args, "--grid", str(grid), "--json"],
         capture_output=True,
         text=True,
         timeout=600,
@@ -682,13 +689,13 @@ def test_tune_certifies_a_real_robot_around_its_task_and_its_design_runs_stable(
     record = json.loads(out.stdout)
     assert record["gamma"] < 1.0 and record["method"] == "grid"
     assert record["sampled"]["stable"] is True and record["sampled"]["at"] == "circle task"
-    config = load_config(example)
+    config = load_config(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", URDFWarning)
         robot = mp.MobileManipulator.from_urdf(config.urdf, **config.robot_options)
     q0, _ = config.task.start(robot)
     for x, (lo, hi) in zip(q0[robot.layout.arm_q], record["joint_box"], strict=True):
-        assert lo <= x <= hi and hi - lo <= 0.4 + 1e-12
+        assert lo <= x <= hi and hi - lo <= 2 * half + 1e-12
     gains = replace(config.gain_set(None, robot), IN=np.array(record["IN"]))
     outcome = run_one(robot, "rac-afc", config.scenario("none", duration=4.0, settle=3.0), gains=gains)
     assert outcome.result.metadata["status"] == "completed"
