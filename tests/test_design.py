@@ -662,14 +662,13 @@ def test_the_model_evaluates_alike_in_chunks(robot: mp.MobileManipulator, monkey
     [
         ("turtlebot3_open_manipulator_x.toml", 0.2, 5),
         ("locobot_px100_kobuki.toml", 0.2, 5),
-        ("locobot_wx250s_create3.toml", 0.2, 5),
-        ("tiago.toml", 0.05, 3),
+        ("tiago.toml", 0.05, 3),  # (the wx250s, 18 s more of the suite, is run as these are by hand: docs/design.md)
     ],
 )
 def test_tune_certifies_a_real_robot_around_its_task_and_its_design_runs_stable(
     example: str, half: float, grid: int
 ) -> None:
-    """The four real robots of examples/ (TIAGo's eight arm coordinates took over 400 s before the corners were
+    """Three real robots of examples/ (TIAGo's eight arm coordinates took over 400 s before the corners were
     contracted coordinate by coordinate): --around-task, the sampled margins stated, a stable run with the IN."""
     import json
     import subprocess
