@@ -84,15 +84,11 @@ def _matmul_loops(A: FloatArray, b: FloatArray) -> FloatArray:
     return out
 
 
-def _solve_loops(A: FloatArray, b: FloatArray) -> FloatArray:
-    """Gaussian elimination with partial pivoting (LAPACK's dgetf2 order); NaN when singular."""
-    n = A.shape[0]
-    M = np.empty((n, n))
-    x = np.empty(n)
-    for i in range(n):
-        x[i] = b[i]
-        for j in range(n):
-            M[i, j] = A[i, j]
+@jitable
+def _eliminate(M: FloatArray, x: FloatArray) -> None:
+    """``x = M^-1 x`` in place by Gaussian elimination with partial pivoting (LAPACK's dgetf2 order), ``M``
+    overwritten; ``x`` all NaN when ``M`` is singular. The elimination of the compiled forms below."""
+    n = M.shape[0]
     for k in range(n):
         p = k
         big = abs(M[k, k])
@@ -101,7 +97,9 @@ def _solve_loops(A: FloatArray, b: FloatArray) -> FloatArray:
                 big = abs(M[i, k])
                 p = i
         if big == 0.0 or big != big:
-            return np.full(n, np.nan)
+            for i in range(n):
+                x[i] = np.nan
+            return
         if p != k:
             for j in range(n):
                 M[k, j], M[p, j] = M[p, j], M[k, j]
@@ -116,6 +114,18 @@ def _solve_loops(A: FloatArray, b: FloatArray) -> FloatArray:
         for j in range(i + 1, n):
             acc -= M[i, j] * x[j]
         x[i] = acc / M[i, i]
+
+
+def _solve_loops(A: FloatArray, b: FloatArray) -> FloatArray:
+    """Gaussian elimination with partial pivoting (:func:`_eliminate`) on copies; NaN when singular."""
+    n = A.shape[0]
+    M = np.empty((n, n))
+    x = np.empty(n)
+    for i in range(n):
+        x[i] = b[i]
+        for j in range(n):
+            M[i, j] = A[i, j]
+    _eliminate(M, x)
     return x
 
 
@@ -133,31 +143,7 @@ def _weighted_resolution_loops(J: FloatArray, w: FloatArray, b: FloatArray, out:
         for i in range(m):
             acc += (J[i, r] * w[i]) * b[i]
         out[r] = acc
-    for k in range(n):
-        p = k
-        big = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > big:
-                big = abs(A[i, k])
-                p = i
-        if big == 0.0 or big != big:
-            for i in range(n):
-                out[i] = np.nan
-            return
-        if p != k:
-            for j in range(n):
-                A[k, j], A[p, j] = A[p, j], A[k, j]
-            out[k], out[p] = out[p], out[k]
-        for i in range(k + 1, n):
-            f = A[i, k] / A[k, k]
-            for j in range(k + 1, n):
-                A[i, j] -= f * A[k, j]
-            out[i] -= f * out[k]
-    for i in range(n - 1, -1, -1):
-        acc = out[i]
-        for j in range(i + 1, n):
-            acc -= A[i, j] * out[j]
-        out[i] = acc / A[i, i]
+    _eliminate(A, out)
 
 
 @compiled_form(_matvec_loops)
