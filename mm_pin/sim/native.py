@@ -304,7 +304,7 @@ def run(
     checked: Callable[[Any, float], FloatArray],
     actuators: Any = None,
     logs: Mapping[str, FloatArray],
-    signal_logs: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    signal_logs: tuple[FloatArray, FloatArray, FloatArray],
     log_every: int = 1,
     callback: Callable[[float, FloatArray, FloatArray], None] | None = None,
     callback_every: int = 1,
@@ -313,7 +313,7 @@ def run(
 
     ``logs`` are the simulator's arrays ``t``, ``q``, ``nu``, ``nu_dot``, ``tau``, ``tau_d``
     of :func:`log_rows` ``(n, log_every)`` rows, and ``signal_logs`` those of the law's signals
-    (n_sig), its state (n_x) and the plant's signals, flat (made here when None); ``x0`` the
+    (n_sig), its state (n_x) and the plant's signals, flat; ``x0`` the
     law's initial state and ``p`` its parameters; ``checked`` validates a disturbance sample as the Python loop does (a
     sample it refuses stops the run with its error at the same step as there);
     ``callback(t, q, nu)`` is called every ``callback_every`` steps, as by the Python loop.
@@ -377,8 +377,6 @@ def run(
     n_log = config["n_log"]
     plant_sizes = dict(plant.signal_sizes())
     n_plant = sum(plant_sizes.values())
-    if signal_logs is None:
-        signal_logs = (np.zeros((n_log, n_sig)), np.zeros((n_log, n_x)), np.zeros((n_log, n_plant)))
     sig, states, plant_log = signal_logs
     if sig.shape != (n_log, n_sig) or states.shape != (n_log, n_x) or plant_log.shape != (n_log, n_plant):
         raise ValueError(f"signal logs of shapes {[a.shape for a in signal_logs]}, expected {n_log} rows")

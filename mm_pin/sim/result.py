@@ -38,10 +38,9 @@ def _text_member(npz: Any, name: str, members: Mapping[str, tuple[tuple[int, ...
 def log_arrays(rows: int, widths: Mapping[str, int | None]) -> dict[str, FloatArray]:
     """A run's logs, ``{name: (rows, width)}`` (``width`` None: shape ``(rows,)``), as C-ordered parts of one array.
 
-    One allocation instead of one per log: large enough for NumPy to ask the kernel for huge
-    pages, it costs a few page faults where a dozen arrays cost one per 4 kB page, every run
-    (on this machine 0.5-0.7 us per simulated step, about 8 % of a compiled run). Call
-    :func:`freeze` once the run has written them: :class:`SimResult` then keeps them without copying.
+    One allocation instead of one per log. Call :func:`freeze` once the run has written them:
+    :class:`SimResult` then keeps them as they are, where it copied every log again (about
+    4 MB per 10 s run) to make it read-only.
     """
     sizes = {key: rows * (1 if width is None else width) for key, width in widths.items()}
     block = np.zeros(sum(sizes.values()))
