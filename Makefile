@@ -20,7 +20,7 @@ LATEST := .latest
 # The compiled loop (csrc/) is built by the install: a change to it reinstalls. `make run` installs mm_pin and
 # what it needs at run time only; `make test` adds the dev extras (test tools, the peers drake and mujoco) on top,
 # without reinstalling mm_pin (so without rebuilding the compiled loop).
-$(RUN_STAMP): pyproject.toml setup.py csrc/closed_loop.cpp $(CONSTRAINTS)
+$(RUN_STAMP): pyproject.toml setup.py $(wildcard csrc/*.cpp csrc/*.hpp) $(CONSTRAINTS)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet $(if $(CONSTRAINTS),-c $(CONSTRAINTS)) --upgrade pip setuptools
 	$(BIN)/python -m pip install --quiet $(PINS) -e .

@@ -54,6 +54,7 @@
 #include "pinocchio/algorithm/joint-configuration.hpp"
 #include "pinocchio/algorithm/kinematics.hpp"
 #include "pinocchio/algorithm/rnea.hpp"
+#include "loop_joints.hpp"
 
 namespace py = pybind11;
 namespace pin = pinocchio;
@@ -128,7 +129,8 @@ pin::SE3 se3_from(const RowArray& H) {
   return pin::SE3(R, p);
 }
 
-pin::JointModel joint_from(const std::string& kind, const Eigen::Vector3d& axis) {
+// One of the kinds of the loop's joint collection (loop_joints.hpp): a kind added here goes there too.
+mm_pin_loop::JointModel joint_from(const std::string& kind, const Eigen::Vector3d& axis) {
   if (kind == "JointModelPlanar") return pin::JointModelPlanar();
   if (kind == "JointModelFreeFlyer") return pin::JointModelFreeFlyer();
   if (kind == "JointModelRX") return pin::JointModelRX();
@@ -148,7 +150,7 @@ pin::JointModel joint_from(const std::string& kind, const Eigen::Vector3d& axis)
 
 // Adds the joints (kind, parent, placement, mass, lever, inertia, axis) to `model`, in order:
 // the Python model's own numbers (mm_pin.plants.compiled.joint_tuples).
-void add_joints(pin::Model& model, const std::vector<py::tuple>& joints) {
+void add_joints(mm_pin_loop::Model& model, const std::vector<py::tuple>& joints) {
   for (std::size_t k = 0; k < joints.size(); ++k) {
     const py::tuple& j = joints[k];
     if (j.size() != 7) throw std::invalid_argument("a joint is (kind, parent, placement, mass, lever, inertia, axis)");
@@ -178,7 +180,7 @@ void add_joints(pin::Model& model, const std::vector<py::tuple>& joints) {
 
 // A Pinocchio model rebuilt joint by joint from the Python model's own numbers (its joints,
 // armature and gravity), with gravity and armature set as there.
-void build_model(pin::Model& model, const std::vector<py::tuple>& joints, const RowArray& armature,
+void build_model(mm_pin_loop::Model& model, const std::vector<py::tuple>& joints, const RowArray& armature,
                  const RowArray& gravity) {
   add_joints(model, joints);
   if (armature.size() != model.nv || gravity.size() != 6)
@@ -199,8 +201,8 @@ Mat matrix_from(const RowArray& a, int rows, int cols, const char* name) {
 // (mm_pin.model.coordinates.Coordinates) and the task plan (mm_pin.model.dynamics.TaskPlan).
 // Every buffer is sized here, once.
 struct RobotModel {
-  pin::Model model;
-  pin::Data data;
+  mm_pin_loop::Model model;
+  mm_pin_loop::Data data;
   int nv = 0, n = 0, nq = 0, n_task = 0;
   Mat S, ST;
   std::vector<Slot> linear, angles;
@@ -236,7 +238,7 @@ struct RobotModel {
                                                se3_from(f[1].cast<RowArray>()), pin::OP_FRAME),
                                     false));
     }
-    data = pin::Data(model);
+    data = mm_pin_loop::Data(model);
     nv = model.nv;
     n = static_cast<int>(S_pin.ndim() == 2 ? S_pin.shape(1) : 0);
     S = matrix_from(S_pin, nv, n, "S_pin");
@@ -441,8 +443,8 @@ struct Plant {
 // motion, by Pinocchio's rnea on the robot rebuilt on a free-flyer root (built here from its joints). One definition
 // for both plants: the slip plant's friction reads them, the rolling plant logs them.
 struct GroundLoads {
-  pin::Model ff;
-  pin::Data ff_data;
+  mm_pin_loop::Model ff;
+  mm_pin_loop::Data ff_data;
   Mat distribute;                // (n_contacts, 3): N from (sum N, sum x N, sum y N)
   std::vector<int> ff_iq, ff_iv;  // free-flyer q and v index of each actuated joint
   std::vector<char> ff_angle;    // whether it is stored as (cos, sin) there
@@ -457,7 +459,7 @@ struct GroundLoads {
     build_model(ff, ff_joints, ff_armature, ff_gravity);
     const int n = km.n;
     if (ff.nv != km.nv + 3) throw std::invalid_argument("the loads' model must be the robot on a free-flyer (nv + 3)");
-    ff_data = pin::Data(ff);
+    ff_data = mm_pin_loop::Data(ff);
     qf = Vec::Zero(ff.nq);
     vf = Vec::Zero(ff.nv);
     af = Vec::Zero(ff.nv);
@@ -626,7 +628,7 @@ struct RollingPlant : Plant {
   void rk4_step() {
     using VN = typename Z::VecN;
     using VV = typename Z::VecV;
-    const pin::Model& model = km->model;
+    const mm_pin_loop::Model& model = km->model;
     const auto S = cview<typename Z::MatVN>(km->S);
     auto inc1_ = view<VV>(inc1), v2_ = view<VV>(v2), v3_ = view<VV>(v3), v4_ = view<VV>(v4);
     auto w1_ = view<VV>(w1), w2_ = view<VV>(w2), dq_ = view<VV>(dq);
