@@ -1,11 +1,13 @@
-"""Build of mm_pin's compiled closed loop (``csrc/closed_loop.cpp`` -> ``mm_pin._closed_loop``).
+"""Build of mm_pin's compiled closed loop (``csrc/*.cpp`` -> ``mm_pin._closed_loop``).
 
 Everything else about the package is in ``pyproject.toml``. The extension is compiled
 against the Pinocchio, Eigen and Boost headers that the ``pin`` and ``cmeel-eigen`` wheels
 put in ``<site-packages>/cmeel.prefix/include`` (build requirements), header-only: it
 links no Pinocchio library, so it does not depend on the ABI of the ``pin`` installed
-at run time. It is optional: where it cannot be built (no C++ compiler), mm_pin installs
-without it and simulates with its Python loop (``mm-pin info`` says which is in use).
+at run time. Its two translation units (the loop, and the Pinocchio calls it makes) compile in
+parallel, one per core (``MM_PIN_BUILD_JOBS`` sets how many at once). It is optional: where it
+cannot be built (no C++ compiler), mm_pin installs without it and simulates with its Python loop
+(``mm-pin info`` says which is in use).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pybind11.setup_helpers import Pybind11Extension, build_ext
+from pybind11.setup_helpers import ParallelCompile, Pybind11Extension, build_ext
 from setuptools import setup
 
 
@@ -28,7 +30,7 @@ def _cmeel_include() -> list[str]:
 
 closed_loop = Pybind11Extension(
     "mm_pin._closed_loop",
-    ["csrc/closed_loop.cpp"],
+    ["csrc/closed_loop.cpp", "csrc/pinocchio_calls.cpp"],
     include_dirs=_cmeel_include(),
     cxx_std=17,
     # Pinocchio's joint variant has 25 alternatives: its CMake target sets these limits.
@@ -43,4 +45,6 @@ closed_loop = Pybind11Extension(
     optional=True,
 )
 
+# Both units at once on two cores: the build's wall time is that of the longer one (.notes/native.md).
+ParallelCompile("MM_PIN_BUILD_JOBS").install()
 setup(ext_modules=[closed_loop], cmdclass={"build_ext": build_ext})

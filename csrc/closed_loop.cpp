@@ -5,7 +5,8 @@
 // control law of the law protocol (mm_pin/laws/protocol.py) and either plant of
 // mm_pin/plants: the same formulas, in the same order, on Pinocchio's own C++ algorithms
 // (crba, nonLinearEffects, rnea, integrate, forwardKinematics, frame Jacobians and
-// classical accelerations) instead of its Python bindings. No control law is written here:
+// classical accelerations; called through pinocchio_calls.hpp, compiled in their own unit) instead
+// of its Python bindings. No control law is written here:
 // the law is called through a C function pointer (a numba cfunc compiled from the law's
 // Python step) or, for a plain Python law, as a Python callable with the GIL taken; this
 // file only hands it the measurement, the model quantities it declares (task position, J,
@@ -47,14 +48,7 @@
 #include <Eigen/Core>
 #include <Eigen/LU>
 
-#include "pinocchio/multibody.hpp"
-#include "pinocchio/algorithm/crba.hpp"
-#include "pinocchio/algorithm/frames.hpp"
-#include "pinocchio/algorithm/jacobian.hpp"
-#include "pinocchio/algorithm/joint-configuration.hpp"
-#include "pinocchio/algorithm/kinematics.hpp"
-#include "pinocchio/algorithm/rnea.hpp"
-#include "loop_joints.hpp"
+#include "pinocchio_calls.hpp"
 
 namespace py = pybind11;
 namespace pin = pinocchio;
@@ -129,25 +123,6 @@ pin::SE3 se3_from(const RowArray& H) {
   return pin::SE3(R, p);
 }
 
-// One of the kinds of the loop's joint collection (loop_joints.hpp): a kind added here goes there too.
-mm_pin_loop::JointModel joint_from(const std::string& kind, const Eigen::Vector3d& axis) {
-  if (kind == "JointModelPlanar") return pin::JointModelPlanar();
-  if (kind == "JointModelFreeFlyer") return pin::JointModelFreeFlyer();
-  if (kind == "JointModelRX") return pin::JointModelRX();
-  if (kind == "JointModelRY") return pin::JointModelRY();
-  if (kind == "JointModelRZ") return pin::JointModelRZ();
-  if (kind == "JointModelRUBX") return pin::JointModelRUBX();
-  if (kind == "JointModelRUBY") return pin::JointModelRUBY();
-  if (kind == "JointModelRUBZ") return pin::JointModelRUBZ();
-  if (kind == "JointModelRevoluteUnaligned") return pin::JointModelRevoluteUnaligned(axis);
-  if (kind == "JointModelRevoluteUnboundedUnaligned") return pin::JointModelRevoluteUnboundedUnaligned(axis);
-  if (kind == "JointModelPX") return pin::JointModelPX();
-  if (kind == "JointModelPY") return pin::JointModelPY();
-  if (kind == "JointModelPZ") return pin::JointModelPZ();
-  if (kind == "JointModelPrismaticUnaligned") return pin::JointModelPrismaticUnaligned(axis);
-  throw std::invalid_argument("joint type " + kind + " is not supported by the compiled loop");
-}
-
 // Adds the joints (kind, parent, placement, mass, lever, inertia, axis) to `model`, in order:
 // the Python model's own numbers (mm_pin.plants.compiled.joint_tuples).
 void add_joints(mm_pin_loop::Model& model, const std::vector<py::tuple>& joints) {
@@ -172,7 +147,7 @@ void add_joints(mm_pin_loop::Model& model, const std::vector<py::tuple>& joints)
     Eigen::Matrix3d inertia;
     for (int a = 0; a < 3; ++a)
       for (int b = 0; b < 3; ++b) inertia(a, b) = I(a, b);
-    auto jid = model.addJoint(parent, joint_from(kind, axis), placement, "joint_" + std::to_string(k + 1));
+    auto jid = mm_pin_loop::add_joint(model, parent, kind, axis, placement, "joint_" + std::to_string(k + 1));
     // Assigned, not appended: appending to a zero inertia rescales the lever by m (1/m).
     model.inertias[jid] = pin::Inertia(mass, Eigen::Vector3d(lever(0), lever(1), lever(2)), pin::Symmetric3(inertia));
   }
@@ -234,11 +209,10 @@ struct RobotModel {
     std::vector<pin::FrameIndex> fids;
     for (std::size_t i = 0; i < task_frames.size(); ++i) {
       const py::tuple& f = task_frames[i];
-      fids.push_back(model.addFrame(pin::Frame("task_" + std::to_string(i), f[0].cast<pin::JointIndex>(),
-                                               se3_from(f[1].cast<RowArray>()), pin::OP_FRAME),
-                                    false));
+      fids.push_back(mm_pin_loop::add_frame(model, "task_" + std::to_string(i), f[0].cast<pin::JointIndex>(),
+                                            se3_from(f[1].cast<RowArray>())));
     }
-    data = mm_pin_loop::Data(model);
+    mm_pin_loop::make_data(model, data);
     nv = model.nv;
     n = static_cast<int>(S_pin.ndim() == 2 ? S_pin.shape(1) : 0);
     S = matrix_from(S_pin, nv, n, "S_pin");
@@ -312,14 +286,14 @@ struct RobotModel {
 
   // M (nv, nv) at q, both triangles (crba fills the upper one; the Python binding mirrors it too).
   const Mat& mass_matrix(const Vec& q) {
-    pin::crba(model, data, q, pin::Convention::LOCAL);
+    mm_pin_loop::crba(model, data, q);
     M_full = data.M;
     M_full.triangularView<Eigen::StrictlyLower>() = M_full.transpose().triangularView<Eigen::StrictlyLower>();
     return M_full;
   }
 
   const Vec& nonlinear_effects(const Vec& q, const Vec& vel) {
-    h = pin::nonLinearEffects(model, data, q, vel);
+    h = mm_pin_loop::nonlinear_effects(model, data, q, vel);
     return h;
   }
 
@@ -378,20 +352,17 @@ struct RobotModel {
       using Z = decltype(z);
       const auto S_ = cview<typename Z::MatVN>(S);
       view<typename Z::VecV>(v).noalias() = S_ * cview<typename Z::VecN>(nu);
-      pin::forwardKinematics(model, data, q, v, zero_v);
-      pin::computeJointJacobians(model, data);
+      mm_pin_loop::motion_and_jacobians(model, data, q, v, zero_v);
       J.setZero();
       Jdot_nu.setZero();
       auto JS_ = view<typename Z::Mat6N>(JS);
       for (std::size_t f = 0; f < frames.size(); ++f) {
         const auto& r = frames[f];
-        auto J6_ = view<typename Z::Mat6V>(J6[f]);
-        pin::getFrameJacobian(model, data, r.fid, pin::LOCAL_WORLD_ALIGNED, J6_);
+        mm_pin_loop::frame_jacobian(model, data, r.fid, J6[f]);
+        const auto J6_ = cview<typename Z::Mat6V>(J6[f]);
         JS_.noalias() = J6_ * S_;
         J.middleRows(r.row, r.count) = JS_.middleRows(r.comp, r.count);
-        // Copies: linear() of the returned temporary would dangle.
-        const Eigen::Vector3d a =
-            pin::getFrameClassicalAcceleration(model, data, r.fid, pin::LOCAL_WORLD_ALIGNED).linear();
+        const Eigen::Vector3d a = mm_pin_loop::frame_classical_acceleration(model, data, r.fid);
         for (int c = 0; c < r.count; ++c) Jdot_nu(r.row + c) = a(r.comp + c);
       }
     });
@@ -402,7 +373,7 @@ struct RobotModel {
 
   // The task position alone (mm_pin.model.dynamics.task_position) at Pinocchio's q and the physical phys.
   void task_position(const Vec& q, const double* phys, Vec& p) {
-    pin::forwardKinematics(model, data, q);
+    mm_pin_loop::placements(model, data, q);
     frame_positions(phys, p);
   }
 
@@ -410,7 +381,7 @@ struct RobotModel {
   // heading and the posture rows (read from the physical configuration phys).
   void frame_positions(const double* phys, Vec& p) {
     for (const auto& r : frames) {
-      const Eigen::Vector3d x = pin::updateFramePlacement(model, data, r.fid).translation();
+      const Eigen::Vector3d x = mm_pin_loop::frame_position(model, data, r.fid);
       for (int c = 0; c < r.count; ++c) p(r.row + c) = x(r.comp + c);
     }
     if (heading >= 0) p(heading) = phys[2];
@@ -459,7 +430,7 @@ struct GroundLoads {
     build_model(ff, ff_joints, ff_armature, ff_gravity);
     const int n = km.n;
     if (ff.nv != km.nv + 3) throw std::invalid_argument("the loads' model must be the robot on a free-flyer (nv + 3)");
-    ff_data = mm_pin_loop::Data(ff);
+    mm_pin_loop::make_data(ff, ff_data);
     qf = Vec::Zero(ff.nq);
     vf = Vec::Zero(ff.nv);
     af = Vec::Zero(ff.nv);
@@ -515,7 +486,7 @@ struct GroundLoads {
       vf(ff_iv[j]) = v(perm[3 + j]);
       af(ff_iv[j]) = a(perm[3 + j]);
     }
-    const Eigen::Matrix<double, 6, 1> W = pin::rnea(ff, ff_data, qf, vf, af).head<6>();
+    const Eigen::Matrix<double, 6, 1> W = mm_pin_loop::rnea(ff, ff_data, qf, vf, af).head<6>();
     const Eigen::Vector3d resultant(W(2), -W(4) - r * W(0), W(3) - r * W(1));
     N.noalias() = distribute * resultant;
   }
@@ -638,19 +609,19 @@ struct RollingPlant : Plant {
     const double hh = 0.5 * h;
     const double c = h * h / 12.0;
     inc1_.noalias() = (hh * S) * nu_;  // h/2 S nu_1
-    pin::integrate(model, q_pin, inc1, q2);
+    mm_pin_loop::integrate(model, q_pin, inc1, q2);
     nu2_ = nu_ + hh * a1_;
     v2_.noalias() = S * nu2_;
     km->accel_v(q2, v2, total_mid, a2, M_r_stage);
 
     dq_ = hh * v2_;
-    pin::integrate(model, q_pin, dq, q3);
+    mm_pin_loop::integrate(model, q_pin, dq, q3);
     nu3_ = nu_ + hh * a2_;
     v3_.noalias() = S * nu3_;
     km->accel_v(q3, v3, total_mid, a3, M_r_stage);
 
     dq_ = h * v3_ - inc1_;
-    pin::integrate(model, q2, dq, q4);  // h S (nu_3 - nu_1 / 2)
+    mm_pin_loop::integrate(model, q2, dq, q4);  // h S (nu_3 - nu_1 / 2)
     nu4_ = nu_ + h * a3_;               // = nu_2 + h (a_3 - a_1 / 2)
     v4_.noalias() = S * nu4_;
     km->accel_v(q4, v4, total_end, a4, M_r_stage);
@@ -662,8 +633,8 @@ struct RollingPlant : Plant {
     tmp_ = c * (a1_ + a2_ + 3.0 * a3_);
     w2_ = inc1_;
     w2_.noalias() += S * tmp_;
-    pin::integrate(model, q_pin, w1, qa);
-    pin::integrate(model, qa, w2, q_next);
+    mm_pin_loop::integrate(model, q_pin, w1, qa);
+    mm_pin_loop::integrate(model, qa, w2, q_next);
     view<VN>(nu_next) = nu_ + (h / 6.0) * (a1_ + 2.0 * a2_ + 2.0 * a3_ + a4_);
   }
 
@@ -792,7 +763,7 @@ struct SlipPlant : Plant {
     dv = lu.solve(rhs);
     v_next = v_pin + dv;
     dq = v_next * h;
-    pin::integrate(km->model, q_pin, dq, q_next);
+    mm_pin_loop::integrate(km->model, q_pin, dq, q_next);
     a_next = dv / h;
     const auto& perm = km->v_perm;
     for (int j = 0; j < km->n; ++j) a_log(j) = a_next(perm[3 + j]);
@@ -1277,26 +1248,11 @@ double floor_step_seconds(RobotModel& km, const RowArray& q, const RowArray& v, 
     throw std::invalid_argument("q (nq_pin,), v (nv,), calls >= 1");
   const Vec qq = Eigen::Map<const Vec>(q.data(), km.model.nq);
   const Vec vv = Eigen::Map<const Vec>(v.data(), km.nv);
-  const Vec zero = Vec::Zero(km.nv);
-  Mat J6 = Mat::Zero(6, km.nv);
-  double sink = 0.0;
+  std::vector<pin::FrameIndex> fids;
+  for (const auto& r : km.frames) fids.push_back(r.fid);
   py::gil_scoped_release release;
   const auto start = std::chrono::steady_clock::now();
-  for (int c = 0; c < calls; ++c) {
-    for (int stage = 0; stage < 4; ++stage) {
-      pin::crba(km.model, km.data, qq, pin::Convention::LOCAL);
-      pin::nonLinearEffects(km.model, km.data, qq, vv);
-    }
-    pin::forwardKinematics(km.model, km.data, qq, vv, zero);
-    pin::computeJointJacobians(km.model, km.data, qq);
-    pin::updateFramePlacements(km.model, km.data);
-    for (const auto& r : km.frames) {
-      pin::getFrameJacobian(km.model, km.data, r.fid, pin::LOCAL_WORLD_ALIGNED, J6);
-      sink += pin::getFrameClassicalAcceleration(km.model, km.data, r.fid, pin::LOCAL_WORLD_ALIGNED).linear()(0);
-      sink += J6(0, 0);
-    }
-    sink += km.data.M(0, 0) + km.data.nle(0);
-  }
+  const double sink = mm_pin_loop::floor_calls(km.model, km.data, qq, vv, fids, calls);
   const auto stop = std::chrono::steady_clock::now();
   if (!std::isfinite(sink)) throw std::runtime_error("non-finite floor computation");
   return std::chrono::duration<double>(stop - start).count() / calls;

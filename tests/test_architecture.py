@@ -158,8 +158,11 @@ def test_no_robot_size_is_written_into_the_loop_or_the_laws() -> None:
     one fixed instantiation of the hot arithmetic (``PackagedSizes``), declared once, beside the
     dynamic one every robot can run on.
     """
-    source = (CSRC / "closed_loop.cpp").read_text()
-    assert not re.search(r"constexpr\s+(int|long|std::size_t|Eigen::Index)\b", source)
+    units = sorted(CSRC.glob("*.[ch]pp"))
+    assert {path.name for path in units} >= {"closed_loop.cpp", "pinocchio_calls.cpp", "loop_joints.hpp"}
+    source = "\n".join(path.read_text() for path in units)
+    # (a joint collection's Options, Pinocchio's storage-order flags, is no size)
+    assert not re.search(r"constexpr\s+(int|long|std::size_t|Eigen::Index)\s+(?!Options\b)", source)
     instantiations = re.findall(r"using\s+(\w+)\s*=\s*Sizes<([^>]*)>;", source)
     assert instantiations == [("AnySizes", "Eigen::Dynamic, Eigen::Dynamic"), ("PackagedSizes", "7, 4")]
     assert source.count("Sizes<") == 2  # no other instantiation
