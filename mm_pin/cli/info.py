@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from mm_pin.cli.common import load_robot
-from mm_pin.model.description import joint_axis
+from mm_pin.model.description import file_root_link, joint_axis
 
 NAME = "info"
 HELP = "the robot's parameters and reduced inertia"
@@ -34,6 +34,13 @@ def run(args: argparse.Namespace) -> int:
         f"  G to F ({which}, the task's platform point): d = {g.d + 0.0:.6g} m forward, {g.d_y + 0.0:.6g} m to the "
         f"left; platform frame {g.root_height + 0.0:.6g} m above the ground"
     )
+    if g.axle_offset != (0.0, 0.0):
+        x_a, y_a = g.axle_offset
+        base = file_root_link(robot.urdf_xml)
+        print(
+            f"  platform frame G: the wheels' axle midpoint, at ({x_a:g}, {y_a:g}) m of {base} (the configuration's "
+            "x, y are G's)"
+        )
     model = robot.model
     data = model.createData()
     q_pin = pin.neutral(model)

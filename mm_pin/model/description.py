@@ -13,6 +13,7 @@ import io
 import itertools
 import re
 import warnings
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,9 @@ _AXIS_ATOL = 1e-9
 #: exports round rpy (TurtleBot3's -1.57 for -pi/2 tilts it by 8e-4 rad).
 WHEEL_AXIS_MAX_TILT = 0.02
 _ROOT = "root_joint"
+#: The link mm_pin adds as the URDF's root when its root link is not centred on the wheels' axle: the
+#: platform frame G of the model (the axle midpoint, the paper's G), the file's root link fixed to it.
+AXLE_LINK = "mm_pin_axle_midpoint"
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,11 @@ class RobotGeometry:
         Height of the platform frame's origin above the ground (None: r, the frame on the axle).
     d_y : float
         F's lateral offset in [m] from the platform's x axis (0 for F on the axis).
+    axle_offset : (float, float)
+        (x, y) in [m] of G, the axle midpoint, in the frame of the URDF's own root link.
+        (0, 0) when that link's origin is on the axle midpoint; otherwise the model's
+        platform frame is G (the link :data:`AXLE_LINK`, which mm_pin adds as the root, with
+        the file's root link fixed to it at (-x, -y, 0)), and the configuration's (x, y) are G's.
     """
 
     r: float
@@ -79,6 +88,7 @@ class RobotGeometry:
     wheel_radii: tuple[float, float] | None = None
     height: float | None = None
     d_y: float = 0.0
+    axle_offset: tuple[float, float] = (0.0, 0.0)
 
     @property
     def radii(self) -> tuple[float, float]:
@@ -279,6 +289,59 @@ def lock_others(
     return pin.buildReducedModel(model, ids, q_ref), tuple(locked)
 
 
+def axle_midpoint(model: pin.Model, wheels: tuple[str, str]) -> tuple[float, float] | None:
+    """(x, y) in [m] of the wheel joints' midpoint in the root body's frame, when both hang from the root.
+
+    None when either wheel hangs from another joint (:func:`read_geometry` says why that is refused).
+    """
+    root = model.getJointId(_ROOT)
+    ids = [model.getJointId(name) for name in wheels]
+    if any(model.parents[jid] != root for jid in ids):
+        return None
+    left, right = (model.jointPlacements[jid].translation for jid in ids)
+    return (0.5 * (float(left[0]) + float(right[0])), 0.5 * (float(left[1]) + float(right[1])))
+
+
+def centre_on_axle(urdf: ET.Element, offset: tuple[float, float], source: str) -> None:
+    """Make G, the axle midpoint at ``offset`` (x, y) of the root link, the URDF's root link (in place).
+
+    Adds the link :data:`AXLE_LINK` and a fixed joint from it to the file's root link at
+    (-x, -y, 0): the same robot, its platform frame on the axle midpoint, where the
+    rolling constraint and the paper's kinematics put G. Nothing else in the file changes.
+
+    Raises
+    ------
+    URDFError
+        The file already has a link or joint of that name.
+    """
+    joint_name = f"{AXLE_LINK}_joint"
+    taken = {e.get("name") for e in urdf.findall("link")} | {e.get("name") for e in urdf.findall("joint")}
+    if AXLE_LINK in taken or joint_name in taken:
+        raise URDFError(f"{source}: the names {AXLE_LINK!r} and {joint_name!r} are mm_pin's, and the URDF uses one")
+    children = {c.get("link") for c in urdf.iterfind("joint/child")}
+    roots = [e.get("name") for e in urdf.findall("link") if e.get("name") not in children]
+    if len(roots) != 1:
+        raise URDFError(f"{source}: expected one root link (a link no joint has as its child), got {roots}")
+    x, y = offset
+    link = ET.Element("link", {"name": AXLE_LINK})
+    joint = ET.Element("joint", {"name": joint_name, "type": "fixed"})
+    ET.SubElement(joint, "parent", {"link": AXLE_LINK})
+    ET.SubElement(joint, "child", {"link": str(roots[0])})
+    ET.SubElement(joint, "origin", {"xyz": f"{-x!r} {-y!r} 0", "rpy": "0 0 0"})
+    urdf.insert(0, joint)
+    urdf.insert(0, link)
+
+
+def file_root_link(xml: str) -> str:
+    """The name of the file's own root link: the child of :data:`AXLE_LINK` where mm_pin recentred it."""
+    urdf = ET.fromstring(xml)
+    joint = urdf.find(f"joint[@name='{AXLE_LINK}_joint']/child")
+    if joint is not None:
+        return str(joint.get("link"))
+    children = {c.get("link") for c in urdf.iterfind("joint/child")}
+    return next(str(e.get("name")) for e in urdf.findall("link") if e.get("name") not in children)
+
+
 def check_joints(model: pin.Model, source: str, wheels: tuple[str, str], arm: tuple[str, ...]) -> None:
     """Every named joint exists and every other movable joint is neither: say which."""
     names = list(model.names)[1:]
@@ -320,7 +383,8 @@ def read_geometry(
     """Read r, b, d, the planar links and the wheel axis signs from the URDF (yourdfpy) and model.
 
     The wheels must sit on one axle: their joint axes along +/-y of base_link, at (0, +b)
-    and (0, -b). d is F's offset along the platform's x axis (F on that axis). The arm is
+    and (0, -b) of the model's platform frame (:func:`centre_on_axle` puts it there). d is
+    F's offset along the platform's x axis (F on that axis). The arm is
     *planar* when every arm joint axis, carried to base_link through the fixed origins of
     the neutral configuration, is vertical (revolute) or horizontal (prismatic); its
     ``links`` are its chain of x offsets when every origin from F to E is unrotated and on
@@ -384,7 +448,8 @@ def read_geometry(
     (xl, yl, zl), (xr, yr, zr) = offsets
     if abs(xl) > 1e-12 or abs(xr) > 1e-12 or abs(yl + yr) > 1e-12 or yl <= 0:
         raise URDFError(
-            f"{source}: wheels must sit at (0, +b) (left) and (0, -b) (right) of the platform frame (G), "
+            f"{source}: wheels must sit at (0, +b) (left) and (0, -b) (right) of the platform frame G, the axle "
+            "midpoint (from_urdf recentres G there; the axle must lie along the root link's y axis), "
             f"got left {offsets[0].tolist()}, right {offsets[1].tolist()}"
         )
     r = 0.5 * (radii[0] + radii[1])

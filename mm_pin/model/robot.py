@@ -47,6 +47,8 @@ from mm_pin.model.description import (
     RobotOptions,
     arm_by_name,
     arm_to,
+    axle_midpoint,
+    centre_on_axle,
     check_joints,
     default_task,
     detect_layout,
@@ -59,6 +61,8 @@ from mm_pin.model.layout import ArmJoint, Layout, TaskSpec
 from mm_pin.validation import FloatArray, IntArray, as_vector, check_overflow
 
 _ROOT_JOINT = "root_joint"
+#: A root link whose origin is within this distance [m] of the axle midpoint is taken as on it (G).
+_AXLE_CENTRED = 1e-12
 #: The frame Pinocchio's model gets for F when the robot is given a ``platform_point``.
 PLATFORM_POINT = "platform_point"
 #: Longest dimension (r, b, ``|d|``, link lengths) accepted from a URDF, in [m].
@@ -141,9 +145,18 @@ class MobileManipulator:
             raise URDFError(f"{source}: the root joint must be planar, got {model.joints[root].shortname()}")
         ids = [model.getJointId(n) for n in joints]
         self._joint_ids = tuple(ids)
-        for name, jid in zip(layout.wheels, ids[:2], strict=True):
+        for name, jid, side in zip(layout.wheels, ids[:2], (1.0, -1.0), strict=True):
             if model.nqs[jid] != 2 or model.nvs[jid] != 1:
                 raise URDFError(f"{source}: wheel joint {name!r} must be continuous (nq=2), got nq={model.nqs[jid]}")
+            # The constraint puts each wheel at (0, +/-b) of the platform frame G: say so if the model does not.
+            where = model.jointPlacements[jid].translation
+            if model.parents[jid] != root or abs(where[0]) > 1e-9 or abs(where[1] - side * geometry.b) > 1e-9:
+                raise URDFError(
+                    f"{source}: wheel joint {name!r} is at ({where[0]:g}, {where[1]:g}) m of joint "
+                    f"{model.names[model.parents[jid]]!r}, but the geometry (b = {geometry.b:g} m) puts it at "
+                    f"(0, {side * geometry.b:g}) m of the platform frame G, the axle midpoint; build the robot with "
+                    "MobileManipulator.from_urdf, which reads the geometry and recentres G on the axle"
+                )
         for joint, jid in zip(layout.arm, ids[2:], strict=True):
             if model.nvs[jid] != 1 or model.nqs[jid] not in (1, 2):
                 raise URDFError(
@@ -405,7 +418,18 @@ class MobileManipulator:
         if missing:
             raise URDFError(f"{source}: joint(s) {missing} not found; joints are {list(full.names)[2:]}")
         model, locked = lock_others(full, (*wheels, *arm), options.locked, source)
+        # G, the platform frame of the rolling constraint, is the wheels' axle midpoint: where the file's root
+        # link is elsewhere, G becomes the root link, the file's fixed to it (the same robot, recentred).
+        offset = axle_midpoint(model, wheels)
+        if offset is not None and max(abs(offset[0]), abs(offset[1])) > _AXLE_CENTRED:
+            centre_on_axle(root, offset, source)
+            xml = ET.tostring(root, encoding="unicode")
+            full = urdf_checks.build_model(xml, source)
+            model, locked = lock_others(full, (*wheels, *arm), options.locked, source)
+        else:
+            offset = (0.0, 0.0)
         geometry = read_geometry(xml, model, source, wheels, arm, options.end_effector, options.wheel_radius)
+        geometry = replace(geometry, axle_offset=offset)
         if options.platform_point is not None:
             geometry = replace(geometry, d=options.platform_point[0], d_y=options.platform_point[1])
         kinds = [joint_kind(model, model.getJointId(a)) if model.existJointName(a) else "revolute" for a in arm]
