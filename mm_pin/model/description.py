@@ -9,7 +9,6 @@ carry the packaged robot's names (``wheel_left_joint``, ``wheel_right_joint``,
 
 from __future__ import annotations
 
-import io
 import itertools
 import re
 import warnings
@@ -18,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-import yourdfpy
 
 from mm_pin.errors import InvalidInputError, URDFError, URDFWarning
 from mm_pin.model.layout import ArmJoint, Layout, TaskSpec
@@ -380,7 +378,7 @@ def read_geometry(
     end_effector: str,
     wheel_radius: tuple[float, float] | None = None,
 ) -> RobotGeometry:
-    """Read r, b, d, the planar links and the wheel axis signs from the URDF (yourdfpy) and model.
+    """Read r, b, d, the planar links and the wheel axis signs from the URDF text and model.
 
     The wheels must sit on one axle: their joint axes along +/-y of base_link, at (0, +b)
     and (0, -b) of the model's platform frame (:func:`centre_on_axle` puts it there). d is
@@ -393,28 +391,22 @@ def read_geometry(
     Raises
     ------
     URDFError
-        yourdfpy cannot parse the text, a joint the package needs is missing, or a
-        wheel or the arm's base joint is placed or oriented otherwise than assumed.
+        The text is not XML, a joint the package needs is missing, or a wheel or the
+        arm's base joint is placed or oriented otherwise than assumed.
     """
     try:
-        urdf = yourdfpy.URDF.load(
-            io.BytesIO(xml.encode("utf-8")),
-            build_scene_graph=False,
-            load_meshes=False,
-            filename_handler=yourdfpy.filename_handler_null,
-        )
-    except Exception as exc:  # yourdfpy raises a variety of parser errors
-        raise URDFError(f"{source}: yourdfpy cannot parse the URDF ({exc})") from exc
-    joints = urdf.joint_map
+        urdf = ET.fromstring(xml)
+    except ET.ParseError as exc:
+        raise URDFError(f"{source}: not a valid URDF model (malformed XML: {exc})") from exc
+    joints = _joints(urdf)
+    links = {str(e.get("name")): e for e in urdf.findall("link")}
     for name in (*wheels, *arm):
         if name not in joints:
             raise URDFError(f"{source}: joint {name!r} not found; joints are {sorted(joints)}")
-    if end_effector not in urdf.link_map:
-        raise URDFError(
-            f"{source}: link {end_effector!r} (the end effector) not found; links are {sorted(urdf.link_map)}"
-        )
+    if end_effector not in links:
+        raise URDFError(f"{source}: link {end_effector!r} (the end effector) not found; links are {sorted(links)}")
 
-    radii = _wheel_radii(urdf, joints, wheels, source) if wheel_radius is None else wheel_radius
+    radii = _wheel_radii(links, joints, wheels, source) if wheel_radius is None else wheel_radius
     if min(radii) <= 0:
         raise URDFError(f"{source}: wheel radii must be positive, got {list(radii)}")
 
@@ -468,14 +460,14 @@ def read_geometry(
         if not (vertical if joint_kind(model, jid) == "revolute" else horizontal):
             planar = False
     children = {j.child for j in joints.values()}
-    base = next(name for name in urdf.link_map if name not in children)  # the tree's root link: the platform's
+    base = next(name for name in links if name not in children)  # the tree's root link: the platform's
     chain = _arm_chain(joints, arm, end_effector, source, base) if planar else []
-    links = _planar_links(chain, arm, joints) if planar and abs(y) <= 1e-12 else ()
+    lengths = _planar_links(chain, arm, joints) if planar and abs(y) <= 1e-12 else ()
     return RobotGeometry(
         r=r,
         b=float(yl),
         d=float(x),
-        links=links,
+        links=lengths,
         wheel_sign=(signs[0], signs[1]),
         planar=planar,
         wheel_radii=None if radii[0] == radii[1] else (float(radii[0]), float(radii[1])),
@@ -484,17 +476,49 @@ def read_geometry(
     )
 
 
+@dataclass(frozen=True)
+class _Joint:
+    """A URDF ``<joint>`` as the geometry reads it: its origin the child frame in the parent link's, (4, 4)."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    origin: FloatArray
+
+
+def _joints(urdf: ET.Element) -> dict[str, _Joint]:
+    """The file's joints by name (the text is URDF that urdfdom has already parsed)."""
+    joints = {}
+    for e in urdf.findall("joint"):
+        origin = np.eye(4)
+        o = e.find("origin")
+        if o is not None:
+            origin[:3, :3] = pin.rpy.rpyToMatrix(*(float(v) for v in o.get("rpy", "0 0 0").split()))
+            origin[:3, 3] = [float(v) for v in o.get("xyz", "0 0 0").split()]
+        parent, child = e.find("parent"), e.find("child")
+        name = str(e.get("name"))
+        joints[name] = _Joint(
+            name,
+            str(e.get("type")),
+            str(None if parent is None else parent.get("link")),
+            str(None if child is None else child.get("link")),
+            origin,
+        )
+    return joints
+
+
 def _wheel_radii(
-    urdf: yourdfpy.URDF, joints: dict[str, yourdfpy.Joint], wheels: tuple[str, str], source: str
+    links: dict[str, ET.Element], joints: dict[str, _Joint], wheels: tuple[str, str], source: str
 ) -> tuple[float, float]:
-    """Each wheel's radius: its link's collision cylinder, or sphere."""
+    """Each wheel's radius: its link's (first) collision cylinder, or else sphere."""
     radii = []
     for name in wheels:
         link_name = joints[name].child
-        link = urdf.link_map.get(link_name)
-        shapes = [c.geometry for c in (link.collisions if link else [])]
-        found = [g.cylinder.radius for g in shapes if g.cylinder is not None]
-        found += [g.sphere.radius for g in shapes if g.sphere is not None]
+        link = links.get(link_name)
+        shapes = [] if link is None else link.findall("collision/geometry/*")
+        found = [float(str(g.get("radius"))) for g in shapes if g.tag == "cylinder"]
+        found += [float(str(g.get("radius"))) for g in shapes if g.tag == "sphere"]
         if not found:
             raise URDFError(
                 f"{source}: link {link_name!r} needs a collision cylinder or sphere (its radius is the wheel's), "
@@ -514,11 +538,11 @@ def joint_axis(model: pin.Model, jid: int) -> FloatArray:
 
 
 def _arm_chain(
-    joints: dict[str, yourdfpy.Joint], arm: tuple[str, ...], end_effector: str, source: str, base: str
-) -> list[list[yourdfpy.Joint]]:
+    joints: dict[str, _Joint], arm: tuple[str, ...], end_effector: str, source: str, base: str
+) -> list[list[_Joint]]:
     """For each arm joint and for E: the joints from base_link down to it (fixed ones and the previous arm joints)."""
     by_child = {joint.child: joint for joint in joints.values()}
-    paths: list[list[yourdfpy.Joint]] = []
+    paths: list[list[_Joint]] = []
     targets = [*arm, None]
     for k, name in enumerate(targets):
         link = joints[name].parent if name is not None else end_effector
@@ -546,23 +570,11 @@ def _arm_chain(
     return paths
 
 
-def _origin(joint: yourdfpy.Joint) -> FloatArray:
-    return np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
-
-
-def _placement(path: list[yourdfpy.Joint]) -> FloatArray:
-    """The product of the origins along ``path`` (the arm joints at zero): a joint's frame in base_link."""
-    H = np.eye(4)
-    for joint in path:
-        H = H @ _origin(joint)
-    return H
-
-
-def _planar_links(chain: list[list[yourdfpy.Joint]], arm: tuple[str, ...], joints: dict) -> tuple[float, ...]:
+def _planar_links(chain: list[list[_Joint]], arm: tuple[str, ...], joints: dict[str, _Joint]) -> tuple[float, ...]:
     """The x offsets between consecutive arm joints and to E, when every origin is unrotated and on the x axis."""
     for path in chain:
         for joint in path:
-            if np.abs(_origin(joint)[:3, :3] - np.eye(3)).max() > _MOUNT_ROTATION_ATOL:
+            if np.abs(joint.origin[:3, :3] - np.eye(3)).max() > _MOUNT_ROTATION_ATOL:
                 return ()
     if any(joints[a].type not in ("revolute", "continuous") for a in arm):
         return ()
@@ -572,7 +584,7 @@ def _planar_links(chain: list[list[yourdfpy.Joint]], arm: tuple[str, ...], joint
         # not a difference of placements, so that 0.4 stays 0.4 and not 0.7 - 0.3)
         delta = np.zeros(3)
         for joint in path[len(before) :]:
-            delta += _origin(joint)[:3, 3]
+            delta += joint.origin[:3, 3]
         if abs(delta[1]) > 1e-12 or delta[0] <= 0:
             return ()
         links.append(float(delta[0]))

@@ -10,7 +10,6 @@ from __future__ import annotations
 import io
 
 import numpy as np
-import yourdfpy
 
 from mm_pin.errors import URDFError
 from mm_pin.model.robot import MobileManipulator
@@ -32,6 +31,8 @@ def with_payload(robot: MobileManipulator, mass: float, radius: float = 0.03) ->
     radius : float, optional
         Payload radius in [m] (its own rotational inertia, 2/5 m r^2).
     """
+    import yourdfpy  # here, not at the top: importing it (and trimesh with it) takes most of a second
+
     mass = as_positive(mass, "payload mass", allow_zero=True)
     radius = as_positive(radius, "payload radius", allow_zero=True)
     urdf = yourdfpy.URDF.load(
@@ -72,6 +73,8 @@ def with_inertia_scale(robot: MobileManipulator, scale: float) -> MobileManipula
     M_r is linear in the inertial parameters, so the plant's M_r is ``scale`` times the
     robot's: the model mismatch of an inertia error of ``scale - 1``.
     """
+    import yourdfpy  # here, not at the top (as in with_payload)
+
     scale = as_positive(scale, "inertia scale")
     urdf = yourdfpy.URDF.load(
         io.BytesIO(robot.urdf_xml.encode()),
