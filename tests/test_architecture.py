@@ -238,3 +238,21 @@ def test_the_package_imports_its_names_on_first_use() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
+
+
+def test_a_robot_and_its_margins_need_neither_yourdfpy_nor_trimesh() -> None:
+    """Building a robot reads its URDF with ElementTree and Pinocchio: yourdfpy (and trimesh) only for payload edits."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, mm_pin as mp\n"
+        "from mm_pin.cli import main\n"
+        "assert main(['margins', '--controllers', 'rac-afc']) == 0\n"
+        "robot = mp.MobileManipulator.from_urdf()\n"
+        "assert 'yourdfpy' not in sys.modules and 'trimesh' not in sys.modules, 'yourdfpy or trimesh imported'\n"
+        "mp.with_payload(robot, 0.5)\n"
+        "assert 'yourdfpy' in sys.modules\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
