@@ -543,8 +543,12 @@ def test_the_compiled_task_positions_are_pythons(which: str, request: Any) -> No
 
 
 SLOW_LAW = """
-import inspect, os, signal, sys, threading, time
+import faulthandler, inspect, os, signal, sys, threading, time
 import numpy as np
+
+# Should it hang (once in a full suite on a loaded machine, 2026-12-25, after "sent"; not reproduced since):
+# every thread's stack to stderr, which the test prints, before the test's own timeout.
+faulthandler.dump_traceback_later(200, exit=True)
 import mm_pin as mp
 from mm_pin.sim import native
 
