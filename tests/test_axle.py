@@ -175,3 +175,16 @@ def test_the_constructor_refuses_a_model_whose_wheels_are_off_g(robots) -> None:
     raw = pin.buildModelFromXML(xml, pin.JointModelPlanar())  # wheels at (-0.137, 0.021 +/- b) of its root
     with pytest.raises(URDFError, match=r"wheel joint 'wheel_left_joint' is at \(-0.137, 0.421\) m"):
         MobileManipulator(raw, packaged.geometry, xml, "shifted", packaged.layout, packaged.end_effector)
+
+
+def test_a_payload_variant_of_a_recentred_robot_keeps_its_g(robots) -> None:
+    from mm_pin.model.payload import with_payload
+
+    packaged, shifted, _ = robots
+    heavy, heavy_shifted = with_payload(packaged, 0.5), with_payload(shifted, 0.5)
+    assert heavy_shifted.geometry.axle_offset == pytest.approx(shifted.geometry.axle_offset, abs=1e-15)
+    q = np.array([0.3, -0.2, 0.7, 0.1, -0.4, 0.5, -0.9])
+    M0, _ = heavy.reduced_dynamics(q, np.zeros(4))
+    M1, _ = heavy_shifted.reduced_dynamics(q, np.zeros(4))
+    np.testing.assert_allclose(M1, M0, rtol=0, atol=1e-12 * np.abs(M0).max())
+    assert not np.allclose(M0, packaged.reduced_dynamics(q, np.zeros(4))[0])  # the payload is in it

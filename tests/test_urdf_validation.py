@@ -387,3 +387,30 @@ def test_a_massless_last_link_is_refused_naming_its_actuator() -> None:
         xml = edit_link(link, inertia, 'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"', xml)
     with pytest.raises(URDFError, match=r"actuator 'arm_joint_2' moves no mass or inertia .* M_r is 0 kg m\^2"):
         MobileManipulator.from_urdf_string(xml)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('<cylinder radius="0.11" length="0.05"/>', '<cylinder radius="0.1l" length="0.05"/>', r"radius = '0\.1l'"),
+        ('<origin xyz="0 0.4 0"', '<origin xyz="0 0.4"', r"xyz = '0 0\.4', expected three numbers"),
+    ],
+)
+def test_read_geometry_names_a_malformed_number(old: str, new: str, message: str) -> None:
+    """The geometry is read from the text itself: a number it cannot read is named, not a bare ValueError."""
+    from mm_pin.model.description import read_geometry
+    from mm_pin.model.robot import MobileManipulator
+
+    robot = MobileManipulator.from_urdf()
+    xml = robot.urdf_xml
+    assert old in xml
+    layout = robot.layout
+    with pytest.raises(URDFError, match=message):
+        read_geometry(
+            xml.replace(old, new),
+            robot.model,
+            "edited",
+            layout.wheels,
+            layout.actuated_joints[2:],
+            robot.end_effector,
+        )

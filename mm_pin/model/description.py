@@ -330,6 +330,15 @@ def centre_on_axle(urdf: ET.Element, offset: tuple[float, float], source: str) -
     urdf.insert(0, link)
 
 
+def recentred_offset(urdf: ET.Element) -> tuple[float, float] | None:
+    """G's (x, y) in the file's root link where the text is one :func:`centre_on_axle` recentred, else None."""
+    origin = urdf.find(f"joint[@name='{AXLE_LINK}_joint']/origin")
+    if origin is None:
+        return None
+    x, y, _ = _triple(origin, "xyz", f"joint {AXLE_LINK}_joint")
+    return (-x, -y)
+
+
 def file_root_link(xml: str) -> str:
     """The name of the file's own root link: the child of :data:`AXLE_LINK` where mm_pin recentred it."""
     urdf = ET.fromstring(xml)
@@ -398,7 +407,7 @@ def read_geometry(
         urdf = ET.fromstring(xml)
     except ET.ParseError as exc:
         raise URDFError(f"{source}: not a valid URDF model (malformed XML: {exc})") from exc
-    joints = _joints(urdf)
+    joints = _joints(urdf, source)
     links = {str(e.get("name")): e for e in urdf.findall("link")}
     for name in (*wheels, *arm):
         if name not in joints:
@@ -487,17 +496,30 @@ class _Joint:
     origin: FloatArray
 
 
-def _joints(urdf: ET.Element) -> dict[str, _Joint]:
-    """The file's joints by name (the text is URDF that urdfdom has already parsed)."""
+def _triple(element: ET.Element, key: str, where: str) -> list[float]:
+    """The three numbers of ``element``'s attribute ``key`` (default zeros)."""
+    text = element.get(key, "0 0 0")
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != 3:
+        raise URDFError(f"{where}: {key} = {text!r}, expected three numbers")
+    return values
+
+
+def _joints(urdf: ET.Element, source: str = "<string>") -> dict[str, _Joint]:
+    """The file's joints by name, each with its origin, parent and child links."""
     joints = {}
     for e in urdf.findall("joint"):
+        name = str(e.get("name"))
         origin = np.eye(4)
         o = e.find("origin")
         if o is not None:
-            origin[:3, :3] = pin.rpy.rpyToMatrix(*(float(v) for v in o.get("rpy", "0 0 0").split()))
-            origin[:3, 3] = [float(v) for v in o.get("xyz", "0 0 0").split()]
+            where = f"{source}: joint {name!r} origin"
+            origin[:3, :3] = pin.rpy.rpyToMatrix(*_triple(o, "rpy", where))
+            origin[:3, 3] = _triple(o, "xyz", where)
         parent, child = e.find("parent"), e.find("child")
-        name = str(e.get("name"))
         joints[name] = _Joint(
             name,
             str(e.get("type")),
@@ -517,8 +539,8 @@ def _wheel_radii(
         link_name = joints[name].child
         link = links.get(link_name)
         shapes = [] if link is None else link.findall("collision/geometry/*")
-        found = [float(str(g.get("radius"))) for g in shapes if g.tag == "cylinder"]
-        found += [float(str(g.get("radius"))) for g in shapes if g.tag == "sphere"]
+        found = [_radius(g, link_name, source) for g in shapes if g.tag == "cylinder"]
+        found += [_radius(g, link_name, source) for g in shapes if g.tag == "sphere"]
         if not found:
             raise URDFError(
                 f"{source}: link {link_name!r} needs a collision cylinder or sphere (its radius is the wheel's), "
@@ -526,6 +548,16 @@ def _wheel_radii(
             )
         radii.append(float(found[0]))
     return (radii[0], radii[1])
+
+
+def _radius(shape: ET.Element, link: str, source: str) -> float:
+    """A collision cylinder's or sphere's radius in [m]."""
+    text = shape.get("radius")
+    try:
+        return float(str(text))
+    except ValueError:
+        where = f"{source}: link {link!r}: collision {shape.tag}"
+        raise URDFError(f"{where} radius = {text!r}, expected a number") from None
 
 
 def joint_axis(model: pin.Model, jid: int) -> FloatArray:

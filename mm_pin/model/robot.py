@@ -56,6 +56,7 @@ from mm_pin.model.description import (
     joint_kind,
     lock_others,
     read_geometry,
+    recentred_offset,
 )
 from mm_pin.model.layout import ArmJoint, Layout, TaskSpec
 from mm_pin.validation import FloatArray, IntArray, as_vector, check_overflow
@@ -426,8 +427,8 @@ class MobileManipulator:
             xml = ET.tostring(root, encoding="unicode")
             full = urdf_checks.build_model(xml, source)
             model, locked = lock_others(full, (*wheels, *arm), options.locked, source)
-        else:
-            offset = (0.0, 0.0)
+        else:  # on the axle already: the file's own root link, or one recentred before (a variant's text)
+            offset = recentred_offset(root) or (0.0, 0.0)
         geometry = read_geometry(xml, model, source, wheels, arm, options.end_effector, options.wheel_radius)
         geometry = replace(geometry, axle_offset=offset)
         if options.platform_point is not None:
