@@ -1251,11 +1251,7 @@ double floor_step_seconds(RobotModel& km, const RowArray& q, const RowArray& v, 
   std::vector<pin::FrameIndex> fids;
   for (const auto& r : km.frames) fids.push_back(r.fid);
   py::gil_scoped_release release;
-  const auto start = std::chrono::steady_clock::now();
-  const double sink = mm_pin_loop::floor_calls(km.model, km.data, qq, vv, fids, calls);
-  const auto stop = std::chrono::steady_clock::now();
-  if (!std::isfinite(sink)) throw std::runtime_error("non-finite floor computation");
-  return std::chrono::duration<double>(stop - start).count() / calls;
+  return mm_pin_loop::floor_seconds(km.model, km.data, qq, vv, fids, calls);
 }
 
 }  // namespace

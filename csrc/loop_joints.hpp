@@ -1,5 +1,5 @@
 // The joint collection of the compiled loop: the fourteen joint kinds that `joint_from`
-// (closed_loop.cpp) builds from mm_pin's models, instead of Pinocchio's default collection of 25.
+// (pinocchio_calls.cpp) builds from mm_pin's models, instead of Pinocchio's default collection of 25.
 // Every algorithm the loop calls instantiates its joint visitors once per alternative of the
 // variant: with fewer alternatives the extension builds in half the time (.notes/native.md), with
 // the same joint types and the same algorithms, so the same arithmetic. The mimic joint stays, as

@@ -1,6 +1,8 @@
 // The Pinocchio calls of the compiled loop, instantiated on its joint collection (pinocchio_calls.hpp).
 #include "pinocchio_calls.hpp"
 
+#include <chrono>
+#include <cmath>
 #include <stdexcept>
 
 #include "pinocchio/algorithm/crba.hpp"
@@ -80,11 +82,12 @@ Eigen::Vector3d frame_position(const Model& model, Data& data, pin::FrameIndex f
   return pin::updateFramePlacement(model, data, frame).translation();
 }
 
-double floor_calls(const Model& model, Data& data, const Vec& q, const Vec& v,
-                   const std::vector<pin::FrameIndex>& frames, int calls) {
+double floor_seconds(const Model& model, Data& data, const Vec& q, const Vec& v,
+                     const std::vector<pin::FrameIndex>& frames, int calls) {
   const Vec zero = Vec::Zero(model.nv);
   Mat J6 = Mat::Zero(6, model.nv);
   double sink = 0.0;
+  const auto start = std::chrono::steady_clock::now();
   for (int c = 0; c < calls; ++c) {
     for (int stage = 0; stage < 4; ++stage) {
       pin::crba(model, data, q, pin::Convention::LOCAL);
@@ -100,7 +103,9 @@ double floor_calls(const Model& model, Data& data, const Vec& q, const Vec& v,
     }
     sink += data.M(0, 0) + data.nle(0);
   }
-  return sink;
+  const auto stop = std::chrono::steady_clock::now();
+  if (!std::isfinite(sink)) throw std::runtime_error("non-finite floor computation");
+  return std::chrono::duration<double>(stop - start).count() / calls;
 }
 
 }  // namespace mm_pin_loop

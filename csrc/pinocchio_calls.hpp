@@ -1,9 +1,9 @@
 // The Pinocchio algorithms the compiled loop calls, on its joint collection (loop_joints.hpp), declared
 // here and compiled in their own translation unit (pinocchio_calls.cpp). Their template instantiations,
 // the joint visitors of each algorithm for each joint kind, are most of the extension's build; in a unit
-// of their own they compile beside the loop's, on another core (setup.py), and a change to the loop
-// does not recompile them. Each is one Pinocchio call (or a fixed sequence of them), with the same
-// arguments and the same arithmetic as when it was called in place.
+// of their own they compile beside the loop's, on another core (setup.py). Each is one Pinocchio call
+// (or a fixed sequence of them), with the same arguments and the same arithmetic as when it was called
+// in place.
 #pragma once
 
 #include <string>
@@ -48,10 +48,11 @@ Eigen::Vector3d frame_classical_acceleration(const Model& model, Data& data, pin
 // updateFramePlacement, its translation.
 Eigen::Vector3d frame_position(const Model& model, Data& data, pinocchio::FrameIndex frame);
 
-// The Pinocchio floor of one closed-loop step, `calls` times: 4 x (crba + nonLinearEffects), then
-// forwardKinematics(q, v, 0), computeJointJacobians(q), updateFramePlacements and each task frame's
-// Jacobian and classical acceleration. Returns a sum of entries of the results (to be checked finite).
-double floor_calls(const Model& model, Data& data, const Vec& q, const Vec& v,
-                   const std::vector<pinocchio::FrameIndex>& frames, int calls);
+// The Pinocchio floor of one closed-loop step: the mean wall time in [s] of `calls` repetitions of
+// 4 x (crba + nonLinearEffects), then forwardKinematics(q, v, 0), computeJointJacobians(q),
+// updateFramePlacements and each task frame's Jacobian and classical acceleration (buffers allocated
+// before the clock starts). Throws std::runtime_error if the results are not finite.
+double floor_seconds(const Model& model, Data& data, const Vec& q, const Vec& v,
+                     const std::vector<pinocchio::FrameIndex>& frames, int calls);
 
 }  // namespace mm_pin_loop

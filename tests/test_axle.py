@@ -1,8 +1,8 @@
 """A URDF whose root link is not centred on the wheels' axle: the same robot, its platform frame G recentred.
 
-The references do not go through mm_pin's reading of the file: the packaged robot itself (the
-same physical robot, described from another origin, must have the same dynamics and run the
-same), and Pinocchio's forward kinematics on the shifted file as it is.
+The references: the packaged robot itself (the same physical robot, described from another
+origin, must have the same dynamics, loads and run), and Pinocchio's forward kinematics on the
+shifted file as it is, its root placed by the offset the first test pins to the shift made.
 """
 
 from __future__ import annotations
@@ -157,7 +157,7 @@ def _frame(robot: MobileManipulator, q: np.ndarray, name: str) -> np.ndarray:
 def test_a_file_that_uses_mm_pins_name_is_refused_by_name() -> None:
     xml = _shifted(PACKAGED.read_text(), SHIFT).replace('name="base_link"', f'name="{AXLE_LINK}"')
     xml = xml.replace('link="base_link"', f'link="{AXLE_LINK}"')
-    with pytest.raises(URDFError, match=AXLE_LINK):
+    with pytest.raises(URDFError, match=f"the names '{AXLE_LINK}' and '{AXLE_LINK}_joint' are mm_pin's"):
         MobileManipulator.from_urdf_string(xml, source="clash")
 
 
@@ -188,3 +188,33 @@ def test_a_payload_variant_of_a_recentred_robot_keeps_its_g(robots) -> None:
     M1, _ = heavy_shifted.reduced_dynamics(q, np.zeros(4))
     np.testing.assert_allclose(M1, M0, rtol=0, atol=1e-12 * np.abs(M0).max())
     assert not np.allclose(M0, packaged.reduced_dynamics(q, np.zeros(4))[0])  # the payload is in it
+
+
+def test_support_loads_and_casters_of_the_recentred_robot_are_the_packaged_ones(robots) -> None:
+    from mm_pin.plants.loads import SupportLoads
+
+    packaged, shifted, _ = robots
+    assert shifted.casters == packaged.casters
+    q = np.array([0.3, -0.2, 0.7, 0.1, -0.4, 0.5, -0.9])
+    nu, nu_dot = np.array([0.4, -0.2, 0.3, 0.1]), np.array([1.0, 0.5, -2.0, 0.7])
+    N0 = SupportLoads(packaged).normal_forces(q, nu, nu_dot)
+    N1 = SupportLoads(shifted).normal_forces(q, nu, nu_dot)
+    np.testing.assert_allclose(N1, N0, rtol=0, atol=1e-9 * np.abs(N0).max())
+    margins = (SupportLoads(r).tip_margin(q, nu, nu_dot) for r in (packaged, shifted))
+    assert next(margins) == pytest.approx(next(margins), abs=1e-12)
+
+
+def test_a_recentred_text_edited_so_its_wheels_move_is_recentred_again(robots) -> None:
+    packaged, shifted, _ = robots
+    # the recentred text itself, its wheels then moved back by 0.05 m (an edit of robot.urdf_xml)
+    urdf = ET.fromstring(shifted.urdf_xml)
+    for joint in urdf.findall("joint"):
+        if joint.get("name") in ("wheel_left_joint", "wheel_right_joint"):
+            origin = joint.find("origin")
+            x, y, z = (float(v) for v in origin.get("xyz").split())  # type: ignore[union-attr]
+            origin.set("xyz", f"{x - 0.05!r} {y!r} {z!r}")  # type: ignore[union-attr]
+    again = MobileManipulator.from_urdf_string(ET.tostring(urdf, encoding="unicode"), source="edited")
+    np.testing.assert_allclose(again.geometry.axle_offset, (-SHIFT[0] - 0.05, -SHIFT[1]), rtol=0, atol=1e-12)
+    assert again.geometry.d == pytest.approx(packaged.geometry.d + 0.05, abs=1e-12)  # F is 0.05 m further ahead
+    assert again.geometry.b == pytest.approx(packaged.geometry.b, abs=1e-12)
+    assert ET.tostring(urdf, encoding="unicode").count(f'name="{AXLE_LINK}"') == 1

@@ -546,9 +546,6 @@ SLOW_LAW = """
 import faulthandler, inspect, os, signal, sys, threading, time
 import numpy as np
 
-# Should it hang (once in a full suite on a loaded machine, 2026-12-25, after "sent"; not reproduced since):
-# every thread's stack to stderr, which the test prints, before the test's own timeout.
-faulthandler.dump_traceback_later(200, exit=True)
 import mm_pin as mp
 from mm_pin.sim import native
 
@@ -577,6 +574,13 @@ robot = mp.MobileManipulator.from_urdf()
 q0, nu0 = mp.paper_initial_state(robot)
 sim = mp.Simulator(robot)
 sim.run(Slow(1), q0, nu0, 0.002)  # compiles (or loads) the law first
+# Ctrl-C raises KeyboardInterrupt here whatever this process inherited: a suite started in the background by a
+# shell without job control (`(make test &)`) passes SIGINT on ignored, and Python then installs no handler (the
+# run would rightly go on: this test hung so twice on 2026-12-25).
+signal.signal(signal.SIGINT, signal.default_int_handler)
+# Should what follows hang all the same: every thread's stack to stderr, which the test prints, well before the
+# test's own timeout.
+faulthandler.dump_traceback_later(60, exit=True)
 main = threading.main_thread().ident
 lines, first = inspect.getsourcelines(native.run)
 LOOP_LINE = first + next(i for i, line in enumerate(lines) if "extension.run_loop(" in line)

@@ -306,21 +306,34 @@ def centre_on_axle(urdf: ET.Element, offset: tuple[float, float], source: str) -
     Adds the link :data:`AXLE_LINK` and a fixed joint from it to the file's root link at
     (-x, -y, 0): the same robot, its platform frame on the axle midpoint, where the
     rolling constraint and the paper's kinematics put G. Nothing else in the file changes.
+    A text this function recentred before (``robot.urdf_xml``, edited since so that its
+    wheels moved) has that joint's origin moved by ``-offset`` instead.
 
     Raises
     ------
     URDFError
-        The file already has a link or joint of that name.
+        The file has a link or joint of those names that is not mm_pin's recentring.
     """
     joint_name = f"{AXLE_LINK}_joint"
-    taken = {e.get("name") for e in urdf.findall("link")} | {e.get("name") for e in urdf.findall("joint")}
-    if AXLE_LINK in taken or joint_name in taken:
-        raise URDFError(f"{source}: the names {AXLE_LINK!r} and {joint_name!r} are mm_pin's, and the URDF uses one")
     children = {c.get("link") for c in urdf.iterfind("joint/child")}
     roots = [e.get("name") for e in urdf.findall("link") if e.get("name") not in children]
     if len(roots) != 1:
         raise URDFError(f"{source}: expected one root link (a link no joint has as its child), got {roots}")
     x, y = offset
+    joints = [e for e in urdf.findall("joint") if e.get("name") == joint_name]
+    if roots[0] == AXLE_LINK and len(joints) == 1 and joints[0].find(f"parent[@link='{AXLE_LINK}']") is not None:
+        origin = joints[0].find("origin")
+        if origin is None:
+            origin = ET.SubElement(joints[0], "origin", {"rpy": "0 0 0"})
+        ox, oy, oz = _triple(origin, "xyz", f"{source}: joint {joint_name!r} origin")
+        origin.set("xyz", f"{ox - x!r} {oy - y!r} {oz!r}")
+        return
+    taken = {e.get("name") for e in urdf.findall("link")} | {e.get("name") for e in urdf.findall("joint")}
+    if AXLE_LINK in taken or joint_name in taken:
+        raise URDFError(
+            f"{source}: the names {AXLE_LINK!r} and {joint_name!r} are mm_pin's (the link it adds at the axle "
+            "midpoint), and the URDF uses one otherwise; rename that link or joint"
+        )
     link = ET.Element("link", {"name": AXLE_LINK})
     joint = ET.Element("joint", {"name": joint_name, "type": "fixed"})
     ET.SubElement(joint, "parent", {"link": AXLE_LINK})

@@ -322,7 +322,9 @@ class MobileManipulator:
             listed).
         platform_point : (float, float), optional
             F, the platform point the task holds (rows ``x_F``, ``y_F``), as (forward, left)
-            in [m] in the platform frame (default: the arm's first joint). Pick a point ahead
+            in [m] in the platform frame, whose origin is G, the wheels' axle midpoint (the
+            file's root link's origin unless that is off the axle, ``geometry.axle_offset``;
+            default: the arm's first joint). Pick a point ahead
             of the axle for an arm mounted on or behind it: a point behind the axle, tracked
             while driving forward, leaves the heading unstable.
 
@@ -427,8 +429,8 @@ class MobileManipulator:
             xml = ET.tostring(root, encoding="unicode")
             full = urdf_checks.build_model(xml, source)
             model, locked = lock_others(full, (*wheels, *arm), options.locked, source)
-        else:  # on the axle already: the file's own root link, or one recentred before (a variant's text)
-            offset = recentred_offset(root) or (0.0, 0.0)
+        # G in the file's own root link: as just recentred, or as recentred before (a variant's text), or 0.
+        offset = recentred_offset(root) or (0.0, 0.0)
         geometry = read_geometry(xml, model, source, wheels, arm, options.end_effector, options.wheel_radius)
         geometry = replace(geometry, axle_offset=offset)
         if options.platform_point is not None:
@@ -963,7 +965,7 @@ def _platform_point(value: tuple[float, float], source: str) -> tuple[float, flo
         point = [float(v) for v in value]
     except (TypeError, ValueError) as exc:
         raise InvalidInputError(
-            f"{source}: platform_point = {value!r}, expected (forward, left) in m in the platform frame"
+            f"{source}: platform_point = {value!r}, expected (forward, left) in m from G, the axle midpoint"
         ) from exc
     if len(point) != 2 or not all(np.isfinite(point)):
         raise InvalidInputError(
