@@ -11,37 +11,42 @@
 
 namespace mm_pin_loop {
 
+// The joint data of a joint model, through Pinocchio's traits (model -> joint -> data).
+template <class JointModel>
+using JointDataOf = typename pinocchio::traits<typename pinocchio::traits<JointModel>::JointDerived>::JointDataDerived;
+
+// One variant of joint models and the matching one of joint data, from one list of kinds, the mimic joint
+// appended to both as a recursive alternative.
+template <class MimicModel, class MimicData, class... Joints>
+struct JointVariants {
+  typedef boost::variant<Joints..., boost::recursive_wrapper<MimicModel>> JointModelVariant;
+  typedef boost::variant<JointDataOf<Joints>..., boost::recursive_wrapper<MimicData>> JointDataVariant;
+};
+
 template <typename _Scalar, int _Options>
 struct LoopJointsTpl {
   typedef _Scalar Scalar;
   static constexpr int Options = _Options;
 
-  typedef boost::variant<
-      pinocchio::JointModelRevoluteTpl<Scalar, Options, 0>, pinocchio::JointModelRevoluteTpl<Scalar, Options, 1>,
-      pinocchio::JointModelRevoluteTpl<Scalar, Options, 2>, pinocchio::JointModelFreeFlyerTpl<Scalar, Options>,
-      pinocchio::JointModelPlanarTpl<Scalar, Options>, pinocchio::JointModelRevoluteUnalignedTpl<Scalar, Options>,
-      pinocchio::JointModelPrismaticTpl<Scalar, Options, 0>, pinocchio::JointModelPrismaticTpl<Scalar, Options, 1>,
-      pinocchio::JointModelPrismaticTpl<Scalar, Options, 2>,
-      pinocchio::JointModelPrismaticUnalignedTpl<Scalar, Options>,
-      pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 0>,
-      pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 1>,
-      pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 2>,
-      pinocchio::JointModelRevoluteUnboundedUnalignedTpl<Scalar, Options>,
-      boost::recursive_wrapper<pinocchio::JointModelMimicTpl<Scalar, Options, LoopJointsTpl>>>
-      JointModelVariant;
-
-  typedef boost::variant<
-      pinocchio::JointDataRevoluteTpl<Scalar, Options, 0>, pinocchio::JointDataRevoluteTpl<Scalar, Options, 1>,
-      pinocchio::JointDataRevoluteTpl<Scalar, Options, 2>, pinocchio::JointDataFreeFlyerTpl<Scalar, Options>,
-      pinocchio::JointDataPlanarTpl<Scalar, Options>, pinocchio::JointDataRevoluteUnalignedTpl<Scalar, Options>,
-      pinocchio::JointDataPrismaticTpl<Scalar, Options, 0>, pinocchio::JointDataPrismaticTpl<Scalar, Options, 1>,
-      pinocchio::JointDataPrismaticTpl<Scalar, Options, 2>, pinocchio::JointDataPrismaticUnalignedTpl<Scalar, Options>,
-      pinocchio::JointDataRevoluteUnboundedTpl<Scalar, Options, 0>,
-      pinocchio::JointDataRevoluteUnboundedTpl<Scalar, Options, 1>,
-      pinocchio::JointDataRevoluteUnboundedTpl<Scalar, Options, 2>,
-      pinocchio::JointDataRevoluteUnboundedUnalignedTpl<Scalar, Options>,
-      boost::recursive_wrapper<pinocchio::JointDataMimicTpl<Scalar, Options, LoopJointsTpl>>>
-      JointDataVariant;
+  typedef JointVariants<pinocchio::JointModelMimicTpl<Scalar, Options, LoopJointsTpl>,
+                        pinocchio::JointDataMimicTpl<Scalar, Options, LoopJointsTpl>,
+                        pinocchio::JointModelRevoluteTpl<Scalar, Options, 0>,
+                        pinocchio::JointModelRevoluteTpl<Scalar, Options, 1>,
+                        pinocchio::JointModelRevoluteTpl<Scalar, Options, 2>,
+                        pinocchio::JointModelFreeFlyerTpl<Scalar, Options>,
+                        pinocchio::JointModelPlanarTpl<Scalar, Options>,
+                        pinocchio::JointModelRevoluteUnalignedTpl<Scalar, Options>,
+                        pinocchio::JointModelPrismaticTpl<Scalar, Options, 0>,
+                        pinocchio::JointModelPrismaticTpl<Scalar, Options, 1>,
+                        pinocchio::JointModelPrismaticTpl<Scalar, Options, 2>,
+                        pinocchio::JointModelPrismaticUnalignedTpl<Scalar, Options>,
+                        pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 0>,
+                        pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 1>,
+                        pinocchio::JointModelRevoluteUnboundedTpl<Scalar, Options, 2>,
+                        pinocchio::JointModelRevoluteUnboundedUnalignedTpl<Scalar, Options>>
+      Kinds;
+  typedef typename Kinds::JointModelVariant JointModelVariant;
+  typedef typename Kinds::JointDataVariant JointDataVariant;
 };
 
 using Model = pinocchio::ModelTpl<double, 0, LoopJointsTpl>;

@@ -218,11 +218,17 @@ def test_every_import_points_down_the_layers() -> None:
     assert sorted(upward) == []
 
 
-def test_the_package_imports_its_names_on_first_use() -> None:
-    """``import mm_pin`` leaves python-control unimported; every public name still resolves, once."""
+def _python_passes(code: str) -> None:
+    """Run ``code`` in a fresh interpreter (what a first import sees); it must exit 0."""
     import subprocess
     import sys
 
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+
+
+def test_the_package_imports_its_names_on_first_use() -> None:
+    """``import mm_pin`` leaves python-control unimported; every public name still resolves, once."""
     code = (
         "import sys, mm_pin as mp\n"
         "assert 'control' not in sys.modules, 'control imported'\n"
@@ -236,15 +242,11 @@ def test_the_package_imports_its_names_on_first_use() -> None:
         "try:\n    mp.no_such_name\nexcept AttributeError as e:\n    assert 'no_such_name' in str(e)\n"
         "else:\n    raise SystemExit('no AttributeError')\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
+    _python_passes(code)
 
 
 def test_a_robot_and_its_margins_need_neither_yourdfpy_nor_trimesh() -> None:
     """Building a robot reads its URDF with ElementTree and Pinocchio: yourdfpy (and trimesh) only for payload edits."""
-    import subprocess
-    import sys
-
     code = (
         "import sys, mm_pin as mp\n"
         "from mm_pin.cli import main\n"
@@ -254,5 +256,4 @@ def test_a_robot_and_its_margins_need_neither_yourdfpy_nor_trimesh() -> None:
         "mp.with_payload(robot, 0.5)\n"
         "assert 'yourdfpy' in sys.modules\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
+    _python_passes(code)
