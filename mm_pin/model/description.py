@@ -315,8 +315,7 @@ def centre_on_axle(urdf: ET.Element, offset: tuple[float, float], source: str) -
         The file has a link or joint of those names that is not mm_pin's recentring.
     """
     joint_name = f"{AXLE_LINK}_joint"
-    children = {c.get("link") for c in urdf.iterfind("joint/child")}
-    roots = [e.get("name") for e in urdf.findall("link") if e.get("name") not in children]
+    roots = _root_links(urdf)
     if len(roots) != 1:
         raise URDFError(f"{source}: expected one root link (a link no joint has as its child), got {roots}")
     x, y = offset
@@ -358,8 +357,13 @@ def file_root_link(xml: str) -> str:
     joint = urdf.find(f"joint[@name='{AXLE_LINK}_joint']/child")
     if joint is not None:
         return str(joint.get("link"))
+    return _root_links(urdf)[0]
+
+
+def _root_links(urdf: ET.Element) -> list[str]:
+    """The links no joint has as its child (a valid URDF has one)."""
     children = {c.get("link") for c in urdf.iterfind("joint/child")}
-    return next(str(e.get("name")) for e in urdf.findall("link") if e.get("name") not in children)
+    return [str(e.get("name")) for e in urdf.findall("link") if e.get("name") not in children]
 
 
 def check_joints(model: pin.Model, source: str, wheels: tuple[str, str], arm: tuple[str, ...]) -> None:
@@ -481,8 +485,7 @@ def read_geometry(
         horizontal = abs(axis[2]) <= _AXIS_ATOL
         if not (vertical if joint_kind(model, jid) == "revolute" else horizontal):
             planar = False
-    children = {j.child for j in joints.values()}
-    base = next(name for name in links if name not in children)  # the tree's root link: the platform's
+    base = _root_links(urdf)[0]  # the tree's root link: the platform's
     chain = _arm_chain(joints, arm, end_effector, source, base) if planar else []
     lengths = _planar_links(chain, arm, joints) if planar and abs(y) <= 1e-12 else ()
     return RobotGeometry(
